@@ -1,0 +1,31 @@
+# Teacher-student policy distillation engine: MuJoCo Stretch tasks, teachers, learners.
+cmake_minimum_required(VERSION 3.18)
+project(critiq_retry LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
+endif()
+set(CMAKE_CXX_FLAGS_RELEASE "-O2 -DNDEBUG -march=x86-64-v2")
+# Binaries land in build/ directly (build/evaluate, build/critiq_train, ...).
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+
+find_package(mujoco 2.2 REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(GTest REQUIRED)
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# Where the binaries find models/ unless --models or CRITIQ_MODELS_DIR says otherwise.
+add_compile_definitions(CRITIQ_MODELS_DIR="${CMAKE_SOURCE_DIR}/models")
+
+add_subdirectory(cpp/sim)
+add_subdirectory(cpp/learners)
+add_subdirectory(cpp/apps)
+
+enable_testing()
+add_subdirectory(cpp/tests)

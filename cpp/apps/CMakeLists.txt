@@ -1,0 +1,3 @@
+# The binaries: thin mains over the libraries' functions.
+add_executable(evaluate evaluate.cc)
+target_link_libraries(evaluate PRIVATE critiq_learners CLI11::CLI11)

@@ -1,0 +1,110 @@
+// The evaluation loop shared by `evaluate`, `critiq_train` and `retry_train`.
+#include "evaluation.h"
+
+#include <chrono>
+#include <cstdio>
+
+namespace critiq {
+
+uint64_t EpisodeSeed(uint64_t seed, int episode) {
+  return Rng::Stream(seed, 0x100000 + static_cast<uint64_t>(episode)).Next();
+}
+
+EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& opt) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const int n = env.num_options();
+  const int horizon = opt.horizon > 0 ? opt.horizon : env.eval_horizon();
+  EvalResult r;
+  r.episodes = opt.episodes;
+  r.explored_histogram.assign(n + 1, 0);
+  r.needed_episodes.assign(n + 1, 0);
+  r.needed_successes.assign(n + 1, 0);
+  r.context_episodes.assign(n, 0);
+  r.context_successes.assign(n, 0);
+  std::vector<float> action(env.action_dim());
+  std::vector<uint8_t> before(n);
+  int successes = 0;
+  double total_return = 0.0;
+  int64_t total_length = 0;
+  const int saved_horizon = env.horizon();
+  env.set_horizon(horizon + opt.random_start_steps);
+  auto last_report = t0;
+
+  for (int ep = 0; ep < opt.episodes; ++ep) {
+    const uint64_t seed = EpisodeSeed(opt.seed, ep);
+    env.Reset(seed);
+    Rng rng = Rng::Stream(seed, 2);  // the policy's and the perturbation's randomness
+    int order = 0, goal_rank = 0;
+    double ret = 0.0;
+    StepResult sr;
+    for (int i = 0; i < n; ++i) {
+      if (!env.tried()[i]) continue;
+      ++order;
+      if (i == env.context()) goal_rank = order;
+    }
+    while (!env.done()) {
+      if (env.steps() < opt.random_start_steps) {
+        for (float& a : action) a = static_cast<float>(rng.Uniform(-1.0, 1.0));
+      } else {
+        policy.Act(env, rng, action.data());
+      }
+      before = env.tried();
+      sr = env.Step(action.data());
+      ret += sr.reward;
+      for (int i = 0; i < n; ++i) {
+        if (!before[i] && env.tried()[i]) {
+          ++order;
+          if (i == env.context()) goal_rank = order;
+        }
+      }
+    }
+    const int tried = env.num_tried();
+    r.explored_histogram[tried] += 1;
+    r.exploration_level = std::max(r.exploration_level, tried);
+    r.needed_episodes[goal_rank] += 1;
+    r.context_episodes[env.context()] += 1;
+    if (sr.success) {
+      ++successes;
+      r.needed_successes[goal_rank] += 1;
+      r.context_successes[env.context()] += 1;
+    }
+    if (sr.diverged) ++r.diverged_episodes;
+    total_return += ret;
+    total_length += env.steps();
+    r.env_steps += env.steps();
+    const auto now = std::chrono::steady_clock::now();
+    if (opt.progress && (std::chrono::duration<double>(now - last_report).count() > 2.0 ||
+                         ep + 1 == opt.episodes)) {
+      std::fprintf(stderr, "  evaluated %d/%d episodes, success %.2f\n", ep + 1, opt.episodes,
+                   static_cast<double>(successes) / (ep + 1));
+      last_report = now;
+    }
+  }
+  env.set_horizon(saved_horizon);
+  const double e = std::max(1, opt.episodes);
+  r.success_rate = successes / e;
+  r.mean_return = total_return / e;
+  r.mean_length = total_length / e;
+  r.wall_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return r;
+}
+
+nlohmann::json EvalToJson(const EvalResult& r) {
+  nlohmann::json j;
+  j["episodes"] = r.episodes;
+  j["success_rate"] = r.success_rate;
+  j["mean_return"] = r.mean_return;
+  j["mean_length"] = r.mean_length;
+  j["explored_histogram"] = r.explored_histogram;
+  j["exploration_level"] = r.exploration_level;
+  j["success_by_needed"] = {{"episodes", r.needed_episodes}, {"successes", r.needed_successes}};
+  j["success_by_context"] = {{"episodes", r.context_episodes},
+                             {"successes", r.context_successes}};
+  j["diverged_episodes"] = r.diverged_episodes;
+  j["env_steps"] = r.env_steps;
+  j["wall_time_s"] = r.wall_time_s;
+  return j;
+}
+
+}  // namespace critiq

@@ -1,0 +1,47 @@
+// Evaluation as the paper does it: success over fixed-seed episodes whose contexts are drawn
+// uniformly from the seed, plus how many options each episode tried.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "env.h"
+#include "policy.h"
+
+namespace critiq {
+
+struct EvalOptions {
+  int episodes = 100;           // test episodes
+  uint64_t seed = 0;            // episode i starts from EpisodeSeed(seed, i)
+  int horizon = 0;              // 0 = the task's evaluation horizon
+  int random_start_steps = 0;   // uniform random actions before the policy takes over
+  bool progress = false;        // progress lines on stderr
+};
+
+struct EvalResult {
+  int episodes = 0;
+  double success_rate = 0.0;
+  double mean_return = 0.0;
+  double mean_length = 0.0;
+  std::vector<int> explored_histogram;  // episodes by number of options tried, 0..N
+  int exploration_level = 0;            // the most options tried in any episode
+  // Success grouped by how many options the episode needed: the goal's rank among the options
+  // in the order this policy tried them (1 = first try). Failed episodes that never tried the
+  // goal count under "never" (index 0).
+  std::vector<int> needed_episodes, needed_successes;
+  std::vector<int> context_episodes, context_successes;  // by goal option
+  int diverged_episodes = 0;
+  int64_t env_steps = 0;
+  double wall_time_s = 0.0;
+};
+
+uint64_t EpisodeSeed(uint64_t seed, int episode);
+
+EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& options);
+
+// The fields of final.json that every binary writes.
+nlohmann::json EvalToJson(const EvalResult& r);
+
+}  // namespace critiq

@@ -1,0 +1,66 @@
+// What evaluation and rollouts call: a policy reads the one view it is allowed to see.
+#pragma once
+
+#include "env.h"
+#include "rng.h"
+#include "teacher.h"
+
+namespace critiq {
+
+class Policy {
+ public:
+  virtual ~Policy() = default;
+  virtual void Act(const Env& env, Rng& rng, float* action) = 0;
+};
+
+// The privileged teacher (reads the teacher observation).
+class TeacherPolicy : public Policy {
+ public:
+  explicit TeacherPolicy(const Teacher& teacher) : teacher_(teacher) {}
+  void Act(const Env& env, Rng&, float* action) override {
+    env.TeacherObservation(&obs_);
+    teacher_.Act(obs_, action);
+  }
+
+ private:
+  const Teacher& teacher_;
+  TeacherObs obs_;
+};
+
+// Any student: sees only the student observation.
+class StudentPolicy : public Policy {
+ public:
+  void Act(const Env& env, Rng& rng, float* action) final {
+    env.StudentObservation(&obs_);
+    ActStudent(obs_, rng, action);
+  }
+  virtual void ActStudent(const StudentObs& obs, Rng& rng, float* action) = 0;
+
+ private:
+  StudentObs obs_;
+};
+
+// Uniform actions in [-1, 1].
+class RandomPolicy : public StudentPolicy {
+ public:
+  explicit RandomPolicy(int action_dim) : n_(action_dim) {}
+  void ActStudent(const StudentObs&, Rng& rng, float* a) override {
+    for (int i = 0; i < n_; ++i) a[i] = static_cast<float>(rng.Uniform(-1.0, 1.0));
+  }
+
+ private:
+  int n_;
+};
+
+class ZeroPolicy : public StudentPolicy {
+ public:
+  explicit ZeroPolicy(int action_dim) : n_(action_dim) {}
+  void ActStudent(const StudentObs&, Rng&, float* a) override {
+    for (int i = 0; i < n_; ++i) a[i] = 0.0f;
+  }
+
+ private:
+  int n_;
+};
+
+}  // namespace critiq

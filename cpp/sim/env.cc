@@ -1,0 +1,178 @@
+// Shared MuJoCo stepping, observation assembly and snapshots for every task.
+#include "env.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+
+namespace critiq {
+
+Env::Env(UniqueMjModel model, int num_options, int frame_skip, int horizon)
+    : model_(std::move(model)),
+      data_(mj_makeData(model_.get())),
+      num_options_(num_options),
+      frame_skip_(frame_skip),
+      horizon_(horizon),
+      tried_(num_options, 0) {
+  if (!data_) throw std::runtime_error("mj_makeData failed");
+}
+
+int CheckOptions(const char* task, int requested, int default_n, int min_n, int max_n) {
+  const int n = requested == 0 ? default_n : requested;
+  if (n < min_n || n > max_n) {
+    throw std::runtime_error(std::string(task) + ": number of options must be in " +
+                             std::to_string(min_n) + ".." + std::to_string(max_n) + ", got " +
+                             std::to_string(requested));
+  }
+  return n;
+}
+
+void Env::Reset(uint64_t seed) {
+  Rng rng(seed);
+  const int context = rng.UniformInt(num_options_);
+  ResetWithContext(seed, context);
+}
+
+void Env::ResetWithContext(uint64_t seed, int context) {
+  if (context < 0 || context >= num_options_) throw std::out_of_range("context out of range");
+  // The state noise stream is separate from the context draw, so a given seed gives the same
+  // start state whichever context is forced.
+  Rng rng = Rng::Stream(seed, 1);
+  mj_resetData(model_.get(), data_.get());
+  context_ = context;
+  std::fill(tried_.begin(), tried_.end(), 0);
+  steps_ = 0;
+  done_ = false;
+  ResetState(rng);
+  mj_kinematics(model_.get(), data_.get());
+  UpdateTried();
+}
+
+bool Env::CheckDiverged() {
+  const mjData* d = data_.get();
+  for (int w : {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC, mjWARN_CONTACTFULL,
+                mjWARN_CNSTRFULL}) {
+    if (d->warning[w].number > 0) return true;
+  }
+  const int nq = model_->nq, nv = model_->nv;
+  for (int i = 0; i < nq; ++i) {
+    if (!std::isfinite(d->qpos[i])) return true;
+  }
+  for (int i = 0; i < nv; ++i) {
+    if (!std::isfinite(d->qvel[i])) return true;
+  }
+  return false;
+}
+
+StepResult Env::Step(const float* action) {
+  if (done_) throw std::logic_error(std::string(name()) + ": Step() after the episode ended");
+  const int na = action_dim();
+  clipped_.resize(na);
+  for (int i = 0; i < na; ++i) {
+    const float a = action[i];
+    clipped_[i] = std::isfinite(a) ? std::clamp(a, -1.0f, 1.0f) : 0.0f;
+  }
+  ApplyAction(clipped_.data());
+
+  StepResult r;
+  const mjModel* m = model_.get();
+  mjData* d = data_.get();
+  bool collision = false;
+  for (int k = 0; k < frame_skip_; ++k) {
+    BeforeSubstep();
+    mj_step(m, d);
+    if (CheckDiverged()) {
+      r.diverged = true;
+      break;
+    }
+    collision = collision || SubstepCollision();
+  }
+  mj_kinematics(m, d);
+  ++steps_;
+  if (r.diverged) {
+    r.failure = true;
+  } else {
+    UpdateTried();
+    r.success = Succeeded();
+    r.failure = !r.success && Failed();
+  }
+  r.collision = collision;
+  r.truncated = !r.terminal() && steps_ >= horizon_;
+  r.reward = Reward(r);
+  done_ = r.done();
+  return r;
+}
+
+void Env::TeacherObservation(TeacherObs* obs) const {
+  const int f = feature_dim();
+  obs->x.resize(f + num_options_);
+  Features(obs->x.data());
+  for (int i = 0; i < num_options_; ++i) obs->x[f + i] = (i == context_) ? 1.0f : 0.0f;
+}
+
+void Env::StudentObservation(StudentObs* obs) const {
+  const int f = feature_dim();
+  obs->x.resize(f + num_options_);
+  Features(obs->x.data());
+  for (int i = 0; i < num_options_; ++i) obs->x[f + i] = tried_[i] ? 1.0f : 0.0f;
+}
+
+int Env::num_tried() const {
+  return static_cast<int>(std::count(tried_.begin(), tried_.end(), 1));
+}
+
+void Env::Save(EnvSnapshot* snap) const {
+  const mjModel* m = model_.get();
+  const mjData* d = data_.get();
+  const int n = m->nq + 2 * m->nv + m->na + m->nu + 1;
+  snap->sim.resize(n);
+  double* p = snap->sim.data();
+  auto put = [&p](const mjtNum* src, int len) {
+    std::memcpy(p, src, sizeof(mjtNum) * len);
+    p += len;
+  };
+  put(d->qpos, m->nq);
+  put(d->qvel, m->nv);
+  put(d->act, m->na);
+  put(d->ctrl, m->nu);
+  put(d->qacc_warmstart, m->nv);
+  *p = d->time;
+  snap->tried = tried_;
+  snap->context = context_;
+  snap->steps = steps_;
+  snap->done = done_;
+}
+
+void Env::Restore(const EnvSnapshot& snap) {
+  const mjModel* m = model_.get();
+  mjData* d = data_.get();
+  const size_t n = m->nq + 2 * m->nv + m->na + m->nu + 1;
+  if (snap.sim.size() != n || snap.tried.size() != tried_.size()) {
+    throw std::invalid_argument(std::string(name()) + ": snapshot does not match this model");
+  }
+  const double* p = snap.sim.data();
+  auto get = [&p](mjtNum* dst, int len) {
+    std::memcpy(dst, p, sizeof(mjtNum) * len);
+    p += len;
+  };
+  get(d->qpos, m->nq);
+  get(d->qvel, m->nv);
+  get(d->act, m->na);
+  get(d->ctrl, m->nu);
+  get(d->qacc_warmstart, m->nv);
+  d->time = *p;
+  for (auto& w : d->warning) w.number = 0;
+  tried_ = snap.tried;
+  context_ = snap.context;
+  steps_ = snap.steps;
+  done_ = snap.done;
+  mj_kinematics(m, d);
+}
+
+void Env::ZeroVelocities() {
+  mju_zero(data_->qvel, model_->nv);
+  mju_zero(data_->qacc_warmstart, model_->nv);
+}
+
+}  // namespace critiq

@@ -1,0 +1,131 @@
+// The task interface every search task implements, with the MuJoCo plumbing they share:
+// reset from a seed, frame-skipped stepping, divergence detection, teacher and student views,
+// and whole-episode snapshots that restore bit for bit.
+#pragma once
+
+#include <mujoco/mujoco.h>
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "mujoco_util.h"
+#include "rng.h"
+
+namespace critiq {
+
+// What the privileged teacher sees (context included). Layout: the task's header.
+struct TeacherObs {
+  Eigen::VectorXf x;
+};
+// What the student sees (no context; its memory flags instead). Layout: the task's header.
+struct StudentObs {
+  Eigen::VectorXf x;
+};
+
+struct EnvOptions {
+  int options = 0;         // number of options (drawers, targets, rooms); 0 = task default
+  int horizon = 0;         // steps before truncation; 0 = the task's training horizon
+  std::string models_dir;  // where the MJCF files are; empty = DefaultModelsDir()
+};
+
+struct StepResult {
+  double reward = 0.0;
+  bool success = false;    // terminal: the task was solved
+  bool failure = false;    // terminal: the task failed (includes diverged)
+  bool diverged = false;   // terminal: the simulator produced NaN or a bad-qacc warning
+  bool truncated = false;  // the horizon was reached without a terminal event
+  bool collision = false;  // the robot touched the world this step (navigation)
+  bool done() const { return success || failure || truncated; }
+  bool terminal() const { return success || failure; }
+};
+
+// A whole episode state: simulator arrays, context, memory flags, step count.
+struct EnvSnapshot {
+  std::vector<double> sim;     // qpos, qvel, act, ctrl, qacc_warmstart, time
+  std::vector<uint8_t> tried;  // the student's memory flags
+  int context = 0;
+  int steps = 0;
+  bool done = false;
+};
+
+class Env {
+ public:
+  virtual ~Env() = default;
+  Env(const Env&) = delete;
+  Env& operator=(const Env&) = delete;
+
+  virtual const char* name() const = 0;
+  virtual int action_dim() const = 0;
+  virtual int teacher_obs_dim() const = 0;
+  virtual int student_obs_dim() const = 0;
+  virtual int eval_horizon() const = 0;  // the horizon evaluation uses (TASKS.md)
+
+  int num_options() const { return num_options_; }
+  int horizon() const { return horizon_; }
+  void set_horizon(int h) { horizon_ = h; }
+  int frame_skip() const { return frame_skip_; }
+  double dt() const { return frame_skip_ * model_->opt.timestep; }
+
+  // New episode: context drawn uniformly from `seed`, initial state perturbed from the same seed.
+  void Reset(uint64_t seed);
+  // Same, with the context given (used by tests and by per-context evaluation).
+  void ResetWithContext(uint64_t seed, int context);
+
+  // Advances frame_skip physics steps with `action` (action_dim values, clipped to [-1, 1]).
+  StepResult Step(const float* action);
+
+  void TeacherObservation(TeacherObs* obs) const;
+  void StudentObservation(StudentObs* obs) const;
+
+  int context() const { return context_; }
+  const std::vector<uint8_t>& tried() const { return tried_; }
+  int num_tried() const;
+  int steps() const { return steps_; }
+  bool done() const { return done_; }
+
+  // Cheap: copies arrays into `snap` (reusing its storage); no mjData allocation.
+  void Save(EnvSnapshot* snap) const;
+  void Restore(const EnvSnapshot& snap);
+  // Zeroes joint velocities (the authors' resets kept positions, controls, context and flags).
+  void ZeroVelocities();
+
+  const mjModel* model() const { return model_.get(); }
+  const mjData* data() const { return data_.get(); }
+
+ protected:
+  Env(UniqueMjModel model, int num_options, int frame_skip, int horizon);
+
+  // Task hooks. Observation features exclude the trailing N flags, which Env appends
+  // (goal one-hot for the teacher, tried flags for the student).
+  virtual int feature_dim() const = 0;
+  virtual void Features(float* out) const = 0;
+  virtual void ResetState(Rng& rng) = 0;         // qpos/ctrl of a fresh episode (data is reset)
+  virtual void ApplyAction(const float* a) = 0;  // action (clipped) -> control targets
+  virtual void BeforeSubstep() {}                // per-physics-step control (base velocities)
+  virtual bool SubstepCollision() const { return false; }  // after mj_step: robot hit the world
+  virtual void UpdateTried() = 0;                // set tried_[i] once option i has been tried
+  virtual bool Succeeded() const = 0;
+  virtual bool Failed() const = 0;
+  virtual double Reward(const StepResult& r) const = 0;
+
+  UniqueMjModel model_;
+  UniqueMjData data_;
+  int num_options_;
+  int frame_skip_;
+  int horizon_;
+  int context_ = 0;
+  std::vector<uint8_t> tried_;
+  int steps_ = 0;
+  bool done_ = false;
+
+ private:
+  bool CheckDiverged();
+  std::vector<float> clipped_;
+};
+
+// Validates an option count against a task's range; throws with the task's name.
+int CheckOptions(const char* task, int requested, int default_n, int min_n, int max_n);
+
+}  // namespace critiq

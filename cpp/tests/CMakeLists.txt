@@ -1,0 +1,2 @@
+# ctest: unit, contract and learning tests.
+include(GoogleTest)
