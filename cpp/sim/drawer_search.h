@@ -21,7 +21,7 @@
 
 namespace critiq {
 
-class DrawerSearch : public Env {
+class DrawerSearch : public MujocoEnv {
  public:
   static constexpr int kDefaultOptions = 3, kMinOptions = 2, kMaxOptions = 5;
   static constexpr double kOpened = 0.07;      // opened_i and success threshold (m)

@@ -1,4 +1,4 @@
-// Shared MuJoCo stepping, observation assembly and snapshots for every task.
+// Episode bookkeeping for every task, and the MuJoCo stepping the Stretch tasks share.
 #include "env.h"
 
 #include <algorithm>
@@ -7,16 +7,6 @@
 #include <stdexcept>
 
 namespace critiq {
-
-Env::Env(UniqueMjModel model, int num_options, int frame_skip, int horizon)
-    : model_(std::move(model)),
-      data_(mj_makeData(model_.get())),
-      num_options_(num_options),
-      frame_skip_(frame_skip),
-      horizon_(horizon),
-      tried_(num_options, 0) {
-  if (!data_) throw std::runtime_error("mj_makeData failed");
-}
 
 int CheckOptions(const char* task, int requested, int default_n, int min_n, int max_n) {
   const int n = requested == 0 ? default_n : requested;
@@ -27,6 +17,9 @@ int CheckOptions(const char* task, int requested, int default_n, int min_n, int 
   }
   return n;
 }
+
+Env::Env(int num_options, int horizon)
+    : num_options_(num_options), horizon_(horizon), tried_(num_options, 0) {}
 
 void Env::Reset(uint64_t seed) {
   Rng rng(seed);
@@ -39,30 +32,12 @@ void Env::ResetWithContext(uint64_t seed, int context) {
   // The state noise stream is separate from the context draw, so a given seed gives the same
   // start state whichever context is forced.
   Rng rng = Rng::Stream(seed, 1);
-  mj_resetData(model_.get(), data_.get());
   context_ = context;
   std::fill(tried_.begin(), tried_.end(), 0);
   steps_ = 0;
   done_ = false;
-  ResetState(rng);
-  mj_kinematics(model_.get(), data_.get());
+  ResetSim(rng);
   UpdateTried();
-}
-
-bool Env::CheckDiverged() {
-  const mjData* d = data_.get();
-  for (int w : {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC, mjWARN_CONTACTFULL,
-                mjWARN_CNSTRFULL}) {
-    if (d->warning[w].number > 0) return true;
-  }
-  const int nq = model_->nq, nv = model_->nv;
-  for (int i = 0; i < nq; ++i) {
-    if (!std::isfinite(d->qpos[i])) return true;
-  }
-  for (int i = 0; i < nv; ++i) {
-    if (!std::isfinite(d->qvel[i])) return true;
-  }
-  return false;
 }
 
 StepResult Env::Step(const float* action) {
@@ -74,21 +49,8 @@ StepResult Env::Step(const float* action) {
     clipped_[i] = std::isfinite(a) ? std::clamp(a, -1.0f, 1.0f) : 0.0f;
   }
   ApplyAction(clipped_.data());
-
   StepResult r;
-  const mjModel* m = model_.get();
-  mjData* d = data_.get();
-  bool collision = false;
-  for (int k = 0; k < frame_skip_; ++k) {
-    BeforeSubstep();
-    mj_step(m, d);
-    if (CheckDiverged()) {
-      r.diverged = true;
-      break;
-    }
-    collision = collision || SubstepCollision();
-  }
-  mj_kinematics(m, d);
+  r.diverged = !Simulate(&r.collision);
   ++steps_;
   if (r.diverged) {
     r.failure = true;
@@ -97,7 +59,6 @@ StepResult Env::Step(const float* action) {
     r.success = Succeeded();
     r.failure = !r.success && Failed();
   }
-  r.collision = collision;
   r.truncated = !r.terminal() && steps_ >= horizon_;
   r.reward = Reward(r);
   done_ = r.done();
@@ -123,11 +84,79 @@ int Env::num_tried() const {
 }
 
 void Env::Save(EnvSnapshot* snap) const {
+  SaveSim(&snap->sim);
+  snap->tried = tried_;
+  snap->context = context_;
+  snap->steps = steps_;
+  snap->done = done_;
+}
+
+void Env::Restore(const EnvSnapshot& snap) {
+  if (snap.tried.size() != tried_.size() || !RestoreSim(snap.sim)) {
+    throw std::invalid_argument(std::string(name()) + ": snapshot does not match this task");
+  }
+  tried_ = snap.tried;
+  context_ = snap.context;
+  steps_ = snap.steps;
+  done_ = snap.done;
+}
+
+MujocoEnv::MujocoEnv(UniqueMjModel model, int num_options, int frame_skip, int horizon)
+    : Env(num_options, horizon),
+      model_(std::move(model)),
+      data_(mj_makeData(model_.get())),
+      frame_skip_(frame_skip) {
+  if (!data_) throw std::runtime_error("mj_makeData failed");
+}
+
+void MujocoEnv::ResetSim(Rng& rng) {
+  mj_resetData(model_.get(), data_.get());
+  ResetState(rng);
+  mj_kinematics(model_.get(), data_.get());
+}
+
+bool MujocoEnv::CheckDiverged() const {
+  const mjData* d = data_.get();
+  for (int w : {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC, mjWARN_CONTACTFULL,
+                mjWARN_CNSTRFULL}) {
+    if (d->warning[w].number > 0) return true;
+  }
+  for (int i = 0; i < model_->nq; ++i) {
+    if (!std::isfinite(d->qpos[i])) return true;
+  }
+  for (int i = 0; i < model_->nv; ++i) {
+    if (!std::isfinite(d->qvel[i])) return true;
+  }
+  return false;
+}
+
+bool MujocoEnv::Simulate(bool* collision) {
+  const mjModel* m = model_.get();
+  mjData* d = data_.get();
+  *collision = false;
+  bool ok = true;
+  for (int k = 0; k < frame_skip_; ++k) {
+    BeforeSubstep();
+    mj_step(m, d);
+    // MuJoCo resets the data itself on bad qacc; the warning counter is how we find out.
+    if (CheckDiverged()) {
+      ok = false;
+      break;
+    }
+    *collision = *collision || SubstepCollision();
+  }
+  // Positions for the observations (mj_step leaves xpos at the pre-step state). mj_kinematics
+  // does not touch qacc_warmstart, so restored snapshots replay bit for bit.
+  mj_kinematics(m, d);
+  return ok;
+}
+
+// Layout: qpos (nq), qvel (nv), act (na), ctrl (nu), qacc_warmstart (nv), time (1).
+void MujocoEnv::SaveSim(std::vector<double>* out) const {
   const mjModel* m = model_.get();
   const mjData* d = data_.get();
-  const int n = m->nq + 2 * m->nv + m->na + m->nu + 1;
-  snap->sim.resize(n);
-  double* p = snap->sim.data();
+  out->resize(m->nq + 2 * m->nv + m->na + m->nu + 1);
+  double* p = out->data();
   auto put = [&p](const mjtNum* src, int len) {
     std::memcpy(p, src, sizeof(mjtNum) * len);
     p += len;
@@ -138,20 +167,13 @@ void Env::Save(EnvSnapshot* snap) const {
   put(d->ctrl, m->nu);
   put(d->qacc_warmstart, m->nv);
   *p = d->time;
-  snap->tried = tried_;
-  snap->context = context_;
-  snap->steps = steps_;
-  snap->done = done_;
 }
 
-void Env::Restore(const EnvSnapshot& snap) {
+bool MujocoEnv::RestoreSim(const std::vector<double>& in) {
   const mjModel* m = model_.get();
   mjData* d = data_.get();
-  const size_t n = m->nq + 2 * m->nv + m->na + m->nu + 1;
-  if (snap.sim.size() != n || snap.tried.size() != tried_.size()) {
-    throw std::invalid_argument(std::string(name()) + ": snapshot does not match this model");
-  }
-  const double* p = snap.sim.data();
+  if (in.size() != static_cast<size_t>(m->nq + 2 * m->nv + m->na + m->nu + 1)) return false;
+  const double* p = in.data();
   auto get = [&p](mjtNum* dst, int len) {
     std::memcpy(dst, p, sizeof(mjtNum) * len);
     p += len;
@@ -163,14 +185,11 @@ void Env::Restore(const EnvSnapshot& snap) {
   get(d->qacc_warmstart, m->nv);
   d->time = *p;
   for (auto& w : d->warning) w.number = 0;
-  tried_ = snap.tried;
-  context_ = snap.context;
-  steps_ = snap.steps;
-  done_ = snap.done;
   mj_kinematics(m, d);
+  return true;
 }
 
-void Env::ZeroVelocities() {
+void MujocoEnv::ZeroVelocities() {
   mju_zero(data_->qvel, model_->nv);
   mju_zero(data_->qacc_warmstart, model_->nv);
 }

@@ -50,6 +50,8 @@ struct EnvSnapshot {
   bool done = false;
 };
 
+// Every task, MuJoCo-backed or not (the coin-in-a-box toy, Pendulum): episode bookkeeping, the
+// two views and snapshots. Physics lives behind the Sim* hooks.
 class Env {
  public:
   virtual ~Env() = default;
@@ -65,15 +67,13 @@ class Env {
   int num_options() const { return num_options_; }
   int horizon() const { return horizon_; }
   void set_horizon(int h) { horizon_ = h; }
-  int frame_skip() const { return frame_skip_; }
-  double dt() const { return frame_skip_ * model_->opt.timestep; }
 
   // New episode: context drawn uniformly from `seed`, initial state perturbed from the same seed.
   void Reset(uint64_t seed);
   // Same, with the context given (used by tests and by per-context evaluation).
   void ResetWithContext(uint64_t seed, int context);
 
-  // Advances frame_skip physics steps with `action` (action_dim values, clipped to [-1, 1]).
+  // Advances one step with `action` (action_dim values, clipped to [-1, 1]; NaN -> 0).
   StepResult Step(const float* action);
 
   void TeacherObservation(TeacherObs* obs) const;
@@ -85,35 +85,31 @@ class Env {
   int steps() const { return steps_; }
   bool done() const { return done_; }
 
-  // Cheap: copies arrays into `snap` (reusing its storage); no mjData allocation.
+  // Cheap: copies arrays into `snap` (reusing its storage); no allocation once sized.
   void Save(EnvSnapshot* snap) const;
   void Restore(const EnvSnapshot& snap);
-  // Zeroes joint velocities (the authors' resets kept positions, controls, context and flags).
-  void ZeroVelocities();
-
-  const mjModel* model() const { return model_.get(); }
-  const mjData* data() const { return data_.get(); }
+  // Zeroes velocities (the authors' resets kept positions, controls, context and flags).
+  virtual void ZeroVelocities() = 0;
 
  protected:
-  Env(UniqueMjModel model, int num_options, int frame_skip, int horizon);
+  Env(int num_options, int horizon);
 
   // Task hooks. Observation features exclude the trailing N flags, which Env appends
   // (goal one-hot for the teacher, tried flags for the student).
   virtual int feature_dim() const = 0;
   virtual void Features(float* out) const = 0;
-  virtual void ResetState(Rng& rng) = 0;         // qpos/ctrl of a fresh episode (data is reset)
+  virtual void ResetSim(Rng& rng) = 0;           // a fresh episode's physical state
   virtual void ApplyAction(const float* a) = 0;  // action (clipped) -> control targets
-  virtual void BeforeSubstep() {}                // per-physics-step control (base velocities)
-  virtual bool SubstepCollision() const { return false; }  // after mj_step: robot hit the world
+  // Advances the physics one env step; returns false when it diverged.
+  virtual bool Simulate(bool* collision) = 0;
+  virtual void SaveSim(std::vector<double>* out) const = 0;
+  virtual bool RestoreSim(const std::vector<double>& in) = 0;  // false: size mismatch
   virtual void UpdateTried() = 0;                // set tried_[i] once option i has been tried
   virtual bool Succeeded() const = 0;
   virtual bool Failed() const = 0;
   virtual double Reward(const StepResult& r) const = 0;
 
-  UniqueMjModel model_;
-  UniqueMjData data_;
   int num_options_;
-  int frame_skip_;
   int horizon_;
   int context_ = 0;
   std::vector<uint8_t> tried_;
@@ -121,8 +117,35 @@ class Env {
   bool done_ = false;
 
  private:
-  bool CheckDiverged();
   std::vector<float> clipped_;
+};
+
+// The MuJoCo plumbing the Stretch tasks share: frame-skipped mj_step, divergence detection
+// (NaN, bad-qacc and full-buffer warnings end the episode as `diverged`), array snapshots.
+class MujocoEnv : public Env {
+ public:
+  int frame_skip() const { return frame_skip_; }
+  double dt() const { return frame_skip_ * model_->opt.timestep; }
+  const mjModel* model() const { return model_.get(); }
+  const mjData* data() const { return data_.get(); }
+  void ZeroVelocities() override;
+
+ protected:
+  MujocoEnv(UniqueMjModel model, int num_options, int frame_skip, int horizon);
+  virtual void ResetState(Rng& rng) = 0;         // qpos/ctrl of a fresh episode (data is reset)
+  virtual void BeforeSubstep() {}                // per-physics-step control (base velocities)
+  virtual bool SubstepCollision() const { return false; }  // after mj_step: robot hit the world
+
+  UniqueMjModel model_;
+  UniqueMjData data_;
+  int frame_skip_;
+
+ private:
+  void ResetSim(Rng& rng) final;
+  bool Simulate(bool* collision) final;
+  void SaveSim(std::vector<double>* out) const final;
+  bool RestoreSim(const std::vector<double>& in) final;
+  bool CheckDiverged() const;
 };
 
 // Validates an option count against a task's range; throws with the task's name.

@@ -18,7 +18,7 @@
 
 namespace critiq {
 
-class NavigationSearch : public Env {
+class NavigationSearch : public MujocoEnv {
  public:
   static constexpr int kDefaultOptions = 4, kMinOptions = 2, kMaxOptions = 6;
   static constexpr double kReach = 1.0;       // visited / success radius (m)

@@ -19,7 +19,7 @@
 
 namespace critiq {
 
-class PushBlockSearch : public Env {
+class PushBlockSearch : public MujocoEnv {
  public:
   static constexpr int kDefaultOptions = 3, kMinOptions = 2, kMaxOptions = 5;
   static constexpr double kReach = 0.06;        // visited / success radius (m)
