@@ -2,6 +2,8 @@
 add_library(critiq_learners STATIC
   evaluation.cc
   run_io.cc
+  mlp.cc
+  optim.cc
 )
 target_include_directories(critiq_learners PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(critiq_learners PUBLIC critiq_sim nlohmann_json::nlohmann_json Threads::Threads)

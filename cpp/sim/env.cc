@@ -169,9 +169,7 @@ void MujocoEnv::SaveSim(std::vector<double>* out) const {
   *p = d->time;
 }
 
-bool MujocoEnv::RestoreSim(const std::vector<double>& in) {
-  const mjModel* m = model_.get();
-  mjData* d = data_.get();
+bool MujocoEnv::LoadSimState(const mjModel* m, const std::vector<double>& in, mjData* d) {
   if (in.size() != static_cast<size_t>(m->nq + 2 * m->nv + m->na + m->nu + 1)) return false;
   const double* p = in.data();
   auto get = [&p](mjtNum* dst, int len) {
@@ -185,7 +183,12 @@ bool MujocoEnv::RestoreSim(const std::vector<double>& in) {
   get(d->qacc_warmstart, m->nv);
   d->time = *p;
   for (auto& w : d->warning) w.number = 0;
-  mj_kinematics(m, d);
+  return true;
+}
+
+bool MujocoEnv::RestoreSim(const std::vector<double>& in) {
+  if (!LoadSimState(model_.get(), in, data_.get())) return false;
+  mj_kinematics(model_.get(), data_.get());
   return true;
 }
 

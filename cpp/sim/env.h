@@ -129,6 +129,9 @@ class MujocoEnv : public Env {
   const mjModel* model() const { return model_.get(); }
   const mjData* data() const { return data_.get(); }
   void ZeroVelocities() override;
+  // Writes a snapshot's simulator arrays into any mjData of this model (benchmarks replay raw
+  // mj_step from them). Returns false on a size mismatch.
+  static bool LoadSimState(const mjModel* m, const std::vector<double>& sim, mjData* d);
 
  protected:
   MujocoEnv(UniqueMjModel model, int num_options, int frame_skip, int horizon);

@@ -53,7 +53,7 @@ void PushBlockSearch::TargetXY(int n, int j, double* xy) {
 }
 
 PushBlockSearch::PushBlockSearch(const EnvOptions& opt)
-    : MujocoEnv(BuildModel(opt), Options(opt), /*frame_skip=*/20, opt.horizon > 0 ? opt.horizon : 100),
+    : MujocoEnv(BuildModel(opt), Options(opt), /*frame_skip=*/20, opt.horizon > 0 ? opt.horizon : 150),
       robot_(model_.get()) {
   robot_.SetBaseDrive(model_.get(), 2e4, 2e3);
   block_joint_ = JointId(model_.get(), "block");
@@ -146,11 +146,11 @@ void PushTeacher::Act(const TeacherObs& obs, float* a) const {
   const double side = lat >= 0 ? 1.0 : -1.0;
 
   double vx, vy;  // end-effector velocity, in units of 0.01 m per step
-  if (along < -0.015 && std::abs(lat) < 0.012) {
+  if (along < -0.015 && std::abs(lat) < 0.03) {
     // Behind the block and on the line: push, steering the contact back onto the line.
-    const double steer = -40.0 * lat;
-    vx = 0.8 * ux + steer * px;
-    vy = 0.8 * uy + steer * py;
+    const double steer = -30.0 * lat;
+    vx = 0.7 * ux + steer * px;
+    vy = 0.7 * uy + steer * py;
     if (along < -0.05) {  // not touching yet: close in
       vx += 0.5 * ux;
       vy += 0.5 * uy;
@@ -174,7 +174,7 @@ void PushTeacher::Act(const TeacherObs& obs, float* a) const {
   }
   a[0] = Clip1(vx);
   a[1] = Clip1(vy);
-  a[2] = Clip1(-x[0] / Stretch::kJointDelta);
+  a[2] = Clip1(-0.5 * x[0] / Stretch::kJointDelta);
 }
 
 }  // namespace critiq

@@ -1,2 +1,11 @@
 # ctest: unit, contract and learning tests.
 include(GoogleTest)
+
+function(critiq_test name)
+  add_executable(${name} ${name}.cc)
+  target_link_libraries(${name} PRIVATE critiq_learners GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300 ${ARGN})
+endfunction()
+
+critiq_test(env_test)
+critiq_test(teacher_test)

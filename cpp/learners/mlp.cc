@@ -1,0 +1,440 @@
+// MLP layers, losses, the Mlp network and its binary weight format.
+#include "mlp.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <istream>
+#include <ostream>
+#include <sstream>
+#include <stdexcept>
+
+#include "run_io.h"
+
+static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "weight files are little-endian");
+
+namespace critiq {
+namespace {
+
+constexpr char kMagic[8] = {'C', 'R', 'Q', 'M', 'L', 'P', '\0', '\1'};
+constexpr uint32_t kVersion = 1;
+// Bounds that only a corrupt header exceeds; they keep a bad file from asking for terabytes.
+constexpr uint32_t kMaxSizes = 64;
+constexpr uint32_t kMaxWidth = 1u << 20;
+
+void CheckShape(const Eigen::MatrixXf& a, const Eigen::MatrixXf& b, const char* what) {
+  if (a.rows() != b.rows() || a.cols() != b.cols()) {
+    throw std::invalid_argument(std::string(what) + ": shapes differ (" + std::to_string(a.rows()) +
+                                "x" + std::to_string(a.cols()) + " vs " + std::to_string(b.rows()) +
+                                "x" + std::to_string(b.cols()) + ")");
+  }
+}
+
+[[noreturn]] void LoadError(const std::string& source, const std::string& problem) {
+  throw std::runtime_error("cannot load MLP from '" + source + "': " + problem);
+}
+
+template <typename T>
+void WritePod(std::ostream& out, const T& v) {
+  out.write(reinterpret_cast<const char*>(&v), sizeof(T));
+}
+
+template <typename T>
+void ReadPod(std::istream& in, T* v, const std::string& source) {
+  in.read(reinterpret_cast<char*>(v), sizeof(T));
+  if (in.gcount() != static_cast<std::streamsize>(sizeof(T))) LoadError(source, "truncated header");
+}
+
+int64_t CountParams(const std::vector<int>& sizes) {
+  int64_t n = 0;
+  for (size_t i = 0; i + 1 < sizes.size(); ++i) n += int64_t{sizes[i + 1]} * (sizes[i] + 1);
+  return n;
+}
+
+// What a weight file says about the network it holds.
+struct Header {
+  std::vector<int> sizes;
+  Activation hidden;
+  Activation output;
+  uint64_t num_params;
+};
+
+std::string DescribeArch(const std::vector<int>& sizes, Activation hidden, Activation output) {
+  std::string s;
+  for (size_t i = 0; i < sizes.size(); ++i) s += (i ? "-" : "") + std::to_string(sizes[i]);
+  return s + " " + ActivationName(hidden) + "/" + ActivationName(output);
+}
+
+Activation ReadActivation(std::istream& in, const std::string& source) {
+  uint32_t code;
+  ReadPod(in, &code, source);
+  if (code > static_cast<uint32_t>(Activation::kTanh)) {
+    LoadError(source, "corrupt header: unknown activation code " + std::to_string(code));
+  }
+  return static_cast<Activation>(code);
+}
+
+Header ReadHeader(std::istream& in, const std::string& source) {
+  char magic[8];
+  in.read(magic, 8);
+  const auto got = static_cast<size_t>(in.gcount());
+  // A short file that starts like ours is truncated; anything else is not an MLP file.
+  if (std::memcmp(magic, kMagic, got) != 0) LoadError(source, "bad magic (not a critiq MLP file)");
+  if (got < 8) LoadError(source, "truncated header");
+  uint32_t version;
+  ReadPod(in, &version, source);
+  if (version != kVersion) {
+    LoadError(source, "unsupported format version " + std::to_string(version) +
+                          " (this build reads version " + std::to_string(kVersion) + ")");
+  }
+  uint32_t num_sizes;
+  ReadPod(in, &num_sizes, source);
+  if (num_sizes < 2 || num_sizes > kMaxSizes) {
+    LoadError(source, "corrupt header: " + std::to_string(num_sizes) + " layer sizes");
+  }
+  Header h;
+  for (uint32_t i = 0; i < num_sizes; ++i) {
+    uint32_t size;
+    ReadPod(in, &size, source);
+    if (size < 1 || size > kMaxWidth) {
+      LoadError(source, "corrupt header: layer size " + std::to_string(size));
+    }
+    h.sizes.push_back(static_cast<int>(size));
+  }
+  h.hidden = ReadActivation(in, source);
+  h.output = ReadActivation(in, source);
+  ReadPod(in, &h.num_params, source);
+  if (h.num_params != static_cast<uint64_t>(CountParams(h.sizes))) {
+    LoadError(source, "corrupt header: " + std::to_string(h.num_params) +
+                          " parameters, but the sizes need " + std::to_string(CountParams(h.sizes)));
+  }
+  return h;
+}
+
+std::vector<float> ReadParams(std::istream& in, const Header& h, const std::string& source) {
+  std::vector<float> params(h.num_params);
+  const auto bytes = static_cast<std::streamsize>(h.num_params * sizeof(float));
+  in.read(reinterpret_cast<char*>(params.data()), bytes);
+  if (in.gcount() != bytes) {
+    LoadError(source, "truncated: expected " + std::to_string(bytes) + " bytes of weights, found " +
+                          std::to_string(in.gcount()));
+  }
+  return params;
+}
+
+// Opens `path` for reading, or says why not.
+std::ifstream OpenForLoad(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) LoadError(path, "no such file");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) LoadError(path, "cannot open for reading");
+  return in;
+}
+
+void CheckAtEnd(std::istream& in, const std::string& source) {
+  if (in.peek() != std::char_traits<char>::eof()) LoadError(source, "trailing bytes after the weights");
+}
+
+}  // namespace
+
+const char* ActivationName(Activation act) {
+  switch (act) {
+    case Activation::kNone: return "none";
+    case Activation::kRelu: return "relu";
+    case Activation::kTanh: return "tanh";
+  }
+  return "?";
+}
+
+Activation ParseActivation(const std::string& name) {
+  if (name == "none") return Activation::kNone;
+  if (name == "relu") return Activation::kRelu;
+  if (name == "tanh") return Activation::kTanh;
+  throw std::invalid_argument("unknown activation '" + name + "' (none, relu or tanh)");
+}
+
+void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eigen::MatrixXf& x,
+                  Eigen::MatrixXf* y) {
+  y->noalias() = w * x;
+  y->colwise() += b;
+}
+
+void DenseBackward(const Eigen::MatrixXf& w, const Eigen::MatrixXf& x, const Eigen::MatrixXf& dy,
+                   Eigen::MatrixXf* dw, Eigen::VectorXf* db, Eigen::MatrixXf* dx) {
+  dw->noalias() += dy * x.transpose();
+  *db += dy.rowwise().sum();
+  if (dx) dx->noalias() = w.transpose() * dy;
+}
+
+void ActivationForward(Activation act, const Eigen::MatrixXf& z, Eigen::MatrixXf* y) {
+  switch (act) {
+    case Activation::kNone: *y = z; break;
+    case Activation::kRelu: *y = z.cwiseMax(0.f); break;
+    case Activation::kTanh: *y = z.array().tanh().matrix(); break;
+  }
+}
+
+void ActivationBackward(Activation act, const Eigen::MatrixXf& z, const Eigen::MatrixXf& y,
+                        const Eigen::MatrixXf& dy, Eigen::MatrixXf* dz) {
+  switch (act) {
+    case Activation::kNone: *dz = dy; break;
+    case Activation::kRelu: *dz = (z.array() > 0.f).select(dy.array(), 0.f).matrix(); break;
+    case Activation::kTanh: *dz = (dy.array() * (1.f - y.array().square())).matrix(); break;
+  }
+}
+
+float MseLoss(const Eigen::MatrixXf& pred, const Eigen::MatrixXf& target, Eigen::MatrixXf* dpred) {
+  CheckShape(pred, target, "MseLoss");
+  const float n = static_cast<float>(pred.size());
+  *dpred = (2.f / n) * (pred - target);
+  return (pred - target).squaredNorm() / n;
+}
+
+float BceWithLogitsLoss(const Eigen::MatrixXf& logits, const Eigen::MatrixXf& target,
+                        Eigen::MatrixXf* dlogits) {
+  CheckShape(logits, target, "BceWithLogitsLoss");
+  const int64_t n = logits.size();
+  dlogits->resize(logits.rows(), logits.cols());
+  const float* x = logits.data();
+  const float* t = target.data();
+  float* d = dlogits->data();
+  double sum = 0.0;
+  for (int64_t i = 0; i < n; ++i) {
+    // e = exp(-|x|) never overflows; both the loss and the sigmoid are written in terms of it.
+    const float e = std::exp(-std::abs(x[i]));
+    sum += std::max(x[i], 0.f) - x[i] * t[i] + std::log1p(e);
+    const float sigmoid = x[i] >= 0.f ? 1.f / (1.f + e) : e / (1.f + e);
+    d[i] = (sigmoid - t[i]) / static_cast<float>(n);
+  }
+  return static_cast<float>(sum / n);
+}
+
+Mlp::Mlp(const std::vector<int>& sizes, Activation hidden, Activation output)
+    : sizes_(sizes), hidden_(hidden), output_(output) {
+  if (sizes.size() < 2) throw std::invalid_argument("Mlp needs at least an input and an output size");
+  for (int s : sizes) {
+    if (s < 1) throw std::invalid_argument("Mlp sizes must be positive: " + Describe());
+  }
+  layers_.resize(sizes.size() - 1);
+  for (size_t i = 0; i < layers_.size(); ++i) {
+    DenseLayer& l = layers_[i];
+    l.act = i + 1 < layers_.size() ? hidden : output;
+    l.w.setZero(sizes[i + 1], sizes[i]);
+    l.b.setZero(sizes[i + 1]);
+    l.dw.setZero(sizes[i + 1], sizes[i]);
+    l.db.setZero(sizes[i + 1]);
+  }
+}
+
+Mlp::Mlp(const std::vector<int>& sizes, Activation hidden, Activation output, Rng& rng)
+    : Mlp(sizes, hidden, output) {
+  Init(rng);
+}
+
+void Mlp::Init(Rng& rng) {
+  for (DenseLayer& l : layers_) {
+    const double bound = 1.0 / std::sqrt(static_cast<double>(l.in_dim()));
+    for (int64_t k = 0; k < l.w.size(); ++k) l.w.data()[k] = static_cast<float>(rng.Uniform(-bound, bound));
+    for (int64_t k = 0; k < l.b.size(); ++k) l.b.data()[k] = static_cast<float>(rng.Uniform(-bound, bound));
+  }
+  ZeroGrad();
+}
+
+const Eigen::MatrixXf& Mlp::Forward(const Eigen::MatrixXf& x) {
+  if (layers_.empty()) throw std::logic_error("Mlp::Forward on an empty network");
+  if (x.rows() != input_dim()) {
+    throw std::invalid_argument("Mlp::Forward: input has " + std::to_string(x.rows()) +
+                                " rows, the network " + Describe() + " takes " +
+                                std::to_string(input_dim()));
+  }
+  // A copy, so that Backward does not depend on the caller keeping x alive and unchanged.
+  input_ = x;
+  for (int i = 0; i < num_layers(); ++i) {
+    DenseLayer& l = layers_[i];
+    DenseForward(l.w, l.b, layer_input(i), &l.z);
+    ActivationForward(l.act, l.z, &l.y);
+  }
+  return output();
+}
+
+const Eigen::MatrixXf& Mlp::Backward(const Eigen::MatrixXf& dy) {
+  if (layers_.empty() || dy.rows() != output().rows() || dy.cols() != output().cols()) {
+    throw std::invalid_argument("Mlp::Backward: dy is " + std::to_string(dy.rows()) + "x" +
+                                std::to_string(dy.cols()) + ", the last Forward gave " +
+                                std::to_string(layers_.empty() ? 0 : output().rows()) + "x" +
+                                std::to_string(layers_.empty() ? 0 : output().cols()));
+  }
+  const Eigen::MatrixXf* g = &dy;  // d loss / d (output of the current layer)
+  for (int i = num_layers() - 1; i >= 0; --i) {
+    DenseLayer& l = layers_[i];
+    if (l.act != Activation::kNone) {
+      ActivationBackward(l.act, l.z, l.y, *g, &l.dz);
+      g = &l.dz;
+    }
+    DenseBackward(l.w, layer_input(i), *g, &l.dw, &l.db, &l.dx);
+    g = &l.dx;
+  }
+  return layers_[0].dx;
+}
+
+void Mlp::ZeroGrad() {
+  for (DenseLayer& l : layers_) {
+    l.dw.setZero();
+    l.db.setZero();
+  }
+}
+
+void Mlp::Infer(const float* x, float* y, InferWorkspace* ws) const {
+  const float* in = x;
+  const int n = num_layers();
+  for (int i = 0; i < n; ++i) {
+    const DenseLayer& l = layers_[i];
+    // Hidden activations ping-pong between the two buffers; the last layer writes y directly.
+    std::vector<float>& buf = i % 2 == 0 ? ws->a : ws->b;
+    if (i + 1 < n && static_cast<int64_t>(buf.size()) < l.out_dim()) {
+      throw std::invalid_argument("Mlp::Infer: workspace too small (use MakeWorkspace())");
+    }
+    float* out = i + 1 < n ? buf.data() : y;
+    Eigen::Map<Eigen::VectorXf> o(out, l.out_dim());
+    o = l.b;
+    o.noalias() += l.w * Eigen::Map<const Eigen::VectorXf>(in, l.in_dim());
+    if (l.act == Activation::kRelu) o = o.cwiseMax(0.f);
+    if (l.act == Activation::kTanh) o = o.array().tanh().matrix();
+    in = out;
+  }
+}
+
+InferWorkspace Mlp::MakeWorkspace() const {
+  int width = 0;
+  for (int s : sizes_) width = std::max(width, s);
+  return {std::vector<float>(width), std::vector<float>(width)};
+}
+
+bool Mlp::SameArchitecture(const Mlp& other) const {
+  return sizes_ == other.sizes_ && hidden_ == other.hidden_ && output_ == other.output_;
+}
+
+std::string Mlp::Describe() const { return DescribeArch(sizes_, hidden_, output_); }
+
+void Mlp::CheckSame(const Mlp& other, const char* what) const {
+  if (!SameArchitecture(other)) {
+    throw std::invalid_argument(std::string(what) + ": architectures differ (" + Describe() +
+                                " vs " + other.Describe() + ")");
+  }
+}
+
+int64_t Mlp::NumParams() const { return CountParams(sizes_); }
+
+ParamBlock Mlp::param_block(int i) {
+  DenseLayer& l = layers_[i / 2];
+  if (i % 2 == 0) return {l.w.data(), l.dw.data(), l.w.size()};
+  return {l.b.data(), l.db.data(), l.b.size()};
+}
+
+std::vector<float> Mlp::GetParams() const {
+  std::vector<float> p;
+  p.reserve(NumParams());
+  for (const DenseLayer& l : layers_) {
+    p.insert(p.end(), l.w.data(), l.w.data() + l.w.size());
+    p.insert(p.end(), l.b.data(), l.b.data() + l.b.size());
+  }
+  return p;
+}
+
+void Mlp::SetParams(const std::vector<float>& params) {
+  if (static_cast<int64_t>(params.size()) != NumParams()) {
+    throw std::invalid_argument("Mlp::SetParams: " + std::to_string(params.size()) +
+                                " values for " + std::to_string(NumParams()) + " parameters");
+  }
+  const float* p = params.data();
+  for (DenseLayer& l : layers_) {
+    std::copy(p, p + l.w.size(), l.w.data());
+    p += l.w.size();
+    std::copy(p, p + l.b.size(), l.b.data());
+    p += l.b.size();
+  }
+}
+
+std::vector<float> Mlp::GetGrads() const {
+  std::vector<float> g;
+  g.reserve(NumParams());
+  for (const DenseLayer& l : layers_) {
+    g.insert(g.end(), l.dw.data(), l.dw.data() + l.dw.size());
+    g.insert(g.end(), l.db.data(), l.db.data() + l.db.size());
+  }
+  return g;
+}
+
+void Mlp::CopyFrom(const Mlp& source) {
+  CheckSame(source, "Mlp::CopyFrom");
+  for (int i = 0; i < num_layers(); ++i) {
+    layers_[i].w = source.layers_[i].w;
+    layers_[i].b = source.layers_[i].b;
+  }
+}
+
+void Mlp::PolyakUpdate(const Mlp& source, float tau) {
+  CheckSame(source, "Mlp::PolyakUpdate");
+  for (int i = 0; i < num_layers(); ++i) {
+    DenseLayer& l = layers_[i];
+    l.w = (1.f - tau) * l.w + tau * source.layers_[i].w;
+    l.b = (1.f - tau) * l.b + tau * source.layers_[i].b;
+  }
+}
+
+void Mlp::SaveTo(std::ostream& out) const {
+  out.write(kMagic, sizeof(kMagic));
+  WritePod(out, kVersion);
+  WritePod(out, static_cast<uint32_t>(sizes_.size()));
+  for (int s : sizes_) WritePod(out, static_cast<uint32_t>(s));
+  WritePod(out, static_cast<uint32_t>(hidden_));
+  WritePod(out, static_cast<uint32_t>(output_));
+  WritePod(out, static_cast<uint64_t>(NumParams()));
+  for (const DenseLayer& l : layers_) {
+    out.write(reinterpret_cast<const char*>(l.w.data()), l.w.size() * sizeof(float));
+    out.write(reinterpret_cast<const char*>(l.b.data()), l.b.size() * sizeof(float));
+  }
+  if (!out) throw std::runtime_error("cannot write MLP " + Describe() + ": stream error");
+}
+
+void Mlp::Save(const std::string& path) const {
+  std::ostringstream out(std::ios::binary);
+  SaveTo(out);
+  WriteFileAtomic(path, out.str());
+}
+
+Mlp Mlp::LoadFrom(std::istream& in, const std::string& source) {
+  const Header h = ReadHeader(in, source);
+  Mlp net(h.sizes, h.hidden, h.output);
+  net.SetParams(ReadParams(in, h, source));
+  return net;
+}
+
+Mlp Mlp::Load(const std::string& path) {
+  std::ifstream in = OpenForLoad(path);
+  Mlp net = LoadFrom(in, path);
+  CheckAtEnd(in, path);
+  return net;
+}
+
+void Mlp::LoadWeightsFrom(std::istream& in, const std::string& source) {
+  const Header h = ReadHeader(in, source);
+  if (h.sizes != sizes_ || h.hidden != hidden_ || h.output != output_) {
+    LoadError(source, "shape mismatch: the file holds " + DescribeArch(h.sizes, h.hidden, h.output) +
+                          ", this network is " + Describe());
+  }
+  SetParams(ReadParams(in, h, source));
+}
+
+void Mlp::LoadWeights(const std::string& path) {
+  std::ifstream in = OpenForLoad(path);
+  // Read into a copy first so that a bad file leaves this network as it was.
+  Mlp loaded(sizes_, hidden_, output_);
+  loaded.LoadWeightsFrom(in, path);
+  CheckAtEnd(in, path);
+  CopyFrom(loaded);
+}
+
+}  // namespace critiq

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Sets up, builds, and runs every test: ctest (C++) and pytest (Python).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+scripts/build.sh
+(cd build && ctest --output-on-failure -j "$(nproc)" "$@")
+# pytest exits 5 when it collects no tests; that is not a failure.
+set +e
+python3 -m pytest -q python/tests
+rc=$?
+set -e
+if [ "$rc" -ne 0 ] && [ "$rc" -ne 5 ]; then exit "$rc"; fi
+echo "all tests passed"
