@@ -6,6 +6,7 @@ add_library(critiq_sim STATIC
   drawer_search.cc
   push_block_search.cc
   navigation_search.cc
+  coin_search.cc
   tasks.cc
 )
 target_include_directories(critiq_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

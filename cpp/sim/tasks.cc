@@ -3,6 +3,7 @@
 
 #include <stdexcept>
 
+#include "coin_search.h"
 #include "drawer_search.h"
 #include "navigation_search.h"
 #include "push_block_search.h"
@@ -10,7 +11,7 @@
 namespace critiq {
 
 const std::vector<std::string>& TaskNames() {
-  static const std::vector<std::string> kNames = {"drawer", "push", "nav"};
+  static const std::vector<std::string> kNames = {"drawer", "push", "nav", "coin"};
   return kNames;
 }
 
@@ -26,6 +27,7 @@ std::unique_ptr<Env> MakeEnv(const std::string& task, const EnvOptions& options)
   if (task == "drawer") return std::make_unique<DrawerSearch>(options);
   if (task == "push") return std::make_unique<PushBlockSearch>(options);
   if (task == "nav") return std::make_unique<NavigationSearch>(options);
+  if (task == "coin") return std::make_unique<CoinSearch>(options);
   Unknown(task);
 }
 
@@ -33,6 +35,7 @@ std::unique_ptr<Teacher> MakeTeacher(const std::string& task, int num_options) {
   if (task == "drawer") return std::make_unique<DrawerTeacher>(num_options);
   if (task == "push") return std::make_unique<PushTeacher>(num_options);
   if (task == "nav") return std::make_unique<NavTeacher>(num_options);
+  if (task == "coin") return std::make_unique<CoinTeacher>(num_options);
   Unknown(task);
 }
 

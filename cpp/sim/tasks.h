@@ -11,10 +11,10 @@
 
 namespace critiq {
 
-// "drawer", "push", "nav".
+// "drawer", "push", "nav" (the paper's Stretch tasks), "coin" (its Figure 1, no physics).
 const std::vector<std::string>& TaskNames();
 
-// Throws std::runtime_error "unknown task 'x' (expected drawer, push, nav)".
+// Throws std::runtime_error "unknown task 'x' (expected drawer, push, nav, coin)".
 std::unique_ptr<Env> MakeEnv(const std::string& task, const EnvOptions& options);
 std::unique_ptr<Teacher> MakeTeacher(const std::string& task, int num_options);
 

@@ -9,3 +9,8 @@ endfunction()
 
 critiq_test(env_test)
 critiq_test(teacher_test)
+
+# MLP, losses and optimisers; the benchmark binary once with a tiny budget, as a smoke test.
+critiq_test(mlp_test)
+add_test(NAME bench_mlp_smoke COMMAND bench_mlp --seconds 0.05)
+set_tests_properties(bench_mlp_smoke PROPERTIES TIMEOUT 60)

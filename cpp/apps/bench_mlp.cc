@@ -1,0 +1,114 @@
+// build/bench_mlp: single-thread throughput of an MLP training step (forward, MSE, backward, Adam)
+// and of single-sample Infer, at the learners' sizes. Prints a table, then one line of JSON.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "cli.h"
+#include "mlp.h"
+#include "optim.h"
+#include "rng.h"
+
+namespace {
+
+using critiq::Activation;
+using critiq::Mlp;
+
+// Calls per second of `body`: the median of 5 rounds of seconds/5 each, after a warm-up call.
+template <typename F>
+double Rate(double seconds, F&& body) {
+  using Clock = std::chrono::steady_clock;
+  body();
+  std::vector<double> rates;
+  for (int round = 0; round < 5; ++round) {
+    int64_t calls = 0;
+    const auto start = Clock::now();
+    double elapsed = 0.0;
+    // Check the clock every `chunk` calls, so that reading it costs nothing measurable.
+    for (int64_t chunk = 1; elapsed < seconds / 5; chunk = std::min<int64_t>(2 * chunk, 4096)) {
+      for (int64_t i = 0; i < chunk; ++i) body();
+      calls += chunk;
+      elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+    }
+    rates.push_back(calls / elapsed);
+  }
+  std::sort(rates.begin(), rates.end());
+  return rates[2];
+}
+
+Eigen::MatrixXf RandomMatrix(int rows, int cols, critiq::Rng& rng) {
+  Eigen::MatrixXf m(rows, cols);
+  for (int64_t k = 0; k < m.size(); ++k) m.data()[k] = static_cast<float>(rng.Uniform(-1.0, 1.0));
+  return m;
+}
+
+struct BenchResult {
+  std::string net;
+  int64_t params;
+  double train_steps_per_s;
+  double infer_calls_per_s;
+};
+
+BenchResult BenchNet(const std::vector<int>& sizes, int batch, double seconds, uint64_t seed) {
+  critiq::Rng rng(seed);
+  Mlp net(sizes, Activation::kRelu, Activation::kTanh, rng);
+  critiq::Adam adam(net, {1e-4f});
+  const Eigen::MatrixXf x = RandomMatrix(sizes.front(), batch, rng);
+  const Eigen::MatrixXf target = RandomMatrix(sizes.back(), batch, rng);
+  Eigen::MatrixXf dy;
+  const double train = Rate(seconds, [&]() {
+    net.ZeroGrad();
+    critiq::MseLoss(net.Forward(x), target, &dy);
+    net.Backward(dy);
+    adam.Step(net);
+  });
+
+  critiq::InferWorkspace ws = net.MakeWorkspace();
+  std::vector<float> y(sizes.back());
+  int column = 0;
+  volatile float sink = 0.f;  // keeps the calls from being optimised away
+  const double infer = Rate(seconds, [&]() {
+    net.Infer(x.col(column).data(), y.data(), &ws);
+    sink = sink + y[0];
+    column = (column + 1) % batch;
+  });
+  return {net.Describe(), net.NumParams(), train, infer};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app("Benchmark the MLP: training steps/s (forward + MSE + backward + Adam) at a batch, "
+               "and single-sample Infer calls/s, one thread.");
+  int batch = 256;
+  double seconds = 2.0;
+  uint64_t seed = 0;
+  app.add_option("--batch", batch, "training batch size")->check(CLI::Range(1, 1 << 20))->capture_default_str();
+  app.add_option("--seconds", seconds, "time per measurement (median of 5 rounds)")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--seed", seed, "initialisation and data seed")->capture_default_str();
+
+  return critiq::RunMain(app, argc, argv, [&]() {
+    const std::vector<std::vector<int>> nets = {{32, 64, 64, 8}, {32, 256, 256, 8}};
+    nlohmann::json results = nlohmann::json::array();
+    std::printf("%-22s %8s %6s %14s %9s %14s %8s\n", "net", "params", "batch", "train steps/s",
+                "us/step", "infer calls/s", "us/call");
+    for (const auto& sizes : nets) {
+      const BenchResult r = BenchNet(sizes, batch, seconds, seed);
+      std::printf("%-22s %8lld %6d %14.0f %9.1f %14.0f %8.2f\n", r.net.c_str(),
+                  static_cast<long long>(r.params), batch, r.train_steps_per_s,
+                  1e6 / r.train_steps_per_s, r.infer_calls_per_s, 1e6 / r.infer_calls_per_s);
+      results.push_back({{"net", r.net},
+                         {"params", r.params},
+                         {"train_steps_per_s", r.train_steps_per_s},
+                         {"infer_calls_per_s", r.infer_calls_per_s}});
+    }
+    const nlohmann::json j = {{"bench", "mlp"}, {"batch", batch}, {"threads", 1},
+                              {"seconds", seconds}, {"results", results}};
+    std::printf("%s\n", j.dump().c_str());
+    return 0;
+  });
+}
