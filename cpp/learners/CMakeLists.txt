@@ -4,6 +4,8 @@ add_library(critiq_learners STATIC
   run_io.cc
   mlp.cc
   optim.cc
+  student.cc
+  imitation.cc
 )
 target_include_directories(critiq_learners PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(critiq_learners PUBLIC critiq_sim nlohmann_json::nlohmann_json Threads::Threads)

@@ -13,6 +13,10 @@
 
 #include "run_io.h"
 
+#if defined(__SSE2__)
+#include <immintrin.h>
+#endif
+
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "weight files are little-endian");
 
 namespace critiq {
@@ -137,6 +141,25 @@ void CheckAtEnd(std::istream& in, const std::string& source) {
   if (in.peek() != std::char_traits<char>::eof()) LoadError(source, "trailing bytes after the weights");
 }
 
+// dz = dy where z > 0, else 0. Eigen 3.4 does not vectorise select() and GCC -O2 leaves the
+// plain loop scalar, which made this 10% of a training step; SSE is in every x86-64 target.
+void ReluBackward(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::MatrixXf* dz) {
+  dz->resize(z.rows(), z.cols());
+  const int64_t n = z.size();
+  const float* zp = z.data();
+  const float* g = dy.data();
+  float* d = dz->data();
+  int64_t i = 0;
+#if defined(__SSE2__)
+  const __m128 zero = _mm_setzero_ps();
+  for (; i + 4 <= n; i += 4) {
+    const __m128 positive = _mm_cmpgt_ps(_mm_loadu_ps(zp + i), zero);
+    _mm_storeu_ps(d + i, _mm_and_ps(positive, _mm_loadu_ps(g + i)));
+  }
+#endif
+  for (; i < n; ++i) d[i] = zp[i] > 0.f ? g[i] : 0.f;
+}
+
 }  // namespace
 
 const char* ActivationName(Activation act) {
@@ -180,7 +203,7 @@ void ActivationBackward(Activation act, const Eigen::MatrixXf& z, const Eigen::M
                         const Eigen::MatrixXf& dy, Eigen::MatrixXf* dz) {
   switch (act) {
     case Activation::kNone: *dz = dy; break;
-    case Activation::kRelu: *dz = (z.array() > 0.f).select(dy.array(), 0.f).matrix(); break;
+    case Activation::kRelu: ReluBackward(z, dy, dz); break;
     case Activation::kTanh: *dz = (dy.array() * (1.f - y.array().square())).matrix(); break;
   }
 }

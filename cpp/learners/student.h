@@ -1,0 +1,53 @@
+// A student network as a policy: input normalisation + Mlp, and policy.bin, the file format that
+// carries both with the task it was trained for.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+
+#include "mlp.h"
+#include "policy.h"
+
+namespace critiq {
+
+// Per-input affine normalisation x' = (x - mean) / std, fixed after it is fitted.
+struct Normalizer {
+  Eigen::VectorXf mean;  // (dim)
+  Eigen::VectorXf inv_std;  // (dim)
+
+  // Features get their data's mean and std (floored); the trailing `flags` inputs stay as they are.
+  static Normalizer Fit(const Eigen::MatrixXf& x, int flags);
+  static Normalizer Identity(int dim);
+  void Apply(const float* in, float* out) const;
+  Eigen::MatrixXf Apply(const Eigen::MatrixXf& x) const;  // (dim, batch)
+};
+
+struct StudentNet {
+  std::string task;  // the task it was trained for
+  int num_options = 0;
+  Normalizer norm;
+  Mlp net;  // normalised student observation -> action (tanh output)
+};
+
+// policy.bin: magic "CRQPOL\0\1", uint32 version, task name, options, mean, inv_std, then the Mlp
+// format. Loading refuses a bad magic, version, truncation or inconsistent shapes, naming the file.
+void SaveStudent(const std::string& path, const StudentNet& s);
+StudentNet LoadStudent(const std::string& path);
+
+// Deterministic student: the network's action at the (normalised) student observation.
+class MlpStudentPolicy : public StudentPolicy {
+ public:
+  explicit MlpStudentPolicy(const StudentNet& s)
+      : s_(s), ws_(s.net.MakeWorkspace()), x_(s.net.input_dim()) {}
+  void ActStudent(const StudentObs& obs, Rng&, float* action) override {
+    s_.norm.Apply(obs.x.data(), x_.data());
+    s_.net.Infer(x_.data(), action, &ws_);
+  }
+
+ private:
+  const StudentNet& s_;
+  InferWorkspace ws_;
+  Eigen::VectorXf x_;
+};
+
+}  // namespace critiq
