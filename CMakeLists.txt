@@ -8,7 +8,14 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
 endif()
-set(CMAKE_CXX_FLAGS_RELEASE "-O2 -DNDEBUG -march=x86-64-v2")
+# AVX2 + FMA roughly doubles the MLP's matrix products; use it where the CPU has it.
+file(READ /proc/cpuinfo CPUINFO)
+if(CPUINFO MATCHES " avx2 " AND CPUINFO MATCHES " fma ")
+  set(CRITIQ_MARCH x86-64-v3 CACHE STRING "target ISA")
+else()
+  set(CRITIQ_MARCH x86-64-v2 CACHE STRING "target ISA")
+endif()
+set(CMAKE_CXX_FLAGS_RELEASE "-O2 -DNDEBUG -march=${CRITIQ_MARCH}")
 # Binaries land in build/ directly (build/evaluate, build/critiq_train, ...).
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 

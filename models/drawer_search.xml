@@ -5,7 +5,7 @@
 <mujoco model="drawer_search">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.005" integrator="Euler"/>
-  <size njmax="120" nconmax="30"/>
+  <size njmax="500" nconmax="100"/>
   <visual>
     <quality offsamples="0" shadowsize="0"/>
     <global offwidth="640" offheight="480"/>

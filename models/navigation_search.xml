@@ -5,7 +5,7 @@
 <mujoco model="navigation_search">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.005" integrator="Euler"/>
-  <size njmax="60" nconmax="16"/>
+  <size njmax="200" nconmax="40"/>
   <visual>
     <quality offsamples="0" shadowsize="0"/>
     <global offwidth="640" offheight="480"/>

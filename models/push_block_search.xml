@@ -5,7 +5,7 @@
 <mujoco model="push_block_search">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.005" integrator="Euler"/>
-  <size njmax="80" nconmax="20"/>
+  <size njmax="300" nconmax="60"/>
   <visual>
     <quality offsamples="0" shadowsize="0"/>
     <global offwidth="640" offheight="480"/>

@@ -88,7 +88,7 @@ int main(int argc, char** argv) {
   uint64_t seed = 0;
   app.add_option("--batch", batch, "training batch size")->check(CLI::Range(1, 1 << 20))->capture_default_str();
   app.add_option("--seconds", seconds, "time per measurement (median of 5 rounds)")
-      ->check(CLI::PositiveNumber)->capture_default_str();
+      ->check(CLI::Range(0.001, 3600.0))->capture_default_str();
   app.add_option("--seed", seed, "initialisation and data seed")->capture_default_str();
 
   return critiq::RunMain(app, argc, argv, [&]() {

@@ -7,6 +7,7 @@
 #include "evaluation.h"
 #include "policy.h"
 #include "run_io.h"
+#include "student.h"
 #include "tasks.h"
 
 int main(int argc, char** argv) {
@@ -16,9 +17,9 @@ int main(int argc, char** argv) {
   int episodes = 100, options = 0, horizon = 0, random_start = 0;
   uint64_t seed = 0;
   bool overwrite = false, quiet = false;
-  app.add_option("--task", task, "task")->required()->check(CLI::IsMember(TaskNames()));
-  app.add_option("--policy", policy_name, "teacher, random or zero")
-      ->check(CLI::IsMember({"teacher", "random", "zero"}))
+  app.add_option("--task", task, "task (default: the one a policy.bin was trained for)")
+      ->check(CLI::IsMember(TaskNames()));
+  app.add_option("--policy", policy_name, "teacher, random, zero, or a student's policy.bin")
       ->capture_default_str();
   app.add_option("--episodes", episodes, "test episodes")->check(CLI::Range(1, 1000000))->capture_default_str();
   app.add_option("--seed", seed, "evaluation seed (contexts and start states)")->capture_default_str();
@@ -34,6 +35,17 @@ int main(int argc, char** argv) {
 
   return RunMain(app, argc, argv, [&]() {
     if (!out.empty()) PrepareOutDir(out, {"final.json"}, overwrite);
+    const bool builtin = policy_name == "teacher" || policy_name == "random" || policy_name == "zero";
+    StudentNet student;
+    if (!builtin) {
+      student = LoadStudent(policy_name);
+      if (task.empty()) task = student.task;
+      if (task != student.task) {
+        throw std::runtime_error("'" + policy_name + "' was trained on " + student.task + ", not " + task);
+      }
+      if (options == 0) options = student.num_options;
+    }
+    if (task.empty()) throw std::runtime_error("--task is required with --policy " + policy_name);
     EnvOptions eo;
     eo.options = options;
     eo.models_dir = models;
@@ -43,6 +55,14 @@ int main(int argc, char** argv) {
     if (policy_name == "teacher") policy = std::make_unique<TeacherPolicy>(*teacher);
     if (policy_name == "random") policy = std::make_unique<RandomPolicy>(env->action_dim());
     if (policy_name == "zero") policy = std::make_unique<ZeroPolicy>(env->action_dim());
+    if (!builtin) {
+      if (student.num_options != env->num_options() || student.net.input_dim() != env->student_obs_dim() ||
+          student.net.output_dim() != env->action_dim()) {
+        throw std::runtime_error("'" + policy_name + "' was trained with " + std::to_string(student.num_options) +
+                                 " options; its shapes do not fit this task's " + std::to_string(env->num_options()));
+      }
+      policy = std::make_unique<MlpStudentPolicy>(student);
+    }
 
     EvalOptions opt;
     opt.episodes = episodes;

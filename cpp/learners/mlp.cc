@@ -201,6 +201,7 @@ void ActivationForward(Activation act, const Eigen::MatrixXf& z, Eigen::MatrixXf
 
 void ActivationBackward(Activation act, const Eigen::MatrixXf& z, const Eigen::MatrixXf& y,
                         const Eigen::MatrixXf& dy, Eigen::MatrixXf* dz) {
+  CheckShape(z, dy, "ActivationBackward");
   switch (act) {
     case Activation::kNone: *dz = dy; break;
     case Activation::kRelu: ReluBackward(z, dy, dz); break;
@@ -211,8 +212,10 @@ void ActivationBackward(Activation act, const Eigen::MatrixXf& z, const Eigen::M
 float MseLoss(const Eigen::MatrixXf& pred, const Eigen::MatrixXf& target, Eigen::MatrixXf* dpred) {
   CheckShape(pred, target, "MseLoss");
   const float n = static_cast<float>(pred.size());
+  // The loss first, so that dpred may be pred itself.
+  const float loss = (pred - target).squaredNorm() / n;
   *dpred = (2.f / n) * (pred - target);
-  return (pred - target).squaredNorm() / n;
+  return loss;
 }
 
 float BceWithLogitsLoss(const Eigen::MatrixXf& logits, const Eigen::MatrixXf& target,

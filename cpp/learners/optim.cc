@@ -76,9 +76,10 @@ void Adam::SaveTo(std::ostream& out) const {
 void Adam::LoadFrom(std::istream& in, const std::string& source) {
   char magic[8];
   in.read(magic, 8);
-  if (in.gcount() != 8 || std::memcmp(magic, kAdamMagic, 8) != 0) {
-    AdamLoadError(source, "bad magic (not a critiq Adam state)");
-  }
+  const auto got = static_cast<size_t>(in.gcount());
+  // A short stream that starts like ours is truncated; anything else is not an Adam state.
+  if (std::memcmp(magic, kAdamMagic, got) != 0) AdamLoadError(source, "bad magic (not a critiq Adam state)");
+  if (got < 8) AdamLoadError(source, "truncated");
   uint32_t version;
   ReadExactly(in, &version, sizeof(version), source);
   if (version != kAdamVersion) {

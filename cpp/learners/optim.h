@@ -11,7 +11,7 @@
 namespace critiq {
 
 struct AdamConfig {
-  float lr = 3e-4f;      // learning rate
+  float lr = 1e-3f;      // learning rate (torch's default)
   float beta1 = 0.9f;    // decay of the first-moment estimate
   float beta2 = 0.999f;  // decay of the second-moment estimate
   float eps = 1e-8f;     // added to the bias-corrected sqrt(v), as torch.optim.Adam

@@ -126,6 +126,14 @@ TEST(ActivationTest, Values) {
   EXPECT_EQ(y(0, 2), 2.f);
   ActivationForward(Activation::kTanh, z, &y);
   EXPECT_NEAR(y(0, 2), std::tanh(2.f), 1e-6f);
+
+  // Seven elements: the vectorised part and the scalar tail of relu's backward both mask.
+  MatrixXf z7(1, 7), y7, dz, ones = MatrixXf::Ones(1, 7), expected(1, 7);
+  z7 << -1.f, 2.f, -3.f, 4.f, -5.f, 0.f, -7.f;
+  expected << 0.f, 1.f, 0.f, 1.f, 0.f, 0.f, 0.f;
+  ActivationForward(Activation::kRelu, z7, &y7);
+  ActivationBackward(Activation::kRelu, z7, y7, ones, &dz);
+  EXPECT_EQ(dz, expected);
 }
 
 // The full network's input and parameter gradients, for both hidden activations.
@@ -485,8 +493,9 @@ TEST(OptimTest, AdamFitsSine) {
     adam.Step(net);
   }
   loss = MseLoss(net.Forward(x), y, &dy);
-  EXPECT_LT(loss, initial / 100.f) << "initial " << initial << " final " << loss;
-  EXPECT_LT(loss, 2e-3f);
+  // About 0.63 -> 1e-6 here: a drop of 1000 leaves a wide margin yet fails for a broken step.
+  EXPECT_LT(loss, initial / 1000.f) << "initial " << initial << " final " << loss;
+  EXPECT_LT(loss, 1e-4f);
 }
 
 // Weight files in a fresh directory per test.

@@ -1,0 +1,87 @@
+// The paper's Figure 1 mechanism on Coin Search: DAgger's aliasing error (the loss floor from
+// conflicting labels at the same student state) grows with its iterations, CritiQ's stays near
+// its start, and CritiQ succeeds where DAgger does not, with far fewer teacher labels.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+
+#include "imitation.h"
+#include "student.h"
+
+namespace critiq {
+namespace {
+
+ImitationConfig CoinConfig(const std::string& method) {
+  ImitationConfig c;
+  c.task = "coin";
+  c.method = method;
+  c.seed = 0;
+  c.hidden = {64, 64};
+  c.iterations = 6;
+  c.progress = false;
+  return c;
+}
+
+TEST(ImitationTest, DaggerAliasingGrowsCritiqStaysAndWins) {
+  const ImitationResult dagger = TrainImitation(CoinConfig("dagger"), "");
+  const ImitationResult critiq = TrainImitation(CoinConfig("critiq"), "");
+  ASSERT_EQ(dagger.rows.size(), 7u);
+  ASSERT_EQ(critiq.rows.size(), 7u);
+  const double d0 = dagger.rows.front().loss_imitation, d_end = dagger.rows.back().loss_imitation;
+  EXPECT_GT(d_end, 4.0 * d0) << "DAgger loss floor " << d0 << " -> " << d_end;
+  // Mean floor over the iterations after BC.
+  auto mean_floor = [](const ImitationResult& r) {
+    double sum = 0.0;
+    for (size_t i = 1; i < r.rows.size(); ++i) sum += r.rows[i].loss_imitation;
+    return sum / (r.rows.size() - 1);
+  };
+  EXPECT_LT(mean_floor(critiq), 2.0 * critiq.rows.front().loss_imitation);
+  EXPECT_LT(3.0 * mean_floor(critiq), mean_floor(dagger));
+  EXPECT_GE(critiq.test.success_rate, dagger.test.success_rate + 0.3);
+  EXPECT_GE(critiq.test.exploration_level, 3);  // it learned to search all three boxes
+  EXPECT_LT(critiq.teacher_queries * 4, dagger.teacher_queries);
+}
+
+TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / "critiq_imitation_test";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  ImitationConfig c = CoinConfig("bc");
+  c.val_episodes = 10;
+  c.eval_episodes = 20;
+  const ImitationResult a = TrainImitation(c, dir.string());
+  const ImitationResult b = TrainImitation(c, "");
+  EXPECT_EQ(a.student.net.GetParams(), b.student.net.GetParams());
+  EXPECT_EQ(a.test.success_rate, b.test.success_rate);
+  for (const char* f : {"config.json", "metrics.csv", "final.json", "policy.bin"}) {
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+  }
+  const StudentNet loaded = LoadStudent((dir / "policy.bin").string());
+  EXPECT_EQ(loaded.task, "coin");
+  EXPECT_EQ(loaded.net.GetParams(), a.student.net.GetParams());
+  EXPECT_TRUE(loaded.norm.mean.isApprox(a.student.norm.mean));
+  std::ifstream csv(dir / "metrics.csv");
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_EQ(header.rfind("iteration,wall_time_s,env_steps,teacher_queries,dataset_size", 0), 0u);
+  fs::remove_all(dir);
+}
+
+TEST(ImitationTest, BadConfigIsRefusedByName) {
+  ImitationConfig c = CoinConfig("gail");
+  EXPECT_THROW(Validate(c), std::invalid_argument);
+  c = CoinConfig("critiq");
+  c.kappa = 1.0f;
+  try {
+    Validate(c);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("kappa"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace critiq
