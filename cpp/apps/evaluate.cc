@@ -57,7 +57,7 @@ int main(int argc, char** argv) {
     if (policy_name == "zero") policy = std::make_unique<ZeroPolicy>(env->action_dim());
     if (!builtin) {
       if (student.num_options != env->num_options() || student.net.input_dim() != env->student_obs_dim() ||
-          student.net.output_dim() != env->action_dim()) {
+          MlpStudentPolicy(student).action_dim() != env->action_dim()) {
         throw std::runtime_error("'" + policy_name + "' was trained with " + std::to_string(student.num_options) +
                                  " options; its shapes do not fit this task's " + std::to_string(env->num_options()));
       }

@@ -62,11 +62,11 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& opt) {
     r.explored_histogram[tried] += 1;
     r.exploration_level = std::max(r.exploration_level, tried);
     r.needed_episodes[goal_rank] += 1;
-    r.context_episodes[env.context()] += 1;
+    if (n > 0) r.context_episodes[env.context()] += 1;
     if (sr.success) {
       ++successes;
       r.needed_successes[goal_rank] += 1;
-      r.context_successes[env.context()] += 1;
+      if (n > 0) r.context_successes[env.context()] += 1;
     }
     if (sr.diverged) ++r.diverged_episodes;
     total_return += ret;

@@ -62,6 +62,7 @@ void SaveStudent(const std::string& path, const StudentNet& s) {
   Put(out, kVersion);
   Put(out, static_cast<uint32_t>(s.task.size()));
   out.write(s.task.data(), s.task.size());
+  Put(out, static_cast<uint32_t>(s.head));
   Put(out, static_cast<int32_t>(s.num_options));
   Put(out, static_cast<int32_t>(s.norm.mean.size()));
   out.write(reinterpret_cast<const char*>(s.norm.mean.data()), sizeof(float) * s.norm.mean.size());
@@ -90,10 +91,14 @@ StudentNet LoadStudent(const std::string& path) {
   StudentNet s;
   s.task.resize(name_len);
   in.read(s.task.data(), name_len);
+  uint32_t head = 0;
+  Get(in, &head, path);
+  if (head > 1) throw std::runtime_error("'" + path + "': corrupt policy file (head " + std::to_string(head) + ")");
+  s.head = static_cast<PolicyHead>(head);
   int32_t options = 0, dim = 0;
   Get(in, &options, path);
   Get(in, &dim, path);
-  if (!in || dim <= 0 || dim > 100000 || options <= 0 || options > 64) {
+  if (!in || dim <= 0 || dim > 100000 || options < 0 || options > 64) {
     throw std::runtime_error("'" + path + "': corrupt policy file (shapes)");
   }
   s.num_options = options;
@@ -103,6 +108,9 @@ StudentNet LoadStudent(const std::string& path) {
   in.read(reinterpret_cast<char*>(s.norm.inv_std.data()), sizeof(float) * dim);
   if (!in) throw std::runtime_error("'" + path + "': truncated policy file");
   s.net = Mlp::LoadFrom(in, path);
+  if (s.head == PolicyHead::kTanhGaussian && s.net.output_dim() % 2 != 0) {
+    throw std::runtime_error("'" + path + "': a tanh-Gaussian head needs an even output size");
+  }
   if (s.net.input_dim() != dim) {
     throw std::runtime_error("'" + path + "': network input " + std::to_string(s.net.input_dim()) +
                              " does not match the normaliser's " + std::to_string(dim));

@@ -3,6 +3,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cmath>
+#include <cstdint>
 #include <string>
 
 #include "mlp.h"
@@ -22,15 +24,22 @@ struct Normalizer {
   Eigen::MatrixXf Apply(const Eigen::MatrixXf& x) const;  // (dim, batch)
 };
 
+// How the network's output becomes the action. Stored in policy.bin: never renumber.
+enum class PolicyHead : uint32_t {
+  kDirect = 0,        // output (A) is the action (tanh output layer: BC, DAgger, CritiQ)
+  kTanhGaussian = 1,  // output (2A) is [mean, log_std]; the deterministic action is tanh(mean)
+};
+
 struct StudentNet {
   std::string task;  // the task it was trained for
   int num_options = 0;
+  PolicyHead head = PolicyHead::kDirect;
   Normalizer norm;
   Mlp net;  // normalised student observation -> action (tanh output)
 };
 
-// policy.bin: magic "CRQPOL\0\1", uint32 version, task name, options, mean, inv_std, then the Mlp
-// format. Loading refuses a bad magic, version, truncation or inconsistent shapes, naming the file.
+// policy.bin: magic "CRQPOL\0\1", uint32 version, task name, uint32 head, options, mean, inv_std,
+// then the Mlp format. Loading refuses a bad magic, version, truncation or inconsistent shapes, naming the file.
 void SaveStudent(const std::string& path, const StudentNet& s);
 StudentNet LoadStudent(const std::string& path);
 
@@ -38,16 +47,23 @@ StudentNet LoadStudent(const std::string& path);
 class MlpStudentPolicy : public StudentPolicy {
  public:
   explicit MlpStudentPolicy(const StudentNet& s)
-      : s_(s), ws_(s.net.MakeWorkspace()), x_(s.net.input_dim()) {}
+      : s_(s), ws_(s.net.MakeWorkspace()), x_(s.net.input_dim()), y_(s.net.output_dim()) {}
   void ActStudent(const StudentObs& obs, Rng&, float* action) override {
     s_.norm.Apply(obs.x.data(), x_.data());
-    s_.net.Infer(x_.data(), action, &ws_);
+    s_.net.Infer(x_.data(), y_.data(), &ws_);
+    const int n = action_dim();
+    for (int i = 0; i < n; ++i) {
+      action[i] = s_.head == PolicyHead::kTanhGaussian ? std::tanh(y_[i]) : y_[i];
+    }
+  }
+  int action_dim() const {
+    return s_.head == PolicyHead::kTanhGaussian ? s_.net.output_dim() / 2 : s_.net.output_dim();
   }
 
  private:
   const StudentNet& s_;
   InferWorkspace ws_;
-  Eigen::VectorXf x_;
+  Eigen::VectorXf x_, y_;
 };
 
 }  // namespace critiq

@@ -23,12 +23,14 @@ Env::Env(int num_options, int horizon)
 
 void Env::Reset(uint64_t seed) {
   Rng rng(seed);
-  const int context = rng.UniformInt(num_options_);
+  const int context = num_options_ > 0 ? rng.UniformInt(num_options_) : 0;
   ResetWithContext(seed, context);
 }
 
 void Env::ResetWithContext(uint64_t seed, int context) {
-  if (context < 0 || context >= num_options_) throw std::out_of_range("context out of range");
+  if (context < 0 || (num_options_ > 0 && context >= num_options_)) {
+    throw std::out_of_range("context out of range");
+  }
   // The state noise stream is separate from the context draw, so a given seed gives the same
   // start state whichever context is forced.
   Rng rng = Rng::Stream(seed, 1);

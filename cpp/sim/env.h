@@ -51,7 +51,8 @@ struct EnvSnapshot {
 };
 
 // Every task, MuJoCo-backed or not (the coin-in-a-box toy, Pendulum): episode bookkeeping, the
-// two views and snapshots. Physics lives behind the Sim* hooks.
+// two views and snapshots. Physics lives behind the Sim* hooks. A task without hidden options
+// (Pendulum) has num_options() == 0: context 0, no flags, both views equal.
 class Env {
  public:
   virtual ~Env() = default;
