@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   app.add_option("--demos", c.demos, "teacher demonstrations for BC")->capture_default_str();
   app.add_option("--iterations", c.iterations, "DAgger / CritiQ iterations after BC")->capture_default_str();
   app.add_option("--rollouts", c.rollouts, "student episodes per iteration")->capture_default_str();
+  app.add_option("--horizon", c.horizon, "steps per demonstration and rollout (0: the task's evaluation horizon)")->capture_default_str();
   app.add_option("--beta", c.beta, "DAgger: chance of executing the teacher's action")->capture_default_str();
   app.add_option("--kappa", c.kappa, "CritiQ: critical when G(s, pi(s)) < kappa, in (0, 1)")->capture_default_str();
   app.add_option("--lambda", c.lambda, "CritiQ: weight of -E_student[G] in the student's loss")->capture_default_str();

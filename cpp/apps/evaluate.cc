@@ -1,5 +1,6 @@
 // build/evaluate: runs a policy for fixed-seed episodes on a task and writes DIR/final.json.
 #include <cstdio>
+#include <fstream>
 #include <memory>
 #include <string>
 
@@ -30,6 +31,10 @@ int main(int argc, char** argv) {
   app.add_option("--random-start-steps", random_start, "uniform random actions before the policy acts")
       ->check(CLI::NonNegativeNumber)->capture_default_str();
   app.add_option("--models", models, "models directory (default: $CRITIQ_MODELS_DIR or the source tree's)");
+  std::string trace;
+  int trace_episodes = 5;
+  app.add_option("--trace", trace, "write a CSV of every step (student observation, action, reward) of the first episodes");
+  app.add_option("--trace-episodes", trace_episodes, "episodes in --trace")->capture_default_str();
   app.add_flag("--overwrite", overwrite, "replace an existing final.json in --out");
   app.add_flag("--quiet", quiet, "no progress lines");
 
@@ -70,6 +75,25 @@ int main(int argc, char** argv) {
     opt.horizon = horizon;
     opt.random_start_steps = random_start;
     opt.progress = !quiet;
+    std::ofstream trace_out;
+    if (!trace.empty()) {
+      trace_out.open(trace, std::ios::trunc);
+      if (!trace_out) throw std::runtime_error("cannot write '" + trace + "'");
+      trace_out << "episode,step,context,tried,reward,success,failure";
+      for (int i = 0; i < env->action_dim(); ++i) trace_out << ",action/" << i;
+      for (int i = 0; i < env->student_obs_dim(); ++i) trace_out << ",obs/" << i;
+      trace_out << "\n";
+      opt.on_step = [&](int ep, const Env& e, const float* a, const StepResult& sr) {
+        if (ep >= trace_episodes) return;
+        StudentObs so;
+        e.StudentObservation(&so);
+        trace_out << ep << ',' << e.steps() << ',' << e.context() << ',' << e.num_tried() << ','
+                  << sr.reward << ',' << sr.success << ',' << sr.failure;
+        for (int i = 0; i < e.action_dim(); ++i) trace_out << ',' << a[i];
+        for (int i = 0; i < so.x.size(); ++i) trace_out << ',' << so.x[i];
+        trace_out << '\n';
+      };
+    }
     const EvalResult r = Evaluate(*env, *policy, opt);
 
     nlohmann::json j;

@@ -51,6 +51,7 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& opt) {
       before = env.tried();
       sr = env.Step(action.data());
       ret += sr.reward;
+      if (opt.on_step) opt.on_step(ep, env, action.data(), sr);
       for (int i = 0; i < n; ++i) {
         if (!before[i] && env.tried()[i]) {
           ++order;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -18,6 +19,9 @@ struct EvalOptions {
   int horizon = 0;              // 0 = the task's evaluation horizon
   int random_start_steps = 0;   // uniform random actions before the policy takes over
   bool progress = false;        // progress lines on stderr
+  // Called after every step of every episode (traces of rollouts); may be empty.
+  std::function<void(int episode, const Env& env, const float* action, const StepResult& r)>
+      on_step;
 };
 
 struct EvalResult {

@@ -23,6 +23,7 @@ nlohmann::json ToJson(const ImitationConfig& c) {
           {"demos", c.demos},
           {"iterations", c.iterations},
           {"rollouts", c.rollouts},
+          {"horizon", c.horizon},
           {"beta", c.beta},
           {"kappa", c.kappa},
           {"lambda", c.lambda},
@@ -53,6 +54,7 @@ void Validate(const ImitationConfig& c) {
   if (c.query != "state" && c.query != "rollout") fail("query must be 'state' or 'rollout', got '" + c.query + "'");
   if (c.demos < 1) fail("demos must be >= 1");
   if (c.iterations < 0 || c.rollouts < 1) fail("iterations must be >= 0 and rollouts >= 1");
+  if (c.horizon < 0) fail("horizon must be >= 0");
   if (!(c.beta >= 0.0 && c.beta <= 1.0)) fail("beta must be in [0, 1]");
   if (c.batch < 1 || c.bc_steps < 0 || c.train_steps < 0 || c.disc_steps < 0) fail("batch and step counts must be positive");
   if (!(c.lr > 0.0f) || !(c.disc_lr > 0.0f)) fail("learning rates must be > 0");
@@ -129,6 +131,7 @@ ImitationResult TrainImitation(const ImitationConfig& c, const std::string& out_
   std::unique_ptr<Env> env = MakeEnv(c.task, eo);
   std::unique_ptr<Env> eval_env = MakeEnv(c.task, eo);
   std::unique_ptr<Teacher> teacher = MakeTeacher(c.task, env->num_options());
+  env->set_horizon(c.horizon > 0 ? c.horizon : env->eval_horizon());
   const int obs_dim = env->student_obs_dim(), act_dim = env->action_dim();
   const int flags = env->num_options();
 

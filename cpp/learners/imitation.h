@@ -23,6 +23,8 @@ struct ImitationConfig {
   int demos = 30;                   // teacher demonstrations for BC (the start of every method)
   int iterations = 10;              // DAgger / CritiQ iterations after BC
   int rollouts = 20;                // student episodes per iteration
+  int horizon = 0;                  // steps per demonstration and rollout; 0 = the task's
+                                    // evaluation horizon, so training sees the test's budget
   double beta = 0.0;                // DAgger: chance of executing the teacher's action per step
   // CritiQ.
   float kappa = 0.3f;               // a state is critical when G(s, pi(s)) < kappa

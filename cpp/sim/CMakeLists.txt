@@ -7,6 +7,7 @@ add_library(critiq_sim STATIC
   push_block_search.cc
   navigation_search.cc
   coin_search.cc
+  pendulum.cc
   tasks.cc
 )
 target_include_directories(critiq_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -6,6 +6,7 @@
 #include "coin_search.h"
 #include "drawer_search.h"
 #include "navigation_search.h"
+#include "pendulum.h"
 #include "push_block_search.h"
 
 namespace critiq {
@@ -28,6 +29,7 @@ std::unique_ptr<Env> MakeEnv(const std::string& task, const EnvOptions& options)
   if (task == "push") return std::make_unique<PushBlockSearch>(options);
   if (task == "nav") return std::make_unique<NavigationSearch>(options);
   if (task == "coin") return std::make_unique<CoinSearch>(options);
+  if (task == "pendulum") return std::make_unique<Pendulum>(options);  // not in TaskNames()
   Unknown(task);
 }
 
@@ -36,6 +38,7 @@ std::unique_ptr<Teacher> MakeTeacher(const std::string& task, int num_options) {
   if (task == "push") return std::make_unique<PushTeacher>(num_options);
   if (task == "nav") return std::make_unique<NavTeacher>(num_options);
   if (task == "coin") return std::make_unique<CoinTeacher>(num_options);
+  if (task == "pendulum") return std::make_unique<PendulumTeacher>();
   Unknown(task);
 }
 

@@ -1,0 +1,330 @@
+// The SAC update: soft Bellman targets, twin critics, the reparameterised actor step through
+// the tanh squashing, the temperature step and the target averaging.
+#include "sac.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <istream>
+#include <ostream>
+#include <stdexcept>
+
+namespace critiq {
+namespace {
+
+constexpr char kMagic[8] = {'C', 'R', 'Q', 'S', 'A', 'C', '\0', '\1'};
+constexpr uint32_t kVersion = 1;
+constexpr float kHalfLog2Pi = 0.918938533f;
+constexpr float kLog2 = 0.693147181f;
+
+float Softplus(float x) { return x > 20.f ? x : std::log1p(std::exp(x)); }
+
+std::vector<int> Sizes(int in, const std::vector<int>& hidden, int out) {
+  std::vector<int> s = {in};
+  s.insert(s.end(), hidden.begin(), hidden.end());
+  s.push_back(out);
+  return s;
+}
+
+bool GradsFinite(Mlp& net) {
+  for (int i = 0; i < net.num_param_blocks(); ++i) {
+    const ParamBlock b = net.param_block(i);
+    if (!Eigen::Map<const Eigen::ArrayXf>(b.grad, b.size).allFinite()) return false;
+  }
+  return true;
+}
+
+bool ParamsFinite(const Mlp& net) {
+  for (int i = 0; i < net.num_layers(); ++i) {
+    if (!net.layer(i).w.allFinite() || !net.layer(i).b.allFinite()) return false;
+  }
+  return true;
+}
+
+template <typename T>
+void Put(std::ostream& out, const T& v) {
+  out.write(reinterpret_cast<const char*>(&v), sizeof(T));
+}
+
+template <typename T>
+void Get(std::istream& in, T* v, const std::string& source) {
+  in.read(reinterpret_cast<char*>(v), sizeof(T));
+  if (in.gcount() != static_cast<std::streamsize>(sizeof(T))) {
+    throw std::runtime_error("cannot load SAC state from '" + source + "': truncated");
+  }
+}
+
+}  // namespace
+
+nlohmann::json ToJson(const SacConfig& c) {
+  return {{"hidden", c.hidden},
+          {"actor_lr", c.actor_lr},
+          {"critic_lr", c.critic_lr},
+          {"alpha_lr", c.alpha_lr},
+          {"gamma", c.gamma},
+          {"tau", c.tau},
+          {"init_alpha", c.init_alpha},
+          {"target_entropy_per_dim", c.target_entropy_per_dim},
+          {"log_std_min", c.log_std_min},
+          {"log_std_max", c.log_std_max}};
+}
+
+void Validate(const SacConfig& c) {
+  auto fail = [](const std::string& what) { throw std::invalid_argument(what); };
+  if (c.hidden.empty()) fail("hidden needs at least one layer");
+  for (int h : c.hidden) {
+    if (h < 1 || h > 65536) fail("hidden sizes must be in 1..65536, got " + std::to_string(h));
+  }
+  if (!(c.actor_lr > 0.f) || !(c.critic_lr > 0.f) || !(c.alpha_lr > 0.f) ||
+      !std::isfinite(c.actor_lr + c.critic_lr + c.alpha_lr)) {
+    fail("learning rates must be finite and > 0");
+  }
+  if (!(c.gamma >= 0.f && c.gamma <= 1.f)) fail("gamma must be in [0, 1], got " + std::to_string(c.gamma));
+  if (!(c.tau > 0.f && c.tau <= 1.f)) fail("tau must be in (0, 1], got " + std::to_string(c.tau));
+  if (!(c.init_alpha > 0.f) || !std::isfinite(c.init_alpha)) fail("init_alpha must be finite and > 0");
+  if (!std::isfinite(c.target_entropy_per_dim)) fail("target_entropy_per_dim must be finite");
+  if (!(c.log_std_min < c.log_std_max)) fail("log_std_min must be below log_std_max");
+}
+
+void ActTanhGaussian(const Mlp& actor, const float* obs, bool deterministic, float log_std_min,
+                     float log_std_max, Rng& rng, InferWorkspace* ws, float* head, float* action) {
+  actor.Infer(obs, head, ws);
+  const int a = actor.output_dim() / 2;
+  for (int i = 0; i < a; ++i) {
+    if (deterministic) {
+      action[i] = std::tanh(head[i]);
+    } else {
+      const float log_std = std::clamp(head[a + i], log_std_min, log_std_max);
+      action[i] = std::tanh(head[i] + std::exp(log_std) * static_cast<float>(rng.Normal()));
+    }
+  }
+}
+
+SacAgent::SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng)
+    : obs_dim_(obs_dim),
+      act_dim_(act_dim),
+      config_(config),
+      target_entropy_(config.target_entropy_per_dim * act_dim),
+      actor_(Sizes(obs_dim, config.hidden, 2 * act_dim), Activation::kRelu, Activation::kNone, rng),
+      q1_(Sizes(obs_dim + act_dim, config.hidden, 1), Activation::kRelu, Activation::kNone, rng),
+      q2_(Sizes(obs_dim + act_dim, config.hidden, 1), Activation::kRelu, Activation::kNone, rng),
+      q1_target_(q1_),
+      q2_target_(q2_),
+      actor_opt_(actor_, {config.actor_lr}),
+      q1_opt_(q1_, {config.critic_lr}),
+      q2_opt_(q2_, {config.critic_lr}),
+      log_alpha_(std::log(config.init_alpha)) {
+  Validate(config);
+}
+
+float SacAgent::alpha() const { return std::exp(log_alpha_); }
+
+bool SacAgent::AllFinite() const {
+  return ParamsFinite(actor_) && ParamsFinite(q1_) && ParamsFinite(q2_) &&
+         ParamsFinite(q1_target_) && ParamsFinite(q2_target_) && std::isfinite(log_alpha_);
+}
+
+bool SacAgent::CriticGradsFinite() const {
+  return GradsFinite(const_cast<Mlp&>(q1_)) && GradsFinite(const_cast<Mlp&>(q2_));
+}
+
+void SacAgent::SampleFromHead(const Eigen::MatrixXf& head, Rng& rng) {
+  const int a = act_dim_, batch = static_cast<int>(head.cols());
+  eps_.resize(a, batch);
+  log_std_.resize(a, batch);
+  std_.resize(a, batch);
+  pi_action_.resize(a, batch);
+  log_prob_.resize(1, batch);
+  const float lo = config_.log_std_min, hi = config_.log_std_max;
+  for (int b = 0; b < batch; ++b) {
+    float lp = 0.f;
+    for (int i = 0; i < a; ++i) {
+      const float e = static_cast<float>(rng.Normal());
+      const float ls = std::clamp(head(a + i, b), lo, hi);
+      const float s = std::exp(ls);
+      const float u = head(i, b) + s * e;
+      eps_(i, b) = e;
+      log_std_(i, b) = ls;
+      std_(i, b) = s;
+      pi_action_(i, b) = std::tanh(u);
+      // log N(u; mean, std) minus log(1 - tanh(u)^2), the latter as 2 (log 2 - u - softplus(-2u)),
+      // which stays finite where tanh(u) rounds to 1.
+      lp += -0.5f * e * e - ls - kHalfLog2Pi - 2.f * (kLog2 - u - Softplus(-2.f * u));
+    }
+    log_prob_(0, b) = lp;
+  }
+}
+
+SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
+  const int d = obs_dim_, a = act_dim_, n = batch.size();
+  const float inv_n = 1.f / n;
+  SacStats st;
+  const float alpha = std::exp(log_alpha_);
+  st.alpha = alpha;
+  q_in_.resize(d + a, n);
+  target_.resize(1, n);
+  dq1_.resize(1, n);
+  dq2_.resize(1, n);
+  dhead_.resize(2 * a, n);
+
+  // 1. Soft Bellman target: r + gamma (1 - terminal) (min Q'(s', a') - alpha log pi(a'|s')).
+  SampleFromHead(actor_.Forward(batch.next_obs), rng);
+  q_in_.topRows(d) = batch.next_obs;
+  q_in_.bottomRows(a) = pi_action_;
+  const Eigen::MatrixXf& qt1 = q1_target_.Forward(q_in_);
+  const Eigen::MatrixXf& qt2 = q2_target_.Forward(q_in_);
+  const float gamma = config_.gamma;
+  for (int b = 0; b < n; ++b) {
+    const float soft_v = std::min(qt1(0, b), qt2(0, b)) - alpha * log_prob_(0, b);
+    target_(0, b) = batch.reward(0, b) + gamma * (1.f - batch.terminal(0, b)) * soft_v;
+  }
+
+  // 2. Critics: 0.5 x (MSE(Q1) + MSE(Q2)), as SB3.
+  q_in_.topRows(d) = batch.obs;
+  q_in_.bottomRows(a) = batch.act;
+  double se1 = 0.0, se2 = 0.0, qsum = 0.0;
+  {
+    const Eigen::MatrixXf& q = q1_.Forward(q_in_);
+    for (int b = 0; b < n; ++b) {
+      const float e = q(0, b) - target_(0, b);
+      se1 += e * e;
+      qsum += q(0, b);
+      dq1_(0, b) = e * inv_n;
+    }
+  }
+  {
+    const Eigen::MatrixXf& q = q2_.Forward(q_in_);
+    for (int b = 0; b < n; ++b) {
+      const float e = q(0, b) - target_(0, b);
+      se2 += e * e;
+      dq2_(0, b) = e * inv_n;
+    }
+  }
+  st.critic_loss = 0.5 * (se1 + se2) / n;
+  st.q_mean = qsum / n;
+  q1_.ZeroGrad();
+  q1_.Backward(dq1_);
+  q2_.ZeroGrad();
+  q2_.Backward(dq2_);
+  if (!std::isfinite(st.critic_loss) || !CriticGradsFinite()) {
+    st.skipped = true;
+    ++skipped_;
+    return st;
+  }
+  q1_opt_.Step(q1_);
+  q2_opt_.Step(q2_);
+
+  // 3. Actor: alpha log pi(a|s) - min Q(s, a) with a = tanh(mean + std eps), against the
+  // updated critics (as SB3). The critics' parameter gradients from this pass are not used.
+  const Eigen::MatrixXf& head = actor_.Forward(batch.obs);
+  SampleFromHead(head, rng);
+  q_in_.topRows(d) = batch.obs;
+  q_in_.bottomRows(a) = pi_action_;
+  double actor_sum = 0.0, logp_sum = 0.0;
+  {
+    const Eigen::MatrixXf& qa1 = q1_.Forward(q_in_);
+    const Eigen::MatrixXf& qa2 = q2_.Forward(q_in_);
+    for (int b = 0; b < n; ++b) {
+      const bool first = qa1(0, b) <= qa2(0, b);
+      const float qmin = first ? qa1(0, b) : qa2(0, b);
+      dq1_(0, b) = first ? -inv_n : 0.f;
+      dq2_(0, b) = first ? 0.f : -inv_n;
+      actor_sum += alpha * log_prob_(0, b) - qmin;
+      logp_sum += log_prob_(0, b);
+    }
+  }
+  st.actor_loss = actor_sum / n;
+  st.entropy = -logp_sum / n;
+  const Eigen::MatrixXf& dx1 = q1_.Backward(dq1_);
+  const Eigen::MatrixXf& dx2 = q2_.Backward(dq2_);
+  const float lo = config_.log_std_min, hi = config_.log_std_max;
+  for (int b = 0; b < n; ++b) {
+    for (int i = 0; i < a; ++i) {
+      const float act = pi_action_(i, b);
+      // d/du of the loss: through Q via tanh' = 1 - a^2, and alpha x d log pi / du = 2 a.
+      const float du = (dx1(d + i, b) + dx2(d + i, b)) * (1.f - act * act) + alpha * inv_n * 2.f * act;
+      dhead_(i, b) = du;
+      const float raw = head(a + i, b);
+      const bool clamped = raw < lo || raw > hi;
+      dhead_(a + i, b) = clamped ? 0.f : du * std_(i, b) * eps_(i, b) - alpha * inv_n;
+    }
+  }
+  actor_.ZeroGrad();
+  actor_.Backward(dhead_);
+  if (!std::isfinite(st.actor_loss) || !GradsFinite(actor_)) {
+    st.skipped = true;
+    ++skipped_;
+    return st;
+  }
+  actor_opt_.Step(actor_);
+
+  // 4. Temperature: minimise -log(alpha) (log pi + target entropy), one Adam step (torch's).
+  const float g = -static_cast<float>(logp_sum / n + target_entropy_);
+  st.alpha_loss = -log_alpha_ * (logp_sum / n + target_entropy_);
+  {
+    const float b1 = 0.9f, b2 = 0.999f, eps = 1e-8f;
+    ++alpha_step_;
+    alpha_m_ += (1.f - b1) * (g - alpha_m_);
+    alpha_v_ = b2 * alpha_v_ + (1.f - b2) * g * g;
+    const double bc1 = 1.0 - std::pow(static_cast<double>(b1), static_cast<double>(alpha_step_));
+    const double bc2 = 1.0 - std::pow(static_cast<double>(b2), static_cast<double>(alpha_step_));
+    log_alpha_ -= static_cast<float>(config_.alpha_lr / bc1) *
+                  (alpha_m_ / (std::sqrt(alpha_v_) / static_cast<float>(std::sqrt(bc2)) + eps));
+  }
+
+  // 5. Targets.
+  q1_target_.PolyakUpdate(q1_, config_.tau);
+  q2_target_.PolyakUpdate(q2_, config_.tau);
+  ++updates_;
+  return st;
+}
+
+void SacAgent::SaveTo(std::ostream& out) const {
+  out.write(kMagic, sizeof(kMagic));
+  Put(out, kVersion);
+  Put(out, static_cast<int32_t>(obs_dim_));
+  Put(out, static_cast<int32_t>(act_dim_));
+  for (const Mlp* net : {&actor_, &q1_, &q2_, &q1_target_, &q2_target_}) net->SaveTo(out);
+  actor_opt_.SaveTo(out);
+  q1_opt_.SaveTo(out);
+  q2_opt_.SaveTo(out);
+  Put(out, log_alpha_);
+  Put(out, alpha_m_);
+  Put(out, alpha_v_);
+  Put(out, alpha_step_);
+  Put(out, updates_);
+  Put(out, skipped_);
+  if (!out) throw std::runtime_error("cannot write SAC state: stream error");
+}
+
+void SacAgent::LoadFrom(std::istream& in, const std::string& source) {
+  char magic[8];
+  in.read(magic, 8);
+  if (in.gcount() != 8 || std::memcmp(magic, kMagic, 8) != 0) {
+    throw std::runtime_error("cannot load SAC state from '" + source + "': bad magic or truncated");
+  }
+  uint32_t version;
+  int32_t obs_dim, act_dim;
+  Get(in, &version, source);
+  if (version != kVersion) {
+    throw std::runtime_error("cannot load SAC state from '" + source + "': unsupported version " +
+                             std::to_string(version));
+  }
+  Get(in, &obs_dim, source);
+  Get(in, &act_dim, source);
+  if (obs_dim != obs_dim_ || act_dim != act_dim_) {
+    throw std::runtime_error("cannot load SAC state from '" + source + "': shape mismatch");
+  }
+  for (Mlp* net : {&actor_, &q1_, &q2_, &q1_target_, &q2_target_}) net->LoadWeightsFrom(in, source);
+  actor_opt_.LoadFrom(in, source);
+  q1_opt_.LoadFrom(in, source);
+  q2_opt_.LoadFrom(in, source);
+  Get(in, &log_alpha_, source);
+  Get(in, &alpha_m_, source);
+  Get(in, &alpha_v_, source);
+  Get(in, &alpha_step_, source);
+  Get(in, &updates_, source);
+  Get(in, &skipped_, source);
+}
+
+}  // namespace critiq

@@ -1,0 +1,109 @@
+// Soft Actor-Critic (Haarnoja et al. 2018, as stable-baselines3 runs it): a tanh-squashed Gaussian
+// actor, twin Q critics with Polyak-averaged targets and an automatic entropy temperature. This
+// file is the agent and its update; the loop that collects experience is in retry.h.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <iosfwd>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "mlp.h"
+#include "optim.h"
+#include "replay_buffer.h"
+#include "rng.h"
+
+namespace critiq {
+
+struct SacConfig {
+  std::vector<int> hidden = {256, 256};  // hidden sizes of the actor and of each critic (ReLU)
+  float actor_lr = 3e-4f;                // Adam learning rate of the actor
+  float critic_lr = 3e-4f;               // Adam learning rate of the critics
+  float alpha_lr = 3e-4f;                // Adam learning rate of log(alpha)
+  float gamma = 0.99f;                   // discount
+  float tau = 0.005f;                    // Polyak rate of the target critics, every update
+  float init_alpha = 1.0f;               // initial entropy temperature (SB3's "auto_1.0")
+  float target_entropy_per_dim = -1.0f;  // target entropy = this x dim(A) (SAC's -dim(A))
+  float log_std_min = -20.0f;            // the actor's log-std is clamped to [min, max]
+  float log_std_max = 2.0f;
+};
+
+nlohmann::json ToJson(const SacConfig& c);
+// Throws std::invalid_argument naming the bad field.
+void Validate(const SacConfig& c);
+
+// What one update measured (means over the batch).
+struct SacStats {
+  double critic_loss = 0.0;  // 0.5 x (MSE of Q1 + MSE of Q2) to the soft Bellman target
+  double actor_loss = 0.0;   // E[alpha log pi(a|s) - min(Q1, Q2)(s, a)], a ~ pi
+  double alpha_loss = 0.0;   // -log(alpha) E[log pi + target entropy]
+  double alpha = 0.0;        // the temperature the update used
+  double entropy = 0.0;      // -E[log pi(a|s)] on the batch
+  double q_mean = 0.0;       // mean Q1 on the batch's actions
+  bool skipped = false;      // a loss or gradient was not finite: nothing (or only the finite
+                             // critic step) was applied
+};
+
+// The actor's output (2A) is [mean, log_std]; the action is tanh(mean + std * eps).
+// Writes action_dim actions for one normalised observation. deterministic: tanh(mean).
+// Thread-safe on a const actor with a per-thread workspace and `head` buffer (2A floats).
+void ActTanhGaussian(const Mlp& actor, const float* obs, bool deterministic, float log_std_min,
+                     float log_std_max, Rng& rng, InferWorkspace* ws, float* head, float* action);
+
+class SacAgent {
+ public:
+  // Networks initialised from `rng` in a fixed order: actor, Q1, Q2 (targets copy Q1, Q2).
+  SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng);
+
+  // One gradient step of the critics, the actor and the temperature on a batch whose
+  // observations are already normalised, then the target update. Allocates nothing once the
+  // batch size is fixed. Non-finite losses or gradients skip the step (stats.skipped).
+  SacStats Update(const TransitionBatch& batch, Rng& rng);
+
+  const Mlp& actor() const { return actor_; }
+  const Mlp& q1() const { return q1_; }
+  const Mlp& q2() const { return q2_; }
+  const SacConfig& config() const { return config_; }
+  float alpha() const;
+  float target_entropy() const { return target_entropy_; }
+  int64_t updates() const { return updates_; }
+  int64_t skipped_updates() const { return skipped_; }
+  // True when every parameter of every network is finite.
+  bool AllFinite() const;
+
+  // Everything an update depends on: five networks, three Adam states, log(alpha) and its Adam
+  // moments, the counters. Errors are one-line std::runtime_error naming `source`.
+  void SaveTo(std::ostream& out) const;
+  void LoadFrom(std::istream& in, const std::string& source);
+
+ private:
+  // Samples a ~ pi(.|x) for the columns of the actor's output `head` (2A, B), with the noise
+  // eps, the squashed action and log pi kept for the backward pass.
+  void SampleFromHead(const Eigen::MatrixXf& head, Rng& rng);
+  bool CriticGradsFinite() const;
+
+  int obs_dim_, act_dim_;
+  SacConfig config_;
+  float target_entropy_;
+  Mlp actor_, q1_, q2_, q1_target_, q2_target_;
+  Adam actor_opt_, q1_opt_, q2_opt_;
+  float log_alpha_;
+  float alpha_m_ = 0.f, alpha_v_ = 0.f;  // Adam moments of log(alpha)
+  int64_t alpha_step_ = 0;
+  int64_t updates_ = 0, skipped_ = 0;
+
+  // Preallocated work matrices, one column per batch element.
+  Eigen::MatrixXf eps_;        // (A, B) standard normal noise of the last sample
+  Eigen::MatrixXf log_std_;    // (A, B) clamped log-std of the last sample
+  Eigen::MatrixXf std_;        // (A, B) exp(log_std)
+  Eigen::MatrixXf pi_action_;  // (A, B) tanh(mean + std * eps)
+  Eigen::MatrixXf log_prob_;   // (1, B) log pi of the sampled actions
+  Eigen::MatrixXf q_in_;       // (obs + A, B) critic input
+  Eigen::MatrixXf target_;     // (1, B) soft Bellman target
+  Eigen::MatrixXf dq1_, dq2_;  // (1, B) d loss / d Q
+  Eigen::MatrixXf dhead_;      // (2A, B) d actor loss / d [mean, log_std]
+};
+
+}  // namespace critiq
