@@ -266,7 +266,16 @@ ImitationResult TrainImitation(const ImitationConfig& c, const std::string& out_
       res.best_iteration = row.iteration;
     }
     res.rows.push_back(row);
-    if (csv.is_open()) WriteCsvRow(csv, row);
+    if (csv.is_open()) {
+      WriteCsvRow(csv, row);
+      const int total = c.method == "bc" ? 0 : c.iterations;
+      WriteJsonAtomic(out_dir + "/progress.json",
+                      {{"iteration", row.iteration},
+                       {"iterations", total},
+                       {"fraction", (row.iteration + 1.0) / (total + 2.0)},
+                       {"wall_time_s", row.wall_time_s},
+                       {"val_success", row.val_success}});
+    }
     if (c.progress) {
       std::fprintf(stderr,
                    "[%s %s seed %llu] iter %d/%d: val success %.2f, exploration %d, data %lld, "
@@ -477,6 +486,7 @@ ImitationResult TrainImitation(const ImitationConfig& c, const std::string& out_
     j.update(EvalToJson(res.test));
     SaveStudent(out_dir + "/policy.bin", student);
     WriteJsonAtomic(out_dir + "/final.json", j);
+    WriteJsonAtomic(out_dir + "/progress.json", {{"fraction", 1.0}, {"done", true}});
   }
   return res;
 }

@@ -1,0 +1,231 @@
+#!/usr/bin/env python3
+"""Figures and a markdown table from a sweep's run folders (reads only their CSV / JSON files).
+
+    python3 python/analysis/report.py runs/sweep --out runs/sweep/report
+
+A run folder with a missing or malformed final.json, or a truncated metrics.csv, is reported by
+name and skipped (its curves only, when just the CSV is bad).
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+# Two-sided 95% Student-t quantiles by degrees of freedom.
+T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
+       9: 2.262, 10: 2.228}
+METHOD_ORDER = ["bc", "dagger", "critiq", "sac", "retry"]
+
+
+def ci95(values):
+    """Mean and half-width of the 95% t-interval (0 for a single value)."""
+    v = np.asarray(values, dtype=float)
+    if len(v) < 2:
+        return float(v.mean()), 0.0
+    t = T95.get(len(v) - 1, 1.96)
+    return float(v.mean()), float(t * v.std(ddof=1) / math.sqrt(len(v)))
+
+
+def read_metrics(path):
+    """metrics.csv as a dict of float columns; raises ValueError when truncated or malformed."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise ValueError("empty")
+    header = rows[0]
+    data = {h: [] for h in header}
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ValueError(f"line {i} has {len(row)} fields, the header {len(header)}")
+        for h, x in zip(header, row):
+            data[h].append(float(x))
+    return {h: np.asarray(v) for h, v in data.items()}
+
+
+def load_runs(sweep, warn):
+    runs = []
+    for name in sorted(os.listdir(sweep)):
+        folder = os.path.join(sweep, name)
+        parts = name.split("__")
+        if not os.path.isdir(folder) or len(parts) != 3:
+            continue
+        task, method, seed = parts
+        try:
+            with open(os.path.join(folder, "final.json")) as f:
+                final = json.load(f)
+            float(final["success_rate"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            warn(f"{name}: no usable final.json ({type(e).__name__}: {e}); skipped")
+            continue
+        metrics = None
+        path = os.path.join(folder, "metrics.csv")
+        if os.path.exists(path):
+            try:
+                metrics = read_metrics(path)
+            except (OSError, ValueError) as e:
+                warn(f"{name}: metrics.csv unreadable ({e}); its curves are skipped")
+        runs.append({"name": name, "task": task, "method": method, "seed": seed,
+                     "final": final, "metrics": metrics})
+    return runs
+
+
+def ordered(methods):
+    return sorted(methods, key=lambda m: (METHOD_ORDER.index(m) if m in METHOD_ORDER else 99, m))
+
+
+def table(runs):
+    tasks = sorted({r["task"] for r in runs})
+    methods = ordered({r["method"] for r in runs})
+    lines = ["| task | method | seeds | success (mean ± 95% CI) | per seed | exploration level | "
+             "teacher queries | train wall time (min) |",
+             "|---|---|---|---|---|---|---|---|"]
+    summary = {}
+    for t in tasks:
+        for m in methods:
+            rs = [r for r in runs if r["task"] == t and r["method"] == m]
+            if not rs:
+                continue
+            succ = [r["final"]["success_rate"] for r in rs]
+            mean, half = ci95(succ)
+            summary[(t, m)] = (mean, half)
+            expl = [r["final"].get("exploration_level", 0) for r in rs]
+            queries = [r["final"].get("teacher_queries") for r in rs]
+            q = "-" if any(x is None for x in queries) else f"{np.mean(queries):.0f}"
+            wall = [r["final"].get("train_wall_time_s") for r in rs]
+            w = "-" if any(x is None for x in wall) else f"{np.mean(wall) / 60:.1f}"
+            per = ", ".join(f"{s:.2f}" for s in succ)
+            lines.append(f"| {t} | {m} | {len(rs)} | {mean:.2f} ± {half:.2f} | {per} | "
+                         f"{min(expl)}-{max(expl)} | {q} | {w} |")
+    return "\n".join(lines) + "\n", summary
+
+
+def figures(runs, summary, out):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = sorted({r["task"] for r in runs})
+    methods = ordered({r["method"] for r in runs})
+    written = []
+
+    # Success per task and method with the 95% interval over seeds.
+    fig, ax = plt.subplots(figsize=(8, 4))
+    width = 0.8 / max(len(methods), 1)
+    for j, m in enumerate(methods):
+        xs, ys, es = [], [], []
+        for i, t in enumerate(tasks):
+            if (t, m) in summary:
+                xs.append(i + j * width)
+                ys.append(summary[(t, m)][0])
+                es.append(summary[(t, m)][1])
+        ax.bar(xs, ys, width, yerr=es, capsize=3, label=m)
+    ax.set_xticks([i + width * (len(methods) - 1) / 2 for i in range(len(tasks))])
+    ax.set_xticklabels(tasks)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("success rate (100 test episodes)")
+    ax.legend(ncol=len(methods), fontsize=8)
+    ax.set_title("Success per task and method (95% interval over seeds)")
+    fig.tight_layout()
+    written.append(save(fig, out, "success.png"))
+
+    def curve_fig(name, xkey, ykey, xlabel, ylabel, xscale=1.0, only=None):
+        fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.2), squeeze=False)
+        for ax, t in zip(axes[0], tasks):
+            for k, m in enumerate(methods):
+                if only and m not in only:
+                    continue
+                for n, r in enumerate(x for x in runs if x["task"] == t and x["method"] == m):
+                    d = r["metrics"]
+                    if d is None or xkey not in d or ykey not in d:
+                        continue
+                    ax.plot(d[xkey] * xscale, d[ykey], color=f"C{k}", alpha=0.8,
+                            label=m if n == 0 else None, marker=".")
+            ax.set_title(t)
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel(ylabel)
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        return save(fig, out, name)
+
+    written.append(curve_fig("exploration_over_time.png", "wall_time_s",
+                             "eval/val_exploration_level", "training time (min)",
+                             "exploration level (options tried)", 1 / 60))
+    written.append(curve_fig("learning_curves_time.png", "wall_time_s", "eval/val_success",
+                             "training time (min)", "validation success", 1 / 60))
+    written.append(curve_fig("learning_curves_steps.png", "env_steps", "eval/val_success",
+                             "env steps", "validation success"))
+    written.append(curve_fig("teacher_queries.png", "iteration", "teacher_queries", "iteration",
+                             "teacher queries (cumulative)", only={"dagger", "critiq"}))
+    written.append(curve_fig("dataset_size.png", "iteration", "dataset_size", "iteration",
+                             "dataset size", only={"dagger", "critiq"}))
+    written.append(curve_fig("aliasing_error.png", "iteration", "loss/imitation", "iteration",
+                             "imitation loss floor (MSE)", only={"bc", "dagger", "critiq"}))
+
+    # Success grouped by how many options the episode needed (the paper's real-robot figure).
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.2), squeeze=False)
+    for ax, t in zip(axes[0], tasks):
+        for k, m in enumerate(methods):
+            rs = [r for r in runs if r["task"] == t and r["method"] == m
+                  and "success_by_needed" in r["final"]]
+            if not rs:
+                continue
+            eps = np.sum([r["final"]["success_by_needed"]["episodes"] for r in rs], axis=0)
+            suc = np.sum([r["final"]["success_by_needed"]["successes"] for r in rs], axis=0)
+            n = np.arange(1, len(eps))
+            # Success among the episodes whose goal was the n-th option this policy tried; the
+            # "never" bucket (goal never tried) counts as needing more than it explored.
+            rate = suc[1:] / np.maximum(eps[1:] + 0, 1)
+            ax.bar(n + (k - len(methods) / 2) * 0.15, rate, 0.15, color=f"C{k}", label=m)
+        ax.set_title(t)
+        ax.set_xlabel("options needed (goal's rank in the search)")
+        ax.set_ylabel("success")
+        ax.set_ylim(0, 1.05)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    written.append(save(fig, out, "success_by_needed.png"))
+    return written
+
+
+def save(fig, out, name):
+    import matplotlib.pyplot as plt
+    path = os.path.join(out, name)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("sweep", help="folder of <task>__<method>__<seed> run folders")
+    p.add_argument("--out", help="report folder (default: SWEEP/report)")
+    args = p.parse_args(argv)
+    out = args.out or os.path.join(args.sweep, "report")
+    if not os.path.isdir(args.sweep):
+        p.error(f"no such sweep folder '{args.sweep}'")
+    os.makedirs(out, exist_ok=True)
+    warnings = []
+
+    def warn(msg):
+        warnings.append(msg)
+        sys.stderr.write(f"report: {msg}\n")
+
+    runs = load_runs(args.sweep, warn)
+    if not runs:
+        p.error(f"no usable run folders in '{args.sweep}'")
+    md, summary = table(runs)
+    with open(os.path.join(out, "results.md"), "w") as f:
+        f.write(md)
+        for w in warnings:
+            f.write(f"\n- skipped: {w}")
+    written = figures(runs, summary, out)
+    print(md)
+    print("wrote " + ", ".join([os.path.join(out, "results.md")] + written))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

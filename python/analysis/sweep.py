@@ -1,0 +1,154 @@
+#!/usr/bin/env python3
+"""Launches critiq_train / retry_train runs as processes, a few at a time, one run folder each.
+
+    python3 python/analysis/sweep.py --tasks drawer,push,nav --methods bc,dagger,critiq \
+        --seeds 0,1,2 --out runs/sweep [--jobs N] [-- extra flags for every run]
+
+A run whose final.json exists is skipped; one with a checkpoint is resumed; anything else is
+(re)started. A failed run is reported with the tail of its log and does not stop the others.
+Progress comes from the progress.json each binary keeps in its run folder.
+"""
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+
+IMITATION = {"bc", "dagger", "critiq"}
+RL = {"sac", "retry"}
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def run_name(task, method, seed):
+    return f"{task}__{method}__{seed}"
+
+
+def command(build, task, method, seed, folder, extra, imitation_flags, rl_flags):
+    if method in IMITATION:
+        cmd = [os.path.join(build, "critiq_train"), "--task", task, "--method", method]
+        cmd += shlex.split(imitation_flags)
+    elif method in RL:
+        cmd = [os.path.join(build, "retry_train"), "--task", task, "--method", method]
+        cmd += shlex.split(rl_flags)
+    else:
+        raise ValueError(f"unknown method '{method}'")
+    cmd += ["--seed", str(seed), "--out", folder, "--quiet"]
+    checkpoint = os.path.join(folder, "checkpoint.bin")
+    if method in RL and os.path.exists(checkpoint):
+        cmd += ["--resume", folder]
+    else:
+        cmd += ["--overwrite"]
+    return cmd + list(extra)
+
+
+def read_fraction(folder):
+    try:
+        with open(os.path.join(folder, "progress.json")) as f:
+            return float(json.load(f).get("fraction", 0.0))
+    except (OSError, ValueError, TypeError):
+        return 0.0
+
+
+def tail(path, lines=15):
+    try:
+        with open(path, errors="replace") as f:
+            return "".join(f.readlines()[-lines:])
+    except OSError:
+        return "(no log)"
+
+
+def draw(done, total, fractions, failed, started):
+    frac = (done + sum(fractions)) / max(total, 1)
+    width = 30
+    bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
+    elapsed = time.time() - started
+    msg = (f"\r[{bar}] {100 * frac:5.1f}%  {done}/{total} runs done, {len(fractions)} running,"
+           f" {failed} failed, {elapsed / 60:.1f} min")
+    sys.stderr.write(msg)
+    sys.stderr.flush()
+
+
+def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    extra = []
+    if "--" in argv:
+        i = argv.index("--")
+        argv, extra = argv[:i], argv[i + 1:]
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--tasks", default="drawer,push,nav")
+    p.add_argument("--methods", default="bc,dagger,critiq,sac,retry")
+    p.add_argument("--seeds", default="0,1,2")
+    p.add_argument("--out", required=True, help="sweep folder (one run folder per run inside)")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time")
+    p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
+    p.add_argument("--imitation-flags", default="", help="extra flags for critiq_train only")
+    p.add_argument("--rl-flags", default="", help="extra flags for retry_train only")
+    args = p.parse_args(argv)
+    tasks = [t for t in args.tasks.split(",") if t]
+    methods = [m for m in args.methods.split(",") if m]
+    seeds = [int(s) for s in args.seeds.split(",") if s]
+    for m in methods:
+        if m not in IMITATION | RL:
+            p.error(f"unknown method '{m}' (expected {', '.join(sorted(IMITATION | RL))})")
+    if args.jobs < 1:
+        p.error("--jobs must be >= 1")
+    os.makedirs(args.out, exist_ok=True)
+
+    todo, skipped = [], 0
+    for task in tasks:
+        for method in methods:
+            for seed in seeds:
+                folder = os.path.join(args.out, run_name(task, method, seed))
+                if os.path.exists(os.path.join(folder, "final.json")):
+                    skipped += 1
+                    continue
+                todo.append((task, method, seed, folder))
+    total = len(todo)
+    if skipped:
+        sys.stderr.write(f"sweep: {skipped} runs already done, skipped\n")
+    started = time.time()
+    running, failures, done = [], [], 0
+    while todo or running:
+        while todo and len(running) < args.jobs:
+            task, method, seed, folder = todo.pop(0)
+            os.makedirs(folder, exist_ok=True)
+            cmd = command(args.build, task, method, seed, folder, extra, args.imitation_flags,
+                          args.rl_flags)
+            log = open(os.path.join(folder, "log.txt"), "a")
+            log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
+            log.flush()
+            try:
+                proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+            except OSError as e:
+                log.write(f"cannot start: {e}\n")
+                log.close()
+                failures.append((folder, f"cannot start: {e}"))
+                done += 1
+                continue
+            running.append((proc, folder, log))
+        time.sleep(0.5)
+        still = []
+        for proc, folder, log in running:
+            rc = proc.poll()
+            if rc is None:
+                still.append((proc, folder, log))
+                continue
+            log.close()
+            done += 1
+            if rc != 0 or not os.path.exists(os.path.join(folder, "final.json")):
+                failures.append((folder, tail(os.path.join(folder, "log.txt"))))
+                sys.stderr.write(f"\nsweep: {os.path.basename(folder)} failed (exit {rc}):\n"
+                                 f"{failures[-1][1]}\n")
+        running = still
+        draw(done, total, [read_fraction(f) for _, f, _ in running], len(failures), started)
+    sys.stderr.write("\n")
+    minutes = (time.time() - started) / 60
+    print(f"sweep: {total - len(failures)}/{total} runs finished, {skipped} skipped, "
+          f"{len(failures)} failed, {minutes:.1f} min")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""The report on small synthetic run folders: values read back, figures written, bad folders
+reported by name and skipped."""
+import json
+import os
+
+import pytest
+
+import report
+
+HEADER = ("iteration,wall_time_s,env_steps,teacher_queries,dataset_size,loss/imitation,"
+          "eval/val_success,eval/val_exploration_level\n")
+
+
+def make_run(root, name, success, queries=100, rows=3, csv=True):
+    folder = root / name
+    folder.mkdir()
+    final = {"success_rate": success, "exploration_level": 2, "teacher_queries": queries,
+             "train_wall_time_s": 120.0,
+             "success_by_needed": {"episodes": [10, 50, 40], "successes": [0, 50, 20]}}
+    (folder / "final.json").write_text(json.dumps(final))
+    if csv:
+        lines = [f"{i},{10 * i},{100 * i},{queries},{queries},0.1,{success},{min(i, 2)}\n"
+                 for i in range(rows)]
+        (folder / "metrics.csv").write_text(HEADER + "".join(lines))
+    return folder
+
+
+def test_table_values_and_figures(tmp_path):
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    for seed, s in enumerate([0.5, 0.7, 0.9]):
+        make_run(sweep, f"drawer__critiq__{seed}", s)
+        make_run(sweep, f"drawer__dagger__{seed}", 0.0, queries=1000)
+    out = tmp_path / "report"
+    assert report.main([str(sweep), "--out", str(out)]) == 0
+    md = (out / "results.md").read_text()
+    # mean 0.7, sd 0.2, t(2) = 4.303: half-width 4.303 * 0.2 / sqrt(3) = 0.50
+    assert "| drawer | critiq | 3 | 0.70 ± 0.50 | 0.50, 0.70, 0.90 |" in md
+    assert "| drawer | dagger | 3 | 0.00 ± 0.00 |" in md
+    assert md.index("dagger") < md.index("critiq")  # the paper's method order
+    for f in ("success.png", "exploration_over_time.png", "learning_curves_time.png",
+              "learning_curves_steps.png", "teacher_queries.png", "dataset_size.png",
+              "aliasing_error.png", "success_by_needed.png"):
+        assert (out / f).stat().st_size > 1000, f
+
+
+def test_ci95():
+    assert report.ci95([1.0]) == (1.0, 0.0)
+    mean, half = report.ci95([0.0, 1.0])
+    assert mean == pytest.approx(0.5)
+    assert half == pytest.approx(12.706 * 0.70710678 / 1.41421356, rel=1e-4)
+
+
+def test_bad_run_folders_are_reported_and_skipped(tmp_path, capsys):
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    make_run(sweep, "push__bc__0", 0.3)
+    bad_csv = make_run(sweep, "push__bc__1", 0.4)
+    with open(bad_csv / "metrics.csv", "a") as f:
+        f.write("3,30,300")  # truncated last line
+    (sweep / "push__bc__2").mkdir()  # no final.json
+    broken = sweep / "push__bc__3"
+    broken.mkdir()
+    (broken / "final.json").write_text('{"success_rate": 0.')  # truncated JSON
+    out = tmp_path / "report"
+    assert report.main([str(sweep), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "push__bc__1: metrics.csv unreadable" in err
+    assert "push__bc__2: no usable final.json" in err
+    assert "push__bc__3: no usable final.json" in err
+    md = (out / "results.md").read_text()
+    assert "| push | bc | 2 | 0.35 ±" in md  # runs 0 and 1 count; 2 and 3 do not
+    assert "skipped: push__bc__2" in md
+
+
+def test_no_usable_runs_is_an_error(tmp_path):
+    (tmp_path / "x__y__0").mkdir()
+    with pytest.raises(SystemExit):
+        report.main([str(tmp_path)])

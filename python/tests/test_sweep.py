@@ -1,0 +1,71 @@
+"""The sweep launcher on a tiny real sweep: runs, skips finished runs, survives a failing run."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from conftest import BUILD, ROOT
+
+import sweep
+
+SWEEP = os.path.join(ROOT, "python", "analysis", "sweep.py")
+TINY = ["--hidden", "16", "--bc-steps", "50", "--train-steps", "20", "--disc-steps", "20",
+        "--iterations", "1", "--rollouts", "2", "--val-episodes", "2", "--eval-episodes", "3"]
+
+needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "critiq_train")),
+                                 reason="build/critiq_train not built")
+
+
+def run_sweep(out, *args):
+    cmd = [sys.executable, SWEEP, "--out", str(out), "--jobs", "2", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+
+
+@needs_build
+def test_tiny_sweep_runs_then_skips(tmp_path):
+    r = run_sweep(tmp_path, "--tasks", "coin", "--methods", "bc,critiq", "--seeds", "0,1",
+                  "--", *TINY)
+    assert r.returncode == 0, r.stderr
+    for m in ("bc", "critiq"):
+        for s in (0, 1):
+            final = json.load(open(tmp_path / f"coin__{m}__{s}" / "final.json"))
+            assert final["method"] == m and final["seed"] == s
+            assert 0.0 <= final["success_rate"] <= 1.0
+    assert "4/4 runs finished" in r.stdout
+    again = run_sweep(tmp_path, "--tasks", "coin", "--methods", "bc,critiq", "--seeds", "0,1",
+                      "--", *TINY)
+    assert again.returncode == 0
+    assert "4 runs already done, skipped" in again.stderr
+    assert "0/0 runs finished, 4 skipped" in again.stdout
+
+
+@needs_build
+def test_a_failing_run_is_reported_and_the_rest_finish(tmp_path):
+    # --options 6 is valid for coin (2..6) and not for push (2..5).
+    r = run_sweep(tmp_path, "--tasks", "coin,push", "--methods", "bc", "--seeds", "0",
+                  "--", *TINY, "--options", "6")
+    assert r.returncode == 1
+    assert "push__bc__0 failed" in r.stderr
+    assert "number of options must be in 2..5" in r.stderr  # the log's tail
+    assert (tmp_path / "coin__bc__0" / "final.json").exists()
+    assert not (tmp_path / "push__bc__0" / "final.json").exists()
+
+
+def test_resume_when_a_checkpoint_exists(tmp_path):
+    folder = tmp_path / "drawer__retry__0"
+    folder.mkdir()
+    cmd = sweep.command("build", "drawer", "retry", 0, str(folder), [], "", "")
+    assert "--overwrite" in cmd and "--resume" not in cmd
+    (folder / "checkpoint.bin").write_bytes(b"x")
+    cmd = sweep.command("build", "drawer", "retry", 0, str(folder), [], "", "")
+    assert cmd[cmd.index("--resume") + 1] == str(folder)
+    assert "--overwrite" not in cmd
+    assert sweep.command("b", "coin", "bc", 3, "f", ["--demos", "5"], "--lr 0.01", "")[-2:] == [
+        "--demos", "5"]
+
+
+def test_unknown_method_is_refused(tmp_path):
+    r = run_sweep(tmp_path, "--methods", "bc,gail")
+    assert r.returncode == 2
+    assert "unknown method 'gail'" in r.stderr
