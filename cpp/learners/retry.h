@@ -96,6 +96,7 @@ struct RetryRow {
 };
 
 struct RetryResult {
+  RetryConfig config;   // the settings the run used (the checkpoint's on resume)
   StudentNet student;   // the best round's actor on validation (PolicyHead::kTanhGaussian)
   int best_round = 0;
   std::vector<RetryRow> rows;

@@ -1,0 +1,107 @@
+// build/bench_sac: SAC training throughput on Pendulum, one thread, through the same TrainRetry
+// the binaries run (env step, action sampling, replay, one update per step), plus the bare
+// update rate. Prints a table, then one line of JSON.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "cli.h"
+#include "retry.h"
+#include "sac.h"
+
+namespace {
+
+// Updates per second of SacAgent::Update on a fixed random batch (median of 5 rounds).
+double UpdateRate(const std::vector<int>& hidden, int batch, double seconds) {
+  using Clock = std::chrono::steady_clock;
+  critiq::Rng rng(1);
+  critiq::SacConfig sc;
+  sc.hidden = hidden;
+  critiq::SacAgent agent(3, 1, sc, rng);
+  critiq::ReplayBuffer buf(3, 1, 4096);
+  for (int i = 0; i < 4096; ++i) {
+    const float o[3] = {static_cast<float>(rng.Uniform(-1, 1)), static_cast<float>(rng.Uniform(-1, 1)),
+                        static_cast<float>(rng.Uniform(-8, 8))};
+    const float a = static_cast<float>(rng.Uniform(-1, 1));
+    buf.Add(o, &a, static_cast<float>(-rng.Uniform(0, 16)), o, false);
+  }
+  critiq::TransitionBatch tb;
+  buf.Sample(rng, batch, &tb);
+  agent.Update(tb, rng);
+  std::vector<double> rates;
+  for (int round = 0; round < 5; ++round) {
+    int64_t n = 0;
+    const auto t0 = Clock::now();
+    double elapsed = 0.0;
+    while (elapsed < seconds / 5) {
+      for (int k = 0; k < 20; ++k) agent.Update(tb, rng);
+      n += 20;
+      elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+    }
+    rates.push_back(n / elapsed);
+  }
+  std::sort(rates.begin(), rates.end());
+  return rates[2];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app("Benchmark SAC on Pendulum: env steps/s with one update per step, one thread.");
+  int64_t steps = 10000;
+  int64_t warmup = 100;
+  int batch = 256;
+  std::vector<int> hidden = {64, 64};
+  double seconds = 2.0;
+  uint64_t seed = 0;
+  app.add_option("--steps", steps, "env steps of the training run")->check(CLI::Range(int64_t{1}, int64_t{100000000}))->capture_default_str();
+  app.add_option("--warmup", warmup, "random-action steps before updates start (SB3's learning_starts)")->capture_default_str();
+  app.add_option("--batch", batch, "minibatch size")->check(CLI::Range(1, 1 << 16))->capture_default_str();
+  app.add_option("--hidden", hidden, "hidden sizes of actor and critics")->delimiter(',')->capture_default_str();
+  app.add_option("--seconds", seconds, "time for the bare update measurement")->check(CLI::Range(0.001, 3600.0))->capture_default_str();
+  app.add_option("--seed", seed, "training seed")->capture_default_str();
+
+  return critiq::RunMain(app, argc, argv, [&]() {
+    critiq::RetryConfig c;
+    c.task = "pendulum";
+    c.method = "sac";
+    c.seed = seed;
+    c.steps = steps;
+    c.rounds = 1;
+    c.lanes = 1;
+    c.chunk = 1;
+    c.warmup = std::min(warmup, steps);
+    c.updates_per_step = 1.0;
+    c.batch = batch;
+    c.buffer = std::max<int64_t>(steps, 1);
+    c.normalize = false;
+    c.sac.hidden = hidden;
+    c.sac.actor_lr = c.sac.critic_lr = c.sac.alpha_lr = 1e-3f;
+    c.val_episodes = 1;
+    c.eval_episodes = 1;
+    c.threads = 1;
+    critiq::RunOptions run;
+    run.progress = false;
+    const critiq::RetryResult r = critiq::TrainRetry(c, "", run);
+    const critiq::RetryRow& row = r.rows.back();
+    const double steps_per_s = r.env_steps / row.time_train_s;
+    const double update_rate = UpdateRate(hidden, batch, seconds);
+    std::string net;
+    for (size_t i = 0; i < hidden.size(); ++i) net += (i ? "x" : "") + std::to_string(hidden[i]);
+    std::printf("%-10s %6s %8s %10s %14s %12s %14s\n", "net", "batch", "steps", "train s",
+                "env steps/s", "update share", "bare updates/s");
+    std::printf("%-10s %6d %8lld %10.2f %14.0f %11.0f%% %14.0f\n", net.c_str(), batch,
+                static_cast<long long>(r.env_steps), row.time_train_s, steps_per_s,
+                100.0 * row.time_update_s / row.time_train_s, update_rate);
+    const nlohmann::json j = {{"bench", "sac_pendulum"}, {"net", net}, {"batch", batch},
+                              {"threads", 1}, {"steps", r.env_steps}, {"warmup", c.warmup},
+                              {"updates", r.updates}, {"train_s", row.time_train_s},
+                              {"env_steps_per_s", steps_per_s}, {"bare_updates_per_s", update_rate},
+                              {"final_return", r.test.mean_return}};
+    std::printf("%s\n", j.dump().c_str());
+    return 0;
+  });
+}
