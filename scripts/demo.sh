@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Sets up, builds, and runs the main job on a small budget: each task's teacher evaluated over
-# 100 fixed-seed episodes (plain and from perturbed starts) beside a random policy.
+# The main job on a small budget: sets up and builds, evaluates every task's teacher (plain and
+# from perturbed starts) beside a random policy, trains BC and CritiQ on drawer (a few minutes),
+# prints their evaluations side by side and draws the figures of these runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -8,11 +9,15 @@ scripts/build.sh
 out=${1:-runs/demo}
 mkdir -p "$out"
 for task in drawer push nav; do
-  for policy in teacher random; do
-    build/evaluate --task "$task" --policy "$policy" --episodes 100 --seed 0 --quiet \
-      --out "$out/${task}__${policy}__0" --overwrite
-  done
+  build/evaluate --task "$task" --policy teacher --episodes 100 --seed 0 --quiet \
+    --out "$out/${task}__teacher__0" --overwrite
   build/evaluate --task "$task" --policy teacher --episodes 100 --seed 1 --random-start-steps 30 \
-    --quiet --out "$out/${task}__teacher_perturbed__1" --overwrite
+    --quiet --out "$out/${task}__teacher-perturbed__1" --overwrite
+  build/evaluate --task "$task" --policy random --episodes 100 --seed 0 --quiet \
+    --out "$out/${task}__random__0" --overwrite
 done
-echo "results in $out/*/final.json"
+for method in bc critiq; do
+  build/critiq_train --task drawer --method "$method" --seed 0 --iterations 10 \
+    --out "$out/drawer__${method}__0" --overwrite
+done
+python3 python/analysis/report.py "$out" --out "$out/report"
