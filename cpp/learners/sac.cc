@@ -9,6 +9,10 @@
 #include <ostream>
 #include <stdexcept>
 
+#if defined(__AVX__)
+#include <immintrin.h>
+#endif
+
 namespace critiq {
 namespace {
 
@@ -51,6 +55,50 @@ void Get(std::istream& in, T* v, const std::string& source) {
   in.read(reinterpret_cast<char*>(v), sizeof(T));
   if (in.gcount() != static_cast<std::streamsize>(sizeof(T))) {
     throw std::runtime_error("cannot load SAC state from '" + source + "': truncated");
+  }
+}
+
+// dz = dy where z > 0, else 0 (ReLU's backward), eight lanes at a time.
+void ReluMask(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::MatrixXf* dz) {
+  dz->resize(z.rows(), z.cols());
+  const int64_t n = z.size();
+  const float* zp = z.data();
+  const float* g = dy.data();
+  float* d = dz->data();
+  int64_t i = 0;
+#if defined(__AVX__)
+  const __m256 zero = _mm256_setzero_ps();
+  for (; i + 8 <= n; i += 8) {
+    const __m256 positive = _mm256_cmp_ps(_mm256_loadu_ps(zp + i), zero, _CMP_GT_OQ);
+    _mm256_storeu_ps(d + i, _mm256_and_ps(positive, _mm256_loadu_ps(g + i)));
+  }
+#endif
+  for (; i < n; ++i) d[i] = zp[i] > 0.f ? g[i] : 0.f;
+}
+
+// d Q / d action for the last Forward of a critic whose input is [obs; action], without the
+// parameter gradients Mlp::Backward would also form (half its work). Writes (A, B) into `da`;
+// s0 and s1 are scratch.
+void CriticActionGradient(const Mlp& q, const Eigen::MatrixXf& dq, int act_dim, Eigen::MatrixXf* s0,
+                          Eigen::MatrixXf* s1, Eigen::MatrixXf* da) {
+  const Eigen::MatrixXf* grad = &dq;  // d Q / d (output of layer i)
+  auto spare = [&]() { return grad == s0 ? s1 : s0; };
+  for (int i = q.num_layers() - 1; i >= 0; --i) {
+    const DenseLayer& l = q.layer(i);
+    if (l.act == Activation::kRelu) {
+      Eigen::MatrixXf* m = spare();
+      ReluMask(l.z, *grad, m);
+      grad = m;
+    } else if (l.act != Activation::kNone) {
+      throw std::logic_error("CriticActionGradient: ReLU hidden layers only");
+    }
+    if (i == 0) {
+      da->noalias() = l.w.rightCols(act_dim).transpose() * *grad;
+    } else {
+      Eigen::MatrixXf* out = spare();
+      out->noalias() = l.w.transpose() * *grad;
+      grad = out;
+    }
   }
 }
 
@@ -215,7 +263,7 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
   q2_opt_.Step(q2_);
 
   // 3. Actor: alpha log pi(a|s) - min Q(s, a) with a = tanh(mean + std eps), against the
-  // updated critics (as SB3). The critics' parameter gradients from this pass are not used.
+  // updated critics (as SB3); only d Q / d a is propagated through them.
   const Eigen::MatrixXf& head = actor_.Forward(batch.obs);
   SampleFromHead(head, rng);
   q_in_.topRows(d) = batch.obs;
@@ -235,14 +283,14 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
   }
   st.actor_loss = actor_sum / n;
   st.entropy = -logp_sum / n;
-  const Eigen::MatrixXf& dx1 = q1_.Backward(dq1_);
-  const Eigen::MatrixXf& dx2 = q2_.Backward(dq2_);
+  CriticActionGradient(q1_, dq1_, a, &scratch0_, &scratch1_, &da1_);
+  CriticActionGradient(q2_, dq2_, a, &scratch0_, &scratch1_, &da2_);
   const float lo = config_.log_std_min, hi = config_.log_std_max;
   for (int b = 0; b < n; ++b) {
     for (int i = 0; i < a; ++i) {
       const float act = pi_action_(i, b);
       // d/du of the loss: through Q via tanh' = 1 - a^2, and alpha x d log pi / du = 2 a.
-      const float du = (dx1(d + i, b) + dx2(d + i, b)) * (1.f - act * act) + alpha * inv_n * 2.f * act;
+      const float du = (da1_(i, b) + da2_(i, b)) * (1.f - act * act) + alpha * inv_n * 2.f * act;
       dhead_(i, b) = du;
       const float raw = head(a + i, b);
       const bool clamped = raw < lo || raw > hi;

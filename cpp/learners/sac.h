@@ -104,6 +104,8 @@ class SacAgent {
   Eigen::MatrixXf target_;     // (1, B) soft Bellman target
   Eigen::MatrixXf dq1_, dq2_;  // (1, B) d loss / d Q
   Eigen::MatrixXf dhead_;      // (2A, B) d actor loss / d [mean, log_std]
+  Eigen::MatrixXf da1_, da2_;  // (A, B) d actor loss / d a through Q1 and Q2
+  Eigen::MatrixXf scratch0_, scratch1_;  // (hidden, B) back-propagation through a critic
 };
 
 }  // namespace critiq

@@ -59,14 +59,22 @@ def tail(path, lines=15):
         return "(no log)"
 
 
-def draw(done, total, fractions, failed, started):
+_last_draw = [0.0]
+
+
+def draw(done, total, fractions, failed, started, force=False):
+    # A live bar on a terminal; into a log, a line every 30 s.
+    tty = sys.stderr.isatty()
+    if not tty and not force and time.time() - _last_draw[0] < 30:
+        return
+    _last_draw[0] = time.time()
     frac = (done + sum(fractions)) / max(total, 1)
     width = 30
     bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
     elapsed = time.time() - started
     msg = (f"\r[{bar}] {100 * frac:5.1f}%  {done}/{total} runs done, {len(fractions)} running,"
            f" {failed} failed, {elapsed / 60:.1f} min")
-    sys.stderr.write(msg)
+    sys.stderr.write(msg if tty else msg[1:] + "\n")
     sys.stderr.flush()
 
 
@@ -141,8 +149,10 @@ def main(argv=None):
                 failures.append((folder, tail(os.path.join(folder, "log.txt"))))
                 sys.stderr.write(f"\nsweep: {os.path.basename(folder)} failed (exit {rc}):\n"
                                  f"{failures[-1][1]}\n")
+        finished = len(still) != len(running)
         running = still
-        draw(done, total, [read_fraction(f) for _, f, _ in running], len(failures), started)
+        draw(done, total, [read_fraction(f) for _, f, _ in running], len(failures), started,
+             force=finished)
     sys.stderr.write("\n")
     minutes = (time.time() - started) / 60
     print(f"sweep: {total - len(failures)}/{total} runs finished, {skipped} skipped, "
