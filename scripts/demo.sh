@@ -17,7 +17,7 @@ for task in drawer push nav; do
     --out "$out/${task}__random__0" --overwrite
 done
 for method in bc critiq; do
-  build/critiq_train --task drawer --method "$method" --seed 0 --iterations 10 \
+  build/critiq_train --task drawer --method "$method" --seed 0 \
     --out "$out/drawer__${method}__0" --overwrite
 done
 python3 python/analysis/report.py "$out" --out "$out/report"

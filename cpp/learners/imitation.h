@@ -21,7 +21,7 @@ struct ImitationConfig {
   std::string models_dir;           // empty = the default models directory
   // Data.
   int demos = 30;                   // teacher demonstrations for BC (the start of every method)
-  int iterations = 15;              // DAgger / CritiQ iterations after BC
+  int iterations = 10;              // DAgger / CritiQ iterations after BC
   int rollouts = 20;                // student episodes per iteration
   int horizon = 0;                  // steps per demonstration and rollout; 0 = the task's
                                     // evaluation horizon, so training sees the test's budget
