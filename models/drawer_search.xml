@@ -14,7 +14,7 @@
   <worldbody>
     <light name="top" pos="0 0.3 3" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="2 2 0.1" rgba="0.8 0.8 0.75 1" contype="1" conaffinity="4"/>
-    <camera name="view" pos="1.6 -0.6 1.3" xyaxes="0.45 0.89 0 -0.35 0.18 0.92"/>
+    <camera name="view" pos="1.4 -1.2 1.6" xyaxes="0.757 0.654 0 -0.272 0.315 0.909"/>
     <!-- @OPTIONS@ -->
   </worldbody>
 </mujoco>

@@ -14,7 +14,7 @@
   <worldbody>
     <light name="top" pos="0 0.5 3" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="2 2 0.1" rgba="0.8 0.8 0.75 1" contype="1" conaffinity="4"/>
-    <camera name="view" pos="0 0.15 1.6" xyaxes="1 0 0 0 0.8 0.6"/>
+    <camera name="view" pos="0.5 1.35 1.15" xyaxes="-0.825 0.565 0 -0.379 -0.553 0.742"/>
     <body name="table" pos="0 0.85 0.15">
       <geom name="table" type="box" size="0.45 0.3 0.15" contype="1" conaffinity="6" friction="0.3 0.005 0.0001" rgba="0.6 0.5 0.4 1"/>
     </body>

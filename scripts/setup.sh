@@ -4,7 +4,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 debs=(build-essential cmake ninja-build pkg-config libmujoco-dev libqhull-dev libeigen3-dev
-      libosmesa6-dev libgtest-dev libcli11-dev nlohmann-json3-dev libpng-dev)
+      libosmesa6-dev libgtest-dev libcli11-dev nlohmann-json3-dev libpng-dev ffmpeg)
 missing=()
 for p in "${debs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

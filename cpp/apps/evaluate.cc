@@ -1,4 +1,5 @@
 // build/evaluate: runs a policy for fixed-seed episodes on a task and writes DIR/final.json.
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <memory>
@@ -6,7 +7,10 @@
 
 #include "cli.h"
 #include "evaluation.h"
+#include "noisy_policy.h"
+#include "perturbation.h"
 #include "policy.h"
+#include "recorder.h"
 #include "run_io.h"
 #include "student.h"
 #include "tasks.h"
@@ -35,7 +39,17 @@ int main(int argc, char** argv) {
   int trace_episodes = 5;
   app.add_option("--trace", trace, "write a CSV of every step (student observation, action, reward) of the first episodes");
   app.add_option("--trace-episodes", trace_episodes, "episodes in --trace")->capture_default_str();
-  app.add_flag("--overwrite", overwrite, "replace an existing final.json in --out");
+  std::string perturb;
+  app.add_option("--perturb", perturb,
+                 "changed dynamics, KEY=VALUE,...: factors drawer_friction, drawer_damping, block_mass, "
+                 "block_friction, actuator_gain; obs_noise (std, absolute)");
+  RecordOptions rec;
+  app.add_option("--render", rec.dir, "write PNG frames (and an MP4 per episode with ffmpeg) of the first episodes to DIR");
+  app.add_option("--render-episodes", rec.episodes, "episodes to render")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--render-every", rec.every, "a frame every N steps")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--width", rec.width, "frame width (pixels)")->check(CLI::Range(1, 8192))->capture_default_str();
+  app.add_option("--height", rec.height, "frame height (pixels)")->check(CLI::Range(1, 8192))->capture_default_str();
+  app.add_flag("--overwrite", overwrite, "replace an existing final.json in --out (and frames in --render)");
   app.add_flag("--quiet", quiet, "no progress lines");
 
   return RunMain(app, argc, argv, [&]() {
@@ -56,6 +70,12 @@ int main(int argc, char** argv) {
     eo.models_dir = models;
     std::unique_ptr<Env> env = MakeEnv(task, eo);
     std::unique_ptr<Teacher> teacher = MakeTeacher(task, env->num_options());
+    auto* mujoco_env = dynamic_cast<MujocoEnv*>(env.get());
+    const Perturbation perturbation = perturb.empty() ? Perturbation() : ParsePerturbation(perturb, task);
+    if (perturbation.ChangesModel()) {
+      if (!mujoco_env) throw std::runtime_error("--perturb: task " + task + " has no MuJoCo model");
+      perturbation.Apply(mujoco_env->mutable_model());
+    }
     std::unique_ptr<Policy> policy;
     if (policy_name == "teacher") policy = std::make_unique<TeacherPolicy>(*teacher);
     if (policy_name == "random") policy = std::make_unique<RandomPolicy>(env->action_dim());
@@ -68,6 +88,16 @@ int main(int argc, char** argv) {
       }
       policy = std::make_unique<MlpStudentPolicy>(student);
     }
+    // Observation noise: the same policy behind a wrapper that perturbs the view it reads.
+    std::unique_ptr<Policy> noisy;
+    if (perturbation.obs_noise > 0.0) {
+      if (policy_name == "teacher") {
+        noisy = std::make_unique<NoisyTeacherPolicy>(*teacher, perturbation.obs_noise);
+      } else {
+        noisy = std::make_unique<NoisyStudentPolicy>(dynamic_cast<StudentPolicy&>(*policy),
+                                                     perturbation.obs_noise);
+      }
+    }
 
     EvalOptions opt;
     opt.episodes = episodes;
@@ -75,6 +105,15 @@ int main(int argc, char** argv) {
     opt.horizon = horizon;
     opt.random_start_steps = random_start;
     opt.progress = !quiet;
+    std::unique_ptr<EpisodeRecorder> recorder;
+    if (!rec.dir.empty()) {
+      if (!mujoco_env) throw std::runtime_error("--render: task " + task + " has no MuJoCo scene");
+      rec.episodes = std::min(rec.episodes, episodes);
+      rec.overwrite = overwrite;
+      recorder = std::make_unique<EpisodeRecorder>(*mujoco_env, rec);
+      if (!recorder->encodes_mp4()) std::fprintf(stderr, "note: ffmpeg is not on PATH: PNG frames only, no MP4\n");
+      opt.on_reset = [&](int ep, const Env&) { recorder->OnReset(ep); };
+    }
     std::ofstream trace_out;
     if (!trace.empty()) {
       trace_out.open(trace, std::ios::trunc);
@@ -83,8 +122,10 @@ int main(int argc, char** argv) {
       for (int i = 0; i < env->action_dim(); ++i) trace_out << ",action/" << i;
       for (int i = 0; i < env->student_obs_dim(); ++i) trace_out << ",obs/" << i;
       trace_out << "\n";
-      opt.on_step = [&](int ep, const Env& e, const float* a, const StepResult& sr) {
-        if (ep >= trace_episodes) return;
+    }
+    opt.on_step = [&](int ep, const Env& e, const float* a, const StepResult& sr) {
+      if (recorder) recorder->OnStep(ep);
+      if (trace_out.is_open() && ep < trace_episodes) {
         StudentObs so;
         e.StudentObservation(&so);
         trace_out << ep << ',' << e.steps() << ',' << e.context() << ',' << e.num_tried() << ','
@@ -92,9 +133,9 @@ int main(int argc, char** argv) {
         for (int i = 0; i < e.action_dim(); ++i) trace_out << ',' << a[i];
         for (int i = 0; i < so.x.size(); ++i) trace_out << ',' << so.x[i];
         trace_out << '\n';
-      };
-    }
-    const EvalResult r = Evaluate(*env, *policy, opt);
+      }
+    };
+    const EvalResult r = Evaluate(*env, noisy ? *noisy : *policy, opt);
 
     nlohmann::json j;
     j["task"] = task;
@@ -103,12 +144,20 @@ int main(int argc, char** argv) {
     j["options"] = env->num_options();
     j["horizon"] = horizon > 0 ? horizon : env->eval_horizon();
     j["random_start_steps"] = random_start;
+    j["perturb"] = nlohmann::json::object();
+    for (const auto& [key, value] : perturbation.Changed()) j["perturb"][key] = value;
     j.update(EvalToJson(r));
     std::printf("%s %s seed=%llu episodes=%d success=%.3f return=%.2f length=%.1f "
-                "exploration=%d diverged=%d steps/s=%.0f\n",
+                "exploration=%d diverged=%d steps/s=%.0f%s%s\n",
                 task.c_str(), policy_name.c_str(), static_cast<unsigned long long>(seed),
                 r.episodes, r.success_rate, r.mean_return, r.mean_length, r.exploration_level,
-                r.diverged_episodes, r.env_steps / std::max(1e-9, r.wall_time_s));
+                r.diverged_episodes, r.env_steps / std::max(1e-9, r.wall_time_s),
+                perturb.empty() ? "" : " perturb=", perturb.c_str());
+    if (recorder && !quiet) {
+      std::fprintf(stderr, "rendered %d frames to %s (%.1f ms render + %.1f ms PNG per frame)%s\n",
+                   recorder->frames(), rec.dir.c_str(), recorder->mean_render_ms(),
+                   recorder->mean_write_ms(), recorder->encodes_mp4() ? ", an MP4 per episode" : "");
+    }
     if (!out.empty()) WriteJsonAtomic(out + "/final.json", j);
     return 0;
   });

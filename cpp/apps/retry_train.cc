@@ -84,8 +84,7 @@ int main(int argc, char** argv) {
         }
       }
       out = resume;
-      run.resume = true;
-      ReadCheckpointConfig(out);  // a truncated or foreign checkpoint fails here, by name
+      run.resume = true;  // a missing, truncated or foreign checkpoint fails by name
     } else {
       for (const char* f : {"--task", "--method", "--out"}) {
         if (app.count(f) == 0) throw std::runtime_error(std::string(f) + " is required (or --resume DIR)");

@@ -1,6 +1,7 @@
 // The evaluation loop shared by `evaluate`, `critiq_train` and `retry_train`.
 #include "evaluation.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 
@@ -22,6 +23,9 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& opt) {
   r.context_episodes.assign(n, 0);
   r.context_successes.assign(n, 0);
   std::vector<float> action(env.action_dim());
+  std::vector<std::vector<int>> orders(opt.episodes);
+  std::vector<int> goals(opt.episodes, 0);
+  std::vector<bool> succeeded(opt.episodes, false);
   std::vector<uint8_t> before(n);
   int successes = 0;
   double total_return = 0.0;
@@ -33,14 +37,13 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& opt) {
   for (int ep = 0; ep < opt.episodes; ++ep) {
     const uint64_t seed = EpisodeSeed(opt.seed, ep);
     env.Reset(seed);
+    if (opt.on_reset) opt.on_reset(ep, env);
     Rng rng = Rng::Stream(seed, 2);  // the policy's and the perturbation's randomness
-    int order = 0, goal_rank = 0;
+    std::vector<int>& order = orders[ep];  // options in the order this episode tried them
     double ret = 0.0;
     StepResult sr;
     for (int i = 0; i < n; ++i) {
-      if (!env.tried()[i]) continue;
-      ++order;
-      if (i == env.context()) goal_rank = order;
+      if (env.tried()[i]) order.push_back(i);
     }
     while (!env.done()) {
       if (env.steps() < opt.random_start_steps) {
@@ -53,20 +56,17 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& opt) {
       ret += sr.reward;
       if (opt.on_step) opt.on_step(ep, env, action.data(), sr);
       for (int i = 0; i < n; ++i) {
-        if (!before[i] && env.tried()[i]) {
-          ++order;
-          if (i == env.context()) goal_rank = order;
-        }
+        if (!before[i] && env.tried()[i]) order.push_back(i);
       }
     }
     const int tried = env.num_tried();
     r.explored_histogram[tried] += 1;
     r.exploration_level = std::max(r.exploration_level, tried);
-    r.needed_episodes[goal_rank] += 1;
+    goals[ep] = env.context();
+    succeeded[ep] = sr.success;
     if (n > 0) r.context_episodes[env.context()] += 1;
     if (sr.success) {
       ++successes;
-      r.needed_successes[goal_rank] += 1;
       if (n > 0) r.context_successes[env.context()] += 1;
     }
     if (sr.diverged) ++r.diverged_episodes;
@@ -82,6 +82,32 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& opt) {
     }
   }
   env.set_horizon(saved_horizon);
+  // The policy's search order: options by their mean position in the episodes that tried them
+  // (never tried: last). An episode "needs" k options when its goal is k-th in that order, so
+  // failures count too.
+  std::vector<double> mean_pos(n, 1e9);
+  for (int i = 0; i < n; ++i) {
+    double sum = 0.0;
+    int count = 0;
+    for (const auto& o : orders) {
+      const auto it = std::find(o.begin(), o.end(), i);
+      if (it != o.end()) {
+        sum += static_cast<double>(it - o.begin());
+        ++count;
+      }
+    }
+    if (count > 0) mean_pos[i] = sum / count;
+  }
+  r.search_order.resize(n);
+  for (int i = 0; i < n; ++i) r.search_order[i] = i;
+  std::stable_sort(r.search_order.begin(), r.search_order.end(),
+                   [&](int a, int b) { return mean_pos[a] < mean_pos[b]; });
+  for (int ep = 0; ep < opt.episodes && n > 0; ++ep) {
+    const auto pos = std::find(r.search_order.begin(), r.search_order.end(), goals[ep]);
+    const int needed = 1 + static_cast<int>(pos - r.search_order.begin());
+    r.needed_episodes[needed] += 1;
+    if (succeeded[ep]) r.needed_successes[needed] += 1;
+  }
   const double e = std::max(1, opt.episodes);
   r.success_rate = successes / e;
   r.mean_return = total_return / e;
@@ -99,6 +125,7 @@ nlohmann::json EvalToJson(const EvalResult& r) {
   j["mean_length"] = r.mean_length;
   j["explored_histogram"] = r.explored_histogram;
   j["exploration_level"] = r.exploration_level;
+  j["search_order"] = r.search_order;
   j["success_by_needed"] = {{"episodes", r.needed_episodes}, {"successes", r.needed_successes}};
   j["success_by_context"] = {{"episodes", r.context_episodes},
                              {"successes", r.context_successes}};

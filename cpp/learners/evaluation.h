@@ -22,6 +22,8 @@ struct EvalOptions {
   // Called after every step of every episode (traces of rollouts); may be empty.
   std::function<void(int episode, const Env& env, const float* action, const StepResult& r)>
       on_step;
+  // Called after every episode's reset, before its first step (rendering); may be empty.
+  std::function<void(int episode, const Env& env)> on_reset;
 };
 
 struct EvalResult {
@@ -31,9 +33,10 @@ struct EvalResult {
   double mean_length = 0.0;
   std::vector<int> explored_histogram;  // episodes by number of options tried, 0..N
   int exploration_level = 0;            // the most options tried in any episode
-  // Success grouped by how many options the episode needed: the goal's rank among the options
-  // in the order this policy tried them (1 = first try). Failed episodes that never tried the
-  // goal count under "never" (index 0).
+  // The policy's search order (options by their mean position among those tried), and success
+  // grouped by how many options the episode needed: k when its goal is k-th in that order
+  // (index 0 unused). Failed episodes count too.
+  std::vector<int> search_order;
   std::vector<int> needed_episodes, needed_successes;
   std::vector<int> context_episodes, context_successes;  // by goal option
   int diverged_episodes = 0;

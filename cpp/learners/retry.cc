@@ -720,18 +720,22 @@ int64_t UpdatesDue(const RetryConfig& c, int64_t steps) {
 constexpr int kEvalGroups = 4;              // validation episodes run as this many seed streams
 constexpr int64_t kMaxSkippedInARow = 1000; // then the run stops: something is badly wrong
 
-}  // namespace
-
-RetryConfig ReadCheckpointConfig(const std::string& out_dir) {
-  const std::string path = out_dir + "/checkpoint.bin";
-  const std::string payload = ReadCheckpointFile(path);
+// The config at the start of a checkpoint payload.
+RetryConfig ConfigFromPayload(const std::string& payload, const std::string& source) {
   std::istringstream in(payload, std::ios::binary);
-  Reader r(in, path);
+  Reader r(in, source);
   try {
     return RetryConfigFromJson(nlohmann::json::parse(r.GetString(1 << 20)));
   } catch (const nlohmann::json::exception& e) {
     r.Fail(std::string("config: ") + e.what());
   }
+}
+
+}  // namespace
+
+RetryConfig ReadCheckpointConfig(const std::string& out_dir) {
+  const std::string path = out_dir + "/checkpoint.bin";
+  return ConfigFromPayload(ReadCheckpointFile(path), path);
 }
 
 RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, const RunOptions& run) {
@@ -742,7 +746,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
   if (run.resume) {
     if (out_dir.empty()) throw std::invalid_argument("resume needs a run folder");
     resume_payload = ReadCheckpointFile(ckpt_path);
-    c = ReadCheckpointConfig(out_dir);
+    c = ConfigFromPayload(resume_payload, ckpt_path);
     c.threads = config.threads;  // execution only: the results do not depend on it
     // A kill during a checkpoint leaves a temporary file; the renamed checkpoint is whole.
     for (const auto& e : std::filesystem::directory_iterator(out_dir)) {
@@ -840,12 +844,13 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
   auto last_checkpoint = Clock::now();
   RetryResult res;
   res.config = c;
+  int64_t skipped_in_a_row = 0;
   for (int round = s.rounds_done + 1; round <= c.rounds; ++round) {
     RetryRow row;
     row.round = round;
     const int64_t skipped_before = s.agent->skipped_updates();
     double sum_critic = 0.0, sum_actor = 0.0, sum_alpha_loss = 0.0, sum_entropy = 0.0, sum_q = 0.0;
-    int64_t n_stats = 0, skipped_in_a_row = 0;
+    int64_t n_stats = 0;
     int64_t round_bank_starts = 0, round_successes = 0;
     double round_return = 0.0;
     double update_s = 0.0;
@@ -1033,13 +1038,16 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
       WriteCsvRow(csv, row);
       csv.flush();
     }
-    log("round %d/%d: %lld steps, val success %.2f return %.1f (best %.2f, round %d), "
-        "exploration %d, train success %.2f, bank %lld, teacher %.2f, alpha %.3g, "
-        "skipped %lld, %.0f steps/s, %.0f s",
+    char bank[128] = "";
+    if (retry) {
+      std::snprintf(bank, sizeof(bank), ", bank %lld, teacher success %.2f",
+                    static_cast<long long>(row.bank_size), row.teacher_success);
+    }
+    log("round %d/%d: %lld steps, val success %.2f return %.1f exploration %d (best %.2f, round "
+        "%d), train success %.2f%s, alpha %.3g, skipped %lld, %.0f steps/s, %.0f s",
         round, c.rounds, static_cast<long long>(row.env_steps), row.val_success, row.val_return,
-        s.best_success, s.best_round, row.val_exploration_level, row.train_success,
-        static_cast<long long>(row.bank_size), row.teacher_success, row.alpha,
-        static_cast<long long>(row.skipped_updates - skipped_before),
+        row.val_exploration_level, s.best_success, s.best_round, row.train_success, bank,
+        row.alpha, static_cast<long long>(row.skipped_updates - skipped_before),
         (c.steps / c.rounds) / std::max(1e-9, row.time_train_s), row.wall_time_s);
 
     // 3e. A checkpoint at the round boundary, when due.

@@ -172,10 +172,6 @@ bool SacAgent::AllFinite() const {
          ParamsFinite(q1_target_) && ParamsFinite(q2_target_) && std::isfinite(log_alpha_);
 }
 
-bool SacAgent::CriticGradsFinite() const {
-  return GradsFinite(const_cast<Mlp&>(q1_)) && GradsFinite(const_cast<Mlp&>(q2_));
-}
-
 void SacAgent::SampleFromHead(const Eigen::MatrixXf& head, Rng& rng) {
   const int a = act_dim_, batch = static_cast<int>(head.cols());
   eps_.resize(a, batch);
@@ -203,19 +199,16 @@ void SacAgent::SampleFromHead(const Eigen::MatrixXf& head, Rng& rng) {
   }
 }
 
-SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
+double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* st) {
   const int d = obs_dim_, a = act_dim_, n = batch.size();
   const float inv_n = 1.f / n;
-  SacStats st;
   const float alpha = std::exp(log_alpha_);
-  st.alpha = alpha;
   q_in_.resize(d + a, n);
   target_.resize(1, n);
   dq1_.resize(1, n);
   dq2_.resize(1, n);
-  dhead_.resize(2 * a, n);
 
-  // 1. Soft Bellman target: r + gamma (1 - terminal) (min Q'(s', a') - alpha log pi(a'|s')).
+  // Soft Bellman target: r + gamma (1 - terminal) (min Q'(s', a') - alpha log pi(a'|s')).
   SampleFromHead(actor_.Forward(batch.next_obs), rng);
   q_in_.topRows(d) = batch.next_obs;
   q_in_.bottomRows(a) = pi_action_;
@@ -227,7 +220,7 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
     target_(0, b) = batch.reward(0, b) + gamma * (1.f - batch.terminal(0, b)) * soft_v;
   }
 
-  // 2. Critics: 0.5 x (MSE(Q1) + MSE(Q2)), as SB3.
+  // 0.5 x (MSE(Q1) + MSE(Q2)), as SB3.
   q_in_.topRows(d) = batch.obs;
   q_in_.bottomRows(a) = batch.act;
   double se1 = 0.0, se2 = 0.0, qsum = 0.0;
@@ -248,22 +241,25 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
       dq2_(0, b) = e * inv_n;
     }
   }
-  st.critic_loss = 0.5 * (se1 + se2) / n;
-  st.q_mean = qsum / n;
   q1_.ZeroGrad();
   q1_.Backward(dq1_);
   q2_.ZeroGrad();
   q2_.Backward(dq2_);
-  if (!std::isfinite(st.critic_loss) || !CriticGradsFinite()) {
-    st.skipped = true;
-    ++skipped_;
-    return st;
-  }
-  q1_opt_.Step(q1_);
-  q2_opt_.Step(q2_);
+  if (st) st->q_mean = qsum / n;
+  return 0.5 * (se1 + se2) / n;
+}
 
-  // 3. Actor: alpha log pi(a|s) - min Q(s, a) with a = tanh(mean + std eps), against the
-  // updated critics (as SB3); only d Q / d a is propagated through them.
+double SacAgent::ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* st) {
+  const int d = obs_dim_, a = act_dim_, n = batch.size();
+  const float inv_n = 1.f / n;
+  const float alpha = std::exp(log_alpha_);
+  q_in_.resize(d + a, n);
+  dq1_.resize(1, n);
+  dq2_.resize(1, n);
+  dhead_.resize(2 * a, n);
+
+  // alpha log pi(a|s) - min Q(s, a) with a = tanh(mean + std eps); only d Q / d a is
+  // propagated through the critics.
   const Eigen::MatrixXf& head = actor_.Forward(batch.obs);
   SampleFromHead(head, rng);
   q_in_.topRows(d) = batch.obs;
@@ -281,8 +277,6 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
       logp_sum += log_prob_(0, b);
     }
   }
-  st.actor_loss = actor_sum / n;
-  st.entropy = -logp_sum / n;
   CriticActionGradient(q1_, dq1_, a, &scratch0_, &scratch1_, &da1_);
   CriticActionGradient(q2_, dq2_, a, &scratch0_, &scratch1_, &da2_);
   const float lo = config_.log_std_min, hi = config_.log_std_max;
@@ -292,6 +286,7 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
       // d/du of the loss: through Q via tanh' = 1 - a^2, and alpha x d log pi / du = 2 a.
       const float du = (da1_(i, b) + da2_(i, b)) * (1.f - act * act) + alpha * inv_n * 2.f * act;
       dhead_(i, b) = du;
+      // log std: u moves by std x eps per unit, and log pi has a -log std term.
       const float raw = head(a + i, b);
       const bool clamped = raw < lo || raw > hi;
       dhead_(a + i, b) = clamped ? 0.f : du * std_(i, b) * eps_(i, b) - alpha * inv_n;
@@ -299,6 +294,26 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
   }
   actor_.ZeroGrad();
   actor_.Backward(dhead_);
+  mean_log_prob_ = logp_sum / n;
+  if (st) st->entropy = -mean_log_prob_;
+  return actor_sum / n;
+}
+
+SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
+  SacStats st;
+  st.alpha = alpha();
+  // 1. Critics.
+  st.critic_loss = CriticLossAndGrads(batch, rng, &st);
+  if (!std::isfinite(st.critic_loss) || !GradsFinite(q1_) || !GradsFinite(q2_)) {
+    st.skipped = true;
+    ++skipped_;
+    return st;
+  }
+  q1_opt_.Step(q1_);
+  q2_opt_.Step(q2_);
+
+  // 2. Actor, against the updated critics (as SB3).
+  st.actor_loss = ActorLossAndGrads(batch, rng, &st);
   if (!std::isfinite(st.actor_loss) || !GradsFinite(actor_)) {
     st.skipped = true;
     ++skipped_;
@@ -306,21 +321,20 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
   }
   actor_opt_.Step(actor_);
 
-  // 4. Temperature: minimise -log(alpha) (log pi + target entropy), one Adam step (torch's).
-  const float g = -static_cast<float>(logp_sum / n + target_entropy_);
-  st.alpha_loss = -log_alpha_ * (logp_sum / n + target_entropy_);
-  {
-    const float b1 = 0.9f, b2 = 0.999f, eps = 1e-8f;
-    ++alpha_step_;
-    alpha_m_ += (1.f - b1) * (g - alpha_m_);
-    alpha_v_ = b2 * alpha_v_ + (1.f - b2) * g * g;
-    const double bc1 = 1.0 - std::pow(static_cast<double>(b1), static_cast<double>(alpha_step_));
-    const double bc2 = 1.0 - std::pow(static_cast<double>(b2), static_cast<double>(alpha_step_));
-    log_alpha_ -= static_cast<float>(config_.alpha_lr / bc1) *
-                  (alpha_m_ / (std::sqrt(alpha_v_) / static_cast<float>(std::sqrt(bc2)) + eps));
-  }
+  // 3. Temperature: minimise -log(alpha) (log pi + target entropy), one Adam step (torch's).
+  const double excess = mean_log_prob_ + target_entropy_;
+  st.alpha_loss = -log_alpha_ * excess;
+  const float g = -static_cast<float>(excess);
+  const float b1 = 0.9f, b2 = 0.999f, eps = 1e-8f;
+  ++alpha_step_;
+  alpha_m_ += (1.f - b1) * (g - alpha_m_);
+  alpha_v_ = b2 * alpha_v_ + (1.f - b2) * g * g;
+  const double bc1 = 1.0 - std::pow(static_cast<double>(b1), static_cast<double>(alpha_step_));
+  const double bc2 = 1.0 - std::pow(static_cast<double>(b2), static_cast<double>(alpha_step_));
+  log_alpha_ -= static_cast<float>(config_.alpha_lr / bc1) *
+                (alpha_m_ / (std::sqrt(alpha_v_) / static_cast<float>(std::sqrt(bc2)) + eps));
 
-  // 5. Targets.
+  // 4. Targets.
   q1_target_.PolyakUpdate(q1_, config_.tau);
   q2_target_.PolyakUpdate(q2_, config_.tau);
   ++updates_;

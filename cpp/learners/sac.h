@@ -62,9 +62,16 @@ class SacAgent {
   // batch size is fixed. Non-finite losses or gradients skip the step (stats.skipped).
   SacStats Update(const TransitionBatch& batch, Rng& rng);
 
+  // The parts of Update, without applying anything: the loss, with the gradients left in the
+  // networks (Q1 and Q2, or the actor). Public for the gradient tests.
+  double CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* stats);
+  double ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* stats);
+
   const Mlp& actor() const { return actor_; }
   const Mlp& q1() const { return q1_; }
   const Mlp& q2() const { return q2_; }
+  Mlp& mutable_actor() { return actor_; }
+  Mlp& mutable_q1() { return q1_; }
   const SacConfig& config() const { return config_; }
   float alpha() const;
   float target_entropy() const { return target_entropy_; }
@@ -82,7 +89,6 @@ class SacAgent {
   // Samples a ~ pi(.|x) for the columns of the actor's output `head` (2A, B), with the noise
   // eps, the squashed action and log pi kept for the backward pass.
   void SampleFromHead(const Eigen::MatrixXf& head, Rng& rng);
-  bool CriticGradsFinite() const;
 
   int obs_dim_, act_dim_;
   SacConfig config_;
@@ -93,6 +99,7 @@ class SacAgent {
   float alpha_m_ = 0.f, alpha_v_ = 0.f;  // Adam moments of log(alpha)
   int64_t alpha_step_ = 0;
   int64_t updates_ = 0, skipped_ = 0;
+  double mean_log_prob_ = 0.0;  // of the last ActorLossAndGrads
 
   // Preallocated work matrices, one column per batch element.
   Eigen::MatrixXf eps_;        // (A, B) standard normal noise of the last sample

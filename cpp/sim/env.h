@@ -129,6 +129,8 @@ class MujocoEnv : public Env {
   double dt() const { return frame_skip_ * model_->opt.timestep; }
   const mjModel* model() const { return model_.get(); }
   const mjData* data() const { return data_.get(); }
+  // For robustness tests that change the dynamics (perturbation.h) before an evaluation.
+  mjModel* mutable_model() { return model_.get(); }
   void ZeroVelocities() override;
   // Writes a snapshot's simulator arrays into any mjData of this model (benchmarks replay raw
   // mj_step from them). Returns false on a size mismatch.

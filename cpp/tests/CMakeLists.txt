@@ -17,4 +17,21 @@ set_tests_properties(bench_mlp_smoke PROPERTIES TIMEOUT 60)
 critiq_test(imitation_test)
 critiq_test(cli_test)
 target_compile_definitions(cli_test PRIVATE CRITIQ_BUILD_DIR="${CMAKE_BINARY_DIR}")
-add_dependencies(cli_test evaluate critiq_train bench_sim)
+add_dependencies(cli_test evaluate critiq_train bench_sim retry_train)
+
+# Pendulum, the replay buffer and SAC, ReTRy's loop; the learning checks are labelled slow.
+critiq_test(pendulum_test)
+foreach(name sac_test retry_test)
+  add_executable(${name} ${name}.cc)
+  target_link_libraries(${name} PRIVATE critiq_learners GTest::gtest_main)
+  gtest_discover_tests(${name} TEST_FILTER "-*Slow*" DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300)
+  gtest_discover_tests(${name} TEST_FILTER "*Slow*" DISCOVERY_TIMEOUT 30
+                       PROPERTIES TIMEOUT 1200 LABELS slow)
+endforeach()
+add_test(NAME bench_sac_smoke COMMAND bench_sac --steps 300 --seconds 0.05)
+set_tests_properties(bench_sac_smoke PROPERTIES TIMEOUT 60)
+
+# Offscreen rendering (OSMesa must work: no skip without it), PNG files, robustness perturbations.
+critiq_test(renderer_test)
+target_link_libraries(renderer_test PRIVATE critiq_render)
+critiq_test(perturbation_test)

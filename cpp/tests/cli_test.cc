@@ -4,11 +4,15 @@
 #include <sys/wait.h>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+
+#include <nlohmann/json.hpp>
 
 namespace {
 
@@ -108,11 +112,170 @@ TEST(CliTest, NothingOverwrittenWithoutOverwrite) {
 }
 
 TEST(CliTest, HelpExitsZero) {
-  for (const char* bin : {"evaluate", "bench_sim", "critiq_train"}) {
+  for (const char* bin : {"evaluate", "bench_sim", "critiq_train", "retry_train"}) {
     const CmdResult r = Exec(std::string(bin) + " --help");
     EXPECT_EQ(r.status, 0) << bin;
     EXPECT_NE(r.output.find("--"), std::string::npos) << bin;
   }
+}
+
+nlohmann::json ReadJson(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+// --render writes the PNG frames of the first episode (and its MP4 when ffmpeg is on PATH)
+// without changing the evaluation's numbers.
+TEST(CliTest, EvaluateRendersFrames) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / "critiq_cli_render";
+  fs::remove_all(dir);
+  const std::string eval = "evaluate --task drawer --episodes 1 --quiet";
+  const CmdResult r = Exec(eval + " --render " + (dir / "frames").string() + " --out " +
+                           (dir / "with").string());
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(fs::exists(dir / "frames/episode_000/frame_0000.png"));
+  int frames = 0;
+  for (const auto& e : fs::directory_iterator(dir / "frames/episode_000")) frames += e.is_regular_file();
+  EXPECT_GT(frames, 10);  // the reset frame and one per step
+  if (std::system("command -v ffmpeg >/dev/null 2>&1") == 0) {
+    EXPECT_GT(fs::file_size(dir / "frames/episode_000.mp4"), 1000u) << r.output;
+  } else {
+    EXPECT_NE(r.output.find("ffmpeg is not on PATH"), std::string::npos) << r.output;
+  }
+  ASSERT_EQ(Exec(eval + " --out " + (dir / "without").string()).status, 0);
+  nlohmann::json with = ReadJson(dir / "with/final.json"), without = ReadJson(dir / "without/final.json");
+  with.erase("wall_time_s");
+  without.erase("wall_time_s");
+  EXPECT_EQ(with, without);
+
+  ExpectError(eval + " --render " + (dir / "frames").string(), "--overwrite");
+  ExpectError("evaluate --task coin --episodes 1 --render " + (dir / "coin").string(), "no MuJoCo scene");
+  fs::remove_all(dir);
+}
+
+TEST(CliTest, EvaluatePerturb) {
+  ExpectError("evaluate --task drawer --perturb wind=2", "unknown key 'wind'");
+  ExpectError("evaluate --task drawer --perturb block_mass=2", "block_mass does not apply to drawer");
+  ExpectError("evaluate --task push --perturb block_mass=-1", "block_mass must be > 0");
+  ExpectError("evaluate --task nav --perturb obs_noise=abc", "obs_noise must be a number");
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / "critiq_cli_perturb";
+  fs::remove_all(dir);
+  const CmdResult r = Exec("evaluate --task drawer --episodes 2 --quiet --perturb "
+                           "drawer_friction=1.5,obs_noise=0.001 --out " + dir.string());
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json j = ReadJson(dir / "final.json");
+  EXPECT_EQ(j["perturb"], nlohmann::json({{"drawer_friction", 1.5}, {"obs_noise", 0.001}}));
+  fs::remove_all(dir);
+}
+
+// A tiny ReTRy run on Coin Search (about a second).
+std::string RetryTrain(const std::string& out) {
+  return "retry_train --task coin --method retry --steps 1500 --rounds 3 --warmup 300 --batch 32 "
+         "--hidden 16,16 --teacher-episodes 10 --teacher-rollouts 5 --val-episodes 4 "
+         "--eval-episodes 4 --quiet --out " + out;
+}
+
+std::string Slurp(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+TEST(CliTest, RetryTrainBadInput) {
+  const std::string base = "retry_train --task coin --out /tmp/critiq_cli_retry_x ";
+  ExpectError(base + "--method ppo", "unknown method 'ppo'");
+  ExpectError(base + "--method sac --steps abc", "--steps");
+  ExpectError(base + "--method sac --steps -5", "steps must be >= 1");
+  ExpectError(base + "--method sac --gamma 1.5", "gamma must be in [0, 1]");
+  ExpectError(base + "--method sac --tau nan", "tau");
+  ExpectError(base + "--method retry --reset-share 2", "reset_share must be in [0, 1]");
+  ExpectError(base + "--method sac --hidden 64,0", "hidden sizes");
+  ExpectError(base + "--method sac --actor-lr -1", "learning rates");
+  ExpectError(base + "--method sac --threads 0", "threads");
+  ExpectError("retry_train --task kitchen --method sac --out /tmp/critiq_cli_retry_x", "kitchen");
+  ExpectError("retry_train --task pendulum --method retry --out /tmp/critiq_cli_retry_x",
+              "pendulum has no success condition");
+  ExpectError("retry_train --task coin --method sac", "--out is required");
+  ExpectError("retry_train --resume /nonexistent/run", "no checkpoint to resume");
+  ExpectError("retry_train --resume /tmp --task coin", "--task cannot be combined with --resume");
+}
+
+TEST(CliTest, RetryTrainPolicyEvaluatesAndNothingIsOverwritten) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / "critiq_cli_retry_policy";
+  fs::remove_all(dir);
+  const CmdResult r = Exec(RetryTrain(dir.string()));
+  ASSERT_EQ(r.status, 0) << r.output;
+  for (const char* f : {"config.json", "metrics.csv", "final.json", "policy.bin"}) {
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+  }
+  const CmdResult ev = Exec("evaluate --policy " + (dir / "policy.bin").string() + " --episodes 3 --quiet");
+  EXPECT_EQ(ev.status, 0) << ev.output;
+  EXPECT_NE(ev.output.find("coin"), std::string::npos) << ev.output;
+  const std::string before = Slurp(dir / "final.json");
+  ExpectError(RetryTrain(dir.string()) + " --seed 4", "--overwrite");
+  EXPECT_EQ(Slurp(dir / "final.json"), before);
+  EXPECT_EQ(Exec(RetryTrain(dir.string()) + " --seed 4 --overwrite").status, 0);
+  fs::remove_all(dir);
+}
+
+TEST(CliTest, RetryTrainPendulumSacPolicyEvaluates) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / "critiq_cli_retry_pendulum";
+  fs::remove_all(dir);
+  const CmdResult r = Exec("retry_train --task pendulum --method sac --steps 600 --rounds 2 "
+                           "--warmup 100 --lanes 1 --chunk 1 --batch 32 --hidden 16,16 "
+                           "--val-episodes 2 --eval-episodes 2 --quiet --out " + dir.string());
+  ASSERT_EQ(r.status, 0) << r.output;
+  const CmdResult ev = Exec("evaluate --policy " + (dir / "policy.bin").string() + " --episodes 2 --quiet");
+  EXPECT_EQ(ev.status, 0) << ev.output;
+  EXPECT_NE(ev.output.find("pendulum"), std::string::npos) << ev.output;
+  fs::remove_all(dir);
+}
+
+// Interrupted after its first checkpoint, then resumed: the same final.json (wall times aside)
+// and policy.bin as an uninterrupted run. A truncated checkpoint is refused by name.
+TEST(CliTest, RetryTrainResumeIsBitIdenticalAndTruncatedCheckpointRefused) {
+  namespace fs = std::filesystem;
+  const fs::path full = fs::temp_directory_path() / "critiq_cli_retry_full";
+  const fs::path cut = fs::temp_directory_path() / "critiq_cli_retry_cut";
+  fs::remove_all(full);
+  fs::remove_all(cut);
+  ASSERT_EQ(Exec(RetryTrain(full.string())).status, 0);
+  const CmdResult stop = Exec(RetryTrain(cut.string()) + " --checkpoint-every-s 0 --stop-after-checkpoints 1");
+  ASSERT_EQ(stop.status, 0) << stop.output;
+  ASSERT_TRUE(fs::exists(cut / "checkpoint.bin"));
+  const std::string ckpt = Slurp(cut / "checkpoint.bin");
+  const CmdResult resumed = Exec("retry_train --resume " + cut.string() + " --threads 2 --quiet");
+  ASSERT_EQ(resumed.status, 0) << resumed.output;
+  auto final_json = [&](const fs::path& d) {
+    nlohmann::json j = nlohmann::json::parse(Slurp(d / "final.json"));
+    for (const char* k : {"wall_time_s", "train_wall_time_s", "train_steps_per_s"}) j.erase(k);
+    return j;
+  };
+  EXPECT_EQ(final_json(cut), final_json(full));
+  EXPECT_EQ(Slurp(cut / "policy.bin"), Slurp(full / "policy.bin"));
+  std::ofstream(cut / "checkpoint.bin", std::ios::binary) << ckpt.substr(0, ckpt.size() * 2 / 3);
+  ExpectError("retry_train --resume " + cut.string(), "is truncated");
+  fs::remove_all(full);
+  fs::remove_all(cut);
+}
+
+TEST(CliTest, RetryTrainSurvivesNanUpdates) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / "critiq_cli_retry_nan";
+  fs::remove_all(dir);
+  const CmdResult r = Exec(RetryTrain(dir.string()) + " --inject-nan-every 10");
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(Slurp(dir / "final.json"));
+  EXPECT_GE(j["skipped_updates"].get<int>(), 100);
+  EXPECT_TRUE(std::isfinite(j["mean_return"].get<double>()));
+  EXPECT_NE(Slurp(dir / "metrics.csv").find("faults/skipped_updates"), std::string::npos);
+  ExpectError(RetryTrain(dir.string()) + " --overwrite --inject-nan-every 1", "non-finite");
+  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -81,8 +81,8 @@ def table(runs):
     tasks = sorted({r["task"] for r in runs})
     methods = ordered({r["method"] for r in runs})
     lines = ["| task | method | seeds | success (mean ± 95% CI) | per seed | exploration level | "
-             "teacher queries | train wall time (min) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "teacher queries | train wall time (min) | last iterate, validation success |",
+             "|---|---|---|---|---|---|---|---|---|"]
     summary = {}
     for t in tasks:
         for m in methods:
@@ -98,8 +98,12 @@ def table(runs):
             wall = [r["final"].get("train_wall_time_s") for r in rs]
             w = "-" if any(x is None for x in wall) else f"{np.mean(wall) / 60:.1f}"
             per = ", ".join(f"{s:.2f}" for s in succ)
+            # The returned policy is the best iterate on validation; the last one shows drift.
+            last = [r["metrics"]["eval/val_success"][-1] for r in rs
+                    if r["metrics"] is not None and "eval/val_success" in r["metrics"]]
+            lv = f"{np.mean(last):.2f}" if len(last) == len(rs) else "-"
             lines.append(f"| {t} | {m} | {len(rs)} | {mean:.2f} ± {half:.2f} | {per} | "
-                         f"{min(expl)}-{max(expl)} | {q} | {w} |")
+                         f"{min(expl)}-{max(expl)} | {q} | {w} | {lv} |")
     return "\n".join(lines) + "\n", summary
 
 

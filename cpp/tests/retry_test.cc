@@ -1,0 +1,264 @@
+// The ReTRy / SAC loop: a pure function of the seed whatever the thread count, a resumed run
+// bit-identical to an uninterrupted one, truncated checkpoints refused, the reset bank built
+// from successful teacher rollouts, NaN updates counted and survived, and (slow) ReTRy learning
+// to search every box of Coin Search.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "retry.h"
+#include "student.h"
+
+namespace critiq {
+namespace {
+
+namespace fs = std::filesystem;
+
+RetryConfig CoinConfig(const std::string& method) {
+  RetryConfig c;
+  c.task = "coin";
+  c.method = method;
+  c.seed = 1;
+  c.steps = 3000;
+  c.rounds = 3;
+  c.lanes = 3;
+  c.chunk = 20;
+  c.warmup = 500;
+  c.batch = 32;
+  c.buffer = 10000;
+  c.sac.hidden = {16, 16};
+  c.teacher_episodes = 20;
+  c.teacher_rollouts = 10;
+  c.bank_size = 300;
+  c.student_states = 200;
+  c.val_episodes = 6;
+  c.eval_episodes = 10;
+  return c;
+}
+
+RunOptions Quiet() {
+  RunOptions r;
+  r.progress = false;
+  return r;
+}
+
+std::string ReadAll(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// final.json without its wall-clock fields.
+nlohmann::json FinalWithoutTimes(const fs::path& dir) {
+  nlohmann::json j = nlohmann::json::parse(ReadAll(dir / "final.json"));
+  for (const char* k : {"wall_time_s", "train_wall_time_s", "train_steps_per_s"}) j.erase(k);
+  return j;
+}
+
+fs::path FreshDir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / name;
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+TEST(RetryTest, ConfigRoundTripsThroughJsonAndValidates) {
+  RetryConfig c = CoinConfig("retry");
+  c.sac.hidden = {7, 9, 11};
+  c.sac.gamma = 0.97f;
+  c.reset_share = 0.35;
+  EXPECT_EQ(ToJson(RetryConfigFromJson(ToJson(c))), ToJson(c));
+  auto bad = [](auto edit, const std::string& needle) {
+    RetryConfig b = CoinConfig("retry");
+    edit(b);
+    try {
+      Validate(b);
+      ADD_FAILURE() << needle;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  bad([](RetryConfig& b) { b.method = "ppo"; }, "unknown method 'ppo'");
+  bad([](RetryConfig& b) { b.task = "pendulum"; }, "pendulum has no success condition");
+  bad([](RetryConfig& b) { b.reset_share = 1.5; }, "reset_share");
+  bad([](RetryConfig& b) { b.sac.gamma = 1.5f; }, "gamma");
+  bad([](RetryConfig& b) { b.sac.tau = 0.f; }, "tau");
+  bad([](RetryConfig& b) { b.steps = 0; }, "steps");
+  bad([](RetryConfig& b) { b.sac.actor_lr = std::nanf(""); }, "learning rates");
+}
+
+TEST(RetryTest, PureFunctionOfTheSeedWhateverTheThreads) {
+  RetryConfig c = CoinConfig("retry");
+  const RetryResult a = TrainRetry(c, "", Quiet());
+  c.threads = 2;
+  const RetryResult b = TrainRetry(c, "", Quiet());
+  EXPECT_EQ(a.student.net.GetParams(), b.student.net.GetParams());
+  ASSERT_EQ(a.rows.size(), 3u);
+  ASSERT_EQ(b.rows.size(), 3u);
+  for (size_t i = 0; i < a.rows.size(); ++i) {
+    EXPECT_EQ(a.rows[i].loss_critic, b.rows[i].loss_critic);
+    EXPECT_EQ(a.rows[i].bank_size, b.rows[i].bank_size);
+    EXPECT_EQ(a.rows[i].val_success, b.rows[i].val_success);
+  }
+  EXPECT_EQ(a.test.success_rate, b.test.success_rate);
+  EXPECT_EQ(a.env_steps, 3000);
+  EXPECT_EQ(a.updates, 2500);
+  // A different seed is a different run.
+  c.seed = 2;
+  EXPECT_NE(TrainRetry(c, "", Quiet()).student.net.GetParams(), a.student.net.GetParams());
+}
+
+TEST(RetryTest, BankGrowsFromSuccessfulTeacherRollouts) {
+  const RetryResult r = TrainRetry(CoinConfig("retry"), "", Quiet());
+  ASSERT_EQ(r.rows.size(), 3u);
+  EXPECT_GT(r.rows[0].bank_size, 100);  // 20 teacher episodes of ~10 states each
+  EXPECT_GT(r.rows[0].teacher_success, 0.5);  // the teacher recovers from student states
+  EXPECT_GE(r.rows[1].bank_size, r.rows[0].bank_size);
+  EXPECT_LE(r.rows.back().bank_size, 300);
+  EXPECT_EQ(r.rows.back().student_states, 200);
+  EXPECT_GT(r.rows[1].train_bank_starts, 0.5);  // 80% of episodes start from the bank
+  EXPECT_GT(r.teacher_env_steps, 0);
+  const RetryResult s = TrainRetry(CoinConfig("sac"), "", Quiet());
+  EXPECT_EQ(s.rows.back().bank_size, 0);
+  EXPECT_EQ(s.rows.back().train_bank_starts, 0.0);
+  EXPECT_EQ(s.teacher_env_steps, 0);
+}
+
+TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
+  for (const std::string method : {"retry", "sac"}) {
+    const fs::path full = FreshDir("critiq_retry_full_" + method);
+    const fs::path cut = FreshDir("critiq_retry_cut_" + method);
+    const RetryConfig c = CoinConfig(method);
+    TrainRetry(c, full.string(), Quiet());
+    RunOptions stop = Quiet();
+    stop.checkpoint_every_s = 0;
+    stop.stop_after_checkpoints = 1;
+    EXPECT_TRUE(TrainRetry(c, cut.string(), stop).stopped);
+    EXPECT_TRUE(fs::exists(cut / "checkpoint.bin"));
+    EXPECT_FALSE(fs::exists(cut / "final.json"));
+    // A kill in the middle of the next checkpoint leaves a partial temporary file behind.
+    std::ofstream(cut / "checkpoint.bin.tmp.4242") << "partial";
+    RunOptions resume = Quiet();
+    resume.resume = true;
+    RetryConfig ignored;  // the checkpoint's config is used
+    ignored.threads = 2;
+    const RetryResult r = TrainRetry(ignored, cut.string(), resume);
+    EXPECT_FALSE(r.stopped);
+    EXPECT_EQ(r.config.task, "coin");
+    EXPECT_EQ(FinalWithoutTimes(cut), FinalWithoutTimes(full)) << method;
+    EXPECT_EQ(ReadAll(cut / "policy.bin"), ReadAll(full / "policy.bin")) << method;
+    EXPECT_FALSE(fs::exists(cut / "checkpoint.bin.tmp.4242"));
+    EXPECT_FALSE(fs::exists(cut / "checkpoint.bin"));  // removed once the run completed
+    // metrics.csv has every round once.
+    const std::string csv = ReadAll(cut / "metrics.csv");
+    EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 4) << csv;
+    fs::remove_all(full);
+    fs::remove_all(cut);
+  }
+}
+
+TEST(RetryTest, TruncatedOrCorruptCheckpointIsRefused) {
+  const fs::path dir = FreshDir("critiq_retry_trunc");
+  RunOptions stop = Quiet();
+  stop.checkpoint_every_s = 0;
+  stop.stop_after_checkpoints = 1;
+  ASSERT_TRUE(TrainRetry(CoinConfig("retry"), dir.string(), stop).stopped);
+  const std::string bytes = ReadAll(dir / "checkpoint.bin");
+  RunOptions resume = Quiet();
+  resume.resume = true;
+  auto expect_refused = [&](const std::string& content, const std::string& needle) {
+    std::ofstream(dir / "checkpoint.bin", std::ios::binary | std::ios::trunc) << content;
+    try {
+      TrainRetry(RetryConfig(), dir.string(), resume);
+      ADD_FAILURE() << needle;
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+      EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos);
+    }
+  };
+  expect_refused(bytes.substr(0, bytes.size() - 1000), "is truncated");
+  expect_refused(bytes.substr(0, 12), "is truncated");
+  std::string flipped = bytes;
+  flipped[bytes.size() / 2] ^= 0x5A;
+  expect_refused(flipped, "checksum mismatch");
+  expect_refused("not a checkpoint at all", "bad magic");
+  fs::remove(dir / "checkpoint.bin");
+  expect_refused("", "");  // no file: "no checkpoint to resume"
+  fs::remove_all(dir);
+}
+
+TEST(RetryTest, NanUpdatesAreSkippedCountedAndSurvived) {
+  RunOptions run = Quiet();
+  run.inject_nan_every = 7;
+  const RetryResult r = TrainRetry(CoinConfig("retry"), "", run);
+  const int64_t skipped = r.rows.back().skipped_updates;
+  EXPECT_NEAR(skipped, 2500 / 7, 2);
+  EXPECT_EQ(r.updates + skipped, 2500);
+  const std::vector<float> p = r.student.net.GetParams();
+  for (float v : p) ASSERT_TRUE(std::isfinite(v));
+  EXPECT_TRUE(std::isfinite(r.test.mean_return));
+  run.inject_nan_every = 1;  // every update: the run stops with a clear message
+  try {
+    TrainRetry(CoinConfig("retry"), "", run);
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("non-finite"), std::string::npos) << e.what();
+  }
+}
+
+TEST(RetryTest, RunFolderHasTheEvaluateFieldsAndALoadablePolicy) {
+  const fs::path dir = FreshDir("critiq_retry_folder");
+  const RetryResult r = TrainRetry(CoinConfig("retry"), dir.string(), Quiet());
+  for (const char* f : {"config.json", "metrics.csv", "final.json", "policy.bin"}) {
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+  }
+  const nlohmann::json j = nlohmann::json::parse(ReadAll(dir / "final.json"));
+  for (const char* k : {"success_rate", "mean_return", "explored_histogram", "exploration_level",
+                        "episodes", "train_env_steps", "teacher_env_steps", "best_round"}) {
+    EXPECT_TRUE(j.contains(k)) << k;
+  }
+  EXPECT_EQ(j["episodes"], 10);
+  const StudentNet s = LoadStudent((dir / "policy.bin").string());
+  EXPECT_EQ(s.head, PolicyHead::kTanhGaussian);
+  EXPECT_EQ(s.net.GetParams(), r.student.net.GetParams());
+  EXPECT_EQ(RetryConfigFromJson(nlohmann::json::parse(ReadAll(dir / "config.json"))).task, "coin");
+  const std::string csv = ReadAll(dir / "metrics.csv");
+  for (const char* col : {"loss/critic", "loss/actor", "sac/alpha", "bank/size", "eval/val_success",
+                          "eval/val_exploration_level", "faults/skipped_updates"}) {
+    EXPECT_NE(csv.find(col), std::string::npos) << col;
+  }
+  fs::remove_all(dir);
+}
+
+// Coin Search with three boxes: the student must learn to try the boxes in turn.
+RetryConfig CoinLearning(const std::string& method, uint64_t seed) {
+  RetryConfig c;
+  c.task = "coin";
+  c.method = method;
+  c.seed = seed;
+  c.steps = 60000;
+  c.rounds = 6;
+  c.lanes = 2;
+  c.chunk = 50;
+  c.warmup = 2000;
+  c.batch = 128;
+  c.sac.hidden = {64, 64};
+  c.sac.actor_lr = c.sac.critic_lr = c.sac.alpha_lr = 1e-3f;
+  c.teacher_episodes = 100;
+  c.teacher_rollouts = 100;
+  c.val_episodes = 30;
+  c.eval_episodes = 100;
+  return c;
+}
+
+TEST(RetrySlow, RetryLearnsToSearchCoinBoxes) {
+  const RetryResult r = TrainRetry(CoinLearning("retry", 0), "", Quiet());
+  EXPECT_GE(r.test.success_rate, 0.9);
+  EXPECT_EQ(r.test.exploration_level, 3);
+}
+
+}  // namespace
+}  // namespace critiq

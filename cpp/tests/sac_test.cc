@@ -1,0 +1,315 @@
+// SAC: the replay buffer, finite-difference checks of the critic and actor gradients (through
+// the tanh squashing and the log-std clamp), bootstrapping only on truncation, the temperature,
+// NaN batches that leave the networks untouched, checkpoint round trips, and (slow) learning
+// Pendulum-v1 to the stable-baselines3 range within 20,000 steps.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
+#include <set>
+#include <sstream>
+
+#include "replay_buffer.h"
+#include "retry.h"
+#include "sac.h"
+
+namespace critiq {
+namespace {
+
+constexpr int kObs = 3, kAct = 2;
+
+ReplayBuffer RandomBuffer(int n, Rng& rng, double terminal_share = 0.2) {
+  ReplayBuffer buf(kObs, kAct, n);
+  for (int i = 0; i < n; ++i) {
+    float o[kObs], o2[kObs], a[kAct];
+    for (float& v : o) v = static_cast<float>(rng.Uniform(-1, 1));
+    for (float& v : o2) v = static_cast<float>(rng.Uniform(-1, 1));
+    for (float& v : a) v = static_cast<float>(rng.Uniform(-0.9, 0.9));
+    buf.Add(o, a, static_cast<float>(rng.Uniform(-1, 1)), o2, rng.Uniform() < terminal_share);
+  }
+  return buf;
+}
+
+SacConfig SmallConfig() {
+  SacConfig c;
+  c.hidden = {16, 16};
+  c.init_alpha = 0.3f;
+  return c;
+}
+
+TEST(ReplayBufferTest, RingKeepsTheNewestAndSamplesWhatIsStored) {
+  ReplayBuffer buf(1, 1, 4);
+  for (int i = 0; i < 6; ++i) {
+    const float o = static_cast<float>(i), a = 0.5f, o2 = o + 0.5f;
+    buf.Add(&o, &a, static_cast<float>(10 * i), &o2, i == 5);
+  }
+  EXPECT_EQ(buf.size(), 4);
+  Rng rng(0);
+  TransitionBatch b;
+  buf.Sample(rng, 400, &b);
+  ASSERT_EQ(b.size(), 400);
+  std::set<int> seen;
+  for (int k = 0; k < b.size(); ++k) {
+    const int i = static_cast<int>(b.obs(0, k));
+    seen.insert(i);
+    EXPECT_EQ(b.reward(0, k), 10.f * i);
+    EXPECT_EQ(b.next_obs(0, k), i + 0.5f);
+    EXPECT_EQ(b.terminal(0, k), i == 5 ? 1.f : 0.f);
+  }
+  EXPECT_EQ(seen, (std::set<int>{2, 3, 4, 5}));  // 0 and 1 were overwritten
+}
+
+TEST(ReplayBufferTest, SaveLoadRoundTripAndTruncation) {
+  Rng rng(1);
+  ReplayBuffer a = RandomBuffer(50, rng);
+  std::stringstream ss;
+  a.SaveTo(ss);
+  ReplayBuffer b(kObs, kAct, 50);
+  b.LoadFrom(ss, "test");
+  EXPECT_EQ(b.size(), 50);
+  Rng r1(3), r2(3);
+  TransitionBatch x, y;
+  a.Sample(r1, 64, &x);
+  b.Sample(r2, 64, &y);
+  EXPECT_EQ(x.obs, y.obs);
+  EXPECT_EQ(x.reward, y.reward);
+  EXPECT_EQ(x.terminal, y.terminal);
+  const std::string bytes = ss.str();
+  std::stringstream cut(bytes.substr(0, bytes.size() / 2));
+  ReplayBuffer c(kObs, kAct, 50);
+  try {
+    c.LoadFrom(cut, "cut");
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("truncated"), std::string::npos) << e.what();
+  }
+  ReplayBuffer wrong(kObs, kAct + 1, 50);
+  std::stringstream again(bytes);
+  EXPECT_THROW(wrong.LoadFrom(again, "x"), std::runtime_error);
+}
+
+// Directional finite differences of a loss along random parameter directions (ReLU kinks make
+// single coordinates noisy; a direction averages over them).
+template <typename Loss>
+void CheckGradient(Mlp& net, Loss loss, const char* what) {
+  const std::vector<float> p0 = net.GetParams();
+  loss();
+  const std::vector<float> g = net.GetGrads();
+  Rng dir_rng(7);
+  for (int trial = 0; trial < 4; ++trial) {
+    std::vector<float> d(p0.size());
+    double norm = 0.0;
+    for (float& v : d) {
+      v = static_cast<float>(dir_rng.Normal());
+      norm += v * v;
+    }
+    double analytic = 0.0;
+    for (size_t i = 0; i < d.size(); ++i) {
+      d[i] /= static_cast<float>(std::sqrt(norm));
+      analytic += static_cast<double>(d[i]) * g[i];
+    }
+    const float h = 1e-3f;
+    std::vector<float> p = p0;
+    for (size_t i = 0; i < p.size(); ++i) p[i] = p0[i] + h * d[i];
+    net.SetParams(p);
+    const double up = loss();
+    for (size_t i = 0; i < p.size(); ++i) p[i] = p0[i] - h * d[i];
+    net.SetParams(p);
+    const double down = loss();
+    net.SetParams(p0);
+    const double numeric = (up - down) / (2.0 * h);
+    EXPECT_NEAR(numeric, analytic, 0.03 * std::abs(analytic) + 1e-4)
+        << what << " direction " << trial;
+    if (std::getenv("SAC_TEST_VERBOSE")) std::printf("%s %g %g\n", what, numeric, analytic);
+  }
+}
+
+TEST(SacTest, CriticGradientMatchesFiniteDifferences) {
+  Rng rng(2);
+  SacAgent agent(kObs, kAct, SmallConfig(), rng);
+  ReplayBuffer buf = RandomBuffer(64, rng);
+  TransitionBatch b;
+  buf.Sample(rng, 32, &b);
+  const Rng fixed(11);
+  CheckGradient(agent.mutable_q1(), [&]() {
+    Rng r = fixed;
+    return agent.CriticLossAndGrads(b, r, nullptr);
+  }, "critic");
+}
+
+TEST(SacTest, ActorGradientMatchesFiniteDifferences) {
+  // Q-dominated (small alpha), entropy-dominated (large alpha), and with most log-stds clamped
+  // (no gradient there).
+  for (auto [alpha, log_std_max] : {std::pair{0.01f, 2.0f}, {3.0f, 2.0f}, {0.3f, -1.5f}}) {
+    Rng rng(3);
+    SacConfig c = SmallConfig();
+    c.init_alpha = alpha;
+    c.log_std_max = log_std_max;
+    SacAgent agent(kObs, kAct, c, rng);
+    ReplayBuffer buf = RandomBuffer(64, rng);
+    TransitionBatch b;
+    buf.Sample(rng, 32, &b);
+    const Rng fixed(12);
+    CheckGradient(agent.mutable_actor(), [&]() {
+      Rng r = fixed;
+      return agent.ActorLossAndGrads(b, r, nullptr);
+    }, "actor");
+  }
+}
+
+TEST(SacTest, TerminalStepsDoNotBootstrapTruncatedOnesDo) {
+  Rng rng(4);
+  SacConfig c = SmallConfig();
+  c.gamma = 0.9f;
+  SacAgent agent(kObs, kAct, c, rng);
+  ReplayBuffer terminal(kObs, kAct, 1), truncated(kObs, kAct, 1);
+  const float o[kObs] = {0.1f, -0.2f, 0.3f}, o2[kObs] = {0.4f, 0.5f, -0.6f}, a[kAct] = {0.2f, -0.1f};
+  terminal.Add(o, a, 1.5f, o2, true);
+  truncated.Add(o, a, 1.5f, o2, false);
+  TransitionBatch bt, bu;
+  terminal.Sample(rng, 1, &bt);
+  truncated.Sample(rng, 1, &bu);
+  // Terminal: the loss is 0.5 ((Q1 - r)^2 + (Q2 - r)^2) exactly.
+  InferWorkspace ws = agent.q1().MakeWorkspace();
+  const float x[kObs + kAct] = {o[0], o[1], o[2], a[0], a[1]};
+  float q1, q2;
+  agent.q1().Infer(x, &q1, &ws);
+  agent.q2().Infer(x, &q2, &ws);
+  Rng r1(5), r2(5);
+  const double lt = agent.CriticLossAndGrads(bt, r1, nullptr);
+  EXPECT_NEAR(lt, 0.5 * ((q1 - 1.5) * (q1 - 1.5) + (q2 - 1.5) * (q2 - 1.5)), 1e-5);
+  const double lu = agent.CriticLossAndGrads(bu, r2, nullptr);
+  EXPECT_GT(std::abs(lu - lt), 1e-4);  // the truncated step adds gamma x the soft value of s'
+}
+
+TEST(SacTest, NanBatchIsSkippedAndLeavesTheNetworksAsTheyWere) {
+  Rng rng(6);
+  SacAgent agent(kObs, kAct, SmallConfig(), rng);
+  ReplayBuffer buf = RandomBuffer(64, rng);
+  TransitionBatch b;
+  buf.Sample(rng, 32, &b);
+  agent.Update(b, rng);
+  const std::vector<float> actor = agent.actor().GetParams(), q1 = agent.q1().GetParams();
+  const float alpha = agent.alpha();
+  b.reward(0, 3) = std::numeric_limits<float>::quiet_NaN();
+  const SacStats st = agent.Update(b, rng);
+  EXPECT_TRUE(st.skipped);
+  EXPECT_EQ(agent.skipped_updates(), 1);
+  EXPECT_EQ(agent.updates(), 1);
+  EXPECT_EQ(agent.actor().GetParams(), actor);
+  EXPECT_EQ(agent.q1().GetParams(), q1);
+  EXPECT_EQ(agent.alpha(), alpha);
+  EXPECT_TRUE(agent.AllFinite());
+  b.reward(0, 3) = 0.f;
+  b.obs(1, 7) = std::numeric_limits<float>::infinity();
+  EXPECT_TRUE(agent.Update(b, rng).skipped);
+  EXPECT_TRUE(agent.AllFinite());
+}
+
+TEST(SacTest, TemperatureFollowsTheEntropyTarget) {
+  // With a target far above the policy's entropy alpha grows; far below, it shrinks.
+  for (float per_dim : {5.0f, -5.0f}) {
+    Rng rng(7);
+    SacConfig c = SmallConfig();
+    c.target_entropy_per_dim = per_dim;
+    c.alpha_lr = 1e-2f;
+    SacAgent agent(kObs, kAct, c, rng);
+    EXPECT_FLOAT_EQ(agent.target_entropy(), per_dim * kAct);
+    ReplayBuffer buf = RandomBuffer(256, rng);
+    TransitionBatch b;
+    const float before = agent.alpha();
+    for (int i = 0; i < 50; ++i) {
+      buf.Sample(rng, 64, &b);
+      agent.Update(b, rng);
+    }
+    if (per_dim > 0) {
+      EXPECT_GT(agent.alpha(), before * 1.3f);
+    } else {
+      EXPECT_LT(agent.alpha(), before / 1.3f);
+    }
+  }
+}
+
+TEST(SacTest, CheckpointRoundTripContinuesBitForBit) {
+  Rng rng(8);
+  SacAgent a(kObs, kAct, SmallConfig(), rng);
+  ReplayBuffer buf = RandomBuffer(128, rng);
+  TransitionBatch b;
+  for (int i = 0; i < 10; ++i) {
+    buf.Sample(rng, 32, &b);
+    a.Update(b, rng);
+  }
+  std::stringstream ss;
+  a.SaveTo(ss);
+  Rng other(99);
+  SacAgent c(kObs, kAct, SmallConfig(), other);
+  c.LoadFrom(ss, "test");
+  Rng ra = rng, rc = rng;
+  for (int i = 0; i < 5; ++i) {
+    Rng batch_rng(i);
+    buf.Sample(batch_rng, 32, &b);
+    a.Update(b, ra);
+    c.Update(b, rc);
+  }
+  EXPECT_EQ(a.actor().GetParams(), c.actor().GetParams());
+  EXPECT_EQ(a.q2().GetParams(), c.q2().GetParams());
+  EXPECT_EQ(a.alpha(), c.alpha());
+  EXPECT_EQ(a.updates(), c.updates());
+  const std::string bytes = ss.str();
+  std::stringstream cut(bytes.substr(0, bytes.size() - 9));
+  SacAgent d(kObs, kAct, SmallConfig(), other);
+  EXPECT_THROW(d.LoadFrom(cut, "cut"), std::runtime_error);
+}
+
+TEST(SacTest, ActionsAreSquashedAndDeterministicIsTanhOfTheMean) {
+  Rng rng(9);
+  SacAgent agent(kObs, kAct, SmallConfig(), rng);
+  InferWorkspace ws = agent.actor().MakeWorkspace();
+  const float o[kObs] = {0.3f, -0.7f, 2.0f};
+  float head[2 * kAct], a[kAct], mean[2 * kAct];
+  agent.actor().Infer(o, mean, &ws);
+  ActTanhGaussian(agent.actor(), o, true, -20.f, 2.f, rng, &ws, head, a);
+  for (int i = 0; i < kAct; ++i) EXPECT_FLOAT_EQ(a[i], std::tanh(mean[i]));
+  for (int k = 0; k < 100; ++k) {
+    ActTanhGaussian(agent.actor(), o, false, -20.f, 2.f, rng, &ws, head, a);
+    for (float v : a) {
+      EXPECT_GT(v, -1.f);
+      EXPECT_LT(v, 1.f);
+    }
+  }
+}
+
+// The learner's yardstick: stable-baselines3's SAC reaches about -150 to -200 on Pendulum-v1 in
+// 20,000 steps (its rl-zoo settings: lr 1e-3, batch 256, learning_starts 100).
+RetryConfig PendulumConfig(uint64_t seed) {
+  RetryConfig c;
+  c.task = "pendulum";
+  c.method = "sac";
+  c.seed = seed;
+  c.steps = 20000;
+  c.rounds = 10;
+  c.lanes = 1;
+  c.chunk = 1;
+  c.warmup = 100;
+  c.batch = 256;
+  c.normalize = false;
+  c.sac.hidden = {64, 64};
+  c.sac.actor_lr = c.sac.critic_lr = c.sac.alpha_lr = 1e-3f;
+  c.val_episodes = 10;
+  c.eval_episodes = 50;
+  return c;
+}
+
+TEST(SacSlow, PendulumReachesMinus250In20kSteps) {
+  RunOptions run;
+  run.progress = false;
+  const RetryResult r = TrainRetry(PendulumConfig(0), "", run);
+  EXPECT_EQ(r.env_steps, 20000);
+  EXPECT_EQ(r.updates, 19900);
+  EXPECT_GE(r.test.mean_return, -250.0) << "test return over 50 episodes";
+}
+
+}  // namespace
+}  // namespace critiq
