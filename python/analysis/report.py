@@ -68,8 +68,16 @@ def load_runs(sweep, warn):
                 metrics = read_metrics(path)
             except (OSError, ValueError) as e:
                 warn(f"{name}: metrics.csv unreadable ({e}); its curves are skipped")
+        # Success by options needed comes from final.json when it has the search order; runs
+        # written before that field existed may carry a re-evaluation of their policy.bin.
+        needed = final.get("success_by_needed") if "search_order" in final else None
+        try:
+            with open(os.path.join(folder, "reeval", "final.json")) as f:
+                needed = needed or json.load(f)["success_by_needed"]
+        except (OSError, ValueError, KeyError):
+            pass
         runs.append({"name": name, "task": task, "method": method, "seed": seed,
-                     "final": final, "metrics": metrics})
+                     "final": final, "metrics": metrics, "needed": needed})
     return runs
 
 
@@ -173,16 +181,15 @@ def figures(runs, summary, out):
     fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.2), squeeze=False)
     for ax, t in zip(axes[0], tasks):
         for k, m in enumerate(methods):
-            rs = [r for r in runs if r["task"] == t and r["method"] == m
-                  and "success_by_needed" in r["final"]]
+            rs = [r for r in runs if r["task"] == t and r["method"] == m and r["needed"]]
             if not rs:
                 continue
-            eps = np.sum([r["final"]["success_by_needed"]["episodes"] for r in rs], axis=0)
-            suc = np.sum([r["final"]["success_by_needed"]["successes"] for r in rs], axis=0)
+            eps = np.sum([r["needed"]["episodes"] for r in rs], axis=0)
+            suc = np.sum([r["needed"]["successes"] for r in rs], axis=0)
             n = np.arange(1, len(eps))
-            # Success among the episodes whose goal was the n-th option this policy tried; the
-            # "never" bucket (goal never tried) counts as needing more than it explored.
-            rate = suc[1:] / np.maximum(eps[1:] + 0, 1)
+            # Success among the episodes whose goal is the n-th option in the policy's own
+            # search order (failures included), over all seeds.
+            rate = suc[1:] / np.maximum(eps[1:], 1)
             ax.bar(n + (k - len(methods) / 2) * 0.15, rate, 0.15, color=f"C{k}", label=m)
         ax.set_title(t)
         ax.set_xlabel("options needed (goal's rank in the search)")

@@ -15,7 +15,7 @@ def make_run(root, name, success, queries=100, rows=3, csv=True):
     folder = root / name
     folder.mkdir()
     final = {"success_rate": success, "exploration_level": 2, "teacher_queries": queries,
-             "train_wall_time_s": 120.0,
+             "train_wall_time_s": 120.0, "search_order": [1, 0, 2],
              "success_by_needed": {"episodes": [10, 50, 40], "successes": [0, 50, 20]}}
     (folder / "final.json").write_text(json.dumps(final))
     if csv:
