@@ -191,6 +191,7 @@ def figures(runs, summary, out):
             # search order (failures included), over all seeds.
             rate = suc[1:] / np.maximum(eps[1:], 1)
             ax.bar(n + (k - len(methods) / 2) * 0.15, rate, 0.15, color=f"C{k}", label=m)
+            ax.set_xticks(n)
         ax.set_title(t)
         ax.set_xlabel("options needed (goal's rank in the search)")
         ax.set_ylabel("success")
