@@ -39,6 +39,7 @@ int main(int argc, char** argv) {
   app.add_option("--batch", c.batch, "minibatch size")->capture_default_str();
   app.add_option("--buffer", c.buffer, "replay capacity (transitions)")->capture_default_str();
   app.add_flag("--no-normalize", no_normalize, "do not normalise observations (normalize = false)");
+  app.add_option("--norm-min-std", c.norm_min_std, "floor on each fitted observation std")->capture_default_str();
   // SAC.
   app.add_option("--hidden", c.sac.hidden, "hidden sizes of the actor and of each critic")->delimiter(',')->capture_default_str();
   app.add_option("--actor-lr", c.sac.actor_lr, "actor Adam learning rate")->capture_default_str();

@@ -43,6 +43,7 @@ nlohmann::json ToJson(const RetryConfig& c) {
           {"batch", c.batch},
           {"buffer", c.buffer},
           {"normalize", c.normalize},
+          {"norm_min_std", c.norm_min_std},
           {"sac", ToJson(c.sac)},
           {"teacher_episodes", c.teacher_episodes},
           {"teacher_rollouts", c.teacher_rollouts},
@@ -75,6 +76,7 @@ RetryConfig RetryConfigFromJson(const nlohmann::json& j) {
   j.at("batch").get_to(c.batch);
   j.at("buffer").get_to(c.buffer);
   j.at("normalize").get_to(c.normalize);
+  j.at("norm_min_std").get_to(c.norm_min_std);
   s.at("hidden").get_to(c.sac.hidden);
   s.at("actor_lr").get_to(c.sac.actor_lr);
   s.at("critic_lr").get_to(c.sac.critic_lr);
@@ -117,6 +119,7 @@ void Validate(const RetryConfig& c) {
   }
   if (c.batch < 1 || c.batch > (1 << 20)) fail("batch must be in 1..1048576, got " + std::to_string(c.batch));
   if (c.buffer < 1) fail("buffer must be >= 1, got " + std::to_string(c.buffer));
+  if (!(c.norm_min_std > 0.f && std::isfinite(c.norm_min_std))) fail("norm_min_std must be finite and > 0");
   if (c.horizon < 0) fail("horizon must be >= 0, got " + std::to_string(c.horizon));
   if (c.teacher_episodes < 0 || c.teacher_rollouts < 0) fail("teacher_episodes and teacher_rollouts must be >= 0");
   if (c.bank_size < 1 || c.student_states < 1) fail("bank_size and student_states must be >= 1");
@@ -250,10 +253,13 @@ class WorkerPool {
   void (*inline_call_)(void*, int, int) = nullptr;
 };
 
-// ---- A capped set of episode states: reservoir sampling keeps a uniform sample of everything
-// ever offered. Stored states get steps = 0 and done = false: a reset gets a full horizon. ----
+// ---- A capped set of episode states. Reservoir mode (D_teacher) keeps a uniform sample of
+// everything ever offered; replace mode (D_student) overwrites a uniformly chosen state once
+// full, so it follows the student's recent visits. Stored states get steps = 0 and done = false:
+// a reset gets a full horizon. ----
 struct StateBank {
   int64_t capacity = 0;
+  bool reservoir = true;
   int64_t offered = 0;
   std::vector<EnvSnapshot> items;
 
@@ -263,7 +269,8 @@ struct StateBank {
       items.push_back(s);
       slot = &items.back();
     } else {
-      const auto j = static_cast<int64_t>(rng.Uniform() * static_cast<double>(offered + 1));
+      const double range = reservoir ? static_cast<double>(offered + 1) : static_cast<double>(capacity);
+      const auto j = static_cast<int64_t>(rng.Uniform() * range);
       if (j < capacity) {
         items[j] = s;
         slot = &items[j];
@@ -286,6 +293,7 @@ struct EpisodeEnd {
   int length = 0;
   bool success = false;
   bool from_bank = false;
+  int start_tried = 0;  // options already tried at the start (bank states can have some)
 };
 
 struct Lane {
@@ -293,6 +301,7 @@ struct Lane {
   Rng rng;
   bool in_episode = false;
   bool from_bank = false;
+  int start_tried = 0;
   double ep_return = 0.0;
   int ep_length = 0;
   // This chunk's output: n transitions (column-major), the states offered to D_student, the
@@ -329,6 +338,7 @@ void StartEpisode(Lane& l, const CollectContext& cx) {
     l.env->Reset(l.rng.Next());
   }
   l.from_bank = from_bank;
+  l.start_tried = l.env->num_tried();
   l.in_episode = true;
   l.ep_return = 0.0;
   l.ep_length = 0;
@@ -369,7 +379,7 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     l.ep_return += sr.reward;
     ++l.ep_length;
     if (sr.done()) {
-      l.ended.push_back({l.ep_return, l.ep_length, sr.success, l.from_bank});
+      l.ended.push_back({l.ep_return, l.ep_length, sr.success, l.from_bank, l.start_tried});
       l.in_episode = false;
     }
   }
@@ -620,6 +630,7 @@ std::string SaveState(const RetryConfig& c, const RunState& s, double elapsed_s)
     PutRng(out, l.rng);
     Put(out, static_cast<uint8_t>(l.in_episode));
     Put(out, static_cast<uint8_t>(l.from_bank));
+    Put(out, static_cast<int32_t>(l.start_tried));
     Put(out, l.ep_return);
     Put(out, static_cast<int32_t>(l.ep_length));
     l.env->Save(&snap);
@@ -666,6 +677,7 @@ void LoadState(const std::string& payload, const std::string& source, RunState* 
     GetRng(r, &l.rng);
     l.in_episode = r.Get<uint8_t>() != 0;
     l.from_bank = r.Get<uint8_t>() != 0;
+    l.start_tried = r.Get<int32_t>();
     l.ep_return = r.Get<double>();
     l.ep_length = r.Get<int32_t>();
     GetSnapshot(r, &snap);
@@ -688,7 +700,8 @@ void LoadState(const std::string& payload, const std::string& source, RunState* 
 void WriteCsvHeader(std::ostream& csv) {
   csv << "round,wall_time_s,env_steps,teacher_env_steps,updates,loss/critic,loss/actor,loss/alpha,"
          "sac/alpha,sac/entropy,sac/q_mean,train/episodes,train/return,train/success,"
-         "train/bank_starts,bank/size,bank/student_states,bank/teacher_rollouts,"
+         "train/bank_starts,train/success_initial,train/success_recovery,bank/size,"
+         "bank/recovery_share,bank/student_states,bank/teacher_rollouts,"
          "bank/teacher_success,eval/val_success,eval/val_return,eval/val_exploration_level,"
          "faults/skipped_updates,faults/nonfinite_transitions,time/train_s,time/update_s,"
          "time/teacher_s,time/eval_s\n";
@@ -697,13 +710,14 @@ void WriteCsvHeader(std::ostream& csv) {
 void WriteCsvRow(std::ostream& csv, const RetryRow& r) {
   char buf[1024];
   std::snprintf(buf, sizeof(buf),
-                "%d,%.3f,%lld,%lld,%lld,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%d,%.4f,%.4f,%.4f,%lld,%lld,"
-                "%d,%.4f,%.4f,%.4f,%d,%lld,%lld,%.3f,%.3f,%.3f,%.3f\n",
+                "%d,%.3f,%lld,%lld,%lld,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%d,%.4f,%.4f,%.4f,%.4f,%.4f,"
+                "%lld,%.4f,%lld,%d,%.4f,%.4f,%.4f,%d,%lld,%lld,%.3f,%.3f,%.3f,%.3f\n",
                 r.round, r.wall_time_s, static_cast<long long>(r.env_steps),
                 static_cast<long long>(r.teacher_env_steps), static_cast<long long>(r.updates),
                 r.loss_critic, r.loss_actor, r.loss_alpha, r.alpha, r.entropy, r.q_mean,
                 r.train_episodes, r.train_return, r.train_success, r.train_bank_starts,
-                static_cast<long long>(r.bank_size), static_cast<long long>(r.student_states),
+                r.train_success_initial, r.train_success_recovery, static_cast<long long>(r.bank_size),
+                r.bank_recovery_share, static_cast<long long>(r.student_states),
                 r.teacher_rollouts, r.teacher_success, r.val_success, r.val_return,
                 r.val_exploration_level, static_cast<long long>(r.skipped_updates),
                 static_cast<long long>(r.nonfinite_transitions), r.time_train_s, r.time_update_s,
@@ -777,6 +791,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
   s.bank_rng = Rng::Stream(c.seed, 0xBA4C);
   s.bank.capacity = c.bank_size;
   s.student.capacity = c.student_states;
+  s.student.reservoir = false;
   s.lanes.resize(c.lanes);
   for (int i = 0; i < c.lanes; ++i) {
     Lane& l = s.lanes[i];
@@ -852,6 +867,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
     double sum_critic = 0.0, sum_actor = 0.0, sum_alpha_loss = 0.0, sum_entropy = 0.0, sum_q = 0.0;
     int64_t n_stats = 0;
     int64_t round_bank_starts = 0, round_successes = 0;
+    int64_t initial_starts = 0, initial_successes = 0, recovery_starts = 0, recovery_successes = 0;
     double round_return = 0.0;
     double update_s = 0.0;
 
@@ -907,6 +923,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
       cx.keep_states = retry;
       if (!cx.random && c.normalize && !s.norm_fitted) {
         s.norm = Normalizer::Fit(s.buffer.observations(), env0.num_options());
+        s.norm.inv_std = s.norm.inv_std.cwiseMin(1.f / c.norm_min_std);
         s.norm_fitted = true;
       }
       rollout_actor.CopyFrom(s.agent->actor());
@@ -936,6 +953,13 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
           round_return += e.ret;
           round_successes += e.success ? 1 : 0;
           round_bank_starts += e.from_bank ? 1 : 0;
+          if (!e.from_bank) {
+            ++initial_starts;
+            initial_successes += e.success ? 1 : 0;
+          } else if (e.start_tried > 0) {
+            ++recovery_starts;
+            recovery_successes += e.success ? 1 : 0;
+          }
         }
       }
       const int64_t before = s.env_steps;
@@ -1027,7 +1051,21 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
       row.train_success = static_cast<double>(round_successes) / row.train_episodes;
       row.train_bank_starts = static_cast<double>(round_bank_starts) / row.train_episodes;
     }
+    if (initial_starts > 0) row.train_success_initial = static_cast<double>(initial_successes) / initial_starts;
+    if (recovery_starts > 0) row.train_success_recovery = static_cast<double>(recovery_successes) / recovery_starts;
     row.bank_size = static_cast<int64_t>(s.bank.items.size());
+    if (!s.bank.items.empty()) {
+      int64_t recovery = 0;
+      for (const EnvSnapshot& b : s.bank.items) {
+        for (uint8_t t : b.tried) {
+          if (t) {
+            ++recovery;
+            break;
+          }
+        }
+      }
+      row.bank_recovery_share = static_cast<double>(recovery) / s.bank.items.size();
+    }
     row.student_states = static_cast<int64_t>(s.student.items.size());
     row.skipped_updates = s.agent->skipped_updates();
     row.nonfinite_transitions = s.nonfinite_transitions;
@@ -1040,8 +1078,9 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
     }
     char bank[128] = "";
     if (retry) {
-      std::snprintf(bank, sizeof(bank), ", bank %lld, teacher success %.2f",
-                    static_cast<long long>(row.bank_size), row.teacher_success);
+      std::snprintf(bank, sizeof(bank), " (initial %.2f, recovery %.2f), bank %lld (recovery %.2f), "
+                    "teacher success %.2f", row.train_success_initial, row.train_success_recovery,
+                    static_cast<long long>(row.bank_size), row.bank_recovery_share, row.teacher_success);
     }
     log("round %d/%d: %lld steps, val success %.2f return %.1f exploration %d (best %.2f, round "
         "%d), train success %.2f%s, alpha %.3g, skipped %lld, %.0f steps/s, %.0f s",

@@ -36,12 +36,15 @@ struct RetryConfig {
   int batch = 256;                 // minibatch size
   int64_t buffer = 1000000;        // replay capacity (transitions)
   bool normalize = true;           // fit the observation normaliser on the warm-up data, then fix it
+  float norm_min_std = 0.05f;      // floor on each fitted std: warm-up data can barely move a
+                                   // feature (a drawer's opening) that later spans 0.2
   SacConfig sac;                   // networks and update settings
   // ReTRy.
   int teacher_episodes = 200;      // initial bank: teacher episodes from the task's initial states
   int teacher_rollouts = 200;      // per round: teacher rollouts from sampled student states
   int64_t bank_size = 50000;       // D_teacher capacity (reservoir sampling over all offered states)
-  int64_t student_states = 50000;  // D_student capacity (reservoir sampling)
+  int64_t student_states = 50000;  // D_student capacity (once full, a new state replaces a
+                                   // uniformly chosen one: it follows the recent visits)
   int state_stride = 1;            // every k-th state of an episode is offered to the banks
   double reset_share = 0.2;        // share of student episodes from the task's initial states
   bool zero_velocities = true;     // bank resets zero the velocities (as the authors did)
@@ -83,7 +86,10 @@ struct RetryRow {
   int train_episodes = 0;          // student episodes finished this round
   double train_return = 0.0, train_success = 0.0;  // their mean return and success
   double train_bank_starts = 0.0;  // share of them that started from a bank state
+  double train_success_initial = 0.0;   // success of those from the task's initial states
+  double train_success_recovery = 0.0;  // of those from bank states with an option already tried
   int64_t bank_size = 0, student_states = 0;
+  double bank_recovery_share = 0.0;     // bank states with at least one option tried
   int teacher_rollouts = 0;        // this round's
   double teacher_success = 0.0;    // share of them that succeeded
   double val_success = 0.0, val_return = 0.0;
