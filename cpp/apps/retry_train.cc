@@ -18,7 +18,7 @@ int main(int argc, char** argv) {
   RetryConfig c;
   RunOptions run;
   std::string out, resume;
-  bool overwrite = false, quiet = false, no_normalize = false;
+  bool overwrite = false, quiet = false;
   std::vector<std::string> tasks = TaskNames();
   tasks.push_back("pendulum");
   app.add_option("--task", c.task, "task")->check(CLI::IsMember(tasks));
@@ -37,8 +37,9 @@ int main(int argc, char** argv) {
   app.add_option("--warmup", c.warmup, "first env steps with uniform random actions, no updates")->capture_default_str();
   app.add_option("--updates-per-step", c.updates_per_step, "gradient steps per env step")->capture_default_str();
   app.add_option("--batch", c.batch, "minibatch size")->capture_default_str();
+  app.add_option("--n-step", c.n_step, "n-step returns (1: plain one-step TD targets)")->capture_default_str();
   app.add_option("--buffer", c.buffer, "replay capacity (transitions)")->capture_default_str();
-  app.add_flag("--no-normalize", no_normalize, "do not normalise observations (normalize = false)");
+  app.add_flag("--normalize,!--no-normalize", c.normalize, "normalise observations (default on)");
   app.add_option("--norm-min-std", c.norm_min_std, "floor on each fitted observation std")->capture_default_str();
   // SAC.
   app.add_option("--hidden", c.sac.hidden, "hidden sizes of the actor and of each critic")->delimiter(',')->capture_default_str();
@@ -55,10 +56,12 @@ int main(int argc, char** argv) {
   app.add_option("--teacher-episodes", c.teacher_episodes, "initial bank: teacher episodes from the task's initial states")->capture_default_str();
   app.add_option("--teacher-rollouts", c.teacher_rollouts, "teacher rollouts from student states per round")->capture_default_str();
   app.add_option("--bank-size", c.bank_size, "D_teacher capacity (reservoir)")->capture_default_str();
-  app.add_option("--student-states", c.student_states, "D_student capacity (reservoir)")->capture_default_str();
+  app.add_option("--bank-replace", c.bank_replace, "a full bank replaces a uniformly chosen state, or keeps a reservoir sample")->check(CLI::IsMember({"uniform", "reservoir"}))->capture_default_str();
+  app.add_flag("--student-from-initial,!--student-from-all", c.student_from_initial, "D_student only from episodes started at the task's initial states (default on)");
+  app.add_option("--student-states", c.student_states, "D_student capacity (then random replacement)")->capture_default_str();
   app.add_option("--state-stride", c.state_stride, "every k-th episode state is offered to the banks")->capture_default_str();
   app.add_option("--reset-share", c.reset_share, "share of student episodes from the task's initial states")->capture_default_str();
-  app.add_option("--zero-velocities", c.zero_velocities, "bank resets zero the velocities (true/false)")->capture_default_str();
+  app.add_flag("--zero-velocities,!--no-zero-velocities", c.zero_velocities, "bank resets zero the velocities (default on)");
   // Evaluation.
   app.add_option("--val-episodes", c.val_episodes, "validation episodes per round")->capture_default_str();
   app.add_option("--eval-episodes", c.eval_episodes, "final test episodes")->capture_default_str();
@@ -74,7 +77,6 @@ int main(int argc, char** argv) {
 
   return RunMain(app, argc, argv, [&]() {
     run.progress = !quiet;
-    c.normalize = !no_normalize;
     if (!resume.empty()) {
       // The run's own settings come from its checkpoint; only execution flags may be given.
       const std::set<std::string> allowed = {"--resume", "--threads", "--quiet", "--checkpoint-every-s",

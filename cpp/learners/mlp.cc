@@ -143,6 +143,8 @@ void CheckAtEnd(std::istream& in, const std::string& source) {
 
 // dz = dy where z > 0, else 0. Eigen 3.4 does not vectorise select() and GCC -O2 leaves the
 // plain loop scalar, which made this 10% of a training step; SSE is in every x86-64 target.
+}  // namespace
+
 void ReluBackward(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::MatrixXf* dz) {
   dz->resize(z.rows(), z.cols());
   const int64_t n = z.size();
@@ -150,6 +152,13 @@ void ReluBackward(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::Ma
   const float* g = dy.data();
   float* d = dz->data();
   int64_t i = 0;
+#if defined(__AVX__)
+  const __m256 zero8 = _mm256_setzero_ps();
+  for (; i + 8 <= n; i += 8) {
+    const __m256 positive = _mm256_cmp_ps(_mm256_loadu_ps(zp + i), zero8, _CMP_GT_OQ);
+    _mm256_storeu_ps(d + i, _mm256_and_ps(positive, _mm256_loadu_ps(g + i)));
+  }
+#endif
 #if defined(__SSE2__)
   const __m128 zero = _mm_setzero_ps();
   for (; i + 4 <= n; i += 4) {
@@ -159,8 +168,6 @@ void ReluBackward(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::Ma
 #endif
   for (; i < n; ++i) d[i] = zp[i] > 0.f ? g[i] : 0.f;
 }
-
-}  // namespace
 
 const char* ActivationName(Activation act) {
   switch (act) {

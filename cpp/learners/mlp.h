@@ -15,6 +15,9 @@ namespace critiq {
 // Activation codes are stored in weight files: never renumber.
 enum class Activation : uint32_t { kNone = 0, kRelu = 1, kTanh = 2 };
 
+// ReLU's backward: dz = dy where z > 0, else 0 (vectorised; dz is resized).
+void ReluBackward(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::MatrixXf* dz);
+
 // "none", "relu", "tanh"; ParseActivation throws std::invalid_argument on anything else.
 const char* ActivationName(Activation act);
 Activation ParseActivation(const std::string& name);

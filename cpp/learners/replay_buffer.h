@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <iosfwd>
 #include <string>
+#include <vector>
 
 #include "rng.h"
 
@@ -19,6 +20,8 @@ struct TransitionBatch {
   Eigen::MatrixXf next_obs;  // (obs_dim, batch) observation after the step
   Eigen::MatrixXf terminal;  // (1, batch) 1 = success or failure (no bootstrap), 0 = otherwise
                              // (a truncated step bootstraps from next_obs)
+  Eigen::MatrixXf steps;     // (1, batch) env steps from obs to next_obs (n-step returns: the
+                             // reward is their discounted sum, the bootstrap is gamma^steps)
   int size() const { return static_cast<int>(obs.cols()); }
 };
 
@@ -29,8 +32,9 @@ class ReplayBuffer {
   ReplayBuffer(int obs_dim, int act_dim, int64_t capacity);
 
   // Overwrites the oldest transition once full. `terminal`: the step ended the episode by a
-  // terminal event (not by the horizon).
-  void Add(const float* obs, const float* act, float reward, const float* next_obs, bool terminal);
+  // terminal event (not by the horizon). `steps`: env steps covered (1 for a plain transition).
+  void Add(const float* obs, const float* act, float reward, const float* next_obs, bool terminal,
+           int steps = 1);
 
   // `batch` uniform draws with replacement from what is stored (size() > 0), into `out` (which
   // keeps its storage from one call to the next).
@@ -60,6 +64,60 @@ class ReplayBuffer {
   Eigen::VectorXf reward_;    // (capacity)
   Eigen::MatrixXf next_obs_;  // (obs_dim, capacity)
   Eigen::VectorXf terminal_;  // (capacity) 1 or 0
+  Eigen::VectorXf steps_;     // (capacity) env steps of each transition
+};
+
+// n-step returns for one stream of steps (one environment): each step opens an entry (its
+// observation and action); every later reward is added to the open entries, discounted by their
+// age; an entry n steps old, and every entry at an episode's end, becomes one transition
+// (obs, act, discounted reward sum, the latest next_obs, terminal, steps). With n = 1 each step
+// is its own transition, reward unchanged. The open entries are state: they live across
+// collection chunks and go into checkpoints.
+class NStepRing {
+ public:
+  NStepRing() = default;
+  NStepRing(int n, int obs_dim, int act_dim, float gamma);
+
+  // Opens an entry for the step about to be taken; returns where its action goes.
+  float* Open(const float* obs);
+  // The step's outcome; emit(obs, act, reward, next_obs, terminal, steps) for each finished
+  // entry, oldest first. `done`: the episode ended (terminal or truncated).
+  template <typename Emit>
+  void Close(float reward, const float* next_obs, bool terminal, bool done, Emit&& emit) {
+    for (int j = 0; j < count_; ++j) {
+      const int q = Slot(j);
+      ret_[q] += pow_[q] * reward;
+      pow_[q] *= gamma_;
+      ++k_[q];
+    }
+    if (done) {
+      for (int j = 0; j < count_; ++j) Emit1(Slot(j), next_obs, terminal, emit);
+      head_ = count_ = 0;
+    } else if (count_ > 0 && k_[head_] == n_) {
+      Emit1(head_, next_obs, false, emit);
+      head_ = (head_ + 1) % n_;
+      --count_;
+    }
+  }
+  int open() const { return count_; }
+  int n() const { return n_; }
+
+  void SaveTo(std::ostream& out) const;
+  void LoadFrom(std::istream& in, const std::string& source);
+
+ private:
+  int Slot(int j) const { return (head_ + j) % n_; }
+  template <typename Emit>
+  void Emit1(int q, const float* next_obs, bool terminal, Emit& emit) const {
+    emit(&obs_[static_cast<size_t>(q) * obs_dim_], &act_[static_cast<size_t>(q) * act_dim_],
+         ret_[q], next_obs, terminal, k_[q]);
+  }
+
+  int n_ = 1, obs_dim_ = 0, act_dim_ = 0;
+  float gamma_ = 1.f;
+  int head_ = 0, count_ = 0;
+  std::vector<float> obs_, act_, ret_, pow_;
+  std::vector<int32_t> k_;
 };
 
 }  // namespace critiq

@@ -41,6 +41,7 @@ nlohmann::json ToJson(const RetryConfig& c) {
           {"warmup", c.warmup},
           {"updates_per_step", c.updates_per_step},
           {"batch", c.batch},
+          {"n_step", c.n_step},
           {"buffer", c.buffer},
           {"normalize", c.normalize},
           {"norm_min_std", c.norm_min_std},
@@ -48,6 +49,8 @@ nlohmann::json ToJson(const RetryConfig& c) {
           {"teacher_episodes", c.teacher_episodes},
           {"teacher_rollouts", c.teacher_rollouts},
           {"bank_size", c.bank_size},
+          {"bank_replace", c.bank_replace},
+          {"student_from_initial", c.student_from_initial},
           {"student_states", c.student_states},
           {"state_stride", c.state_stride},
           {"reset_share", c.reset_share},
@@ -74,6 +77,7 @@ RetryConfig RetryConfigFromJson(const nlohmann::json& j) {
   j.at("warmup").get_to(c.warmup);
   j.at("updates_per_step").get_to(c.updates_per_step);
   j.at("batch").get_to(c.batch);
+  c.n_step = j.value("n_step", 1);
   j.at("buffer").get_to(c.buffer);
   j.at("normalize").get_to(c.normalize);
   j.at("norm_min_std").get_to(c.norm_min_std);
@@ -90,6 +94,8 @@ RetryConfig RetryConfigFromJson(const nlohmann::json& j) {
   j.at("teacher_episodes").get_to(c.teacher_episodes);
   j.at("teacher_rollouts").get_to(c.teacher_rollouts);
   j.at("bank_size").get_to(c.bank_size);
+  c.bank_replace = j.value("bank_replace", std::string("reservoir"));  // older runs: reservoir
+  c.student_from_initial = j.value("student_from_initial", false);
   j.at("student_states").get_to(c.student_states);
   j.at("state_stride").get_to(c.state_stride);
   j.at("reset_share").get_to(c.reset_share);
@@ -118,11 +124,15 @@ void Validate(const RetryConfig& c) {
     fail("updates_per_step must be in [0, 1000], got " + std::to_string(c.updates_per_step));
   }
   if (c.batch < 1 || c.batch > (1 << 20)) fail("batch must be in 1..1048576, got " + std::to_string(c.batch));
+  if (c.n_step < 1 || c.n_step > 100) fail("n_step must be in 1..100, got " + std::to_string(c.n_step));
   if (c.buffer < 1) fail("buffer must be >= 1, got " + std::to_string(c.buffer));
   if (!(c.norm_min_std > 0.f && std::isfinite(c.norm_min_std))) fail("norm_min_std must be finite and > 0");
   if (c.horizon < 0) fail("horizon must be >= 0, got " + std::to_string(c.horizon));
   if (c.teacher_episodes < 0 || c.teacher_rollouts < 0) fail("teacher_episodes and teacher_rollouts must be >= 0");
   if (c.bank_size < 1 || c.student_states < 1) fail("bank_size and student_states must be >= 1");
+  if (c.bank_replace != "uniform" && c.bank_replace != "reservoir") {
+    fail("unknown bank_replace '" + c.bank_replace + "' (expected uniform, reservoir)");
+  }
   if (c.state_stride < 1) fail("state_stride must be >= 1, got " + std::to_string(c.state_stride));
   if (!(c.reset_share >= 0.0 && c.reset_share <= 1.0)) {
     fail("reset_share must be in [0, 1], got " + std::to_string(c.reset_share));
@@ -253,10 +263,10 @@ class WorkerPool {
   void (*inline_call_)(void*, int, int) = nullptr;
 };
 
-// ---- A capped set of episode states. Reservoir mode (D_teacher) keeps a uniform sample of
-// everything ever offered; replace mode (D_student) overwrites a uniformly chosen state once
-// full, so it follows the student's recent visits. Stored states get steps = 0 and done = false:
-// a reset gets a full horizon. ----
+// ---- A capped set of episode states. Reservoir mode keeps a uniform sample of everything
+// ever offered; replace mode overwrites a uniformly chosen state once full, so it follows the
+// recent offers (D_student always; D_teacher unless bank_replace is "reservoir"). Stored states
+// get steps = 0 and done = false: a reset gets a full horizon. ----
 struct StateBank {
   int64_t capacity = 0;
   bool reservoir = true;
@@ -304,11 +314,12 @@ struct Lane {
   int start_tried = 0;
   double ep_return = 0.0;
   int ep_length = 0;
-  // This chunk's output: n transitions (column-major), the states offered to D_student, the
-  // episodes that ended.
+  // This chunk's output: n transitions (column-major; n-step ones when n_step > 1), the states
+  // offered to D_student, the episodes that ended.
   int n = 0;
   std::vector<float> obs, act, reward, next_obs;
-  std::vector<uint8_t> terminal;
+  std::vector<uint8_t> terminal, steps;
+  NStepRing ring;  // n-step returns: the steps whose transition is not complete yet
   std::vector<EnvSnapshot> visited;
   int n_visited = 0;
   std::vector<EpisodeEnd> ended;
@@ -347,22 +358,34 @@ void StartEpisode(Lane& l, const CollectContext& cx) {
 void Collect(Lane& l, int steps, const CollectContext& cx) {
   Env& env = *l.env;
   const int d = env.student_obs_dim(), na = env.action_dim();
-  l.n = steps;
+  const int cap = steps + l.ring.n();  // every step, plus open entries flushed at an episode end
+  l.n = 0;
   l.n_visited = 0;
   l.ended.clear();
-  l.obs.resize(static_cast<size_t>(steps) * d);
-  l.next_obs.resize(static_cast<size_t>(steps) * d);
-  l.act.resize(static_cast<size_t>(steps) * na);
-  l.reward.resize(steps);
-  l.terminal.resize(steps);
+  l.obs.resize(static_cast<size_t>(cap) * d);
+  l.next_obs.resize(static_cast<size_t>(cap) * d);
+  l.act.resize(static_cast<size_t>(cap) * na);
+  l.reward.resize(cap);
+  l.terminal.resize(cap);
+  l.steps.resize(cap);
+  auto emit = [&](const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
+    const size_t t = static_cast<size_t>(l.n++);
+    std::memcpy(&l.obs[t * d], o, sizeof(float) * d);
+    std::memcpy(&l.act[t * na], a, sizeof(float) * na);
+    std::memcpy(&l.next_obs[t * d], o2, sizeof(float) * d);
+    l.reward[t] = r;
+    l.terminal[t] = terminal ? 1 : 0;
+    l.steps[t] = static_cast<uint8_t>(k);
+  };
   for (int t = 0; t < steps; ++t) {
     if (!l.in_episode) StartEpisode(l, cx);
     env.StudentObservation(&l.sobs);
-    if (cx.keep_states && l.ep_length % cx.c->state_stride == 0) {
+    if (cx.keep_states && l.ep_length % cx.c->state_stride == 0 &&
+        !(l.from_bank && cx.c->student_from_initial)) {
       if (l.n_visited == static_cast<int>(l.visited.size())) l.visited.emplace_back();
       env.Save(&l.visited[l.n_visited++]);
     }
-    float* a = &l.act[static_cast<size_t>(t) * na];
+    float* a = l.ring.Open(l.sobs.x.data());
     if (cx.random) {
       for (int i = 0; i < na; ++i) a[i] = static_cast<float>(l.rng.Uniform(-1.0, 1.0));
     } else {
@@ -372,10 +395,7 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     }
     const StepResult sr = env.Step(a);
     env.StudentObservation(&l.snext);
-    std::memcpy(&l.obs[static_cast<size_t>(t) * d], l.sobs.x.data(), sizeof(float) * d);
-    std::memcpy(&l.next_obs[static_cast<size_t>(t) * d], l.snext.x.data(), sizeof(float) * d);
-    l.reward[t] = static_cast<float>(sr.reward);
-    l.terminal[t] = sr.terminal() ? 1 : 0;
+    l.ring.Close(static_cast<float>(sr.reward), l.snext.x.data(), sr.terminal(), sr.done(), emit);
     l.ep_return += sr.reward;
     ++l.ep_length;
     if (sr.done()) {
@@ -429,7 +449,7 @@ bool AllFinite(const float* p, size_t n) {
 // ---- Checkpoint serialisation. ----
 constexpr char kCkptMagic[8] = {'C', 'R', 'Q', 'C', 'K', 'P', 'T', '\1'};
 constexpr char kCkptEnd[8] = {'C', 'R', 'Q', 'E', 'N', 'D', '\0', '\1'};
-constexpr uint32_t kCkptVersion = 1;
+constexpr uint32_t kCkptVersion = 2;  // 2: n-step rings, bank_replace
 constexpr size_t kCkptHeader = 8 + 4 + 8 + 8;  // magic, version, payload bytes, FNV-1a of payload
 
 uint64_t Fnv1a(const char* p, size_t n) {
@@ -633,6 +653,7 @@ std::string SaveState(const RetryConfig& c, const RunState& s, double elapsed_s)
     Put(out, static_cast<int32_t>(l.start_tried));
     Put(out, l.ep_return);
     Put(out, static_cast<int32_t>(l.ep_length));
+    l.ring.SaveTo(out);
     l.env->Save(&snap);
     PutSnapshot(out, snap);
   }
@@ -680,6 +701,7 @@ void LoadState(const std::string& payload, const std::string& source, RunState* 
     l.start_tried = r.Get<int32_t>();
     l.ep_return = r.Get<double>();
     l.ep_length = r.Get<int32_t>();
+    l.ring.LoadFrom(in, source);
     GetSnapshot(r, &snap);
     l.env->Restore(snap);
   }
@@ -790,6 +812,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
   s.update_rng = Rng::Stream(c.seed, 0x0DA7E);
   s.bank_rng = Rng::Stream(c.seed, 0xBA4C);
   s.bank.capacity = c.bank_size;
+  s.bank.reservoir = c.bank_replace == "reservoir";
   s.student.capacity = c.student_states;
   s.student.reservoir = false;
   s.lanes.resize(c.lanes);
@@ -798,6 +821,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
     l.env = MakeEnv(c.task, eo);
     l.rng = Rng::Stream(c.seed, 0x1A0E0000ull + i);
     l.ws = s.agent->actor().MakeWorkspace();
+    l.ring = NStepRing(c.n_step, obs_dim, act_dim, c.sac.gamma);
     l.x.resize(obs_dim);
     l.head.resize(2 * act_dim);
   }
@@ -945,7 +969,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
             ++s.nonfinite_transitions;
             continue;
           }
-          s.buffer.Add(o, a, l.reward[t], o2, l.terminal[t] != 0);
+          s.buffer.Add(o, a, l.reward[t], o2, l.terminal[t] != 0, l.steps[t]);
         }
         for (int k = 0; k < l.n_visited; ++k) s.student.Offer(l.visited[k], s.bank_rng);
         for (const EpisodeEnd& e : l.ended) {
@@ -1075,6 +1099,13 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
     if (csv.is_open()) {
       WriteCsvRow(csv, row);
       csv.flush();
+      WriteJsonAtomic(out_dir + "/progress.json",
+                      {{"round", round},
+                       {"rounds", c.rounds},
+                       {"env_steps", s.env_steps},
+                       {"fraction", static_cast<double>(s.env_steps) / (c.steps + 1.0)},
+                       {"wall_time_s", row.wall_time_s},
+                       {"val_success", row.val_success}});
     }
     char bank[128] = "";
     if (retry) {
@@ -1147,6 +1178,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
     j.update(EvalToJson(res.test));
     SaveStudent(out_dir + "/policy.bin", student);
     WriteJsonAtomic(out_dir + "/final.json", j);
+    WriteJsonAtomic(out_dir + "/progress.json", {{"fraction", 1.0}, {"done", true}});
     if (!run.keep_checkpoint) {
       std::error_code ec;
       std::filesystem::remove(ckpt_path, ec);

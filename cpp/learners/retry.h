@@ -26,14 +26,16 @@ struct RetryConfig {
   std::string models_dir;          // empty = the default models directory
   // Budget and schedule.
   int64_t steps = 300000;          // student env steps (the RL budget; teacher steps not included)
-  int rounds = 10;                 // rounds = evaluation periods: each ends with validation, a
+  int rounds = 15;                 // rounds = evaluation periods: each ends with validation, a
                                    // metrics row, the teacher phase and possibly a checkpoint
   int lanes = 2;                   // environments stepping the student side by side (the results
                                    // depend on lanes, never on threads)
   int chunk = 50;                  // steps per lane between update phases
   int64_t warmup = 5000;           // first env steps act uniformly at random; no updates before
   double updates_per_step = 1.0;   // gradient steps per env step after warm-up
-  int batch = 256;                 // minibatch size
+  int batch = 128;                 // minibatch size
+  int n_step = 1;                  // n-step returns: each stored transition sums n rewards and
+                                   // bootstraps with gamma^n (fewer at an episode's end)
   int64_t buffer = 1000000;        // replay capacity (transitions)
   bool normalize = true;           // fit the observation normaliser on the warm-up data, then fix it
   float norm_min_std = 0.05f;      // floor on each fitted std: warm-up data can barely move a
@@ -41,12 +43,21 @@ struct RetryConfig {
   SacConfig sac;                   // networks and update settings
   // ReTRy.
   int teacher_episodes = 200;      // initial bank: teacher episodes from the task's initial states
-  int teacher_rollouts = 200;      // per round: teacher rollouts from sampled student states
-  int64_t bank_size = 50000;       // D_teacher capacity (reservoir sampling over all offered states)
+  int teacher_rollouts = 300;      // per round: teacher rollouts from sampled student states
+  int64_t bank_size = 50000;       // D_teacher capacity
+  std::string bank_replace = "uniform";  // once D_teacher is full: "uniform" (a new state replaces
+                                   // a uniformly chosen one, so the bank follows the recent
+                                   // recoveries) or "reservoir" (a uniform sample of every state
+                                   // ever offered, so the first teacher episodes never fade)
+  bool student_from_initial = true;  // D_student keeps only states of student episodes that
+                                   // started from the task's initial states (the states the
+                                   // deployed student reaches), not of those from bank resets
   int64_t student_states = 50000;  // D_student capacity (once full, a new state replaces a
                                    // uniformly chosen one: it follows the recent visits)
   int state_stride = 1;            // every k-th state of an episode is offered to the banks
-  double reset_share = 0.2;        // share of student episodes from the task's initial states
+  double reset_share = 0.5;        // share of student episodes from the task's initial states
+                                   // (where the student opens wrong options, which the teacher
+                                   // then recovers from)
   bool zero_velocities = true;     // bank resets zero the velocities (as the authors did)
   // Evaluation.
   int val_episodes = 30;           // validation episodes per round (picks the best round)

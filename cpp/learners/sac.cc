@@ -9,9 +9,6 @@
 #include <ostream>
 #include <stdexcept>
 
-#if defined(__AVX__)
-#include <immintrin.h>
-#endif
 
 namespace critiq {
 namespace {
@@ -58,24 +55,6 @@ void Get(std::istream& in, T* v, const std::string& source) {
   }
 }
 
-// dz = dy where z > 0, else 0 (ReLU's backward), eight lanes at a time.
-void ReluMask(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::MatrixXf* dz) {
-  dz->resize(z.rows(), z.cols());
-  const int64_t n = z.size();
-  const float* zp = z.data();
-  const float* g = dy.data();
-  float* d = dz->data();
-  int64_t i = 0;
-#if defined(__AVX__)
-  const __m256 zero = _mm256_setzero_ps();
-  for (; i + 8 <= n; i += 8) {
-    const __m256 positive = _mm256_cmp_ps(_mm256_loadu_ps(zp + i), zero, _CMP_GT_OQ);
-    _mm256_storeu_ps(d + i, _mm256_and_ps(positive, _mm256_loadu_ps(g + i)));
-  }
-#endif
-  for (; i < n; ++i) d[i] = zp[i] > 0.f ? g[i] : 0.f;
-}
-
 // d Q / d action for the last Forward of a critic whose input is [obs; action], without the
 // parameter gradients Mlp::Backward would also form (half its work). Writes (A, B) into `da`;
 // s0 and s1 are scratch.
@@ -87,7 +66,7 @@ void CriticActionGradient(const Mlp& q, const Eigen::MatrixXf& dq, int act_dim, 
     const DenseLayer& l = q.layer(i);
     if (l.act == Activation::kRelu) {
       Eigen::MatrixXf* m = spare();
-      ReluMask(l.z, *grad, m);
+      ReluBackward(l.z, *grad, m);
       grad = m;
     } else if (l.act != Activation::kNone) {
       throw std::logic_error("CriticActionGradient: ReLU hidden layers only");
@@ -215,9 +194,13 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
   const Eigen::MatrixXf& qt1 = q1_target_.Forward(q_in_);
   const Eigen::MatrixXf& qt2 = q2_target_.Forward(q_in_);
   const float gamma = config_.gamma;
+  const bool has_steps = batch.steps.size() == n;  // a batch built by hand may leave it empty
   for (int b = 0; b < n; ++b) {
     const float soft_v = std::min(qt1(0, b), qt2(0, b)) - alpha * log_prob_(0, b);
-    target_(0, b) = batch.reward(0, b) + gamma * (1.f - batch.terminal(0, b)) * soft_v;
+    // An n-step transition bootstraps with gamma^n (its reward is the discounted n-step sum).
+    const float k = has_steps ? batch.steps(0, b) : 1.f;
+    const float discount = k == 1.f ? gamma : std::pow(gamma, k);
+    target_(0, b) = batch.reward(0, b) + discount * (1.f - batch.terminal(0, b)) * soft_v;
   }
 
   // 0.5 x (MSE(Q1) + MSE(Q2)), as SB3.

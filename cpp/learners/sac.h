@@ -18,7 +18,8 @@
 namespace critiq {
 
 struct SacConfig {
-  std::vector<int> hidden = {256, 256};  // hidden sizes of the actor and of each critic (ReLU)
+  std::vector<int> hidden = {64, 64};    // hidden sizes of the actor and of each critic (ReLU;
+                                         // SB3 uses 256 x 256, the authors 5 x 256)
   float actor_lr = 3e-4f;                // Adam learning rate of the actor
   float critic_lr = 3e-4f;               // Adam learning rate of the critics
   float alpha_lr = 3e-4f;                // Adam learning rate of log(alpha)

@@ -33,6 +33,7 @@ RetryConfig CoinConfig(const std::string& method) {
   c.teacher_rollouts = 10;
   c.bank_size = 300;
   c.student_states = 200;
+  c.reset_share = 0.2;
   c.val_episodes = 6;
   c.eval_episodes = 10;
   return c;
@@ -128,10 +129,12 @@ TEST(RetryTest, BankGrowsFromSuccessfulTeacherRollouts) {
 }
 
 TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
-  for (const std::string method : {"retry", "sac"}) {
+  // Method "nstep" is ReTRy with 3-step returns, whose open ring entries cross the checkpoint.
+  for (const std::string method : {"retry", "sac", "nstep"}) {
     const fs::path full = FreshDir("critiq_retry_full_" + method);
     const fs::path cut = FreshDir("critiq_retry_cut_" + method);
-    const RetryConfig c = CoinConfig(method);
+    RetryConfig c = CoinConfig(method == "nstep" ? "retry" : method);
+    if (method == "nstep") c.n_step = 3;
     TrainRetry(c, full.string(), Quiet());
     RunOptions stop = Quiet();
     stop.checkpoint_every_s = 0;

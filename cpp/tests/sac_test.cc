@@ -283,6 +283,90 @@ TEST(SacTest, ActionsAreSquashedAndDeterministicIsTanhOfTheMean) {
 
 // The learner's yardstick: stable-baselines3's SAC reaches about -150 to -200 on Pendulum-v1 in
 // 20,000 steps (its rl-zoo settings: lr 1e-3, batch 256, learning_starts 100).
+// n-step transitions: discounted reward sums, bootstrap steps, a flush at episode ends, and the
+// plain transition when n = 1.
+TEST(NStepRingTest, SumsDiscountedRewardsAndFlushesAtEpisodeEnds) {
+  struct T {
+    float obs, act, reward, next_obs;
+    bool terminal;
+    int steps;
+  };
+  std::vector<T> got;
+  auto emit = [&](const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
+    got.push_back({o[0], a[0], r, o2[0], terminal, k});
+  };
+  const float g = 0.5f;
+  NStepRing ring(3, 1, 1, g);
+  // Episode 1: five steps, truncated at the end. Observations 0..5, actions 10+t, rewards 1+t.
+  for (int t = 0; t < 5; ++t) {
+    const float o = static_cast<float>(t), o2 = o + 1;
+    ring.Open(&o)[0] = 10.f + t;
+    ring.Close(1.f + t, &o2, false, t == 4, emit);
+  }
+  ASSERT_EQ(got.size(), 5u);
+  EXPECT_EQ(ring.open(), 0);
+  // obs 0: rewards 1, 2, 3 -> 1 + 0.5 * 2 + 0.25 * 3, bootstrap from obs 3 after 3 steps.
+  EXPECT_FLOAT_EQ(got[0].reward, 1.f + g * 2.f + g * g * 3.f);
+  EXPECT_EQ(got[0].next_obs, 3.f);
+  EXPECT_EQ(got[0].steps, 3);
+  EXPECT_EQ(got[0].act, 10.f);
+  EXPECT_FLOAT_EQ(got[2].reward, 3.f + g * 4.f + g * g * 5.f);
+  // The horizon cut the last two short: 2 steps and 1 step, both bootstrapping from obs 5.
+  EXPECT_FLOAT_EQ(got[3].reward, 4.f + g * 5.f);
+  EXPECT_EQ(got[3].steps, 2);
+  EXPECT_EQ(got[4].reward, 5.f);
+  EXPECT_EQ(got[4].steps, 1);
+  EXPECT_EQ(got[4].next_obs, 5.f);
+  EXPECT_FALSE(got[4].terminal);
+  // Episode 2 ends by a terminal event after two steps: both entries are terminal.
+  got.clear();
+  for (int t = 0; t < 2; ++t) {
+    const float o = 100.f + t, o2 = o + 1;
+    ring.Open(&o)[0] = 0.f;
+    ring.Close(-1.f, &o2, t == 1, t == 1, emit);
+  }
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_TRUE(got[0].terminal && got[1].terminal);
+  EXPECT_FLOAT_EQ(got[0].reward, -1.f - g);
+  EXPECT_EQ(got[1].reward, -1.f);
+  // n = 1: every step is its own transition, the reward unchanged.
+  NStepRing one(1, 1, 1, 0.99f);
+  got.clear();
+  const float o = 7.f, o2 = 8.f;
+  one.Open(&o)[0] = 1.f;
+  one.Close(0.3f, &o2, false, false, emit);
+  ASSERT_EQ(got.size(), 1u);
+  EXPECT_EQ(got[0].reward, 0.3f);
+  EXPECT_EQ(got[0].steps, 1);
+}
+
+// A checkpointed ring continues exactly where it was.
+TEST(NStepRingTest, SaveAndLoadKeepOpenEntries) {
+  NStepRing a(4, 2, 1, 0.9f), b(4, 2, 1, 0.9f);
+  std::vector<float> ra, rb;
+  auto ea = [&](const float*, const float*, float r, const float*, bool, int) { ra.push_back(r); };
+  auto eb = [&](const float*, const float*, float r, const float*, bool, int) { rb.push_back(r); };
+  const float o[2] = {1.f, 2.f};
+  for (int t = 0; t < 2; ++t) {
+    a.Open(o)[0] = 0.f;
+    a.Close(1.f + t, o, false, false, ea);
+  }
+  std::stringstream ss;
+  a.SaveTo(ss);
+  b.LoadFrom(ss, "test");
+  EXPECT_EQ(b.open(), 2);
+  for (int t = 2; t < 6; ++t) {
+    a.Open(o)[0] = 0.f;
+    a.Close(1.f + t, o, false, t == 5, ea);
+    b.Open(o)[0] = 0.f;
+    b.Close(1.f + t, o, false, t == 5, eb);
+  }
+  EXPECT_EQ(ra, rb);
+  EXPECT_EQ(ra.size(), 6u);
+  std::stringstream cut(ss.str().substr(0, 10));
+  EXPECT_THROW(b.LoadFrom(cut, "cut"), std::runtime_error);
+}
+
 RetryConfig PendulumConfig(uint64_t seed) {
   RetryConfig c;
   c.task = "pendulum";
@@ -297,8 +381,8 @@ RetryConfig PendulumConfig(uint64_t seed) {
   c.normalize = false;
   c.sac.hidden = {64, 64};
   c.sac.actor_lr = c.sac.critic_lr = c.sac.alpha_lr = 1e-3f;
-  c.val_episodes = 10;
-  c.eval_episodes = 50;
+  c.val_episodes = 50;  // 10 can miss the starts a policy cannot swing up from
+  c.eval_episodes = 100;
   return c;
 }
 
@@ -308,7 +392,7 @@ TEST(SacSlow, PendulumReachesMinus250In20kSteps) {
   const RetryResult r = TrainRetry(PendulumConfig(0), "", run);
   EXPECT_EQ(r.env_steps, 20000);
   EXPECT_EQ(r.updates, 19900);
-  EXPECT_GE(r.test.mean_return, -250.0) << "test return over 50 episodes";
+  EXPECT_GE(r.test.mean_return, -250.0) << "test return over 100 episodes";
 }
 
 }  // namespace
