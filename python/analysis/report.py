@@ -46,6 +46,44 @@ def read_metrics(path):
     return {h: np.asarray(v) for h, v in data.items()}
 
 
+def read_robust(folder, name, warn):
+    """Success under each perturbation (robustness.py's RUN/robust/<label>/final.json)."""
+    out = {}
+    root = os.path.join(folder, "robust")
+    if not os.path.isdir(root):
+        return out
+    for lab in sorted(os.listdir(root)):
+        try:
+            with open(os.path.join(root, lab, "final.json")) as f:
+                out[lab] = float(json.load(f)["success_rate"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            warn(f"{name}: robust/{lab} unreadable ({type(e).__name__}); skipped")
+    return out
+
+
+def robustness_table(runs):
+    """Mean success over seeds under each perturbation, per task and method ('' if none)."""
+    lines = []
+    for t in sorted({r["task"] for r in runs}):
+        labels = sorted({lab for r in runs if r["task"] == t for lab in r["robust"]})
+        if not labels:
+            continue
+        lines += [f"**{t}** (success, mean over seeds; nominal = the test episodes unchanged)", "",
+                  "| method | seeds | nominal | " + " | ".join(labels) + " |",
+                  "|---|---|---|" + "---|" * len(labels)]
+        for m in ordered({r["method"] for r in runs if r["task"] == t}):
+            rs = [r for r in runs if r["task"] == t and r["method"] == m]
+            cells = []
+            for lab in labels:
+                v = [r["robust"][lab] for r in rs if lab in r["robust"]]
+                cells.append(f"{np.mean(v):.2f}" if len(v) == len(rs) else
+                             (f"{np.mean(v):.2f} ({len(v)} seeds)" if v else "-"))
+            nominal = np.mean([r["final"]["success_rate"] for r in rs])
+            lines.append(f"| {m} | {len(rs)} | {nominal:.2f} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def load_runs(sweep, warn):
     runs = []
     for name in sorted(os.listdir(sweep)):
@@ -77,7 +115,8 @@ def load_runs(sweep, warn):
         except (OSError, ValueError, KeyError):
             pass
         runs.append({"name": name, "task": task, "method": method, "seed": seed,
-                     "final": final, "metrics": metrics, "needed": needed})
+                     "final": final, "metrics": metrics, "needed": needed,
+                     "robust": read_robust(folder, name, warn)})
     return runs
 
 
@@ -159,7 +198,8 @@ def figures(runs, summary, out):
             ax.set_title(t)
             ax.set_xlabel(xlabel)
             ax.set_ylabel(ylabel)
-            ax.legend(fontsize=7)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=7)
         fig.tight_layout()
         return save(fig, out, name)
 
@@ -196,7 +236,8 @@ def figures(runs, summary, out):
         ax.set_xlabel("options needed (goal's rank in the search)")
         ax.set_ylabel("success")
         ax.set_ylim(0, 1.05)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     fig.tight_layout()
     written.append(save(fig, out, "success_by_needed.png"))
     return written
@@ -229,6 +270,9 @@ def main(argv=None):
     if not runs:
         p.error(f"no usable run folders in '{args.sweep}'")
     md, summary = table(runs)
+    robust = robustness_table(runs)
+    if robust:
+        md += "\n## Success under changed dynamics\n\n" + robust
     with open(os.path.join(out, "results.md"), "w") as f:
         f.write(md)
         for w in warnings:

@@ -77,3 +77,26 @@ def test_no_usable_runs_is_an_error(tmp_path):
     (tmp_path / "x__y__0").mkdir()
     with pytest.raises(SystemExit):
         report.main([str(tmp_path)])
+
+
+def test_robustness_table(tmp_path):
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    for seed, (nominal, noisy) in enumerate([(0.8, 0.4), (0.6, 0.2)]):
+        folder = make_run(sweep, f"drawer__critiq__{seed}", nominal)
+        robust = folder / "robust" / "obs_noise_0.0025"
+        robust.mkdir(parents=True)
+        (robust / "final.json").write_text(json.dumps({"success_rate": noisy}))
+    # One seed only under friction: the cell says so.
+    friction = sweep / "drawer__critiq__0" / "robust" / "drawer_friction_4"
+    friction.mkdir()
+    (friction / "final.json").write_text(json.dumps({"success_rate": 0.5}))
+    broken = sweep / "drawer__critiq__1" / "robust" / "drawer_damping_4"
+    broken.mkdir()
+    (broken / "final.json").write_text("{")
+    out = tmp_path / "report"
+    assert report.main([str(sweep), "--out", str(out)]) == 0
+    md = (out / "results.md").read_text()
+    assert "| method | seeds | nominal | drawer_friction_4 | obs_noise_0.0025 |" in md
+    assert "| critiq | 2 | 0.70 | 0.50 (1 seeds) | 0.30 |" in md
+    assert "robust/drawer_damping_4 unreadable" in md

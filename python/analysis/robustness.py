@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+"""Evaluates every trained policy of a sweep under changed dynamics (our stand-in for the paper's
+real-robot test): `build/evaluate --policy RUN/policy.bin --perturb KEY=VALUE` per perturbation,
+into RUN/robust/<label>/final.json, a few processes at a time.
+
+    python3 python/analysis/robustness.py runs/sweep [--jobs N] [--episodes 100]
+
+The test episodes are the run's own (its final.json's eval_seed). An evaluation whose final.json
+exists is skipped; a failed one is reported with its error and does not stop the others.
+report.py turns the results into a table.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+# Per task: changes the teacher mostly shrugs off (README, "Teacher under changed dynamics").
+PERTURBATIONS = {
+    "drawer": ["drawer_friction=4", "drawer_damping=4", "actuator_gain=0.5", "obs_noise=0.0025"],
+    "push": ["block_mass=4", "block_friction=5", "actuator_gain=0.5", "obs_noise=0.005"],
+    "nav": ["obs_noise=0.2", "obs_noise=0.5"],
+    "coin": ["obs_noise=0.05"],
+}
+
+
+def label(spec):
+    """A folder name for a perturbation spec: drawer_friction=4 -> drawer_friction_4."""
+    return spec.replace("=", "_").replace(",", "+")
+
+
+def jobs_for(sweep, episodes, build):
+    todo = []
+    for name in sorted(os.listdir(sweep)):
+        folder = os.path.join(sweep, name)
+        parts = name.split("__")
+        policy = os.path.join(folder, "policy.bin")
+        if len(parts) != 3 or not os.path.isfile(policy):
+            continue
+        try:
+            with open(os.path.join(folder, "final.json")) as f:
+                eval_seed = int(json.load(f).get("eval_seed", 12345))
+        except (OSError, ValueError, TypeError):
+            continue  # an unfinished run
+        for spec in PERTURBATIONS.get(parts[0], []):
+            out = os.path.join(folder, "robust", label(spec))
+            if os.path.exists(os.path.join(out, "final.json")):
+                continue
+            cmd = [os.path.join(build, "evaluate"), "--policy", policy, "--perturb", spec,
+                   "--episodes", str(episodes), "--seed", str(eval_seed), "--out", out,
+                   "--overwrite"]
+            todo.append((f"{name} {spec}", cmd))
+    return todo
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("sweep", help="folder of <task>__<method>__<seed> run folders")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="evaluations at a time")
+    p.add_argument("--episodes", type=int, default=100, help="test episodes per evaluation")
+    p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
+    args = p.parse_args(argv)
+    if not os.path.isdir(args.sweep):
+        p.error(f"no such sweep folder '{args.sweep}'")
+    if args.jobs < 1 or args.episodes < 1:
+        p.error("--jobs and --episodes must be >= 1")
+    todo = jobs_for(args.sweep, args.episodes, args.build)
+    started, done, failed, running = time.time(), 0, [], []
+    total = len(todo)
+    while todo or running:
+        while todo and len(running) < args.jobs:
+            what, cmd = todo.pop(0)
+            try:
+                proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                        text=True)
+            except OSError as e:
+                failed.append(f"{what}: cannot start: {e}")
+                done += 1
+                continue
+            running.append((what, proc))
+        time.sleep(0.2)
+        still = []
+        for what, proc in running:
+            if proc.poll() is None:
+                still.append((what, proc))
+                continue
+            done += 1
+            if proc.returncode != 0:
+                err = proc.stderr.read().strip().splitlines()
+                failed.append(f"{what}: exit {proc.returncode}: {err[-1] if err else ''}")
+                sys.stderr.write(f"robustness: {failed[-1]}\n")
+            sys.stderr.write(f"robustness: {done}/{total} evaluations, "
+                             f"{(time.time() - started) / 60:.1f} min\n")
+        running = still
+    print(f"robustness: {total - len(failed)}/{total} evaluations done, {len(failed)} failed, "
+          f"{(time.time() - started) / 60:.1f} min")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
