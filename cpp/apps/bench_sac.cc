@@ -66,6 +66,7 @@ int main(int argc, char** argv) {
 
   return critiq::RunMain(app, argc, argv, [&]() {
     critiq::RetryConfig c;
+    c.n_step = 1;  // plain one-step SAC, as the peers measured
     c.task = "pendulum";
     c.method = "sac";
     c.seed = seed;

@@ -34,8 +34,9 @@ struct RetryConfig {
   int64_t warmup = 5000;           // first env steps act uniformly at random; no updates before
   double updates_per_step = 1.0;   // gradient steps per env step after warm-up
   int batch = 128;                 // minibatch size
-  int n_step = 1;                  // n-step returns: each stored transition sums n rewards and
-                                   // bootstraps with gamma^n (fewer at an episode's end)
+  int n_step = 5;                  // n-step returns: each stored transition sums n rewards and
+                                   // bootstraps with gamma^n (fewer at an episode's end); 1 is
+                                   // plain SAC (what SB3 does, and the Pendulum yardstick)
   int64_t buffer = 1000000;        // replay capacity (transitions)
   bool normalize = true;           // fit the observation normaliser on the warm-up data, then fix it
   float norm_min_std = 0.05f;      // floor on each fitted std: warm-up data can barely move a

@@ -18,6 +18,7 @@ namespace fs = std::filesystem;
 
 RetryConfig CoinConfig(const std::string& method) {
   RetryConfig c;
+  c.n_step = 1;
   c.task = "coin";
   c.method = method;
   c.seed = 1;
@@ -239,6 +240,7 @@ TEST(RetryTest, RunFolderHasTheEvaluateFieldsAndALoadablePolicy) {
 // Coin Search with three boxes: the student must learn to try the boxes in turn.
 RetryConfig CoinLearning(const std::string& method, uint64_t seed) {
   RetryConfig c;
+  c.n_step = 1;
   c.task = "coin";
   c.method = method;
   c.seed = seed;

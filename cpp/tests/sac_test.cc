@@ -369,6 +369,7 @@ TEST(NStepRingTest, SaveAndLoadKeepOpenEntries) {
 
 RetryConfig PendulumConfig(uint64_t seed) {
   RetryConfig c;
+  c.n_step = 1;
   c.task = "pendulum";
   c.method = "sac";
   c.seed = seed;
