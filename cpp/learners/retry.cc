@@ -625,6 +625,19 @@ struct RunState {
   std::vector<RetryRow> rows;
 };
 
+// Counts the teacher's steps and offers every state of its successful rollouts to D_teacher, in
+// rollout order; returns how many succeeded.
+int AddSuccessfulRollouts(const std::vector<TeacherRollout>& ro, RunState* s) {
+  int ok = 0;
+  for (const TeacherRollout& r : ro) {
+    s->teacher_env_steps += r.steps;
+    if (!r.success) continue;
+    ++ok;
+    for (int k = 0; k < r.n_states; ++k) s->bank.Offer(r.states[k], s->bank_rng);
+  }
+  return ok;
+}
+
 void PutRng(std::ostream& out, const Rng& r) { Put(out, r.GetState()); }
 void GetRng(Reader& r, Rng* rng) { rng->SetState(r.Get<Rng::State>()); }
 
@@ -864,13 +877,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
         e.Reset(Rng::Stream(c.seed, 0x7EAC0000ull + i).Next());
         RunTeacher(e, *teacher, c.state_stride, &ro[i]);
       });
-      int ok = 0;
-      for (const TeacherRollout& r : ro) {
-        s.teacher_env_steps += r.steps;
-        if (!r.success) continue;
-        ++ok;
-        for (int k = 0; k < r.n_states; ++k) s.bank.Offer(r.states[k], s.bank_rng);
-      }
+      const int ok = AddSuccessfulRollouts(ro, &s);
       log("initial bank: %lld states from %d/%d successful teacher episodes (%.1f s)",
           static_cast<long long>(s.bank.items.size()), ok, c.teacher_episodes, Since(t0));
     }
@@ -1046,13 +1053,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
         e.Restore(*starts[i]);
         RunTeacher(e, *teacher, c.state_stride, &ro[i]);
       });
-      int ok = 0;
-      for (const TeacherRollout& r : ro) {
-        s.teacher_env_steps += r.steps;
-        if (!r.success) continue;
-        ++ok;
-        for (int k = 0; k < r.n_states; ++k) s.bank.Offer(r.states[k], s.bank_rng);
-      }
+      const int ok = AddSuccessfulRollouts(ro, &s);
       row.teacher_rollouts = c.teacher_rollouts;
       row.teacher_success = static_cast<double>(ok) / c.teacher_rollouts;
       row.time_teacher_s = Since(t0);
