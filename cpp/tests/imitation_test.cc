@@ -44,6 +44,26 @@ TEST(ImitationTest, DaggerAliasingGrowsCritiqStaysAndWins) {
   EXPECT_LT(critiq.teacher_queries * 4, dagger.teacher_queries);
 }
 
+// Algorithm 1's query: one teacher label at each critical state, nothing else.
+TEST(ImitationTest, StateQueryLabelsExactlyTheCriticalStates) {
+  ImitationConfig c = CoinConfig("critiq");
+  c.query = "state";
+  c.iterations = 3;
+  c.val_episodes = 5;
+  c.eval_episodes = 10;
+  const ImitationResult r = TrainImitation(c, "");
+  ASSERT_EQ(r.rows.size(), 4u);
+  int64_t critical = 0;
+  for (size_t i = 1; i < r.rows.size(); ++i) {
+    const ImitationRow &prev = r.rows[i - 1], &row = r.rows[i];
+    EXPECT_EQ(row.teacher_queries - prev.teacher_queries, row.critical_states) << i;
+    EXPECT_EQ(row.dataset_size - prev.dataset_size, row.critical_states) << i;
+    critical += row.critical_states;
+  }
+  EXPECT_GT(critical, 0) << "the discriminator flagged no student state as critical";
+  EXPECT_EQ(r.teacher_queries, r.rows.back().teacher_queries);
+}
+
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::temp_directory_path() / "critiq_imitation_test";
