@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job on a small budget: sets up and builds, evaluates every task's teacher (plain and
-# from perturbed starts) beside a random policy, trains BC and CritiQ on drawer (a few minutes),
-# prints their evaluations side by side and draws the figures of these runs.
+# from perturbed starts) beside a random policy, trains BC and CritiQ on drawer and ReTRy on a
+# small budget (a few minutes each), prints their evaluations side by side and draws the
+# figures of these runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -20,4 +21,7 @@ for method in bc critiq; do
   build/critiq_train --task drawer --method "$method" --seed 0 \
     --out "$out/drawer__${method}__0" --overwrite
 done
+# ReTRy on a small budget (the results table in README used 200,000 steps).
+build/retry_train --task drawer --method retry --seed 0 --steps 60000 --rounds 4 --threads 2 \
+  --out "$out/drawer__retry__0" --overwrite
 python3 python/analysis/report.py "$out" --out "$out/report"
