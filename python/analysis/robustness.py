@@ -20,9 +20,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 # Per task: changes the teacher mostly shrugs off (README, "Teacher under changed dynamics").
 PERTURBATIONS = {
-    "drawer": ["drawer_friction=4", "drawer_damping=4", "actuator_gain=0.5", "obs_noise=0.0025"],
-    "push": ["block_mass=4", "block_friction=5", "actuator_gain=0.5", "obs_noise=0.005"],
-    "nav": ["obs_noise=0.2", "obs_noise=0.5"],
+    "drawer": ["drawer_friction=4", "actuator_gain=0.5", "obs_noise=0.0025"],
+    "push": ["block_mass=4", "block_friction=5", "obs_noise=0.005"],
+    "nav": ["obs_noise=0.3"],
     "coin": ["obs_noise=0.05"],
 }
 
