@@ -141,10 +141,11 @@ void CheckAtEnd(std::istream& in, const std::string& source) {
   if (in.peek() != std::char_traits<char>::eof()) LoadError(source, "trailing bytes after the weights");
 }
 
-// dz = dy where z > 0, else 0. Eigen 3.4 does not vectorise select() and GCC -O2 leaves the
-// plain loop scalar, which made this 10% of a training step; SSE is in every x86-64 target.
 }  // namespace
 
+// dz = dy where z > 0, else 0. Eigen 3.4 does not vectorise select() and GCC -O2 leaves the
+// plain loop scalar, which made this 10% of a training step: AVX where the build has it (8
+// lanes), then SSE (in every x86-64 target), then scalar for the rest.
 void ReluBackward(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::MatrixXf* dz) {
   dz->resize(z.rows(), z.cols());
   const int64_t n = z.size();

@@ -9,7 +9,6 @@
 #include <ostream>
 #include <stdexcept>
 
-
 namespace critiq {
 namespace {
 
@@ -187,18 +186,17 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
   dq1_.resize(1, n);
   dq2_.resize(1, n);
 
-  // Soft Bellman target: r + gamma (1 - terminal) (min Q'(s', a') - alpha log pi(a'|s')).
+  // Soft Bellman target: r + gamma^steps (1 - terminal) (min Q'(s', a') - alpha log pi(a'|s')).
   SampleFromHead(actor_.Forward(batch.next_obs), rng);
   q_in_.topRows(d) = batch.next_obs;
   q_in_.bottomRows(a) = pi_action_;
   const Eigen::MatrixXf& qt1 = q1_target_.Forward(q_in_);
   const Eigen::MatrixXf& qt2 = q2_target_.Forward(q_in_);
   const float gamma = config_.gamma;
-  const bool has_steps = batch.steps.size() == n;  // a batch built by hand may leave it empty
   for (int b = 0; b < n; ++b) {
     const float soft_v = std::min(qt1(0, b), qt2(0, b)) - alpha * log_prob_(0, b);
     // An n-step transition bootstraps with gamma^n (its reward is the discounted n-step sum).
-    const float k = has_steps ? batch.steps(0, b) : 1.f;
+    const float k = batch.steps(0, b);
     const float discount = k == 1.f ? gamma : std::pow(gamma, k);
     target_(0, b) = batch.reward(0, b) + discount * (1.f - batch.terminal(0, b)) * soft_v;
   }
