@@ -1,6 +1,7 @@
 // build/bench_sac: SAC training throughput on Pendulum, one thread, through the same TrainRetry
 // the binaries run (env step, action sampling, replay, one update per step), plus the bare
-// update rate. Prints a table, then one line of JSON.
+// update rate, its flop rate, and this core's multiply-add peak: the update rate no code can pass
+// at this batch and these sizes. Prints a table, then one line of JSON.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -43,6 +44,39 @@ double UpdateRate(const std::vector<int>& hidden, int batch, double seconds) {
     }
     rates.push_back(n / elapsed);
   }
+  std::sort(rates.begin(), rates.end());
+  return rates[2];
+}
+
+// Flops per second of one core doing nothing but independent multiply-adds on 8-float vectors
+// (one fused instruction each where the build has FMA, as the matrix products use): the ceiling
+// for any of the update's products (median of 5 rounds).
+double MultiplyAddPeak(double seconds) {
+  using Clock = std::chrono::steady_clock;
+  typedef float Vec8 __attribute__((vector_size(32)));
+  constexpr int kChains = 10;  // independent accumulators: more than latency x issue width
+  constexpr int64_t kInner = 1 << 20;
+  std::vector<double> rates;
+  float sink = 0.f;
+  for (int round = 0; round < 5; ++round) {
+    Vec8 acc[kChains];
+    for (int i = 0; i < kChains; ++i) acc[i] = Vec8{} + static_cast<float>(i);
+    const Vec8 m = Vec8{} + 0.999f, c = Vec8{} + 0.001f;
+    int64_t n = 0;
+    const auto t0 = Clock::now();
+    double elapsed = 0.0;
+    while (elapsed < seconds / 5) {
+      for (int64_t k = 0; k < kInner; ++k) {
+#pragma GCC unroll 10
+        for (int i = 0; i < kChains; ++i) acc[i] = acc[i] * m + c;
+      }
+      n += kInner;
+      elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+    }
+    for (int i = 0; i < kChains; ++i) sink += acc[i][0];
+    rates.push_back(n * kChains * 16.0 / elapsed);  // 8 lanes x (multiply + add)
+  }
+  if (sink == 12345.f) std::printf(" ");  // keeps the chains alive
   std::sort(rates.begin(), rates.end());
   return rates[2];
 }
@@ -90,18 +124,31 @@ int main(int argc, char** argv) {
     const critiq::RetryRow& row = r.rows.back();
     const double steps_per_s = r.env_steps / row.time_train_s;
     const double update_rate = UpdateRate(hidden, batch, seconds);
+    const double peak = MultiplyAddPeak(seconds);
+    critiq::Rng rng(0);
+    critiq::SacConfig sc;
+    sc.hidden = hidden;
+    const double update_flops =
+        2.0 * critiq::SacAgent(3, 1, sc, rng).UpdateMultiplyAddsPerSample() * batch;
     std::string net;
     for (size_t i = 0; i < hidden.size(); ++i) net += (i ? "x" : "") + std::to_string(hidden[i]);
-    std::printf("%-10s %6s %8s %10s %14s %12s %14s\n", "net", "batch", "steps", "train s",
-                "env steps/s", "update share", "bare updates/s");
-    std::printf("%-10s %6d %8lld %10.2f %14.0f %11.0f%% %14.0f\n", net.c_str(), batch,
-                static_cast<long long>(r.env_steps), row.time_train_s, steps_per_s,
-                100.0 * row.time_update_s / row.time_train_s, update_rate);
+    std::printf("%-10s %6s %8s %10s %14s %12s %14s %13s %12s %12s %15s\n", "net", "batch",
+                "steps", "train s", "env steps/s", "update share", "bare updates/s",
+                "MFLOP/update", "GFLOP/s", "peak GFLOP/s", "ceiling upd/s");
+    std::printf("%-10s %6d %8lld %10.2f %14.0f %11.0f%% %14.0f %13.1f %12.1f %12.1f %15.0f\n",
+                net.c_str(), batch, static_cast<long long>(r.env_steps), row.time_train_s,
+                steps_per_s, 100.0 * row.time_update_s / row.time_train_s, update_rate,
+                update_flops / 1e6, update_rate * update_flops / 1e9, peak / 1e9,
+                peak / update_flops);
     const nlohmann::json j = {{"bench", "sac_pendulum"}, {"net", net}, {"batch", batch},
                               {"threads", 1}, {"steps", r.env_steps}, {"warmup", c.warmup},
                               {"updates", r.updates}, {"train_s", row.time_train_s},
                               {"env_steps_per_s", steps_per_s}, {"bare_updates_per_s", update_rate},
-                              {"final_return", r.test.mean_return}};
+                              {"final_return", r.test.mean_return},
+                              {"update_flops", update_flops},
+                              {"update_gflops_per_s", update_rate * update_flops / 1e9},
+                              {"peak_gflops_per_s", peak / 1e9},
+                              {"ceiling_updates_per_s", peak / update_flops}};
     std::printf("%s\n", j.dump().c_str());
     return 0;
   });

@@ -22,6 +22,7 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& opt) {
   r.needed_successes.assign(n + 1, 0);
   r.context_episodes.assign(n, 0);
   r.context_successes.assign(n, 0);
+  r.successes_by_tried.assign(n + 1, 0);
   std::vector<float> action(env.action_dim());
   std::vector<std::vector<int>> orders(opt.episodes);
   std::vector<int> goals(opt.episodes, 0);
@@ -67,6 +68,7 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& opt) {
     if (n > 0) r.context_episodes[env.context()] += 1;
     if (sr.success) {
       ++successes;
+      r.successes_by_tried[tried] += 1;
       if (n > 0) r.context_successes[env.context()] += 1;
     }
     if (sr.diverged) ++r.diverged_episodes;
@@ -127,6 +129,7 @@ nlohmann::json EvalToJson(const EvalResult& r) {
   j["exploration_level"] = r.exploration_level;
   j["search_order"] = r.search_order;
   j["success_by_needed"] = {{"episodes", r.needed_episodes}, {"successes", r.needed_successes}};
+  j["successes_by_tried"] = r.successes_by_tried;
   j["success_by_context"] = {{"episodes", r.context_episodes},
                              {"successes", r.context_successes}};
   j["diverged_episodes"] = r.diverged_episodes;

@@ -39,6 +39,9 @@ struct EvalResult {
   std::vector<int> search_order;
   std::vector<int> needed_episodes, needed_successes;
   std::vector<int> context_episodes, context_successes;  // by goal option
+  // Successful episodes by how many options they had tried when they succeeded, 0..N (entry N:
+  // found at the last option, so every option was tried). Per episode, unlike needed_*.
+  std::vector<int> successes_by_tried;
   int diverged_episodes = 0;
   int64_t env_steps = 0;
   double wall_time_s = 0.0;

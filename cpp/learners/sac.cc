@@ -145,6 +145,22 @@ SacAgent::SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng)
 
 float SacAgent::alpha() const { return std::exp(log_alpha_); }
 
+int64_t SacAgent::UpdateMultiplyAddsPerSample() const {
+  // One forward = sum over layers of in x out; Mlp::Backward forms dw and dx of every layer
+  // (twice that); CriticActionGradient is a backward without dw and with only the action
+  // columns of layer 0's dx.
+  auto forward = [](const Mlp& net) {
+    int64_t m = 0;
+    for (int i = 0; i < net.num_layers(); ++i) m += int64_t{net.layer(i).in_dim()} * net.layer(i).out_dim();
+    return m;
+  };
+  const int64_t pa = forward(actor_), pq = forward(q1_);
+  const int64_t action_grad = pq - int64_t{obs_dim_} * q1_.layer(0).out_dim();
+  const int64_t critic_loss = pa + 4 * pq + 2 * (2 * pq);
+  const int64_t actor_loss = pa + 2 * pq + 2 * action_grad + 2 * pa;
+  return critic_loss + actor_loss;
+}
+
 bool SacAgent::AllFinite() const {
   return ParamsFinite(actor_) && ParamsFinite(q1_) && ParamsFinite(q2_) &&
          ParamsFinite(q1_target_) && ParamsFinite(q2_target_) && std::isfinite(log_alpha_);

@@ -263,6 +263,8 @@ TEST(RetrySlow, RetryLearnsToSearchCoinBoxes) {
   const RetryResult r = TrainRetry(CoinLearning("retry", 0), "", Quiet());
   EXPECT_GE(r.test.success_rate, 0.9);
   EXPECT_EQ(r.test.exploration_level, 3);
+  // Coins behind the third box tried are found too: about a third of the successes.
+  EXPECT_GE(r.test.successes_by_tried[3], 20);
 }
 
 }  // namespace

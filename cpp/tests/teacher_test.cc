@@ -2,6 +2,7 @@
 // no teacher would reach (a wrong option already tried), and a random policy does not.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <memory>
 
 #include "evaluation.h"
@@ -24,6 +25,9 @@ TEST_P(TeacherTest, SolvesFixedSeedEpisodes) {
   EXPECT_GE(r.success_rate, 0.98);
   EXPECT_EQ(r.diverged_episodes, 0);
   EXPECT_EQ(r.exploration_level, 1);  // it knows where to go
+  // Every success tried exactly one option, the goal.
+  ASSERT_EQ(r.successes_by_tried.size(), static_cast<size_t>(env->num_options() + 1));
+  EXPECT_EQ(r.successes_by_tried[1], static_cast<int>(std::lround(r.success_rate * r.episodes)));
 }
 
 TEST_P(TeacherTest, SolvesFromPerturbedStarts) {
