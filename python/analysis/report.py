@@ -108,14 +108,18 @@ def load_runs(sweep, warn):
                 warn(f"{name}: metrics.csv unreadable ({e}); its curves are skipped")
         # Success by options needed comes from final.json when it has the search order; runs
         # written before that field existed may carry a re-evaluation of their policy.bin.
+        # Likewise successes by options tried (per episode).
         needed = final.get("success_by_needed") if "search_order" in final else None
+        tried = final.get("successes_by_tried")
         try:
             with open(os.path.join(folder, "reeval", "final.json")) as f:
-                needed = needed or json.load(f)["success_by_needed"]
+                reeval = json.load(f)
+            needed = needed or reeval["success_by_needed"]
+            tried = tried or reeval.get("successes_by_tried")
         except (OSError, ValueError, KeyError):
             pass
         runs.append({"name": name, "task": task, "method": method, "seed": seed,
-                     "final": final, "metrics": metrics, "needed": needed,
+                     "final": final, "metrics": metrics, "needed": needed, "tried": tried,
                      "robust": read_robust(folder, name, warn)})
     return runs
 
@@ -124,12 +128,25 @@ def ordered(methods):
     return sorted(methods, key=lambda m: (METHOD_ORDER.index(m) if m in METHOD_ORDER else 99, m))
 
 
+def first_reach(metrics, level=0.95):
+    """'560k steps, 29 min': the first evaluation with validation success >= level, else 'never'
+    ('-' without the columns)."""
+    if metrics is None or not {"eval/val_success", "env_steps", "wall_time_s"} <= metrics.keys():
+        return "-"
+    hits = np.nonzero(metrics["eval/val_success"] >= level - 1e-9)[0]
+    if len(hits) == 0:
+        return "never"
+    i = hits[0]
+    return f"{metrics['env_steps'][i] / 1000:.0f}k steps, {metrics['wall_time_s'][i] / 60:.0f} min"
+
+
 def table(runs):
     tasks = sorted({r["task"] for r in runs})
     methods = ordered({r["method"] for r in runs})
     lines = ["| task | method | seeds | success (mean ± 95% CI) | per seed | exploration level | "
-             "teacher queries | train wall time (min) | last iterate, validation success |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "teacher queries | train wall time (min) | last iterate, validation success | "
+             "successes that tried every option (per seed) | validation >= 0.95 first at |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     summary = {}
     for t in tasks:
         for m in methods:
@@ -149,8 +166,12 @@ def table(runs):
             last = [r["metrics"]["eval/val_success"][-1] for r in rs
                     if r["metrics"] is not None and "eval/val_success" in r["metrics"]]
             lv = f"{np.mean(last):.2f}" if len(last) == len(rs) else "-"
+            # Successes found at the last option tried, of the episodes: those needed every one.
+            alls = ", ".join(f"{r['tried'][-1]}/{r['final'].get('episodes', '?')}"
+                             if r["tried"] else "-" for r in rs)
+            reach = "; ".join(first_reach(r["metrics"]) for r in rs)
             lines.append(f"| {t} | {m} | {len(rs)} | {mean:.2f} ± {half:.2f} | {per} | "
-                         f"{min(expl)}-{max(expl)} | {q} | {w} | {lv} |")
+                         f"{min(expl)}-{max(expl)} | {q} | {w} | {lv} | {alls} | {reach} |")
     return "\n".join(lines) + "\n", summary
 
 

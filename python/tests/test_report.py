@@ -16,7 +16,8 @@ def make_run(root, name, success, queries=100, rows=3, csv=True):
     folder.mkdir()
     final = {"success_rate": success, "exploration_level": 2, "teacher_queries": queries,
              "train_wall_time_s": 120.0, "search_order": [1, 0, 2],
-             "success_by_needed": {"episodes": [10, 50, 40], "successes": [0, 50, 20]}}
+             "success_by_needed": {"episodes": [10, 50, 40], "successes": [0, 50, 20]},
+             "episodes": 100, "successes_by_tried": [0, 30, 20, 10]}
     (folder / "final.json").write_text(json.dumps(final))
     if csv:
         lines = [f"{i},{10 * i},{100 * i},{queries},{queries},0.1,{success},{min(i, 2)}\n"
@@ -38,10 +39,25 @@ def test_table_values_and_figures(tmp_path):
     assert "| drawer | critiq | 3 | 0.70 ± 0.50 | 0.50, 0.70, 0.90 |" in md
     assert "| drawer | dagger | 3 | 0.00 ± 0.00 |" in md
     assert md.index("dagger") < md.index("critiq")  # the paper's method order
+    # Successes at the last option; the first evaluation at validation >= 0.95 (only 0.9's run,
+    # never, as its validation column stays at 0.9).
+    row = next(l for l in md.splitlines() if l.startswith("| drawer | critiq |"))
+    assert row.endswith("| 10/100, 10/100, 10/100 | never; never; never |")
     for f in ("success.png", "exploration_over_time.png", "learning_curves_time.png",
               "learning_curves_steps.png", "teacher_queries.png", "dataset_size.png",
               "aliasing_error.png", "success_by_needed.png"):
         assert (out / f).stat().st_size > 1000, f
+
+
+def test_first_reach():
+    m = {"eval/val_success": report.np.array([0.5, 0.96, 1.0]),
+         "env_steps": report.np.array([1000.0, 460000.0, 480000.0]),
+         "wall_time_s": report.np.array([10.0, 900.0, 960.0])}
+    assert report.first_reach(m) == "460k steps, 15 min"
+    assert report.first_reach(m, level=1.0) == "480k steps, 16 min"
+    assert report.first_reach(None) == "-"
+    m["eval/val_success"][:] = 0.2
+    assert report.first_reach(m) == "never"
 
 
 def test_ci95():
