@@ -3,11 +3,12 @@
 real-robot test): `build/evaluate --policy RUN/policy.bin --perturb KEY=VALUE` per perturbation,
 into RUN/robust/<label>/final.json, a few processes at a time.
 
-    python3 python/analysis/robustness.py runs/sweep [--jobs N] [--episodes 100]
+    python3 python/analysis/robustness.py runs/sweep [--jobs N] [--episodes 100] [--reeval]
 
-The test episodes are the run's own (its final.json's eval_seed). An evaluation whose final.json
-exists is skipped; a failed one is reported with its error and does not stop the others.
-report.py turns the results into a table.
+The test episodes are the run's own (its final.json's eval_seed). With --reeval it also evaluates
+each policy unchanged into RUN/reeval/final.json, for the fields a run's own final.json predates
+(success by options tried, say). An evaluation whose final.json exists is skipped; a failed one is
+reported with its error and does not stop the others. report.py turns the results into a table.
 """
 import argparse
 import json
@@ -32,7 +33,7 @@ def label(spec):
     return spec.replace("=", "_").replace(",", "+")
 
 
-def jobs_for(sweep, episodes, build):
+def jobs_for(sweep, episodes, build, reeval=False):
     todo = []
     for name in sorted(os.listdir(sweep)):
         folder = os.path.join(sweep, name)
@@ -45,14 +46,15 @@ def jobs_for(sweep, episodes, build):
                 eval_seed = int(json.load(f).get("eval_seed", 12345))
         except (OSError, ValueError, TypeError):
             continue  # an unfinished run
-        for spec in PERTURBATIONS.get(parts[0], []):
-            out = os.path.join(folder, "robust", label(spec))
+        specs = ([None] if reeval else []) + PERTURBATIONS.get(parts[0], [])
+        for spec in specs:
+            out = os.path.join(folder, "reeval" if spec is None else os.path.join("robust", label(spec)))
             if os.path.exists(os.path.join(out, "final.json")):
                 continue
-            cmd = [os.path.join(build, "evaluate"), "--policy", policy, "--perturb", spec,
+            cmd = [os.path.join(build, "evaluate"), "--policy", policy,
                    "--episodes", str(episodes), "--seed", str(eval_seed), "--out", out,
-                   "--overwrite"]
-            todo.append((f"{name} {spec}", cmd))
+                   "--overwrite"] + ([] if spec is None else ["--perturb", spec])
+            todo.append((f"{name} {spec or 'unchanged'}", cmd))
     return todo
 
 
@@ -62,12 +64,14 @@ def main(argv=None):
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="evaluations at a time")
     p.add_argument("--episodes", type=int, default=100, help="test episodes per evaluation")
     p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
+    p.add_argument("--reeval", action="store_true",
+                   help="also evaluate each policy unchanged, into RUN/reeval")
     args = p.parse_args(argv)
     if not os.path.isdir(args.sweep):
         p.error(f"no such sweep folder '{args.sweep}'")
     if args.jobs < 1 or args.episodes < 1:
         p.error("--jobs and --episodes must be >= 1")
-    todo = jobs_for(args.sweep, args.episodes, args.build)
+    todo = jobs_for(args.sweep, args.episodes, args.build, args.reeval)
     started, done, failed, running = time.time(), 0, [], []
     total = len(todo)
     while todo or running:

@@ -38,3 +38,14 @@ def test_evaluates_each_perturbation_then_skips(tmp_path):
         assert final["perturb"][key] == float(value)
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert "0/0 evaluations done" in again.stdout
+    # --reeval adds the unchanged evaluation, the same numbers as the run's own test episodes.
+    cmd3 = [sys.executable, SCRIPT, str(tmp_path), "--episodes", "3", "--reeval"]
+    r = subprocess.run(cmd3, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "1/1 evaluations done" in r.stdout
+    reeval = json.load(open(run / "reeval" / "final.json"))
+    own = json.load(open(run / "final.json"))
+    assert "perturb" not in reeval or not reeval["perturb"]
+    assert reeval["success_rate"] == own["success_rate"]
+    assert reeval["mean_return"] == pytest.approx(own["mean_return"])
+    assert len(reeval["successes_by_tried"]) == len(reeval["explored_histogram"])
