@@ -17,6 +17,8 @@ import subprocess
 import sys
 import time
 
+from procs import run_parallel
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 # Per task: changes the teacher mostly shrugs off (README, "Teacher under changed dynamics").
@@ -72,33 +74,26 @@ def main(argv=None):
     if args.jobs < 1 or args.episodes < 1:
         p.error("--jobs and --episodes must be >= 1")
     todo = jobs_for(args.sweep, args.episodes, args.build, args.reeval)
-    started, done, failed, running = time.time(), 0, [], []
+    started, done, failed = time.time(), [0], []
     total = len(todo)
-    while todo or running:
-        while todo and len(running) < args.jobs:
-            what, cmd = todo.pop(0)
-            try:
-                proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                        text=True)
-            except OSError as e:
-                failed.append(f"{what}: cannot start: {e}")
-                done += 1
-                continue
-            running.append((what, proc))
-        time.sleep(0.2)
-        still = []
-        for what, proc in running:
-            if proc.poll() is None:
-                still.append((what, proc))
-                continue
-            done += 1
-            if proc.returncode != 0:
-                err = proc.stderr.read().strip().splitlines()
-                failed.append(f"{what}: exit {proc.returncode}: {err[-1] if err else ''}")
-                sys.stderr.write(f"robustness: {failed[-1]}\n")
-            sys.stderr.write(f"robustness: {done}/{total} evaluations, "
-                             f"{(time.time() - started) / 60:.1f} min\n")
-        running = still
+
+    def start(job):
+        return subprocess.Popen(job[1], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True)
+
+    def finish(job, proc, error):
+        done[0] += 1
+        if error is not None:
+            failed.append(f"{job[0]}: cannot start: {error}")
+        elif proc.returncode != 0:
+            err = proc.stderr.read().strip().splitlines()
+            failed.append(f"{job[0]}: exit {proc.returncode}: {err[-1] if err else ''}")
+        if error is not None or proc.returncode != 0:
+            sys.stderr.write(f"robustness: {failed[-1]}\n")
+        sys.stderr.write(f"robustness: {done[0]}/{total} evaluations, "
+                         f"{(time.time() - started) / 60:.1f} min\n")
+
+    run_parallel(todo, args.jobs, start, finish)
     print(f"robustness: {total - len(failed)}/{total} evaluations done, {len(failed)} failed, "
           f"{(time.time() - started) / 60:.1f} min")
     return 1 if failed else 0

@@ -16,6 +16,8 @@ import subprocess
 import sys
 import time
 
+from procs import run_parallel
+
 IMITATION = {"bc", "dagger", "critiq"}
 RL = {"sac", "retry"}
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -117,42 +119,42 @@ def main(argv=None):
     if skipped:
         sys.stderr.write(f"sweep: {skipped} runs already done, skipped\n")
     started = time.time()
-    running, failures, done = [], [], 0
-    while todo or running:
-        while todo and len(running) < args.jobs:
-            task, method, seed, folder = todo.pop(0)
-            os.makedirs(folder, exist_ok=True)
-            cmd = command(args.build, task, method, seed, folder, extra, args.imitation_flags,
-                          args.rl_flags)
-            log = open(os.path.join(folder, "log.txt"), "a")
-            log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
-            log.flush()
-            try:
-                proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
-            except OSError as e:
-                log.write(f"cannot start: {e}\n")
-                log.close()
-                failures.append((folder, f"cannot start: {e}"))
-                done += 1
-                continue
-            running.append((proc, folder, log))
-        time.sleep(0.5)
-        still = []
-        for proc, folder, log in running:
-            rc = proc.poll()
-            if rc is None:
-                still.append((proc, folder, log))
-                continue
+    failures, done, logs = [], [0], {}
+
+    def start(item):
+        task, method, seed, folder = item
+        os.makedirs(folder, exist_ok=True)
+        cmd = command(args.build, task, method, seed, folder, extra, args.imitation_flags,
+                      args.rl_flags)
+        log = open(os.path.join(folder, "log.txt"), "a")
+        log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
+        log.flush()
+        try:
+            proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+        except OSError as e:
+            log.write(f"cannot start: {e}\n")
             log.close()
-            done += 1
-            if rc != 0 or not os.path.exists(os.path.join(folder, "final.json")):
-                failures.append((folder, tail(os.path.join(folder, "log.txt"))))
-                sys.stderr.write(f"\nsweep: {os.path.basename(folder)} failed (exit {rc}):\n"
-                                 f"{failures[-1][1]}\n")
-        finished = len(still) != len(running)
-        running = still
-        draw(done, total, [read_fraction(f) for _, f, _ in running], len(failures), started,
-             force=finished)
+            raise
+        logs[folder] = log
+        return proc
+
+    def finish(item, proc, error):
+        folder = item[3]
+        done[0] += 1
+        if error is not None:
+            failures.append((folder, f"cannot start: {error}"))
+            return
+        logs.pop(folder).close()
+        if proc.returncode != 0 or not os.path.exists(os.path.join(folder, "final.json")):
+            failures.append((folder, tail(os.path.join(folder, "log.txt"))))
+            sys.stderr.write(f"\nsweep: {os.path.basename(folder)} failed (exit "
+                             f"{proc.returncode}):\n{failures[-1][1]}\n")
+
+    def tick(running, changed):
+        draw(done[0], total, [read_fraction(item[3]) for item in running], len(failures), started,
+             force=changed)
+
+    run_parallel(todo, args.jobs, start, finish, tick, poll_s=0.5)
     sys.stderr.write("\n")
     minutes = (time.time() - started) / 60
     print(f"sweep: {total - len(failures)}/{total} runs finished, {skipped} skipped, "
