@@ -4,6 +4,7 @@ real-robot test): `build/evaluate --policy RUN/policy.bin --perturb KEY=VALUE` p
 into RUN/robust/<label>/final.json, a few processes at a time.
 
     python3 python/analysis/robustness.py runs/sweep [--jobs N] [--episodes 100] [--reeval]
+                                          [--reeval-only]
 
 The test episodes are the run's own (its final.json's eval_seed). With --reeval it also evaluates
 each policy unchanged into RUN/reeval/final.json, for the fields a run's own final.json predates
@@ -35,7 +36,7 @@ def label(spec):
     return spec.replace("=", "_").replace(",", "+")
 
 
-def jobs_for(sweep, episodes, build, reeval=False):
+def jobs_for(sweep, episodes, build, reeval=False, perturb=True):
     todo = []
     for name in sorted(os.listdir(sweep)):
         folder = os.path.join(sweep, name)
@@ -48,7 +49,7 @@ def jobs_for(sweep, episodes, build, reeval=False):
                 eval_seed = int(json.load(f).get("eval_seed", 12345))
         except (OSError, ValueError, TypeError):
             continue  # an unfinished run
-        specs = ([None] if reeval else []) + PERTURBATIONS.get(parts[0], [])
+        specs = ([None] if reeval else []) + (PERTURBATIONS.get(parts[0], []) if perturb else [])
         for spec in specs:
             out = os.path.join(folder, "reeval" if spec is None else os.path.join("robust", label(spec)))
             if os.path.exists(os.path.join(out, "final.json")):
@@ -68,12 +69,15 @@ def main(argv=None):
     p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
     p.add_argument("--reeval", action="store_true",
                    help="also evaluate each policy unchanged, into RUN/reeval")
+    p.add_argument("--reeval-only", action="store_true",
+                   help="only the unchanged evaluation (--reeval without the perturbations)")
     args = p.parse_args(argv)
     if not os.path.isdir(args.sweep):
         p.error(f"no such sweep folder '{args.sweep}'")
     if args.jobs < 1 or args.episodes < 1:
         p.error("--jobs and --episodes must be >= 1")
-    todo = jobs_for(args.sweep, args.episodes, args.build, args.reeval)
+    todo = jobs_for(args.sweep, args.episodes, args.build, args.reeval or args.reeval_only,
+                    perturb=not args.reeval_only)
     started, done, failed = time.time(), [0], []
     total = len(todo)
 

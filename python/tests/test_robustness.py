@@ -39,7 +39,7 @@ def test_evaluates_each_perturbation_then_skips(tmp_path):
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert "0/0 evaluations done" in again.stdout
     # --reeval adds the unchanged evaluation, the same numbers as the run's own test episodes.
-    cmd3 = [sys.executable, SCRIPT, str(tmp_path), "--episodes", "3", "--reeval"]
+    cmd3 = [sys.executable, SCRIPT, str(tmp_path), "--episodes", "3", "--reeval-only"]
     r = subprocess.run(cmd3, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "1/1 evaluations done" in r.stdout
