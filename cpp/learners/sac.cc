@@ -151,7 +151,9 @@ int64_t SacAgent::UpdateMultiplyAddsPerSample() const {
   // columns of layer 0's dx.
   auto forward = [](const Mlp& net) {
     int64_t m = 0;
-    for (int i = 0; i < net.num_layers(); ++i) m += int64_t{net.layer(i).in_dim()} * net.layer(i).out_dim();
+    for (int i = 0; i < net.num_layers(); ++i) {
+      m += int64_t{net.layer(i).in_dim()} * net.layer(i).out_dim();
+    }
     return m;
   };
   const int64_t pa = forward(actor_), pq = forward(q1_);

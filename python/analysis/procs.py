@@ -7,8 +7,8 @@ def run_parallel(todo, jobs, start, finish, tick=None, poll_s=0.2):
 
     start(item) returns a subprocess.Popen, or raises OSError when the process cannot start;
     finish(item, proc, error) is called once per item as it ends (proc.returncode set), or with
-    proc None and the OSError when it never started; tick(running_items, changed) after every poll, changed when
-    an item ended during it.
+    proc None and the OSError when it never started; tick(running_items, changed) after every
+    poll, changed when an item ended during it.
     """
     todo, running = list(todo), []
     while todo or running:

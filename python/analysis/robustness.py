@@ -51,7 +51,8 @@ def jobs_for(sweep, episodes, build, reeval=False, perturb=True):
             continue  # an unfinished run
         specs = ([None] if reeval else []) + (PERTURBATIONS.get(parts[0], []) if perturb else [])
         for spec in specs:
-            out = os.path.join(folder, "reeval" if spec is None else os.path.join("robust", label(spec)))
+            sub = "reeval" if spec is None else os.path.join("robust", label(spec))
+            out = os.path.join(folder, sub)
             if os.path.exists(os.path.join(out, "final.json")):
                 continue
             cmd = [os.path.join(build, "evaluate"), "--policy", policy,
