@@ -212,7 +212,7 @@ ImitationResult TrainImitation(const ImitationConfig& c, const std::string& out_
       Gather(acts, idx, &yb);
       student.net.ZeroGrad();
       MseLoss(student.net.Forward(xb), yb, &dpred);
-      student.net.Backward(dpred);
+      student.net.BackwardParams(dpred);
       if (adversarial && c.lambda > 0.0f && student_states.cols() > 0) {
         const Eigen::Map<const Eigen::MatrixXf> ss(student_states.data(), obs_dim, student_states.cols());
         SampleIndices(rng, student_states.cols(), batch, &sidx);
@@ -395,7 +395,7 @@ ImitationResult TrainImitation(const ImitationConfig& c, const std::string& out_
         }
         disc.ZeroGrad();
         loss_sum += BceWithLogitsLoss(disc.Forward(zb), labels, &dlogit);
-        disc.Backward(dlogit);
+        disc.BackwardParams(dlogit);
         disc_adam.Step(disc);
       }
       row.loss_discriminator = c.disc_steps > 0 ? loss_sum / c.disc_steps : 0.0;

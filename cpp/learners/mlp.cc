@@ -188,7 +188,14 @@ Activation ParseActivation(const std::string& name) {
 
 void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eigen::MatrixXf& x,
                   Eigen::MatrixXf* y) {
-  y->noalias() = w * x;
+  if (w.rows() == 2) {
+    // A two-row output (a one-dimensional action's mean and log-std) wastes most of the GEMM
+    // kernel's 24-row tile; two matrix-vector products take half the time.
+    y->resize(2, x.cols());
+    for (int r = 0; r < 2; ++r) y->row(r).noalias() = w.row(r) * x;
+  } else {
+    y->noalias() = w * x;
+  }
   // Column by column: Eigen 3.4 leaves colwise() += b scalar, which was 11% of a SAC update.
   if (y->rows() == 1) {
     y->array() += b[0];
@@ -199,7 +206,12 @@ void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eige
 
 void DenseBackward(const Eigen::MatrixXf& w, const Eigen::MatrixXf& x, const Eigen::MatrixXf& dy,
                    Eigen::MatrixXf* dw, Eigen::VectorXf* db, Eigen::MatrixXf* dx) {
-  dw->noalias() += dy * x.transpose();
+  if (dy.rows() <= 2) {
+    // As in DenseForward: a thin dw is matrix-vector products (a fifth of the GEMM's time).
+    for (Eigen::Index r = 0; r < dy.rows(); ++r) dw->row(r).noalias() += dy.row(r) * x.transpose();
+  } else {
+    dw->noalias() += dy * x.transpose();
+  }
   *db += dy.rowwise().sum();
   if (dx) dx->noalias() = w.transpose() * dy;
 }
@@ -299,6 +311,13 @@ const Eigen::MatrixXf& Mlp::Forward(const Eigen::MatrixXf& x) {
 }
 
 const Eigen::MatrixXf& Mlp::Backward(const Eigen::MatrixXf& dy) {
+  BackwardImpl(dy, true);
+  return layers_[0].dx;
+}
+
+void Mlp::BackwardParams(const Eigen::MatrixXf& dy) { BackwardImpl(dy, false); }
+
+void Mlp::BackwardImpl(const Eigen::MatrixXf& dy, bool input_grad) {
   if (layers_.empty() || dy.rows() != output().rows() || dy.cols() != output().cols()) {
     throw std::invalid_argument("Mlp::Backward: dy is " + std::to_string(dy.rows()) + "x" +
                                 std::to_string(dy.cols()) + ", the last Forward gave " +
@@ -312,10 +331,9 @@ const Eigen::MatrixXf& Mlp::Backward(const Eigen::MatrixXf& dy) {
       ActivationBackward(l.act, l.z, l.y, *g, &l.dz);
       g = &l.dz;
     }
-    DenseBackward(l.w, layer_input(i), *g, &l.dw, &l.db, &l.dx);
+    DenseBackward(l.w, layer_input(i), *g, &l.dw, &l.db, i > 0 || input_grad ? &l.dx : nullptr);
     g = &l.dx;
   }
-  return layers_[0].dx;
 }
 
 void Mlp::ZeroGrad() {

@@ -92,6 +92,9 @@ class Mlp {
   const Eigen::MatrixXf& Forward(const Eigen::MatrixXf& x);
   // dy (out, batch) of the last Forward -> dx (in, batch). Adds into the parameter gradients.
   const Eigen::MatrixXf& Backward(const Eigen::MatrixXf& dy);
+  // Backward for the parameter gradients only: d loss / d input is not formed (layer 0's dx is
+  // left as it was).
+  void BackwardParams(const Eigen::MatrixXf& dy);
   void ZeroGrad();
 
   // Single sample x (in) -> y (out) without allocating; safe from many threads on a const Mlp,
@@ -142,6 +145,7 @@ class Mlp {
 
  private:
   void CheckSame(const Mlp& other, const char* what) const;
+  void BackwardImpl(const Eigen::MatrixXf& dy, bool input_grad);
 
   std::vector<int> sizes_;
   Activation hidden_ = Activation::kRelu;

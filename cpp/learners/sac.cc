@@ -146,9 +146,9 @@ SacAgent::SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng)
 float SacAgent::alpha() const { return std::exp(log_alpha_); }
 
 int64_t SacAgent::UpdateMultiplyAddsPerSample() const {
-  // One forward = sum over layers of in x out; Mlp::Backward forms dw and dx of every layer
-  // (twice that); CriticActionGradient is a backward without dw and with only the action
-  // columns of layer 0's dx.
+  // One forward = sum over layers of in x out; Mlp::BackwardParams forms dw of every layer and
+  // dx of all but the first (twice a forward, less layer 0's in x out); CriticActionGradient is
+  // a backward without dw and with only the action columns of layer 0's dx.
   auto forward = [](const Mlp& net) {
     int64_t m = 0;
     for (int i = 0; i < net.num_layers(); ++i) {
@@ -156,10 +156,13 @@ int64_t SacAgent::UpdateMultiplyAddsPerSample() const {
     }
     return m;
   };
+  auto backward = [&](const Mlp& net) {
+    return 2 * forward(net) - int64_t{net.layer(0).in_dim()} * net.layer(0).out_dim();
+  };
   const int64_t pa = forward(actor_), pq = forward(q1_);
   const int64_t action_grad = pq - int64_t{obs_dim_} * q1_.layer(0).out_dim();
-  const int64_t critic_loss = pa + 4 * pq + 2 * (2 * pq);
-  const int64_t actor_loss = pa + 2 * pq + 2 * action_grad + 2 * pa;
+  const int64_t critic_loss = pa + 4 * pq + 2 * backward(q1_);
+  const int64_t actor_loss = pa + 2 * pq + 2 * action_grad + backward(actor_);
   return critic_loss + actor_loss;
 }
 
@@ -241,9 +244,9 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
     }
   }
   q1_.ZeroGrad();
-  q1_.Backward(dq1_);
+  q1_.BackwardParams(dq1_);
   q2_.ZeroGrad();
-  q2_.Backward(dq2_);
+  q2_.BackwardParams(dq2_);
   if (st) st->q_mean = qsum / n;
   return 0.5 * (se1 + se2) / n;
 }
@@ -292,7 +295,7 @@ double SacAgent::ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacSt
     }
   }
   actor_.ZeroGrad();
-  actor_.Backward(dhead_);
+  actor_.BackwardParams(dhead_);
   mean_log_prob_ = logp_sum / n;
   if (st) st->entropy = -mean_log_prob_;
   return actor_sum / n;

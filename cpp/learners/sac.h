@@ -71,8 +71,8 @@ class SacAgent {
   // Multiply-adds of one Update per batch element, counting the matrix products Update runs:
   // forwards of the actor (next and current observations) and of the critics (two targets, two
   // on the batch, two on the actor's actions), the critics' and the actor's backward passes
-  // (weight gradients and input gradients of every layer), and d Q / d action through both
-  // critics. Two flops each; times the batch for one update's flops.
+  // (weight gradients, and input gradients of every layer but the first), and d Q / d action
+  // through both critics. Two flops each; times the batch for one update's flops.
   int64_t UpdateMultiplyAddsPerSample() const;
 
   const Mlp& actor() const { return actor_; }

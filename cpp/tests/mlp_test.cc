@@ -222,6 +222,30 @@ TEST(MlpTest, GradientsAccumulateUntilZeroed) {
   EXPECT_EQ(net.GetGrads(), g1);
 }
 
+// The thin-output paths (two-row forward and one- and two-row weight gradients as
+// matrix-vector products) agree with the plain products, and BackwardParams gives Backward's
+// parameter gradients without the input gradient.
+TEST(MlpTest, ThinOutputsAndBackwardParamsMatchThePlainProducts) {
+  for (int out : {1, 2, 3}) {
+    Rng rng(11 + out);
+    Mlp net({6, 16, out}, Activation::kRelu, Activation::kNone, rng);
+    const MatrixXf x = RandomMatrix(6, 40, rng), dy = RandomMatrix(out, 40, rng);
+    const DenseLayer& last = net.layer(1);
+    const MatrixXf y = net.Forward(x);
+    const MatrixXf h = net.layer(0).y;
+    const MatrixXf expect = (last.w * h).colwise() + last.b;
+    EXPECT_LT((y - expect).cwiseAbs().maxCoeff(), 1e-5f) << out;
+    net.ZeroGrad();
+    net.Backward(dy);
+    const std::vector<float> g = net.GetGrads();
+    const MatrixXf dw_expect = dy * h.transpose();
+    EXPECT_LT((net.layer(1).dw - dw_expect).cwiseAbs().maxCoeff(), 1e-5f) << out;
+    net.ZeroGrad();
+    net.BackwardParams(dy);
+    EXPECT_EQ(net.GetGrads(), g) << out;
+  }
+}
+
 TEST(MlpTest, ShapeErrorsThrow) {
   Mlp net({3, 4, 2}, Activation::kRelu, Activation::kNone);
   EXPECT_THROW(net.Forward(MatrixXf::Zero(4, 2)), std::invalid_argument);

@@ -284,15 +284,15 @@ TEST(SacTest, ActionsAreSquashedAndDeterministicIsTanhOfTheMean) {
 // The benchmark's flop count, by hand for Pendulum (3 observations, 1 action) with 64 x 64: one
 // actor forward 3*64 + 64*64 + 64*2 = 4416 multiply-adds, one critic forward 4*64 + 64*64 + 64 =
 // 4416; the update runs 2 actor and 6 critic forwards, 2 critic and 1 actor backward (2x a
-// forward each) and 2 action gradients (a critic backward less its dw and its 3 observation
-// columns: 4416 - 3*64).
+// forward, less the first layer's input gradient: 4*64 for a critic, 3*64 for the actor) and 2
+// action gradients (a critic backward less its dw and its 3 observation columns: 4416 - 3*64).
 TEST(SacTest, UpdateMultiplyAddsCountEveryProduct) {
   Rng rng(1);
   SacConfig c;
   c.hidden = {64, 64};
   SacAgent agent(3, 1, c, rng);
-  EXPECT_EQ(agent.UpdateMultiplyAddsPerSample(),
-            2 * 4416 + 6 * 4416 + 2 * 2 * 4416 + 2 * 4416 + 2 * (4416 - 3 * 64));
+  EXPECT_EQ(agent.UpdateMultiplyAddsPerSample(), 2 * 4416 + 6 * 4416 + 2 * (2 * 4416 - 4 * 64) +
+                                                     (2 * 4416 - 3 * 64) + 2 * (4416 - 3 * 64));
 }
 
 // n-step transitions: discounted reward sums, bootstrap steps, a flush at episode ends, and the
