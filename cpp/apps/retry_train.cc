@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   app.add_option("--seed", c.seed, "training seed")->capture_default_str();
   app.add_option("--out", out, "run folder");
   app.add_option("--resume", resume, "continue the run in this folder from its checkpoint (its settings are used)");
+  app.add_option("--extend-rounds", run.extend_rounds, "with --resume: run to this many rounds of the same size (the numbers of a run started with that budget)")->check(CLI::Range(1, 1 << 20));
   app.add_option("--options", c.options, "number of options (0: task default)")->capture_default_str();
   app.add_option("--horizon", c.horizon, "training episode horizon (0: the task's)")->capture_default_str();
   app.add_option("--models", c.models_dir, "models directory");
@@ -79,7 +80,7 @@ int main(int argc, char** argv) {
     run.progress = !quiet;
     if (!resume.empty()) {
       // The run's own settings come from its checkpoint; only execution flags may be given.
-      const std::set<std::string> allowed = {"--resume", "--threads", "--quiet", "--checkpoint-every-s",
+      const std::set<std::string> allowed = {"--resume", "--extend-rounds", "--threads", "--quiet", "--checkpoint-every-s",
                                              "--keep-checkpoint", "--stop-after-checkpoints", "--help"};
       for (const CLI::Option* o : app.get_options()) {
         if (o->count() > 0 && allowed.count(o->get_name()) == 0) {
@@ -89,6 +90,7 @@ int main(int argc, char** argv) {
       out = resume;
       run.resume = true;  // a missing, truncated or foreign checkpoint fails by name
     } else {
+      if (run.extend_rounds > 0) throw std::runtime_error("--extend-rounds needs --resume DIR");
       for (const char* f : {"--task", "--method", "--out"}) {
         if (app.count(f) == 0) throw std::runtime_error(std::string(f) + " is required (or --resume DIR)");
       }

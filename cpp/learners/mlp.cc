@@ -188,14 +188,7 @@ Activation ParseActivation(const std::string& name) {
 
 void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eigen::MatrixXf& x,
                   Eigen::MatrixXf* y) {
-  if (w.rows() == 2) {
-    // A two-row output (a one-dimensional action's mean and log-std) wastes most of the GEMM
-    // kernel's 24-row tile; two matrix-vector products take half the time.
-    y->resize(2, x.cols());
-    for (int r = 0; r < 2; ++r) y->row(r).noalias() = w.row(r) * x;
-  } else {
-    y->noalias() = w * x;
-  }
+  y->noalias() = w * x;
   // Column by column: Eigen 3.4 leaves colwise() += b scalar, which was 11% of a SAC update.
   if (y->rows() == 1) {
     y->array() += b[0];
@@ -206,12 +199,7 @@ void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eige
 
 void DenseBackward(const Eigen::MatrixXf& w, const Eigen::MatrixXf& x, const Eigen::MatrixXf& dy,
                    Eigen::MatrixXf* dw, Eigen::VectorXf* db, Eigen::MatrixXf* dx) {
-  if (dy.rows() <= 2) {
-    // As in DenseForward: a thin dw is matrix-vector products (a fifth of the GEMM's time).
-    for (Eigen::Index r = 0; r < dy.rows(); ++r) dw->row(r).noalias() += dy.row(r) * x.transpose();
-  } else {
-    dw->noalias() += dy * x.transpose();
-  }
+  dw->noalias() += dy * x.transpose();
   *db += dy.rowwise().sum();
   if (dx) dx->noalias() = w.transpose() * dy;
 }

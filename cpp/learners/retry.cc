@@ -797,6 +797,17 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
     resume_payload = ReadCheckpointFile(ckpt_path);
     c = ConfigFromPayload(resume_payload, ckpt_path);
     c.threads = config.threads;  // execution only: the results do not depend on it
+    if (run.extend_rounds > 0) {
+      // Rounds of equal size are all a run's budget changes: a run started with the new one
+      // takes the same rounds up to the checkpoint (its last round, which skips the teacher
+      // phase, is never checkpointed).
+      if (c.steps % c.rounds != 0) {
+        throw std::invalid_argument("cannot extend '" + out_dir + "': its " + std::to_string(c.steps) +
+                                    " steps are not whole rounds of " + std::to_string(c.rounds));
+      }
+      c.steps = c.steps / c.rounds * run.extend_rounds;
+      c.rounds = run.extend_rounds;
+    }
     // A kill during a checkpoint leaves a temporary file; the renamed checkpoint is whole.
     for (const auto& e : std::filesystem::directory_iterator(out_dir)) {
       if (e.path().filename().string().rfind("checkpoint.bin.tmp.", 0) == 0) std::filesystem::remove(e.path());
@@ -858,6 +869,13 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
   if (run.resume) {
     LoadState(resume_payload, ckpt_path, &s);
     resume_payload.clear();
+    if (run.extend_rounds > 0) {
+      if (s.rounds_done >= c.rounds) {
+        throw std::invalid_argument("cannot extend '" + out_dir + "' to " + std::to_string(c.rounds) +
+                                    " rounds: its checkpoint has done " + std::to_string(s.rounds_done));
+      }
+      WriteJsonAtomic(out_dir + "/config.json", ToJson(c));
+    }
     open_csv();
     for (const RetryRow& r : s.rows) WriteCsvRow(csv, r);
     csv.flush();

@@ -80,6 +80,10 @@ struct RunOptions {
                                     // (0: every round; < 0: never)
   bool keep_checkpoint = false;     // keep checkpoint.bin after the run completes
   bool resume = false;              // continue from out_dir/checkpoint.bin (its config wins)
+  int extend_rounds = 0;            // with resume: run to this many rounds of the checkpoint's
+                                    // size instead (0: its own). The same numbers as a run
+                                    // started with that budget; needs steps % rounds == 0 and
+                                    // more rounds than the checkpoint has done.
   int stop_after_checkpoints = 0;   // test hook: return after writing this many (0: never)
   int64_t inject_nan_every = 0;     // test hook: every n-th update gets a NaN reward (0: never)
 };

@@ -201,6 +201,8 @@ TEST(CliTest, RetryTrainBadInput) {
   ExpectError("retry_train --task coin --method sac", "--out is required");
   ExpectError("retry_train --resume /nonexistent/run", "no checkpoint to resume");
   ExpectError("retry_train --resume /tmp --task coin", "--task cannot be combined with --resume");
+  ExpectError("retry_train --task coin --method sac --out /tmp/x --extend-rounds 5", "--extend-rounds needs --resume DIR");
+  ExpectError("retry_train --resume /tmp --extend-rounds 0", "--extend-rounds");
 }
 
 TEST(CliTest, RetryTrainPolicyEvaluatesAndNothingIsOverwritten) {

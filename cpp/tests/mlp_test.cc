@@ -222,9 +222,8 @@ TEST(MlpTest, GradientsAccumulateUntilZeroed) {
   EXPECT_EQ(net.GetGrads(), g1);
 }
 
-// The thin-output paths (two-row forward and one- and two-row weight gradients as
-// matrix-vector products) agree with the plain products, and BackwardParams gives Backward's
-// parameter gradients without the input gradient.
+// Forward and the weight gradients agree with the plain products for thin and wide outputs, and
+// BackwardParams gives exactly Backward's parameter gradients without the input gradient.
 TEST(MlpTest, ThinOutputsAndBackwardParamsMatchThePlainProducts) {
   for (int out : {1, 2, 3}) {
     Rng rng(11 + out);

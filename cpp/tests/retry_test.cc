@@ -164,6 +164,43 @@ TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
   }
 }
 
+// A run stopped at its first checkpoint and extended to 5 rounds gives the numbers of a run
+// started with 5 rounds (of the same size); extending to no more rounds than done is refused.
+TEST(RetryTest, ExtendedRunMatchesOneStartedWithTheLargerBudget) {
+  const fs::path longer = FreshDir("critiq_retry_longer");
+  const fs::path cut = FreshDir("critiq_retry_extend");
+  RetryConfig c = CoinConfig("retry");
+  RetryConfig c5 = c;
+  c5.rounds = 5;
+  c5.steps = c.steps / c.rounds * 5;
+  TrainRetry(c5, longer.string(), Quiet());
+  RunOptions stop = Quiet();
+  stop.checkpoint_every_s = 0;
+  stop.stop_after_checkpoints = 1;
+  ASSERT_TRUE(TrainRetry(c, cut.string(), stop).stopped);
+  RunOptions extend = Quiet();
+  extend.resume = true;
+  extend.extend_rounds = 1;  // the checkpoint has done round 1 already
+  EXPECT_THROW(TrainRetry(c, cut.string(), extend), std::invalid_argument);
+  extend.extend_rounds = 5;
+  const RetryResult r = TrainRetry(c, cut.string(), extend);
+  EXPECT_EQ(r.config.rounds, 5);
+  EXPECT_EQ(r.env_steps, c5.steps);
+  EXPECT_EQ(FinalWithoutTimes(cut), FinalWithoutTimes(longer));
+  EXPECT_EQ(ReadAll(cut / "policy.bin"), ReadAll(longer / "policy.bin"));
+  EXPECT_EQ(nlohmann::json::parse(ReadAll(cut / "config.json")),
+            nlohmann::json::parse(ReadAll(longer / "config.json")));
+  // Steps that are not whole rounds cannot be extended.
+  const fs::path odd = FreshDir("critiq_retry_odd");
+  RetryConfig c_odd = c;
+  c_odd.steps = 3001;
+  ASSERT_TRUE(TrainRetry(c_odd, odd.string(), stop).stopped);
+  EXPECT_THROW(TrainRetry(c_odd, odd.string(), extend), std::invalid_argument);
+  fs::remove_all(longer);
+  fs::remove_all(cut);
+  fs::remove_all(odd);
+}
+
 TEST(RetryTest, TruncatedOrCorruptCheckpointIsRefused) {
   const fs::path dir = FreshDir("critiq_retry_trunc");
   RunOptions stop = Quiet();

@@ -27,7 +27,18 @@ def run_name(task, method, seed):
     return f"{task}__{method}__{seed}"
 
 
+# The flags retry_train takes beside --resume (the run's settings come from its checkpoint).
+EXECUTION_FLAGS = {"--threads", "--checkpoint-every-s"}
+
+
 def command(build, task, method, seed, folder, extra, imitation_flags, rl_flags):
+    checkpoint = os.path.join(folder, "checkpoint.bin")
+    if method in RL and os.path.exists(checkpoint):
+        flags, keep = shlex.split(rl_flags), []
+        for i, f in enumerate(flags[:-1]):
+            if f in EXECUTION_FLAGS:
+                keep += [f, flags[i + 1]]
+        return [os.path.join(build, "retry_train"), "--resume", folder, "--quiet"] + keep
     if method in IMITATION:
         cmd = [os.path.join(build, "critiq_train"), "--task", task, "--method", method]
         cmd += shlex.split(imitation_flags)
@@ -36,12 +47,7 @@ def command(build, task, method, seed, folder, extra, imitation_flags, rl_flags)
         cmd += shlex.split(rl_flags)
     else:
         raise ValueError(f"unknown method '{method}'")
-    cmd += ["--seed", str(seed), "--out", folder, "--quiet"]
-    checkpoint = os.path.join(folder, "checkpoint.bin")
-    if method in RL and os.path.exists(checkpoint):
-        cmd += ["--resume", folder]
-    else:
-        cmd += ["--overwrite"]
+    cmd += ["--seed", str(seed), "--out", folder, "--quiet", "--overwrite"]
     return cmd + list(extra)
 
 

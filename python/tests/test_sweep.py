@@ -58,9 +58,10 @@ def test_resume_when_a_checkpoint_exists(tmp_path):
     cmd = sweep.command("build", "drawer", "retry", 0, str(folder), [], "", "")
     assert "--overwrite" in cmd and "--resume" not in cmd
     (folder / "checkpoint.bin").write_bytes(b"x")
-    cmd = sweep.command("build", "drawer", "retry", 0, str(folder), [], "", "")
-    assert cmd[cmd.index("--resume") + 1] == str(folder)
-    assert "--overwrite" not in cmd
+    cmd = sweep.command("build", "drawer", "retry", 0, str(folder), ["--x"], "",
+                        "--steps 9 --threads 2 --rounds 3")
+    # The run's settings come from its checkpoint: only execution flags go with --resume.
+    assert cmd == ["build/retry_train", "--resume", str(folder), "--quiet", "--threads", "2"]
     assert sweep.command("b", "coin", "bc", 3, "f", ["--demos", "5"], "--lr 0.01", "")[-2:] == [
         "--demos", "5"]
 
@@ -69,3 +70,19 @@ def test_unknown_method_is_refused(tmp_path):
     r = run_sweep(tmp_path, "--methods", "bc,gail")
     assert r.returncode == 2
     assert "unknown method 'gail'" in r.stderr
+
+
+@needs_build
+def test_a_killed_rl_run_is_resumed_to_the_end(tmp_path):
+    folder = tmp_path / "coin__sac__0"
+    train = [os.path.join(BUILD, "retry_train"), "--task", "coin", "--method", "sac", "--seed", "0",
+             "--steps", "600", "--rounds", "3", "--warmup", "100", "--batch", "16",
+             "--hidden", "8", "--val-episodes", "2", "--eval-episodes", "2", "--out", str(folder),
+             "--quiet", "--checkpoint-every-s", "0", "--stop-after-checkpoints", "1"]
+    subprocess.run(train, check=True, capture_output=True, timeout=120)
+    assert (folder / "checkpoint.bin").exists() and not (folder / "final.json").exists()
+    r = run_sweep(tmp_path, "--tasks", "coin", "--methods", "sac", "--seeds", "0",
+                  "--rl-flags", "--steps 600 --rounds 3 --threads 1")
+    assert r.returncode == 0, r.stderr
+    assert json.load(open(folder / "final.json"))["train_env_steps"] == 600
+    assert "--resume" in (folder / "log.txt").read_text()
