@@ -53,6 +53,7 @@ int main(int argc, char** argv) {
   app.add_option("--target-entropy-per-dim", c.sac.target_entropy_per_dim, "target entropy = this x dim(A)")->capture_default_str();
   app.add_option("--log-std-min", c.sac.log_std_min, "actor log-std clamp, low")->capture_default_str();
   app.add_option("--log-std-max", c.sac.log_std_max, "actor log-std clamp, high")->capture_default_str();
+  app.add_option("--q-max", c.sac.q_max, "clip soft Bellman targets to at most this, the task's largest return (default: no clip)");
   // ReTRy.
   app.add_option("--teacher-episodes", c.teacher_episodes, "initial bank: teacher episodes from the task's initial states")->capture_default_str();
   app.add_option("--teacher-rollouts", c.teacher_rollouts, "teacher rollouts from student states per round")->capture_default_str();

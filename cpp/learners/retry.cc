@@ -91,6 +91,7 @@ RetryConfig RetryConfigFromJson(const nlohmann::json& j) {
   s.at("target_entropy_per_dim").get_to(c.sac.target_entropy_per_dim);
   s.at("log_std_min").get_to(c.sac.log_std_min);
   s.at("log_std_max").get_to(c.sac.log_std_max);
+  if (s.contains("q_max") && !s.at("q_max").is_null()) s.at("q_max").get_to(c.sac.q_max);
   j.at("teacher_episodes").get_to(c.teacher_episodes);
   j.at("teacher_rollouts").get_to(c.teacher_rollouts);
   j.at("bank_size").get_to(c.bank_size);

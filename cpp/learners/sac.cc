@@ -92,7 +92,8 @@ nlohmann::json ToJson(const SacConfig& c) {
           {"init_alpha", c.init_alpha},
           {"target_entropy_per_dim", c.target_entropy_per_dim},
           {"log_std_min", c.log_std_min},
-          {"log_std_max", c.log_std_max}};
+          {"log_std_max", c.log_std_max},
+          {"q_max", std::isinf(c.q_max) ? nlohmann::json(nullptr) : nlohmann::json(c.q_max)}};
 }
 
 void Validate(const SacConfig& c) {
@@ -110,6 +111,9 @@ void Validate(const SacConfig& c) {
   if (!(c.init_alpha > 0.f) || !std::isfinite(c.init_alpha)) fail("init_alpha must be finite and > 0");
   if (!std::isfinite(c.target_entropy_per_dim)) fail("target_entropy_per_dim must be finite");
   if (!(c.log_std_min < c.log_std_max)) fail("log_std_min must be below log_std_max");
+  if (std::isnan(c.q_max) || c.q_max == -std::numeric_limits<float>::infinity()) {
+    fail("q_max must be a number (or +infinity: no clip)");
+  }
 }
 
 void ActTanhGaussian(const Mlp& actor, const float* obs, bool deterministic, float log_std_min,
@@ -219,7 +223,8 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
     // An n-step transition bootstraps with gamma^n (its reward is the discounted n-step sum).
     const float k = batch.steps(0, b);
     const float discount = k == 1.f ? gamma : std::pow(gamma, k);
-    target_(0, b) = batch.reward(0, b) + discount * (1.f - batch.terminal(0, b)) * soft_v;
+    const float t = batch.reward(0, b) + discount * (1.f - batch.terminal(0, b)) * soft_v;
+    target_(0, b) = t > config_.q_max ? config_.q_max : t;  // a NaN stays NaN (and is skipped)
   }
 
   // 0.5 x (MSE(Q1) + MSE(Q2)), as SB3.

@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <iosfwd>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -29,6 +30,10 @@ struct SacConfig {
   float target_entropy_per_dim = -1.0f;  // target entropy = this x dim(A) (SAC's -dim(A))
   float log_std_min = -20.0f;            // the actor's log-std is clamped to [min, max]
   float log_std_max = 2.0f;
+  // Soft Bellman targets are clipped to at most this: the largest return the task can give (its
+  // success reward, as every other reward is a cost) stops a critic that has started to
+  // overestimate from feeding on itself. Infinite (the default): no clip.
+  float q_max = std::numeric_limits<float>::infinity();
 };
 
 nlohmann::json ToJson(const SacConfig& c);

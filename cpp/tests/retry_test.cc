@@ -73,6 +73,12 @@ TEST(RetryTest, ConfigRoundTripsThroughJsonAndValidates) {
   c.sac.gamma = 0.97f;
   c.reset_share = 0.35;
   EXPECT_EQ(ToJson(RetryConfigFromJson(ToJson(c))), ToJson(c));
+  EXPECT_TRUE(ToJson(c)["sac"]["q_max"].is_null());  // no clip
+  c.sac.q_max = 10.f;
+  EXPECT_EQ(RetryConfigFromJson(ToJson(c)).sac.q_max, 10.f);
+  nlohmann::json old = ToJson(c);
+  old["sac"].erase("q_max");  // runs from before the clip existed
+  EXPECT_TRUE(std::isinf(RetryConfigFromJson(old).sac.q_max));
   auto bad = [](auto edit, const std::string& needle) {
     RetryConfig b = CoinConfig("retry");
     edit(b);

@@ -184,6 +184,29 @@ TEST(SacTest, TerminalStepsDoNotBootstrapTruncatedOnesDo) {
   EXPECT_GT(std::abs(lu - lt), 1e-4);  // the truncated step adds gamma x the soft value of s'
 }
 
+// q_max clips the target: a terminal reward of 1.5 above q_max = 0.5 trains Q towards 0.5.
+TEST(SacTest, TargetsAreClippedToQMax) {
+  Rng rng(4);
+  SacConfig c = SmallConfig();
+  c.q_max = 0.5f;
+  SacAgent agent(kObs, kAct, c, rng);
+  ReplayBuffer terminal(kObs, kAct, 1);
+  const float o[kObs] = {0.1f, -0.2f, 0.3f}, o2[kObs] = {0.4f, 0.5f, -0.6f}, a[kAct] = {0.2f, -0.1f};
+  terminal.Add(o, a, 1.5f, o2, true);
+  TransitionBatch bt;
+  terminal.Sample(rng, 1, &bt);
+  InferWorkspace ws = agent.q1().MakeWorkspace();
+  const float x[kObs + kAct] = {o[0], o[1], o[2], a[0], a[1]};
+  float q1, q2;
+  agent.q1().Infer(x, &q1, &ws);
+  agent.q2().Infer(x, &q2, &ws);
+  Rng r1(5);
+  EXPECT_NEAR(agent.CriticLossAndGrads(bt, r1, nullptr),
+              0.5 * ((q1 - 0.5) * (q1 - 0.5) + (q2 - 0.5) * (q2 - 0.5)), 1e-5);
+  c.q_max = std::nanf("");
+  EXPECT_THROW(Validate(c), std::invalid_argument);
+}
+
 TEST(SacTest, NanBatchIsSkippedAndLeavesTheNetworksAsTheyWere) {
   Rng rng(6);
   SacAgent agent(kObs, kAct, SmallConfig(), rng);
