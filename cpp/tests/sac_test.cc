@@ -159,28 +159,37 @@ TEST(SacTest, ActorGradientMatchesFiniteDifferences) {
   }
 }
 
+// The transition (o, a, r = 1.5, o2) as a one-sample batch, terminal or truncated, and the
+// critics' Q1(o, a), Q2(o, a) before any update.
+struct OneStep {
+  TransitionBatch batch;
+  float q1, q2;
+};
+
+OneStep OneTransition(const SacAgent& agent, bool terminal, Rng& rng) {
+  const float o[kObs] = {0.1f, -0.2f, 0.3f}, o2[kObs] = {0.4f, 0.5f, -0.6f}, a[kAct] = {0.2f, -0.1f};
+  ReplayBuffer buf(kObs, kAct, 1);
+  buf.Add(o, a, 1.5f, o2, terminal);
+  OneStep s;
+  buf.Sample(rng, 1, &s.batch);
+  InferWorkspace ws = agent.q1().MakeWorkspace();
+  const float x[kObs + kAct] = {o[0], o[1], o[2], a[0], a[1]};
+  agent.q1().Infer(x, &s.q1, &ws);
+  agent.q2().Infer(x, &s.q2, &ws);
+  return s;
+}
+
 TEST(SacTest, TerminalStepsDoNotBootstrapTruncatedOnesDo) {
   Rng rng(4);
   SacConfig c = SmallConfig();
   c.gamma = 0.9f;
   SacAgent agent(kObs, kAct, c, rng);
-  ReplayBuffer terminal(kObs, kAct, 1), truncated(kObs, kAct, 1);
-  const float o[kObs] = {0.1f, -0.2f, 0.3f}, o2[kObs] = {0.4f, 0.5f, -0.6f}, a[kAct] = {0.2f, -0.1f};
-  terminal.Add(o, a, 1.5f, o2, true);
-  truncated.Add(o, a, 1.5f, o2, false);
-  TransitionBatch bt, bu;
-  terminal.Sample(rng, 1, &bt);
-  truncated.Sample(rng, 1, &bu);
+  const OneStep t = OneTransition(agent, true, rng), u = OneTransition(agent, false, rng);
   // Terminal: the loss is 0.5 ((Q1 - r)^2 + (Q2 - r)^2) exactly.
-  InferWorkspace ws = agent.q1().MakeWorkspace();
-  const float x[kObs + kAct] = {o[0], o[1], o[2], a[0], a[1]};
-  float q1, q2;
-  agent.q1().Infer(x, &q1, &ws);
-  agent.q2().Infer(x, &q2, &ws);
   Rng r1(5), r2(5);
-  const double lt = agent.CriticLossAndGrads(bt, r1, nullptr);
-  EXPECT_NEAR(lt, 0.5 * ((q1 - 1.5) * (q1 - 1.5) + (q2 - 1.5) * (q2 - 1.5)), 1e-5);
-  const double lu = agent.CriticLossAndGrads(bu, r2, nullptr);
+  const double lt = agent.CriticLossAndGrads(t.batch, r1, nullptr);
+  EXPECT_NEAR(lt, 0.5 * ((t.q1 - 1.5) * (t.q1 - 1.5) + (t.q2 - 1.5) * (t.q2 - 1.5)), 1e-5);
+  const double lu = agent.CriticLossAndGrads(u.batch, r2, nullptr);
   EXPECT_GT(std::abs(lu - lt), 1e-4);  // the truncated step adds gamma x the soft value of s'
 }
 
@@ -190,19 +199,10 @@ TEST(SacTest, TargetsAreClippedToQMax) {
   SacConfig c = SmallConfig();
   c.q_max = 0.5f;
   SacAgent agent(kObs, kAct, c, rng);
-  ReplayBuffer terminal(kObs, kAct, 1);
-  const float o[kObs] = {0.1f, -0.2f, 0.3f}, o2[kObs] = {0.4f, 0.5f, -0.6f}, a[kAct] = {0.2f, -0.1f};
-  terminal.Add(o, a, 1.5f, o2, true);
-  TransitionBatch bt;
-  terminal.Sample(rng, 1, &bt);
-  InferWorkspace ws = agent.q1().MakeWorkspace();
-  const float x[kObs + kAct] = {o[0], o[1], o[2], a[0], a[1]};
-  float q1, q2;
-  agent.q1().Infer(x, &q1, &ws);
-  agent.q2().Infer(x, &q2, &ws);
+  const OneStep t = OneTransition(agent, true, rng);
   Rng r1(5);
-  EXPECT_NEAR(agent.CriticLossAndGrads(bt, r1, nullptr),
-              0.5 * ((q1 - 0.5) * (q1 - 0.5) + (q2 - 0.5) * (q2 - 0.5)), 1e-5);
+  EXPECT_NEAR(agent.CriticLossAndGrads(t.batch, r1, nullptr),
+              0.5 * ((t.q1 - 0.5) * (t.q1 - 0.5) + (t.q2 - 0.5) * (t.q2 - 0.5)), 1e-5);
   c.q_max = std::nanf("");
   EXPECT_THROW(Validate(c), std::invalid_argument);
 }
