@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_rate.h"
 #include "cli.h"
 #include "mlp.h"
 #include "optim.h"
@@ -16,28 +17,6 @@ namespace {
 
 using critiq::Activation;
 using critiq::Mlp;
-
-// Calls per second of `body`: the median of 5 rounds of seconds/5 each, after a warm-up call.
-template <typename F>
-double Rate(double seconds, F&& body) {
-  using Clock = std::chrono::steady_clock;
-  body();
-  std::vector<double> rates;
-  for (int round = 0; round < 5; ++round) {
-    int64_t calls = 0;
-    const auto start = Clock::now();
-    double elapsed = 0.0;
-    // Check the clock every `chunk` calls, so that reading it costs nothing measurable.
-    for (int64_t chunk = 1; elapsed < seconds / 5; chunk = std::min<int64_t>(2 * chunk, 4096)) {
-      for (int64_t i = 0; i < chunk; ++i) body();
-      calls += chunk;
-      elapsed = std::chrono::duration<double>(Clock::now() - start).count();
-    }
-    rates.push_back(calls / elapsed);
-  }
-  std::sort(rates.begin(), rates.end());
-  return rates[2];
-}
 
 Eigen::MatrixXf RandomMatrix(int rows, int cols, critiq::Rng& rng) {
   Eigen::MatrixXf m(rows, cols);
@@ -59,7 +38,7 @@ BenchResult BenchNet(const std::vector<int>& sizes, int batch, double seconds, u
   const Eigen::MatrixXf x = RandomMatrix(sizes.front(), batch, rng);
   const Eigen::MatrixXf target = RandomMatrix(sizes.back(), batch, rng);
   Eigen::MatrixXf dy;
-  const double train = Rate(seconds, [&]() {
+  const double train = critiq::MedianRate(seconds, [&]() {
     net.ZeroGrad();
     critiq::MseLoss(net.Forward(x), target, &dy);
     net.Backward(dy);
@@ -70,7 +49,7 @@ BenchResult BenchNet(const std::vector<int>& sizes, int batch, double seconds, u
   std::vector<float> y(sizes.back());
   int column = 0;
   volatile float sink = 0.f;  // keeps the calls from being optimised away
-  const double infer = Rate(seconds, [&]() {
+  const double infer = critiq::MedianRate(seconds, [&]() {
     net.Infer(x.col(column).data(), y.data(), &ws);
     sink = sink + y[0];
     column = (column + 1) % batch;

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_rate.h"
 #include "cli.h"
 #include "retry.h"
 #include "sac.h"
@@ -17,7 +18,6 @@ namespace {
 
 // Updates per second of SacAgent::Update on a fixed random batch (median of 5 rounds).
 double UpdateRate(const std::vector<int>& hidden, int batch, double seconds) {
-  using Clock = std::chrono::steady_clock;
   critiq::Rng rng(1);
   critiq::SacConfig sc;
   sc.hidden = hidden;
@@ -31,26 +31,14 @@ double UpdateRate(const std::vector<int>& hidden, int batch, double seconds) {
   }
   critiq::TransitionBatch tb;
   buf.Sample(rng, batch, &tb);
-  agent.Update(tb, rng);
-  std::vector<double> rates;
-  for (int round = 0; round < 5; ++round) {
-    int64_t n = 0;
-    const auto t0 = Clock::now();
-    double elapsed = 0.0;
-    while (elapsed < seconds / 5) {
-      for (int k = 0; k < 20; ++k) agent.Update(tb, rng);
-      n += 20;
-      elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-    }
-    rates.push_back(n / elapsed);
-  }
-  std::sort(rates.begin(), rates.end());
-  return rates[2];
+  return critiq::MedianRate(seconds, [&]() { agent.Update(tb, rng); });
 }
 
 // Flops per second of one core doing nothing but independent multiply-adds on 8-float vectors
 // (one fused instruction each where the build has FMA, as the matrix products use): the ceiling
-// for any of the update's products (median of 5 rounds).
+// for any of the update's products (median of 5 rounds). Its own timing loop, not MedianRate's:
+// through a lambda GCC folds the constants into memory operands, one load per multiply-add,
+// and the measured peak drops by 5%.
 double MultiplyAddPeak(double seconds) {
   using Clock = std::chrono::steady_clock;
   typedef float Vec8 __attribute__((vector_size(32)));
