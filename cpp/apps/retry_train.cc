@@ -59,6 +59,7 @@ int main(int argc, char** argv) {
   app.add_option("--teacher-rollouts", c.teacher_rollouts, "teacher rollouts from student states per round")->capture_default_str();
   app.add_option("--bank-size", c.bank_size, "D_teacher capacity (states)")->capture_default_str();
   app.add_option("--bank-replace", c.bank_replace, "a full bank replaces a uniformly chosen state, or keeps a reservoir sample")->check(CLI::IsMember({"uniform", "reservoir"}))->capture_default_str();
+  app.add_option("--bank-sampling", c.bank_sampling, "resets and teacher starts draw states uniformly, or a level (options already tried) uniformly, then a state of it")->check(CLI::IsMember({"uniform", "by_level"}))->capture_default_str();
   app.add_flag("--student-from-initial,!--student-from-all", c.student_from_initial, "D_student only from episodes started at the task's initial states (default on)");
   app.add_option("--student-states", c.student_states, "D_student capacity (then random replacement)")->capture_default_str();
   app.add_option("--state-stride", c.state_stride, "every k-th episode state is offered to the banks")->capture_default_str();

@@ -23,6 +23,7 @@
 #include <thread>
 
 #include "run_io.h"
+#include "state_bank.h"
 #include "tasks.h"
 
 namespace critiq {
@@ -50,6 +51,7 @@ nlohmann::json ToJson(const RetryConfig& c) {
           {"teacher_rollouts", c.teacher_rollouts},
           {"bank_size", c.bank_size},
           {"bank_replace", c.bank_replace},
+          {"bank_sampling", c.bank_sampling},
           {"student_from_initial", c.student_from_initial},
           {"student_states", c.student_states},
           {"state_stride", c.state_stride},
@@ -96,6 +98,7 @@ RetryConfig RetryConfigFromJson(const nlohmann::json& j) {
   j.at("teacher_rollouts").get_to(c.teacher_rollouts);
   j.at("bank_size").get_to(c.bank_size);
   c.bank_replace = j.value("bank_replace", std::string("reservoir"));  // older runs: reservoir
+  c.bank_sampling = j.value("bank_sampling", std::string("uniform"));
   c.student_from_initial = j.value("student_from_initial", false);
   j.at("student_states").get_to(c.student_states);
   j.at("state_stride").get_to(c.state_stride);
@@ -133,6 +136,9 @@ void Validate(const RetryConfig& c) {
   if (c.bank_size < 1 || c.student_states < 1) fail("bank_size and student_states must be >= 1");
   if (c.bank_replace != "uniform" && c.bank_replace != "reservoir") {
     fail("unknown bank_replace '" + c.bank_replace + "' (expected uniform, reservoir)");
+  }
+  if (c.bank_sampling != "uniform" && c.bank_sampling != "by_level") {
+    fail("unknown bank_sampling '" + c.bank_sampling + "' (expected uniform, by_level)");
   }
   if (c.state_stride < 1) fail("state_stride must be >= 1, got " + std::to_string(c.state_stride));
   if (!(c.reset_share >= 0.0 && c.reset_share <= 1.0)) {
@@ -264,40 +270,6 @@ class WorkerPool {
   void (*inline_call_)(void*, int, int) = nullptr;
 };
 
-// ---- A capped set of episode states. Reservoir mode keeps a uniform sample of everything
-// ever offered; replace mode overwrites a uniformly chosen state once full, so it follows the
-// recent offers (D_student always; D_teacher unless bank_replace is "reservoir"). Stored states
-// get steps = 0 and done = false: a reset gets a full horizon. ----
-struct StateBank {
-  int64_t capacity = 0;
-  bool reservoir = true;
-  int64_t offered = 0;
-  std::vector<EnvSnapshot> items;
-
-  void Offer(const EnvSnapshot& s, Rng& rng) {
-    EnvSnapshot* slot = nullptr;
-    if (static_cast<int64_t>(items.size()) < capacity) {
-      items.push_back(s);
-      slot = &items.back();
-    } else {
-      const double range = reservoir ? static_cast<double>(offered + 1) : static_cast<double>(capacity);
-      const auto j = static_cast<int64_t>(rng.Uniform() * range);
-      if (j < capacity) {
-        items[j] = s;
-        slot = &items[j];
-      }
-    }
-    ++offered;
-    if (slot) {
-      slot->steps = 0;
-      slot->done = false;
-    }
-  }
-  const EnvSnapshot& Sample(Rng& rng) const {
-    return items[static_cast<size_t>(rng.Uniform() * static_cast<double>(items.size()))];
-  }
-};
-
 // ---- Student lanes: each steps its own environment with its own random stream. ----
 struct EpisodeEnd {
   double ret = 0.0;
@@ -344,7 +316,7 @@ void StartEpisode(Lane& l, const CollectContext& cx) {
   const bool from_bank = cx.c->method == "retry" && !cx.bank->items.empty() &&
                          l.rng.Uniform() >= cx.c->reset_share;
   if (from_bank) {
-    l.env->Restore(cx.bank->Sample(l.rng));
+    l.env->Restore(cx.bank->Sample(l.rng, cx.c->bank_sampling == "by_level"));
     if (cx.c->zero_velocities) l.env->ZeroVelocities();
   } else {
     l.env->Reset(l.rng.Next());
@@ -538,6 +510,7 @@ void GetBank(Reader& r, StateBank* b) {
   if (n > static_cast<uint64_t>(b->capacity)) r.Fail("a bank of " + std::to_string(n) + " states");
   b->items.resize(n);
   for (auto& s : b->items) GetSnapshot(r, &s);
+  b->Recount();
 }
 
 // Writes header + payload to a temporary file, flushes it to disk, then renames it over `path`:
@@ -1065,7 +1038,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
     if (retry && round < c.rounds && !s.student.items.empty() && c.teacher_rollouts > 0) {
       const auto t0 = Clock::now();
       std::vector<const EnvSnapshot*> starts(c.teacher_rollouts);
-      for (auto& p : starts) p = &s.student.Sample(s.bank_rng);
+      for (auto& p : starts) p = &s.student.Sample(s.bank_rng, c.bank_sampling == "by_level");
       std::vector<TeacherRollout> ro(c.teacher_rollouts);
       pool.Run(c.teacher_rollouts, [&](int i, int slot) {
         Env& e = *slot_env[slot];
@@ -1127,11 +1100,12 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
                        {"wall_time_s", row.wall_time_s},
                        {"val_success", row.val_success}});
     }
-    char bank[128] = "";
+    char bank[384] = "";
     if (retry) {
-      std::snprintf(bank, sizeof(bank), " (initial %.2f, recovery %.2f), bank %lld (recovery %.2f), "
-                    "teacher success %.2f", row.train_success_initial, row.train_success_recovery,
-                    static_cast<long long>(row.bank_size), row.bank_recovery_share, row.teacher_success);
+      std::snprintf(bank, sizeof(bank), " (initial %.2f, recovery %.2f), bank %lld (by level %s; "
+                    "student states %s), teacher success %.2f", row.train_success_initial,
+                    row.train_success_recovery, static_cast<long long>(row.bank_size),
+                    s.bank.LevelShares().c_str(), s.student.LevelShares().c_str(), row.teacher_success);
     }
     log("round %d/%d: %lld steps, val success %.2f return %.1f exploration %d (best %.2f, round "
         "%d), train success %.2f%s, alpha %.3g, skipped %lld, %.0f steps/s, %.0f s",

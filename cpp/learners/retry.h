@@ -50,6 +50,11 @@ struct RetryConfig {
                                    // a uniformly chosen one, so the bank follows the recent
                                    // recoveries) or "reservoir" (a uniform sample of every state
                                    // ever offered, so the first teacher episodes never fade)
+  std::string bank_sampling = "uniform";  // how student resets draw from D_teacher and teacher
+                                   // starts from D_student: "uniform" over the states (the
+                                   // paper), or "by_level": a level (the number of options
+                                   // already tried) uniformly among those present, then a state
+                                   // of it, so the last option's few states are not drowned
   bool student_from_initial = true;  // D_student keeps only states of student episodes that
                                    // started from the task's initial states (the states the
                                    // deployed student reaches), not of those from bank resets

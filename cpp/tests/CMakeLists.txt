@@ -19,8 +19,9 @@ critiq_test(cli_test)
 target_compile_definitions(cli_test PRIVATE CRITIQ_BUILD_DIR="${CMAKE_BINARY_DIR}")
 add_dependencies(cli_test evaluate critiq_train bench_sim retry_train)
 
-# Pendulum, the replay buffer and SAC, ReTRy's loop; the learning checks are labelled slow.
+# Pendulum, the replay buffer and SAC, ReTRy's banks and loop; the learning checks are labelled slow.
 critiq_test(pendulum_test)
+critiq_test(state_bank_test)
 foreach(name sac_test retry_test)
   add_executable(${name} ${name}.cc)
   target_link_libraries(${name} PRIVATE critiq_learners GTest::gtest_main)

@@ -79,6 +79,10 @@ TEST(RetryTest, ConfigRoundTripsThroughJsonAndValidates) {
   nlohmann::json old = ToJson(c);
   old["sac"].erase("q_max");  // runs from before the clip existed
   EXPECT_TRUE(std::isinf(RetryConfigFromJson(old).sac.q_max));
+  c.bank_sampling = "by_level";
+  EXPECT_EQ(RetryConfigFromJson(ToJson(c)).bank_sampling, "by_level");
+  old.erase("bank_sampling");  // runs from before sampling by level existed
+  EXPECT_EQ(RetryConfigFromJson(old).bank_sampling, "uniform");
   auto bad = [](auto edit, const std::string& needle) {
     RetryConfig b = CoinConfig("retry");
     edit(b);
@@ -95,6 +99,7 @@ TEST(RetryTest, ConfigRoundTripsThroughJsonAndValidates) {
   bad([](RetryConfig& b) { b.sac.gamma = 1.5f; }, "gamma");
   bad([](RetryConfig& b) { b.sac.tau = 0.f; }, "tau");
   bad([](RetryConfig& b) { b.steps = 0; }, "steps");
+  bad([](RetryConfig& b) { b.bank_sampling = "greedy"; }, "unknown bank_sampling 'greedy'");
   bad([](RetryConfig& b) { b.sac.actor_lr = std::nanf(""); }, "learning rates");
 }
 
@@ -114,7 +119,10 @@ TEST(RetryTest, PureFunctionOfTheSeedWhateverTheThreads) {
   EXPECT_EQ(a.test.success_rate, b.test.success_rate);
   EXPECT_EQ(a.env_steps, 3000);
   EXPECT_EQ(a.updates, 2500);
-  // A different seed is a different run.
+  // A different seed is a different run, and so is sampling the banks by level.
+  c.bank_sampling = "by_level";
+  EXPECT_NE(TrainRetry(c, "", Quiet()).student.net.GetParams(), a.student.net.GetParams());
+  c.bank_sampling = "uniform";
   c.seed = 2;
   EXPECT_NE(TrainRetry(c, "", Quiet()).student.net.GetParams(), a.student.net.GetParams());
 }
@@ -136,12 +144,14 @@ TEST(RetryTest, BankGrowsFromSuccessfulTeacherRollouts) {
 }
 
 TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
-  // Method "nstep" is ReTRy with 3-step returns, whose open ring entries cross the checkpoint.
-  for (const std::string method : {"retry", "sac", "nstep"}) {
+  // Method "nstep" is ReTRy with 3-step returns, whose open ring entries cross the checkpoint;
+  // "by_level" samples the banks by level, whose counts a resumed run rebuilds.
+  for (const std::string method : {"retry", "sac", "nstep", "by_level"}) {
     const fs::path full = FreshDir("critiq_retry_full_" + method);
     const fs::path cut = FreshDir("critiq_retry_cut_" + method);
-    RetryConfig c = CoinConfig(method == "nstep" ? "retry" : method);
+    RetryConfig c = CoinConfig(method == "sac" ? "sac" : "retry");
     if (method == "nstep") c.n_step = 3;
+    if (method == "by_level") c.bank_sampling = "by_level";
     TrainRetry(c, full.string(), Quiet());
     RunOptions stop = Quiet();
     stop.checkpoint_every_s = 0;
