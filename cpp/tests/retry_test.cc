@@ -320,5 +320,20 @@ TEST(RetrySlow, RetryLearnsToSearchCoinBoxes) {
   EXPECT_GE(r.test.successes_by_tried[3], 20);
 }
 
+// With five boxes the last level (four boxes tried) is a sliver of the bank; drawing the level
+// first lets the student learn it (README: with uniform draws seed 0 never finds the fifth box
+// in 150k steps, and seed 1 needs 120k steps instead of 70k).
+TEST(RetrySlow, SamplingByLevelLearnsToSearchAllFiveCoinBoxes) {
+  RetryConfig c = CoinLearning("retry", 1);
+  c.options = 5;
+  c.steps = 100000;
+  c.rounds = 10;
+  c.bank_sampling = "by_level";
+  const RetryResult r = TrainRetry(c, "", Quiet());
+  EXPECT_GE(r.test.success_rate, 0.95);
+  EXPECT_EQ(r.test.exploration_level, 5);
+  EXPECT_GE(r.test.successes_by_tried[5], 15);  // found in the fifth box tried
+}
+
 }  // namespace
 }  // namespace critiq
