@@ -60,6 +60,7 @@ struct StateBank {
       Count(*slot, +1);
     }
   }
+  // The Sample functions need a non-empty bank.
   const EnvSnapshot& Sample(Rng& rng) const {
     return items[static_cast<size_t>(rng.Uniform() * static_cast<double>(items.size()))];
   }
