@@ -1071,16 +1071,8 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
     if (initial_starts > 0) row.train_success_initial = static_cast<double>(initial_successes) / initial_starts;
     if (recovery_starts > 0) row.train_success_recovery = static_cast<double>(recovery_successes) / recovery_starts;
     row.bank_size = static_cast<int64_t>(s.bank.items.size());
-    if (!s.bank.items.empty()) {
-      int64_t recovery = 0;
-      for (const EnvSnapshot& b : s.bank.items) {
-        for (uint8_t t : b.tried) {
-          if (t) {
-            ++recovery;
-            break;
-          }
-        }
-      }
+    if (!s.bank.items.empty()) {  // states with at least one option tried: all but level 0
+      const int64_t recovery = row.bank_size - s.bank.level_count[0];
       row.bank_recovery_share = static_cast<double>(recovery) / s.bank.items.size();
     }
     row.student_states = static_cast<int64_t>(s.student.items.size());
