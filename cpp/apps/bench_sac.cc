@@ -88,24 +88,13 @@ int main(int argc, char** argv) {
 
   return critiq::RunMain(app, argc, argv, [&]() {
     critiq::RetryConfig c;
-    c.n_step = 1;  // plain one-step SAC, as the peers measured
-    c.task = "pendulum";
-    c.method = "sac";
+    critiq::ApplyPreset("pendulum-sb3", &c);  // plain one-step SAC, as the peers measured
     c.seed = seed;
     c.steps = steps;
-    c.rounds = 1;
-    c.lanes = 1;
-    c.chunk = 1;
     c.warmup = std::min(warmup, steps);
-    c.updates_per_step = 1.0;
     c.batch = batch;
     c.buffer = std::max<int64_t>(steps, 1);
-    c.normalize = false;
     c.sac.hidden = hidden;
-    c.sac.actor_lr = c.sac.critic_lr = c.sac.alpha_lr = 1e-3f;
-    c.val_episodes = 1;
-    c.eval_episodes = 1;
-    c.threads = 1;
     critiq::RunOptions run;
     run.progress = false;
     const critiq::RetryResult r = critiq::TrainRetry(c, "", run);

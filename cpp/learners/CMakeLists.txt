@@ -1,12 +1,22 @@
-# Learners: policies, evaluation, run folders (and the MLP, BC, DAgger, CritiQ, SAC, ReTRy).
+# Learners: policies, evaluation, run folders, settings and file formats, the MLP, BC, DAgger,
+# CritiQ, SAC and ReTRy.
 add_library(critiq_learners STATIC
-  evaluation.cc
+  binary_io.cc
   run_io.cc
+  rollout.cc
+  evaluation.cc
   mlp.cc
   optim.cc
   student.cc
+  discriminator.cc
+  imitation_config.cc
   imitation.cc
+  replay_buffer.cc
+  sac.cc
+  collector.cc
+  retry_config.cc
+  retry_checkpoint.cc
+  retry.cc
 )
 target_include_directories(critiq_learners PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(critiq_learners PUBLIC critiq_sim nlohmann_json::nlohmann_json Threads::Threads)
-target_sources(critiq_learners PRIVATE replay_buffer.cc sac.cc retry.cc)

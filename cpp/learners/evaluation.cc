@@ -5,6 +5,8 @@
 #include <chrono>
 #include <cstdio>
 
+#include "rollout.h"
+
 namespace critiq {
 
 uint64_t EpisodeSeed(uint64_t seed, int episode) {
@@ -42,24 +44,26 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& opt) {
     Rng rng = Rng::Stream(seed, 2);  // the policy's and the perturbation's randomness
     std::vector<int>& order = orders[ep];  // options in the order this episode tried them
     double ret = 0.0;
-    StepResult sr;
     for (int i = 0; i < n; ++i) {
       if (env.tried()[i]) order.push_back(i);
     }
-    while (!env.done()) {
-      if (env.steps() < opt.random_start_steps) {
-        for (float& a : action) a = static_cast<float>(rng.Uniform(-1.0, 1.0));
-      } else {
-        policy.Act(env, rng, action.data());
-      }
-      before = env.tried();
-      sr = env.Step(action.data());
-      ret += sr.reward;
-      if (opt.on_step) opt.on_step(ep, env, action.data(), sr);
-      for (int i = 0; i < n; ++i) {
-        if (!before[i] && env.tried()[i]) order.push_back(i);
-      }
-    }
+    const StepResult sr = Rollout(
+        env, action.data(),
+        [&](const Env& e, float* a) {
+          if (e.steps() < opt.random_start_steps) {
+            for (int i = 0; i < e.action_dim(); ++i) a[i] = static_cast<float>(rng.Uniform(-1.0, 1.0));
+          } else {
+            policy.Act(e, rng, a);
+          }
+          before = e.tried();
+        },
+        [&](const Env& e, const float* a, const StepResult& r) {
+          ret += r.reward;
+          if (opt.on_step) opt.on_step(ep, e, a, r);
+          for (int i = 0; i < n; ++i) {
+            if (!before[i] && e.tried()[i]) order.push_back(i);
+          }
+        });
     const int tried = env.num_tried();
     r.explored_histogram[tried] += 1;
     r.exploration_level = std::max(r.exploration_level, tried);

@@ -11,13 +11,12 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "binary_io.h"
 #include "run_io.h"
 
 #if defined(__SSE2__)
 #include <immintrin.h>
 #endif
-
-static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "weight files are little-endian");
 
 namespace critiq {
 namespace {
@@ -40,17 +39,6 @@ void CheckShape(const Eigen::MatrixXf& a, const Eigen::MatrixXf& b, const char* 
   throw std::runtime_error("cannot load MLP from '" + source + "': " + problem);
 }
 
-template <typename T>
-void WritePod(std::ostream& out, const T& v) {
-  out.write(reinterpret_cast<const char*>(&v), sizeof(T));
-}
-
-template <typename T>
-void ReadPod(std::istream& in, T* v, const std::string& source) {
-  in.read(reinterpret_cast<char*>(v), sizeof(T));
-  if (in.gcount() != static_cast<std::streamsize>(sizeof(T))) LoadError(source, "truncated header");
-}
-
 int64_t CountParams(const std::vector<int>& sizes) {
   int64_t n = 0;
   for (size_t i = 0; i + 1 < sizes.size(); ++i) n += int64_t{sizes[i + 1]} * (sizes[i] + 1);
@@ -71,60 +59,44 @@ std::string DescribeArch(const std::vector<int>& sizes, Activation hidden, Activ
   return s + " " + ActivationName(hidden) + "/" + ActivationName(output);
 }
 
-Activation ReadActivation(std::istream& in, const std::string& source) {
-  uint32_t code;
-  ReadPod(in, &code, source);
+Activation ReadActivation(BinaryReader& r) {
+  const auto code = r.Get<uint32_t>();
   if (code > static_cast<uint32_t>(Activation::kTanh)) {
-    LoadError(source, "corrupt header: unknown activation code " + std::to_string(code));
+    r.Fail("corrupt header: unknown activation code " + std::to_string(code));
   }
   return static_cast<Activation>(code);
 }
 
-Header ReadHeader(std::istream& in, const std::string& source) {
-  char magic[8];
-  in.read(magic, 8);
-  const auto got = static_cast<size_t>(in.gcount());
-  // A short file that starts like ours is truncated; anything else is not an MLP file.
-  if (std::memcmp(magic, kMagic, got) != 0) LoadError(source, "bad magic (not a critiq MLP file)");
-  if (got < 8) LoadError(source, "truncated header");
-  uint32_t version;
-  ReadPod(in, &version, source);
-  if (version != kVersion) {
-    LoadError(source, "unsupported format version " + std::to_string(version) +
-                          " (this build reads version " + std::to_string(kVersion) + ")");
-  }
-  uint32_t num_sizes;
-  ReadPod(in, &num_sizes, source);
+BinaryReader MlpReader(std::istream& in, const std::string& source) {
+  return BinaryReader(in, "cannot load MLP from '" + source + "': ");
+}
+
+Header ReadHeader(BinaryReader& r) {
+  r.ExpectMagic(kMagic, "not a critiq MLP file");
+  r.ExpectVersion(kVersion, kVersion);
+  const auto num_sizes = r.Get<uint32_t>();
   if (num_sizes < 2 || num_sizes > kMaxSizes) {
-    LoadError(source, "corrupt header: " + std::to_string(num_sizes) + " layer sizes");
+    r.Fail("corrupt header: " + std::to_string(num_sizes) + " layer sizes");
   }
   Header h;
   for (uint32_t i = 0; i < num_sizes; ++i) {
-    uint32_t size;
-    ReadPod(in, &size, source);
-    if (size < 1 || size > kMaxWidth) {
-      LoadError(source, "corrupt header: layer size " + std::to_string(size));
-    }
+    const auto size = r.Get<uint32_t>();
+    if (size < 1 || size > kMaxWidth) r.Fail("corrupt header: layer size " + std::to_string(size));
     h.sizes.push_back(static_cast<int>(size));
   }
-  h.hidden = ReadActivation(in, source);
-  h.output = ReadActivation(in, source);
-  ReadPod(in, &h.num_params, source);
+  h.hidden = ReadActivation(r);
+  h.output = ReadActivation(r);
+  h.num_params = r.Get<uint64_t>();
   if (h.num_params != static_cast<uint64_t>(CountParams(h.sizes))) {
-    LoadError(source, "corrupt header: " + std::to_string(h.num_params) +
-                          " parameters, but the sizes need " + std::to_string(CountParams(h.sizes)));
+    r.Fail("corrupt header: " + std::to_string(h.num_params) + " parameters, but the sizes need " +
+           std::to_string(CountParams(h.sizes)));
   }
   return h;
 }
 
-std::vector<float> ReadParams(std::istream& in, const Header& h, const std::string& source) {
+std::vector<float> ReadParams(BinaryReader& r, const Header& h) {
   std::vector<float> params(h.num_params);
-  const auto bytes = static_cast<std::streamsize>(h.num_params * sizeof(float));
-  in.read(reinterpret_cast<char*>(params.data()), bytes);
-  if (in.gcount() != bytes) {
-    LoadError(source, "truncated: expected " + std::to_string(bytes) + " bytes of weights, found " +
-                          std::to_string(in.gcount()));
-  }
+  r.GetArray(params.data(), params.size());
   return params;
 }
 
@@ -138,7 +110,7 @@ std::ifstream OpenForLoad(const std::string& path) {
 }
 
 void CheckAtEnd(std::istream& in, const std::string& source) {
-  if (in.peek() != std::char_traits<char>::eof()) LoadError(source, "trailing bytes after the weights");
+  MlpReader(in, source).ExpectEof("the weights");
 }
 
 }  // namespace
@@ -170,21 +142,9 @@ void ReluBackward(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::Ma
   for (; i < n; ++i) d[i] = zp[i] > 0.f ? g[i] : 0.f;
 }
 
-const char* ActivationName(Activation act) {
-  switch (act) {
-    case Activation::kNone: return "none";
-    case Activation::kRelu: return "relu";
-    case Activation::kTanh: return "tanh";
-  }
-  return "?";
-}
+const char* ActivationName(Activation act) { return NameOf(act); }
 
-Activation ParseActivation(const std::string& name) {
-  if (name == "none") return Activation::kNone;
-  if (name == "relu") return Activation::kRelu;
-  if (name == "tanh") return Activation::kTanh;
-  throw std::invalid_argument("unknown activation '" + name + "' (none, relu or tanh)");
-}
+Activation ParseActivation(const std::string& name) { return ParseEnum<Activation>(name, "activation"); }
 
 void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eigen::MatrixXf& x,
                   Eigen::MatrixXf* y) {
@@ -430,18 +390,19 @@ void Mlp::PolyakUpdate(const Mlp& source, float tau) {
 }
 
 void Mlp::SaveTo(std::ostream& out) const {
-  out.write(kMagic, sizeof(kMagic));
-  WritePod(out, kVersion);
-  WritePod(out, static_cast<uint32_t>(sizes_.size()));
-  for (int s : sizes_) WritePod(out, static_cast<uint32_t>(s));
-  WritePod(out, static_cast<uint32_t>(hidden_));
-  WritePod(out, static_cast<uint32_t>(output_));
-  WritePod(out, static_cast<uint64_t>(NumParams()));
+  BinaryWriter w(out);
+  w.PutMagic(kMagic);
+  w.Put(kVersion);
+  w.Put(static_cast<uint32_t>(sizes_.size()));
+  for (int s : sizes_) w.Put(static_cast<uint32_t>(s));
+  w.Put(static_cast<uint32_t>(hidden_));
+  w.Put(static_cast<uint32_t>(output_));
+  w.Put(static_cast<uint64_t>(NumParams()));
   for (const DenseLayer& l : layers_) {
-    out.write(reinterpret_cast<const char*>(l.w.data()), l.w.size() * sizeof(float));
-    out.write(reinterpret_cast<const char*>(l.b.data()), l.b.size() * sizeof(float));
+    w.PutArray(l.w.data(), l.w.size());
+    w.PutArray(l.b.data(), l.b.size());
   }
-  if (!out) throw std::runtime_error("cannot write MLP " + Describe() + ": stream error");
+  w.Check("MLP " + Describe());
 }
 
 void Mlp::Save(const std::string& path) const {
@@ -451,9 +412,10 @@ void Mlp::Save(const std::string& path) const {
 }
 
 Mlp Mlp::LoadFrom(std::istream& in, const std::string& source) {
-  const Header h = ReadHeader(in, source);
+  BinaryReader r = MlpReader(in, source);
+  const Header h = ReadHeader(r);
   Mlp net(h.sizes, h.hidden, h.output);
-  net.SetParams(ReadParams(in, h, source));
+  net.SetParams(ReadParams(r, h));
   return net;
 }
 
@@ -465,12 +427,13 @@ Mlp Mlp::Load(const std::string& path) {
 }
 
 void Mlp::LoadWeightsFrom(std::istream& in, const std::string& source) {
-  const Header h = ReadHeader(in, source);
+  BinaryReader r = MlpReader(in, source);
+  const Header h = ReadHeader(r);
   if (h.sizes != sizes_ || h.hidden != hidden_ || h.output != output_) {
-    LoadError(source, "shape mismatch: the file holds " + DescribeArch(h.sizes, h.hidden, h.output) +
+    r.Fail("shape mismatch: the file holds " + DescribeArch(h.sizes, h.hidden, h.output) +
                           ", this network is " + Describe());
   }
-  SetParams(ReadParams(in, h, source));
+  SetParams(ReadParams(r, h));
 }
 
 void Mlp::LoadWeights(const std::string& path) {

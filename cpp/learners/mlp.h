@@ -8,12 +8,15 @@
 #include <string>
 #include <vector>
 
+#include "enum_names.h"
 #include "rng.h"
 
 namespace critiq {
 
 // Activation codes are stored in weight files: never renumber.
 enum class Activation : uint32_t { kNone = 0, kRelu = 1, kTanh = 2 };
+CRITIQ_ENUM_NAMES(Activation, {Activation::kNone, "none"}, {Activation::kRelu, "relu"},
+                  {Activation::kTanh, "tanh"});
 
 // ReLU's backward: dz = dy where z > 0, else 0 (vectorised; dz is resized).
 void ReluBackward(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::MatrixXf* dz);

@@ -7,6 +7,8 @@
 #include <ostream>
 #include <stdexcept>
 
+#include "binary_io.h"
+
 namespace critiq {
 namespace {
 
@@ -21,15 +23,6 @@ void CheckSize(const Mlp& net, size_t state_size, const char* who) {
                                 " parameters, the network " + net.Describe() + " has " +
                                 std::to_string(net.NumParams()));
   }
-}
-
-[[noreturn]] void AdamLoadError(const std::string& source, const std::string& problem) {
-  throw std::runtime_error("cannot load Adam state from '" + source + "': " + problem);
-}
-
-void ReadExactly(std::istream& in, void* dst, size_t bytes, const std::string& source) {
-  in.read(static_cast<char*>(dst), static_cast<std::streamsize>(bytes));
-  if (in.gcount() != static_cast<std::streamsize>(bytes)) AdamLoadError(source, "truncated");
 }
 
 }  // namespace
@@ -63,41 +56,30 @@ void Adam::Step(Mlp& net) {
 }
 
 void Adam::SaveTo(std::ostream& out) const {
-  const uint64_t n = m_.size();
-  out.write(kAdamMagic, sizeof(kAdamMagic));
-  out.write(reinterpret_cast<const char*>(&kAdamVersion), sizeof(kAdamVersion));
-  out.write(reinterpret_cast<const char*>(&step_), sizeof(step_));
-  out.write(reinterpret_cast<const char*>(&n), sizeof(n));
-  out.write(reinterpret_cast<const char*>(m_.data()), n * sizeof(float));
-  out.write(reinterpret_cast<const char*>(v_.data()), n * sizeof(float));
-  if (!out) throw std::runtime_error("cannot write Adam state: stream error");
+  BinaryWriter w(out);
+  w.PutMagic(kAdamMagic);
+  w.Put(kAdamVersion);
+  w.Put(step_);
+  w.Put(static_cast<uint64_t>(m_.size()));
+  w.PutArray(m_.data(), m_.size());
+  w.PutArray(v_.data(), v_.size());
+  w.Check("Adam state");
 }
 
 void Adam::LoadFrom(std::istream& in, const std::string& source) {
-  char magic[8];
-  in.read(magic, 8);
-  const auto got = static_cast<size_t>(in.gcount());
-  // A short stream that starts like ours is truncated; anything else is not an Adam state.
-  if (std::memcmp(magic, kAdamMagic, got) != 0) AdamLoadError(source, "bad magic (not a critiq Adam state)");
-  if (got < 8) AdamLoadError(source, "truncated");
-  uint32_t version;
-  ReadExactly(in, &version, sizeof(version), source);
-  if (version != kAdamVersion) {
-    AdamLoadError(source, "unsupported format version " + std::to_string(version) +
-                              " (this build reads version " + std::to_string(kAdamVersion) + ")");
-  }
-  int64_t step;
-  uint64_t n;
-  ReadExactly(in, &step, sizeof(step), source);
-  ReadExactly(in, &n, sizeof(n), source);
+  BinaryReader r(in, "cannot load Adam state from '" + source + "': ");
+  r.ExpectMagic(kAdamMagic, "not a critiq Adam state");
+  r.ExpectVersion(kAdamVersion, kAdamVersion);
+  const auto step = r.Get<int64_t>();
+  const auto n = r.Get<uint64_t>();
   if (n != m_.size()) {
-    AdamLoadError(source, "shape mismatch: the state holds " + std::to_string(n) +
-                              " parameters, this optimiser " + std::to_string(m_.size()));
+    r.Fail("shape mismatch: the state holds " + std::to_string(n) + " parameters, this optimiser " +
+           std::to_string(m_.size()));
   }
   // Read into copies so that a truncated state leaves this optimiser as it was.
   std::vector<float> m(n), v(n);
-  ReadExactly(in, m.data(), n * sizeof(float), source);
-  ReadExactly(in, v.data(), n * sizeof(float), source);
+  r.GetArray(m.data(), n);
+  r.GetArray(v.data(), n);
   step_ = step;
   m_ = std::move(m);
   v_ = std::move(v);

@@ -6,25 +6,13 @@
 #include <ostream>
 #include <stdexcept>
 
+#include "binary_io.h"
+
 namespace critiq {
 namespace {
 
 constexpr char kMagic[8] = {'C', 'R', 'Q', 'R', 'P', 'L', 'Y', '\1'};
 constexpr uint32_t kVersion = 2;  // 2: a steps column (version 1 files read as 1-step)
-
-[[noreturn]] void LoadError(const std::string& source, const std::string& problem) {
-  throw std::runtime_error("cannot load replay buffer from '" + source + "': " + problem);
-}
-
-template <typename T>
-void Put(std::ostream& out, const T& v) {
-  out.write(reinterpret_cast<const char*>(&v), sizeof(T));
-}
-
-void ReadExactly(std::istream& in, void* dst, size_t bytes, const std::string& source) {
-  in.read(static_cast<char*>(dst), static_cast<std::streamsize>(bytes));
-  if (in.gcount() != static_cast<std::streamsize>(bytes)) LoadError(source, "truncated");
-}
 
 }  // namespace
 
@@ -74,50 +62,38 @@ void ReplayBuffer::Sample(Rng& rng, int batch, TransitionBatch* out) const {
 }
 
 void ReplayBuffer::SaveTo(std::ostream& out) const {
-  out.write(kMagic, sizeof(kMagic));
-  Put(out, kVersion);
-  Put(out, static_cast<int32_t>(obs_dim_));
-  Put(out, static_cast<int32_t>(act_dim_));
-  Put(out, capacity_);
-  Put(out, size_);
-  Put(out, next_);
+  BinaryWriter w(out);
+  w.PutMagic(kMagic);
+  w.Put(kVersion);
+  w.Put(static_cast<int32_t>(obs_dim_));
+  w.Put(static_cast<int32_t>(act_dim_));
+  w.Put(capacity_);
+  w.Put(size_);
+  w.Put(next_);
   // Only the filled slots: columns [0, size) are contiguous in column-major storage.
-  auto cols = [&](const float* p, int rows) {
-    out.write(reinterpret_cast<const char*>(p), sizeof(float) * rows * size_);
-  };
+  auto cols = [&](const float* p, int rows) { w.PutArray(p, static_cast<size_t>(rows) * size_); };
   cols(obs_.data(), obs_dim_);
   cols(act_.data(), act_dim_);
   cols(reward_.data(), 1);
   cols(next_obs_.data(), obs_dim_);
   cols(terminal_.data(), 1);
   cols(steps_.data(), 1);
-  if (!out) throw std::runtime_error("cannot write the replay buffer: stream error");
+  w.Check("the replay buffer");
 }
 
 void ReplayBuffer::LoadFrom(std::istream& in, const std::string& source) {
-  char magic[8];
-  in.read(magic, 8);
-  const auto got = static_cast<size_t>(in.gcount());
-  if (std::memcmp(magic, kMagic, got) != 0) LoadError(source, "bad magic (not a replay buffer)");
-  if (got < 8) LoadError(source, "truncated");
-  uint32_t version;
-  int32_t obs_dim, act_dim;
-  int64_t capacity, size, next;
-  ReadExactly(in, &version, sizeof(version), source);
-  if (version != kVersion && version != 1) LoadError(source, "unsupported version " + std::to_string(version));
-  ReadExactly(in, &obs_dim, sizeof(obs_dim), source);
-  ReadExactly(in, &act_dim, sizeof(act_dim), source);
-  ReadExactly(in, &capacity, sizeof(capacity), source);
-  ReadExactly(in, &size, sizeof(size), source);
-  ReadExactly(in, &next, sizeof(next), source);
+  BinaryReader r(in, "cannot load replay buffer from '" + source + "': ");
+  r.ExpectMagic(kMagic, "not a replay buffer");
+  const uint32_t version = r.ExpectVersion(kVersion, 1);
+  const auto obs_dim = r.Get<int32_t>(), act_dim = r.Get<int32_t>();
+  const auto capacity = r.Get<int64_t>(), size = r.Get<int64_t>(), next = r.Get<int64_t>();
   if (obs_dim != obs_dim_ || act_dim != act_dim_ || capacity != capacity_) {
-    LoadError(source, "shape mismatch: the file holds " + std::to_string(obs_dim) + "/" +
-                          std::to_string(act_dim) + " x " + std::to_string(capacity) +
-                          ", this buffer is " + std::to_string(obs_dim_) + "/" +
-                          std::to_string(act_dim_) + " x " + std::to_string(capacity_));
+    r.Fail("shape mismatch: the file holds " + std::to_string(obs_dim) + "/" + std::to_string(act_dim) +
+           " x " + std::to_string(capacity) + ", this buffer is " + std::to_string(obs_dim_) + "/" +
+           std::to_string(act_dim_) + " x " + std::to_string(capacity_));
   }
-  if (size < 0 || size > capacity || next < 0 || next >= capacity) LoadError(source, "corrupt header");
-  auto cols = [&](float* p, int rows) { ReadExactly(in, p, sizeof(float) * rows * size, source); };
+  if (size < 0 || size > capacity || next < 0 || next >= capacity) r.Fail("corrupt header");
+  auto cols = [&](float* p, int rows) { r.GetArray(p, static_cast<size_t>(rows) * size); };
   cols(obs_.data(), obs_dim_);
   cols(act_.data(), act_dim_);
   cols(reward_.data(), 1);
@@ -155,31 +131,28 @@ float* NStepRing::Open(const float* obs) {
 }
 
 void NStepRing::SaveTo(std::ostream& out) const {
-  Put(out, static_cast<int32_t>(n_));
-  Put(out, static_cast<int32_t>(head_));
-  Put(out, static_cast<int32_t>(count_));
-  out.write(reinterpret_cast<const char*>(obs_.data()), sizeof(float) * obs_.size());
-  out.write(reinterpret_cast<const char*>(act_.data()), sizeof(float) * act_.size());
-  out.write(reinterpret_cast<const char*>(ret_.data()), sizeof(float) * ret_.size());
-  out.write(reinterpret_cast<const char*>(pow_.data()), sizeof(float) * pow_.size());
-  out.write(reinterpret_cast<const char*>(k_.data()), sizeof(int32_t) * k_.size());
+  BinaryWriter w(out);
+  w.Put(static_cast<int32_t>(n_));
+  w.Put(static_cast<int32_t>(head_));
+  w.Put(static_cast<int32_t>(count_));
+  w.PutArray(obs_.data(), obs_.size());
+  w.PutArray(act_.data(), act_.size());
+  w.PutArray(ret_.data(), ret_.size());
+  w.PutArray(pow_.data(), pow_.size());
+  w.PutArray(k_.data(), k_.size());
 }
 
 void NStepRing::LoadFrom(std::istream& in, const std::string& source) {
-  int32_t n, head, count;
-  ReadExactly(in, &n, sizeof(n), source);
-  ReadExactly(in, &head, sizeof(head), source);
-  ReadExactly(in, &count, sizeof(count), source);
-  if (n != n_ || head < 0 || head >= n || count < 0 || count > n) {
-    throw std::runtime_error("cannot load n-step ring from '" + source + "': corrupt header");
-  }
+  BinaryReader r(in, "cannot load n-step ring from '" + source + "': ");
+  const auto n = r.Get<int32_t>(), head = r.Get<int32_t>(), count = r.Get<int32_t>();
+  if (n != n_ || head < 0 || head >= n || count < 0 || count > n) r.Fail("corrupt header");
   head_ = head;
   count_ = count;
-  ReadExactly(in, obs_.data(), sizeof(float) * obs_.size(), source);
-  ReadExactly(in, act_.data(), sizeof(float) * act_.size(), source);
-  ReadExactly(in, ret_.data(), sizeof(float) * ret_.size(), source);
-  ReadExactly(in, pow_.data(), sizeof(float) * pow_.size(), source);
-  ReadExactly(in, k_.data(), sizeof(int32_t) * k_.size(), source);
+  r.GetArray(obs_.data(), obs_.size());
+  r.GetArray(act_.data(), act_.size());
+  r.GetArray(ret_.data(), ret_.size());
+  r.GetArray(pow_.data(), pow_.size());
+  r.GetArray(k_.data(), k_.size());
 }
 
 }  // namespace critiq

@@ -7,6 +7,8 @@
 #include <stdexcept>
 #include <unistd.h>
 
+#include "evaluation.h"
+
 namespace critiq {
 
 void WriteFileAtomic(const std::string& path, const std::string& text) {
@@ -25,6 +27,26 @@ void WriteFileAtomic(const std::string& path, const std::string& text) {
 
 void WriteJsonAtomic(const std::string& path, const nlohmann::json& j) {
   WriteFileAtomic(path, j.dump(2) + "\n");
+}
+
+void Validate(const RunOptions& run) {
+  if (run.threads < 1 || run.threads > 256) {
+    throw std::invalid_argument("threads must be in 1..256, got " + std::to_string(run.threads));
+  }
+  if (run.extend_rounds < 0) throw std::invalid_argument("extend_rounds must be >= 0");
+}
+
+nlohmann::json FinalJson(const std::string& task, const std::string& policy, uint64_t seed,
+                         std::optional<uint64_t> eval_seed, int options,
+                         const EvalResult& test) {
+  nlohmann::json j;
+  j["task"] = task;
+  j["policy"] = policy;
+  j["seed"] = seed;
+  if (eval_seed) j["eval_seed"] = *eval_seed;  // training runs: the test seed beside the training one
+  j["options"] = options;
+  j.update(EvalToJson(test));
+  return j;
 }
 
 void PrepareOutDir(const std::string& dir, const std::vector<std::string>& files, bool overwrite) {

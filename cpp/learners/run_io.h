@@ -2,15 +2,42 @@
 // unless asked.
 #pragma once
 
+#include <cstdint>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 namespace critiq {
 
+// How a run is driven, beside what it computes (never written into config.json: the results
+// do not depend on it). Shared by both learners; the flags are in apps/cli.h.
+struct RunOptions {
+  int threads = 1;                  // worker threads, the calling one included
+  bool progress = true;             // progress lines on stderr
+  double checkpoint_every_s = 300;  // checkpoint at the first round end this long after the last
+                                    // (0: every round; < 0: never)
+  bool keep_checkpoint = false;     // keep checkpoint.bin after the run completes
+  bool resume = false;              // continue from out_dir/checkpoint.bin (its config wins)
+  int extend_rounds = 0;            // with resume: run to this many rounds of the checkpoint's
+                                    // size instead (0: its own). The same numbers as a run
+                                    // started with that budget; needs steps % rounds == 0 and
+                                    // more rounds than the checkpoint has done.
+  int stop_after_checkpoints = 0;   // test hook: return after writing this many (0: never)
+  int64_t inject_nan_every = 0;     // test hook: every n-th update gets a NaN reward (0: never)
+};
+// Throws std::invalid_argument naming the bad field.
+void Validate(const RunOptions& run);
+
 // Writes `text` to `path` through a temporary file and a rename. Throws on failure.
 void WriteFileAtomic(const std::string& path, const std::string& text);
 void WriteJsonAtomic(const std::string& path, const nlohmann::json& j);
+
+// The fields of final.json every binary writes: what ran, where, and its test evaluation.
+struct EvalResult;
+nlohmann::json FinalJson(const std::string& task, const std::string& policy, uint64_t seed,
+                         std::optional<uint64_t> eval_seed, int options,
+                         const EvalResult& test);
 
 // Creates `dir` (and parents). Unless `overwrite`, throws if any of `files` already exists there.
 void PrepareOutDir(const std::string& dir, const std::vector<std::string>& files, bool overwrite);

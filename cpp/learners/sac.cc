@@ -9,6 +9,8 @@
 #include <ostream>
 #include <stdexcept>
 
+#include "binary_io.h"
+
 namespace critiq {
 namespace {
 
@@ -41,19 +43,6 @@ bool ParamsFinite(const Mlp& net) {
   return true;
 }
 
-template <typename T>
-void Put(std::ostream& out, const T& v) {
-  out.write(reinterpret_cast<const char*>(&v), sizeof(T));
-}
-
-template <typename T>
-void Get(std::istream& in, T* v, const std::string& source) {
-  in.read(reinterpret_cast<char*>(v), sizeof(T));
-  if (in.gcount() != static_cast<std::streamsize>(sizeof(T))) {
-    throw std::runtime_error("cannot load SAC state from '" + source + "': truncated");
-  }
-}
-
 // d Q / d action for the last Forward of a critic whose input is [obs; action], without the
 // parameter gradients Mlp::Backward would also form (half its work). Writes (A, B) into `da`;
 // s0 and s1 are scratch.
@@ -82,38 +71,15 @@ void CriticActionGradient(const Mlp& q, const Eigen::MatrixXf& dq, int act_dim, 
 
 }  // namespace
 
-nlohmann::json ToJson(const SacConfig& c) {
-  return {{"hidden", c.hidden},
-          {"actor_lr", c.actor_lr},
-          {"critic_lr", c.critic_lr},
-          {"alpha_lr", c.alpha_lr},
-          {"gamma", c.gamma},
-          {"tau", c.tau},
-          {"init_alpha", c.init_alpha},
-          {"target_entropy_per_dim", c.target_entropy_per_dim},
-          {"log_std_min", c.log_std_min},
-          {"log_std_max", c.log_std_max},
-          {"q_max", std::isinf(c.q_max) ? nlohmann::json(nullptr) : nlohmann::json(c.q_max)}};
+const FieldTable<SacConfig>& SacFields() {
+  using Config = SacConfig;
+  static const FieldTable<SacConfig> kFields = {CRITIQ_SAC_FIELDS(CRITIQ_FIELD_ENTRY)};
+  return kFields;
 }
 
 void Validate(const SacConfig& c) {
-  auto fail = [](const std::string& what) { throw std::invalid_argument(what); };
-  if (c.hidden.empty()) fail("hidden needs at least one layer");
-  for (int h : c.hidden) {
-    if (h < 1 || h > 65536) fail("hidden sizes must be in 1..65536, got " + std::to_string(h));
-  }
-  if (!(c.actor_lr > 0.f) || !(c.critic_lr > 0.f) || !(c.alpha_lr > 0.f) ||
-      !std::isfinite(c.actor_lr + c.critic_lr + c.alpha_lr)) {
-    fail("learning rates must be finite and > 0");
-  }
-  if (!(c.gamma >= 0.f && c.gamma <= 1.f)) fail("gamma must be in [0, 1], got " + std::to_string(c.gamma));
-  if (!(c.tau > 0.f && c.tau <= 1.f)) fail("tau must be in (0, 1], got " + std::to_string(c.tau));
-  if (!(c.init_alpha > 0.f) || !std::isfinite(c.init_alpha)) fail("init_alpha must be finite and > 0");
-  if (!std::isfinite(c.target_entropy_per_dim)) fail("target_entropy_per_dim must be finite");
-  if (!(c.log_std_min < c.log_std_max)) fail("log_std_min must be below log_std_max");
-  if (std::isnan(c.q_max) || c.q_max == -std::numeric_limits<float>::infinity()) {
-    fail("q_max must be a number (or +infinity: no clip)");
-  }
+  CheckFields(SacFields(), c);
+  if (!(c.log_std_min < c.log_std_max)) throw std::invalid_argument("log_std_min must be below log_std_max");
 }
 
 void ActTanhGaussian(const Mlp& actor, const float* obs, bool deterministic, float log_std_min,
@@ -349,51 +315,40 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
 }
 
 void SacAgent::SaveTo(std::ostream& out) const {
-  out.write(kMagic, sizeof(kMagic));
-  Put(out, kVersion);
-  Put(out, static_cast<int32_t>(obs_dim_));
-  Put(out, static_cast<int32_t>(act_dim_));
+  BinaryWriter w(out);
+  w.PutMagic(kMagic);
+  w.Put(kVersion);
+  w.Put(static_cast<int32_t>(obs_dim_));
+  w.Put(static_cast<int32_t>(act_dim_));
   for (const Mlp* net : {&actor_, &q1_, &q2_, &q1_target_, &q2_target_}) net->SaveTo(out);
   actor_opt_.SaveTo(out);
   q1_opt_.SaveTo(out);
   q2_opt_.SaveTo(out);
-  Put(out, log_alpha_);
-  Put(out, alpha_m_);
-  Put(out, alpha_v_);
-  Put(out, alpha_step_);
-  Put(out, updates_);
-  Put(out, skipped_);
-  if (!out) throw std::runtime_error("cannot write SAC state: stream error");
+  w.Put(log_alpha_);
+  w.Put(alpha_m_);
+  w.Put(alpha_v_);
+  w.Put(alpha_step_);
+  w.Put(updates_);
+  w.Put(skipped_);
+  w.Check("SAC state");
 }
 
 void SacAgent::LoadFrom(std::istream& in, const std::string& source) {
-  char magic[8];
-  in.read(magic, 8);
-  if (in.gcount() != 8 || std::memcmp(magic, kMagic, 8) != 0) {
-    throw std::runtime_error("cannot load SAC state from '" + source + "': bad magic or truncated");
-  }
-  uint32_t version;
-  int32_t obs_dim, act_dim;
-  Get(in, &version, source);
-  if (version != kVersion) {
-    throw std::runtime_error("cannot load SAC state from '" + source + "': unsupported version " +
-                             std::to_string(version));
-  }
-  Get(in, &obs_dim, source);
-  Get(in, &act_dim, source);
-  if (obs_dim != obs_dim_ || act_dim != act_dim_) {
-    throw std::runtime_error("cannot load SAC state from '" + source + "': shape mismatch");
-  }
+  BinaryReader r(in, "cannot load SAC state from '" + source + "': ");
+  r.ExpectMagic(kMagic, "not a SAC state");
+  r.ExpectVersion(kVersion, kVersion);
+  const auto obs_dim = r.Get<int32_t>(), act_dim = r.Get<int32_t>();
+  if (obs_dim != obs_dim_ || act_dim != act_dim_) r.Fail("shape mismatch");
   for (Mlp* net : {&actor_, &q1_, &q2_, &q1_target_, &q2_target_}) net->LoadWeightsFrom(in, source);
   actor_opt_.LoadFrom(in, source);
   q1_opt_.LoadFrom(in, source);
   q2_opt_.LoadFrom(in, source);
-  Get(in, &log_alpha_, source);
-  Get(in, &alpha_m_, source);
-  Get(in, &alpha_v_, source);
-  Get(in, &alpha_step_, source);
-  Get(in, &updates_, source);
-  Get(in, &skipped_, source);
+  log_alpha_ = r.Get<float>();
+  alpha_m_ = r.Get<float>();
+  alpha_v_ = r.Get<float>();
+  alpha_step_ = r.Get<decltype(alpha_step_)>();
+  updates_ = r.Get<decltype(updates_)>();
+  skipped_ = r.Get<decltype(skipped_)>();
 }
 
 }  // namespace critiq

@@ -15,28 +15,33 @@
 #include "optim.h"
 #include "replay_buffer.h"
 #include "rng.h"
+#include "settings.h"
 
 namespace critiq {
 
+// SAC's settings: type, name, default, doc, range (settings.h).
+#define CRITIQ_SAC_FIELDS(X)                                                                      \
+  X(std::vector<int>, hidden, (std::vector<int>{64, 64}),                                         \
+    "hidden sizes of the actor and of each critic (ReLU; SB3 uses 256 x 256, the authors 5 x 256)", \
+    In(1, 65536).NonEmpty())                                                                      \
+  X(float, actor_lr, 3e-4f, "Adam learning rate of the actor", Above(0))                          \
+  X(float, critic_lr, 3e-4f, "Adam learning rate of the critics", Above(0))                       \
+  X(float, alpha_lr, 3e-4f, "Adam learning rate of log(alpha)", Above(0))                         \
+  X(float, gamma, 0.99f, "discount", In(0, 1))                                                    \
+  X(float, tau, 0.005f, "Polyak rate of the target critics, every update", InLeftOpen(0, 1))      \
+  X(float, init_alpha, 1.0f, "initial entropy temperature (SB3's auto_1.0)", Above(0))            \
+  X(float, target_entropy_per_dim, -1.0f, "target entropy = this x dim(A) (SAC's -dim(A))", Any()) \
+  X(float, log_std_min, -20.0f, "the actor's log-std is clamped to [min, max]", Any())            \
+  X(float, log_std_max, 2.0f, "the actor's log-std clamp, high", Any())                           \
+  X(float, q_max, std::numeric_limits<float>::infinity(),                                         \
+    "clip soft Bellman targets to at most this, the task's largest return (default inf: no clip)", \
+    Above(-kInf).AllowInf())
+
 struct SacConfig {
-  std::vector<int> hidden = {64, 64};    // hidden sizes of the actor and of each critic (ReLU;
-                                         // SB3 uses 256 x 256, the authors 5 x 256)
-  float actor_lr = 3e-4f;                // Adam learning rate of the actor
-  float critic_lr = 3e-4f;               // Adam learning rate of the critics
-  float alpha_lr = 3e-4f;                // Adam learning rate of log(alpha)
-  float gamma = 0.99f;                   // discount
-  float tau = 0.005f;                    // Polyak rate of the target critics, every update
-  float init_alpha = 1.0f;               // initial entropy temperature (SB3's "auto_1.0")
-  float target_entropy_per_dim = -1.0f;  // target entropy = this x dim(A) (SAC's -dim(A))
-  float log_std_min = -20.0f;            // the actor's log-std is clamped to [min, max]
-  float log_std_max = 2.0f;
-  // Soft Bellman targets are clipped to at most this: the largest return the task can give (its
-  // success reward, as every other reward is a cost) stops a critic that has started to
-  // overestimate from feeding on itself. Infinite (the default): no clip.
-  float q_max = std::numeric_limits<float>::infinity();
+  CRITIQ_SAC_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-nlohmann::json ToJson(const SacConfig& c);
+const FieldTable<SacConfig>& SacFields();
 // Throws std::invalid_argument naming the bad field.
 void Validate(const SacConfig& c);
 

@@ -6,6 +6,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "binary_io.h"
 #include "run_io.h"
 
 namespace critiq {
@@ -13,17 +14,6 @@ namespace {
 
 constexpr char kMagic[8] = {'C', 'R', 'Q', 'P', 'O', 'L', '\0', '\1'};
 constexpr uint32_t kVersion = 1;
-
-template <typename T>
-void Put(std::ostream& out, const T& v) {
-  out.write(reinterpret_cast<const char*>(&v), sizeof(T));
-}
-
-template <typename T>
-void Get(std::istream& in, T* v, const std::string& path) {
-  in.read(reinterpret_cast<char*>(v), sizeof(T));
-  if (!in) throw std::runtime_error("'" + path + "': truncated policy file");
-}
 
 }  // namespace
 
@@ -58,62 +48,50 @@ Eigen::MatrixXf Normalizer::Apply(const Eigen::MatrixXf& x) const {
 
 void SaveStudent(const std::string& path, const StudentNet& s) {
   std::ostringstream out;
-  out.write(kMagic, sizeof(kMagic));
-  Put(out, kVersion);
-  Put(out, static_cast<uint32_t>(s.task.size()));
-  out.write(s.task.data(), s.task.size());
-  Put(out, static_cast<uint32_t>(s.head));
-  Put(out, static_cast<int32_t>(s.num_options));
-  Put(out, static_cast<int32_t>(s.norm.mean.size()));
-  out.write(reinterpret_cast<const char*>(s.norm.mean.data()), sizeof(float) * s.norm.mean.size());
-  out.write(reinterpret_cast<const char*>(s.norm.inv_std.data()),
-            sizeof(float) * s.norm.inv_std.size());
+  BinaryWriter w(out);
+  w.PutMagic(kMagic);
+  w.Put(kVersion);
+  w.Put(static_cast<uint32_t>(s.task.size()));
+  w.PutArray(s.task.data(), s.task.size());
+  w.Put(static_cast<uint32_t>(s.head));
+  w.Put(static_cast<int32_t>(s.num_options));
+  w.Put(static_cast<int32_t>(s.norm.mean.size()));
+  w.PutArray(s.norm.mean.data(), s.norm.mean.size());
+  w.PutArray(s.norm.inv_std.data(), s.norm.inv_std.size());
   s.net.SaveTo(out);
+  w.Check("policy file '" + path + "'");
   WriteFileAtomic(path, out.str());
 }
 
 StudentNet LoadStudent(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error("cannot read policy file '" + path + "'");
-  char magic[8];
-  in.read(magic, sizeof(magic));
-  if (!in || std::memcmp(magic, kMagic, sizeof(kMagic)) != 0) {
-    throw std::runtime_error("'" + path + "' is not a policy file (bad magic)");
-  }
-  uint32_t version = 0, name_len = 0;
-  Get(in, &version, path);
-  if (version != kVersion) {
-    throw std::runtime_error("'" + path + "': unsupported policy file version " +
-                             std::to_string(version));
-  }
-  Get(in, &name_len, path);
-  if (name_len > 64) throw std::runtime_error("'" + path + "': corrupt policy file (task name)");
+  BinaryReader r(in, "'" + path + "': ");
+  r.set_truncated_message("truncated policy file");
+  r.ExpectMagic(kMagic, "not a policy file");
+  r.ExpectVersion(kVersion, kVersion);
+  const auto name_len = r.Get<uint32_t>();
+  if (name_len > 64) r.Fail("corrupt policy file (task name)");
   StudentNet s;
   s.task.resize(name_len);
-  in.read(s.task.data(), name_len);
-  uint32_t head = 0;
-  Get(in, &head, path);
-  if (head > 1) throw std::runtime_error("'" + path + "': corrupt policy file (head " + std::to_string(head) + ")");
+  r.GetArray(s.task.data(), name_len);
+  const auto head = r.Get<uint32_t>();
+  if (head > 1) r.Fail("corrupt policy file (head " + std::to_string(head) + ")");
   s.head = static_cast<PolicyHead>(head);
-  int32_t options = 0, dim = 0;
-  Get(in, &options, path);
-  Get(in, &dim, path);
-  if (!in || dim <= 0 || dim > 100000 || options < 0 || options > 64) {
-    throw std::runtime_error("'" + path + "': corrupt policy file (shapes)");
-  }
+  const auto options = r.Get<int32_t>(), dim = r.Get<int32_t>();
+  if (dim <= 0 || dim > 100000 || options < 0 || options > 64) r.Fail("corrupt policy file (shapes)");
   s.num_options = options;
   s.norm.mean.resize(dim);
   s.norm.inv_std.resize(dim);
-  in.read(reinterpret_cast<char*>(s.norm.mean.data()), sizeof(float) * dim);
-  in.read(reinterpret_cast<char*>(s.norm.inv_std.data()), sizeof(float) * dim);
-  if (!in) throw std::runtime_error("'" + path + "': truncated policy file");
+  r.GetArray(s.norm.mean.data(), dim);
+  r.GetArray(s.norm.inv_std.data(), dim);
   s.net = Mlp::LoadFrom(in, path);
   if (s.head == PolicyHead::kTanhGaussian && s.net.output_dim() % 2 != 0) {
-    throw std::runtime_error("'" + path + "': a tanh-Gaussian head needs an even output size");
+    r.Fail("a tanh-Gaussian head needs an even output size");
   }
   if (s.net.input_dim() != dim) {
-    throw std::runtime_error("'" + path + "': network input " + std::to_string(s.net.input_dim()) +
-                             " does not match the normaliser's " + std::to_string(dim));
+    r.Fail("network input " + std::to_string(s.net.input_dim()) + " does not match the normaliser's " +
+           std::to_string(dim));
   }
   return s;
 }

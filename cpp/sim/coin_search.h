@@ -19,6 +19,7 @@ namespace critiq {
 class CoinSearch : public Env {
  public:
   static constexpr int kDefaultOptions = 3, kMinOptions = 2, kMaxOptions = 6;
+  static constexpr int kTrainHorizon = 60, kEvalHorizon = 60;  // steps (TASKS.md)
   static constexpr double kStep = 0.1;   // distance per step per unit action
   static constexpr double kOpen = 0.15;  // a box opens within this distance
 
@@ -27,7 +28,7 @@ class CoinSearch : public Env {
   int action_dim() const override { return 2; }
   int teacher_obs_dim() const override { return 2 + num_options_; }
   int student_obs_dim() const override { return 2 + num_options_; }
-  int eval_horizon() const override { return 60; }
+  int eval_horizon() const override { return kEvalHorizon; }
   void ZeroVelocities() override {}
 
   static void BoxXY(int n, int i, double* xy);

@@ -64,7 +64,7 @@ UniqueMjModel BuildModel(const EnvOptions& opt) {
 }  // namespace
 
 DrawerSearch::DrawerSearch(const EnvOptions& opt)
-    : MujocoEnv(BuildModel(opt), Options(opt), /*frame_skip=*/20, opt.horizon > 0 ? opt.horizon : 150),
+    : MujocoEnv(BuildModel(opt), Options(opt), /*frame_skip=*/20, opt.horizon > 0 ? opt.horizon : kTrainHorizon),
       robot_(model_.get()) {
   // The base never moves here: stiff damping holds it against the drawers' pull.
   robot_.SetBaseDrive(model_.get(), 2e4, 2e3);

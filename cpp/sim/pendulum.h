@@ -21,14 +21,15 @@ class Pendulum : public Env {
   static constexpr double kMaxTorque = 2.0;  // N m for |action| = 1
   static constexpr double kDt = 0.05;        // s per step
   static constexpr double kG = 10.0, kMass = 1.0, kLength = 1.0;
-  static constexpr int kHorizon = 200;
+  static constexpr int kDefaultOptions = 0, kMinOptions = 0, kMaxOptions = 0;  // no hidden options
+  static constexpr int kTrainHorizon = 200, kEvalHorizon = 200;  // Gymnasium Pendulum-v1
 
   explicit Pendulum(const EnvOptions& opt);
   const char* name() const override { return "pendulum"; }
   int action_dim() const override { return 1; }
   int teacher_obs_dim() const override { return 3; }
   int student_obs_dim() const override { return 3; }
-  int eval_horizon() const override { return kHorizon; }
+  int eval_horizon() const override { return kEvalHorizon; }
   void ZeroVelocities() override { thdot_ = 0.0; }
 
   double theta() const { return th_; }

@@ -10,36 +10,81 @@
 #include "push_block_search.h"
 
 namespace critiq {
+namespace {
+
+template <typename E, typename T>
+TaskSpec Entry(const char* name, const char* doc) {
+  TaskSpec t;
+  t.name = name;
+  t.doc = doc;
+  t.min_options = E::kMinOptions;
+  t.default_options = E::kDefaultOptions;
+  t.max_options = E::kMaxOptions;
+  t.train_horizon = E::kTrainHorizon;
+  t.eval_horizon = E::kEvalHorizon;
+  t.searches = E::kMaxOptions > 0;
+  t.has_success = E::kMaxOptions > 0;
+  t.make_env = [](const EnvOptions& o) -> std::unique_ptr<Env> { return std::make_unique<E>(o); };
+  if constexpr (std::is_constructible<T, int>::value) {
+    t.make_teacher = [](int n) -> std::unique_ptr<Teacher> { return std::make_unique<T>(n); };
+  } else {
+    t.make_teacher = [](int) -> std::unique_ptr<Teacher> { return std::make_unique<T>(); };
+  }
+  return t;
+}
+
+}  // namespace
+
+const std::vector<TaskSpec>& Tasks() {
+  static const std::vector<TaskSpec> kTasks = {
+      Entry<DrawerSearch, DrawerTeacher>("drawer", "Drawer Search: open the drawer that holds the object"),
+      Entry<PushBlockSearch, PushTeacher>("push", "Push Block Search: push the block onto the goal spot"),
+      Entry<NavigationSearch, NavTeacher>("nav", "Navigation Search: drive into the room with the item"),
+      Entry<CoinSearch, CoinTeacher>("coin", "Coin Search: open the box with the coin (no physics)"),
+      Entry<Pendulum, PendulumTeacher>("pendulum", "Pendulum-v1: swing up (no hidden options, no success)"),
+  };
+  return kTasks;
+}
+
+int TaskSpec::ResolveOptions(int requested) const {
+  return CheckOptions(name.c_str(), requested, default_options, min_options, max_options);
+}
+
+const TaskSpec& FindTask(const std::string& name) {
+  for (const TaskSpec& t : Tasks()) {
+    if (t.name == name) return t;
+  }
+  std::string names;
+  for (const auto& n : TaskNames()) names += (names.empty() ? "" : ", ") + n;
+  throw std::runtime_error("unknown task '" + name + "' (expected " + names + ")");
+}
 
 const std::vector<std::string>& TaskNames() {
-  static const std::vector<std::string> kNames = {"drawer", "push", "nav", "coin"};
+  static const std::vector<std::string> kNames = [] {
+    std::vector<std::string> v;
+    for (const TaskSpec& t : Tasks()) v.push_back(t.name);
+    return v;
+  }();
   return kNames;
 }
 
-namespace {
-[[noreturn]] void Unknown(const std::string& task) {
-  std::string names;
-  for (const auto& n : TaskNames()) names += (names.empty() ? "" : ", ") + n;
-  throw std::runtime_error("unknown task '" + task + "' (expected " + names + ")");
+const std::vector<std::string>& SearchTaskNames() {
+  static const std::vector<std::string> kNames = [] {
+    std::vector<std::string> v;
+    for (const TaskSpec& t : Tasks()) {
+      if (t.searches) v.push_back(t.name);
+    }
+    return v;
+  }();
+  return kNames;
 }
-}  // namespace
 
 std::unique_ptr<Env> MakeEnv(const std::string& task, const EnvOptions& options) {
-  if (task == "drawer") return std::make_unique<DrawerSearch>(options);
-  if (task == "push") return std::make_unique<PushBlockSearch>(options);
-  if (task == "nav") return std::make_unique<NavigationSearch>(options);
-  if (task == "coin") return std::make_unique<CoinSearch>(options);
-  if (task == "pendulum") return std::make_unique<Pendulum>(options);  // not in TaskNames()
-  Unknown(task);
+  return FindTask(task).make_env(options);
 }
 
 std::unique_ptr<Teacher> MakeTeacher(const std::string& task, int num_options) {
-  if (task == "drawer") return std::make_unique<DrawerTeacher>(num_options);
-  if (task == "push") return std::make_unique<PushTeacher>(num_options);
-  if (task == "nav") return std::make_unique<NavTeacher>(num_options);
-  if (task == "coin") return std::make_unique<CoinTeacher>(num_options);
-  if (task == "pendulum") return std::make_unique<PendulumTeacher>();
-  Unknown(task);
+  return FindTask(task).make_teacher(num_options);
 }
 
 }  // namespace critiq

@@ -1,7 +1,10 @@
-// The explicit list of tasks: every task and its teacher is constructed here, by name.
-// To add a task: its MJCF in models/, a <name>.{h,cc} pair here, one line in each function.
+// The explicit list of tasks: every task, its teacher, option range and horizons, in one place.
+// To add a task: its MJCF in models/, a <name>.{h,cc} pair here (the Env and its Teacher, with
+// the constants kDefaultOptions, kMinOptions, kMaxOptions, kTrainHorizon, kEvalHorizon) and
+// one line in Tasks() (tasks.cc).
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -11,10 +14,30 @@
 
 namespace critiq {
 
-// "drawer", "push", "nav" (the paper's Stretch tasks), "coin" (its Figure 1, no physics).
-const std::vector<std::string>& TaskNames();
+struct TaskSpec {
+  std::string name;
+  std::string doc;
+  int min_options = 0, default_options = 0, max_options = 0;  // all 0: no hidden options
+  int train_horizon = 0, eval_horizon = 0;                    // steps
+  bool searches = true;     // has hidden options the student must search (not Pendulum)
+  bool has_success = true;  // episodes can succeed (ReTRy's bank needs successful teachers)
+  std::function<std::unique_ptr<Env>(const EnvOptions&)> make_env;
+  std::function<std::unique_ptr<Teacher>(int num_options)> make_teacher;
 
-// Throws std::runtime_error "unknown task 'x' (expected drawer, push, nav, coin)".
+  // The option count a run uses (0 = the default), without building the task; throws
+  // "<task>: number of options must be in a..b, got n".
+  int ResolveOptions(int requested) const;
+};
+
+// drawer, push, nav (the paper's Stretch tasks), coin (its Figure 1, no physics), pendulum
+// (Gymnasium's Pendulum-v1, SAC's yardstick).
+const std::vector<TaskSpec>& Tasks();
+// Throws std::runtime_error "unknown task 'x' (expected drawer, push, ...)".
+const TaskSpec& FindTask(const std::string& name);
+// Every task's name, and those with hidden options (the imitation learners and evaluate).
+const std::vector<std::string>& TaskNames();
+const std::vector<std::string>& SearchTaskNames();
+
 std::unique_ptr<Env> MakeEnv(const std::string& task, const EnvOptions& options);
 std::unique_ptr<Teacher> MakeTeacher(const std::string& task, int num_options);
 

@@ -192,8 +192,10 @@ TEST(CliTest, RetryTrainBadInput) {
   ExpectError(base + "--method sac --gamma 1.5", "gamma must be in [0, 1]");
   ExpectError(base + "--method sac --tau nan", "tau");
   ExpectError(base + "--method retry --reset-share 2", "reset_share must be in [0, 1]");
-  ExpectError(base + "--method sac --hidden 64,0", "hidden sizes");
-  ExpectError(base + "--method sac --actor-lr -1", "learning rates");
+  ExpectError(base + "--method sac --hidden 64,0", "hidden entries must be in 1..65536");
+  ExpectError(base + "--method sac --actor-lr -1", "actor_lr must be > 0");
+  ExpectError(base + "--method sac --bank-sampling greedy", "unknown bank_sampling 'greedy'");
+  ExpectError(base + "--method sac --preset paperr", "unknown preset 'paperr'");
   ExpectError(base + "--method sac --threads 0", "threads");
   ExpectError("retry_train --task kitchen --method sac --out /tmp/critiq_cli_retry_x", "kitchen");
   ExpectError("retry_train --task pendulum --method retry --out /tmp/critiq_cli_retry_x",

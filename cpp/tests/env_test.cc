@@ -155,7 +155,7 @@ TEST_P(EnvContract, OptionCountBuildsTheScene) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(AllTasks, EnvContract, ::testing::ValuesIn(TaskNames()),
+INSTANTIATE_TEST_SUITE_P(AllTasks, EnvContract, ::testing::ValuesIn(SearchTaskNames()),
                          [](const auto& info) { return info.param; });
 
 TEST(EnvErrors, UnknownTask) {
@@ -163,7 +163,7 @@ TEST(EnvErrors, UnknownTask) {
     MakeEnv("kitchen", {});
     FAIL();
   } catch (const std::runtime_error& e) {
-    EXPECT_EQ(std::string(e.what()), "unknown task 'kitchen' (expected drawer, push, nav, coin)");
+    EXPECT_EQ(std::string(e.what()), "unknown task 'kitchen' (expected drawer, push, nav, coin, pendulum)");
   }
 }
 

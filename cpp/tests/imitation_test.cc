@@ -15,18 +15,20 @@ namespace {
 
 ImitationConfig CoinConfig(const std::string& method) {
   ImitationConfig c;
-  c.task = "coin";
-  c.method = method;
-  c.seed = 0;
-  c.hidden = {64, 64};
-  c.iterations = 6;
-  c.progress = false;
+  ApplyPreset("coin-small", &c);
+  c.method = ParseEnum<ImitationMethod>(method, "method");
   return c;
 }
 
+RunOptions Quiet() {
+  RunOptions r;
+  r.progress = false;
+  return r;
+}
+
 TEST(ImitationTest, DaggerAliasingGrowsCritiqStaysAndWins) {
-  const ImitationResult dagger = TrainImitation(CoinConfig("dagger"), "");
-  const ImitationResult critiq = TrainImitation(CoinConfig("critiq"), "");
+  const ImitationResult dagger = TrainImitation(CoinConfig("dagger"), "", Quiet());
+  const ImitationResult critiq = TrainImitation(CoinConfig("critiq"), "", Quiet());
   ASSERT_EQ(dagger.rows.size(), 7u);
   ASSERT_EQ(critiq.rows.size(), 7u);
   const double d0 = dagger.rows.front().loss_imitation, d_end = dagger.rows.back().loss_imitation;
@@ -47,11 +49,11 @@ TEST(ImitationTest, DaggerAliasingGrowsCritiqStaysAndWins) {
 // Algorithm 1's query: one teacher label at each critical state, nothing else.
 TEST(ImitationTest, StateQueryLabelsExactlyTheCriticalStates) {
   ImitationConfig c = CoinConfig("critiq");
-  c.query = "state";
+  c.query = CritiqQuery::kState;
   c.iterations = 3;
   c.val_episodes = 5;
   c.eval_episodes = 10;
-  const ImitationResult r = TrainImitation(c, "");
+  const ImitationResult r = TrainImitation(c, "", Quiet());
   ASSERT_EQ(r.rows.size(), 4u);
   int64_t critical = 0;
   for (size_t i = 1; i < r.rows.size(); ++i) {
@@ -72,8 +74,8 @@ TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
   ImitationConfig c = CoinConfig("bc");
   c.val_episodes = 10;
   c.eval_episodes = 20;
-  const ImitationResult a = TrainImitation(c, dir.string());
-  const ImitationResult b = TrainImitation(c, "");
+  const ImitationResult a = TrainImitation(c, dir.string(), Quiet());
+  const ImitationResult b = TrainImitation(c, "", Quiet());
   EXPECT_EQ(a.student.net.GetParams(), b.student.net.GetParams());
   EXPECT_EQ(a.test.success_rate, b.test.success_rate);
   for (const char* f : {"config.json", "metrics.csv", "final.json", "policy.bin"}) {
@@ -91,9 +93,11 @@ TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
 }
 
 TEST(ImitationTest, BadConfigIsRefusedByName) {
-  ImitationConfig c = CoinConfig("gail");
-  EXPECT_THROW(Validate(c), std::invalid_argument);
-  c = CoinConfig("critiq");
+  nlohmann::json j = ToJson(CoinConfig("critiq"));
+  j["method"] = "gail";
+  EXPECT_THROW(ImitationConfigFromJson(j), std::invalid_argument);
+  EXPECT_EQ(ToJson(ImitationConfigFromJson(ToJson(CoinConfig("dagger")))), ToJson(CoinConfig("dagger")));
+  ImitationConfig c = CoinConfig("critiq");
   c.kappa = 1.0f;
   try {
     Validate(c);

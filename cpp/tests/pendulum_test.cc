@@ -64,7 +64,8 @@ TEST(PendulumTest, NoOptionsTruncatesAt200AndIsNotASearchTask) {
   EXPECT_EQ(env->num_options(), 0);
   EXPECT_EQ(env->horizon(), 200);
   EXPECT_EQ(env->eval_horizon(), 200);
-  EXPECT_EQ(std::count(TaskNames().begin(), TaskNames().end(), "pendulum"), 0);
+  EXPECT_EQ(std::count(TaskNames().begin(), TaskNames().end(), "pendulum"), 1);
+  EXPECT_EQ(std::count(SearchTaskNames().begin(), SearchTaskNames().end(), "pendulum"), 0);
   env->Reset(4);
   const float a = 0.0f;
   StepResult r;

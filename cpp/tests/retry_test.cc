@@ -18,25 +18,8 @@ namespace fs = std::filesystem;
 
 RetryConfig CoinConfig(const std::string& method) {
   RetryConfig c;
-  c.n_step = 1;
-  c.task = "coin";
-  c.method = method;
-  c.seed = 1;
-  c.steps = 3000;
-  c.rounds = 3;
-  c.lanes = 3;
-  c.chunk = 20;
-  c.warmup = 500;
-  c.batch = 32;
-  c.buffer = 10000;
-  c.sac.hidden = {16, 16};
-  c.teacher_episodes = 20;
-  c.teacher_rollouts = 10;
-  c.bank_size = 300;
-  c.student_states = 200;
-  c.reset_share = 0.2;
-  c.val_episodes = 6;
-  c.eval_episodes = 10;
+  ApplyPreset("coin-small", &c);
+  c.method = ParseEnum<RetryMethod>(method, "method");
   return c;
 }
 
@@ -76,13 +59,48 @@ TEST(RetryTest, ConfigRoundTripsThroughJsonAndValidates) {
   EXPECT_TRUE(ToJson(c)["sac"]["q_max"].is_null());  // no clip
   c.sac.q_max = 10.f;
   EXPECT_EQ(RetryConfigFromJson(ToJson(c)).sac.q_max, 10.f);
+  // A version-1 config.json (no version, a thread count, settings added later missing) loads
+  // with the values those older runs used.
   nlohmann::json old = ToJson(c);
+  old.erase("version");
+  old["threads"] = 2;
   old["sac"].erase("q_max");  // runs from before the clip existed
   EXPECT_TRUE(std::isinf(RetryConfigFromJson(old).sac.q_max));
-  c.bank_sampling = "by_level";
-  EXPECT_EQ(RetryConfigFromJson(ToJson(c)).bank_sampling, "by_level");
-  old.erase("bank_sampling");  // runs from before sampling by level existed
-  EXPECT_EQ(RetryConfigFromJson(old).bank_sampling, "uniform");
+  c.bank_sampling = BankSampling::kByLevel;
+  EXPECT_EQ(RetryConfigFromJson(ToJson(c)).bank_sampling, BankSampling::kByLevel);
+  for (const char* k : {"bank_sampling", "n_step", "bank_replace", "student_from_initial"}) old.erase(k);
+  const RetryConfig migrated = RetryConfigFromJson(old);
+  EXPECT_EQ(migrated.bank_sampling, BankSampling::kUniform);
+  EXPECT_EQ(migrated.n_step, 1);
+  EXPECT_EQ(migrated.bank_replace, BankReplace::kReservoir);
+  EXPECT_FALSE(migrated.student_from_initial);
+  // The current version refuses a missing, unknown or mistyped setting by name.
+  auto refused = [](nlohmann::json j, const std::string& needle) {
+    try {
+      RetryConfigFromJson(j);
+      ADD_FAILURE() << needle;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  nlohmann::json j = ToJson(c);
+  j.erase("steps");
+  refused(j, "missing setting 'steps'");
+  j = ToJson(c);
+  j["stpes"] = 5;
+  refused(j, "unknown setting 'stpes'");
+  j = ToJson(c);
+  j["method"] = "ppo";
+  refused(j, "unknown method 'ppo'");
+  j = ToJson(c);
+  j["bank_sampling"] = "greedy";
+  refused(j, "unknown bank_sampling 'greedy'");
+  j = ToJson(c);
+  j["sac"]["gamma"] = "high";
+  refused(j, "sac.gamma");
+  j = ToJson(c);
+  j["version"] = 7;
+  refused(j, "version 7");
   auto bad = [](auto edit, const std::string& needle) {
     RetryConfig b = CoinConfig("retry");
     edit(b);
@@ -93,21 +111,21 @@ TEST(RetryTest, ConfigRoundTripsThroughJsonAndValidates) {
       EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
     }
   };
-  bad([](RetryConfig& b) { b.method = "ppo"; }, "unknown method 'ppo'");
   bad([](RetryConfig& b) { b.task = "pendulum"; }, "pendulum has no success condition");
   bad([](RetryConfig& b) { b.reset_share = 1.5; }, "reset_share");
   bad([](RetryConfig& b) { b.sac.gamma = 1.5f; }, "gamma");
   bad([](RetryConfig& b) { b.sac.tau = 0.f; }, "tau");
   bad([](RetryConfig& b) { b.steps = 0; }, "steps");
-  bad([](RetryConfig& b) { b.bank_sampling = "greedy"; }, "unknown bank_sampling 'greedy'");
-  bad([](RetryConfig& b) { b.sac.actor_lr = std::nanf(""); }, "learning rates");
+  bad([](RetryConfig& b) { b.sac.actor_lr = std::nanf(""); }, "actor_lr must be > 0");
+  bad([](RetryConfig& b) { b.options = 9; }, "number of options must be in 2..6");
 }
 
 TEST(RetryTest, PureFunctionOfTheSeedWhateverTheThreads) {
   RetryConfig c = CoinConfig("retry");
   const RetryResult a = TrainRetry(c, "", Quiet());
-  c.threads = 2;
-  const RetryResult b = TrainRetry(c, "", Quiet());
+  RunOptions two = Quiet();
+  two.threads = 2;
+  const RetryResult b = TrainRetry(c, "", two);
   EXPECT_EQ(a.student.net.GetParams(), b.student.net.GetParams());
   ASSERT_EQ(a.rows.size(), 3u);
   ASSERT_EQ(b.rows.size(), 3u);
@@ -120,9 +138,9 @@ TEST(RetryTest, PureFunctionOfTheSeedWhateverTheThreads) {
   EXPECT_EQ(a.env_steps, 3000);
   EXPECT_EQ(a.updates, 2500);
   // A different seed is a different run, and so is sampling the banks by level.
-  c.bank_sampling = "by_level";
+  c.bank_sampling = BankSampling::kByLevel;
   EXPECT_NE(TrainRetry(c, "", Quiet()).student.net.GetParams(), a.student.net.GetParams());
-  c.bank_sampling = "uniform";
+  c.bank_sampling = BankSampling::kUniform;
   c.seed = 2;
   EXPECT_NE(TrainRetry(c, "", Quiet()).student.net.GetParams(), a.student.net.GetParams());
 }
@@ -151,7 +169,7 @@ TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
     const fs::path cut = FreshDir("critiq_retry_cut_" + method);
     RetryConfig c = CoinConfig(method == "sac" ? "sac" : "retry");
     if (method == "nstep") c.n_step = 3;
-    if (method == "by_level") c.bank_sampling = "by_level";
+    if (method == "by_level") c.bank_sampling = BankSampling::kByLevel;
     TrainRetry(c, full.string(), Quiet());
     RunOptions stop = Quiet();
     stop.checkpoint_every_s = 0;
@@ -163,8 +181,8 @@ TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
     std::ofstream(cut / "checkpoint.bin.tmp.4242") << "partial";
     RunOptions resume = Quiet();
     resume.resume = true;
+    resume.threads = 2;  // execution only
     RetryConfig ignored;  // the checkpoint's config is used
-    ignored.threads = 2;
     const RetryResult r = TrainRetry(ignored, cut.string(), resume);
     EXPECT_FALSE(r.stopped);
     EXPECT_EQ(r.config.task, "coin");
@@ -295,7 +313,7 @@ RetryConfig CoinLearning(const std::string& method, uint64_t seed) {
   RetryConfig c;
   c.n_step = 1;
   c.task = "coin";
-  c.method = method;
+  c.method = ParseEnum<RetryMethod>(method, "method");
   c.seed = seed;
   c.steps = 60000;
   c.rounds = 6;
@@ -328,7 +346,7 @@ TEST(RetrySlow, SamplingByLevelLearnsToSearchAllFiveCoinBoxes) {
   c.options = 5;
   c.steps = 100000;
   c.rounds = 10;
-  c.bank_sampling = "by_level";
+  c.bank_sampling = BankSampling::kByLevel;
   const RetryResult r = TrainRetry(c, "", Quiet());
   EXPECT_GE(r.test.success_rate, 0.95);
   EXPECT_EQ(r.test.exploration_level, 5);

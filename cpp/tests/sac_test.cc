@@ -406,7 +406,7 @@ RetryConfig PendulumConfig(uint64_t seed) {
   RetryConfig c;
   c.n_step = 1;
   c.task = "pendulum";
-  c.method = "sac";
+  c.method = RetryMethod::kSac;
   c.seed = seed;
   c.steps = 20000;
   c.rounds = 10;

@@ -87,7 +87,7 @@ TEST_P(TeacherTest, RandomPolicyRarelySucceeds) {
   EXPECT_LE(Evaluate(*env, policy, opt).success_rate, 0.10);
 }
 
-INSTANTIATE_TEST_SUITE_P(AllTasks, TeacherTest, ::testing::ValuesIn(TaskNames()),
+INSTANTIATE_TEST_SUITE_P(AllTasks, TeacherTest, ::testing::ValuesIn(SearchTaskNames()),
                          [](const auto& info) { return info.param; });
 
 }  // namespace

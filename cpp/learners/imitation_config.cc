@@ -1,0 +1,59 @@
+// ImitationConfig's table, presets and JSON versions.
+#include "imitation_config.h"
+
+#include <stdexcept>
+
+namespace critiq {
+
+const FieldTable<ImitationConfig>& ImitationFields() {
+  using Config = ImitationConfig;
+  static const FieldTable<ImitationConfig> kFields = {CRITIQ_IMITATION_FIELDS(CRITIQ_FIELD_ENTRY)};
+  return kFields;
+}
+
+const std::vector<Preset<ImitationConfig>>& ImitationPresets() {
+  static const std::vector<Preset<ImitationConfig>> kPresets = {
+      {"coin-small", "Coin Search with a 64 x 64 student and 6 iterations (the tests' setting)",
+       [](ImitationConfig& c) {
+         c.task = "coin";
+         c.seed = 0;
+         c.hidden = {64, 64};
+         c.iterations = 6;
+       }},
+  };
+  return kPresets;
+}
+
+void ApplyPreset(const std::string& name, ImitationConfig* c) {
+  std::string known;
+  for (const auto& p : ImitationPresets()) {
+    if (name == p.name) return p.apply(*c);
+    known += (known.empty() ? "" : ", ") + std::string(p.name);
+  }
+  throw std::invalid_argument("unknown preset '" + name + "' (expected " + known + ")");
+}
+
+nlohmann::json ToJson(const ImitationConfig& c) {
+  return FieldsToJson(ImitationFields(), c, kImitationConfigVersion);
+}
+
+ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
+  nlohmann::json j = in;
+  if (j.is_object() && !j.contains("version")) j["version"] = kImitationConfigVersion;  // 1: same keys
+  if (j.is_object() && j["version"] != kImitationConfigVersion) {
+    throw std::invalid_argument("config: version " + j["version"].dump() + " (this build reads " +
+                                std::to_string(kImitationConfigVersion) + " and migrates 1)");
+  }
+  return FieldsFromJson(ImitationFields(), j, "config");
+}
+
+void Validate(const ImitationConfig& c) {
+  CheckFields(ImitationFields(), c);
+  try {
+    FindTask(c.task).ResolveOptions(c.options);
+  } catch (const std::runtime_error& e) {
+    throw std::invalid_argument(e.what());
+  }
+}
+
+}  // namespace critiq

@@ -1,0 +1,76 @@
+// BC's, DAgger's and CritiQ's settings, declared once (settings.h): the struct, the flags of
+// critiq_train, config.json (version 2; version 1 had no "version" key) and validation.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "mlp.h"
+#include "settings.h"
+#include "tasks.h"
+
+namespace critiq {
+
+enum class ImitationMethod { kBc, kDagger, kCritiq };
+CRITIQ_ENUM_NAMES(ImitationMethod, {ImitationMethod::kBc, "bc"}, {ImitationMethod::kDagger, "dagger"},
+                  {ImitationMethod::kCritiq, "critiq"});
+enum class CritiqQuery { kState, kRollout };
+CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRollout, "rollout"});
+
+// type, name, default, doc, range/choices (the struct's members and the flags, in this order).
+#define CRITIQ_IMITATION_FIELDS(X)                                                                 \
+  X(std::string, task, "drawer", "task", OneOf(SearchTaskNames))                                 \
+  X(ImitationMethod, method, ImitationMethod::kCritiq, "bc, dagger or critiq", Any())              \
+  X(uint64_t, seed, 0, "training seed (demonstrations, rollouts, initialisation)", Any())         \
+  X(int, options, 0, "number of options (0: the task's default)", In(0, 64))                      \
+  X(std::string, models_dir, "", "models directory (empty: the default)", Any().Flag("models"))   \
+  /* Data. */                                                                                      \
+  X(int, demos, 30, "teacher demonstrations for BC (the start of every method)", AtLeast(1))      \
+  X(int, iterations, 10, "DAgger / CritiQ iterations after BC", AtLeast(0))                       \
+  X(int, rollouts, 20, "student episodes per iteration", AtLeast(1))                              \
+  X(int, horizon, 0, "steps per demonstration and rollout (0: the task's evaluation horizon)", AtLeast(0)) \
+  X(double, beta, 0.0, "DAgger: chance of executing the teacher's action per step", In(0, 1))    \
+  /* CritiQ. */                                                                                    \
+  X(float, kappa, 0.3f, "a state is critical when G(s, pi(s)) < kappa", InOpen(0, 1))            \
+  X(float, lambda, 0.1f, "weight of -E_student[G(s, pi(s))] in the student's loss", AtLeast(0))  \
+  X(CritiqQuery, query, CritiqQuery::kRollout,                                                     \
+    "state: label critical states (Algorithm 1); rollout: the teacher's rollout from one (appendix)", Any()) \
+  X(float, support_radius, 0.5f,                                                                   \
+    "rollout: the next state leaves the data beyond this normalised distance", AtLeast(0))        \
+  /* Student network and training. */                                                              \
+  X(std::vector<int>, hidden, (std::vector<int>{256, 256, 256}),                                   \
+    "student hidden sizes (the authors' BC network: 3 x 256, tanh out)", In(1, 65536))            \
+  X(Activation, activation, Activation::kRelu, "student hidden activation", Any())               \
+  X(float, lr, 1e-3f, "student Adam learning rate", Above(0))                                     \
+  X(int, batch, 256, "minibatch size", AtLeast(1))                                                \
+  X(int, bc_steps, 3000, "gradient steps of the initial BC fit", AtLeast(0))                      \
+  X(int, train_steps, 1000, "gradient steps after each iteration's aggregation", AtLeast(0))      \
+  X(bool, retrain, false, "re-initialise the student each iteration (else continue)", Any())     \
+  /* Discriminator G(s, a) = P(the pair came from the teacher). */                                 \
+  X(std::vector<int>, disc_hidden, (std::vector<int>{64, 64}), "discriminator hidden sizes", In(1, 65536)) \
+  X(float, disc_lr, 1e-3f, "discriminator Adam learning rate", Above(0))                          \
+  X(int, disc_steps, 500, "discriminator gradient steps per iteration", AtLeast(0))               \
+  /* Evaluation. */                                                                                \
+  X(int, val_episodes, 30, "validation episodes per iteration (picks the best iterate)", AtLeast(1)) \
+  X(int, eval_episodes, 100, "final test episodes", AtLeast(1))                                   \
+  X(uint64_t, eval_seed, 12345, "test episodes' seed: the same for every run and method", Any())
+
+struct ImitationConfig {
+  CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
+};
+
+constexpr int kImitationConfigVersion = 2;  // 2: settings declared once
+
+const FieldTable<ImitationConfig>& ImitationFields();
+const std::vector<Preset<ImitationConfig>>& ImitationPresets();
+void ApplyPreset(const std::string& name, ImitationConfig* c);
+
+nlohmann::json ToJson(const ImitationConfig& c);
+// Migrates version 1, then reads every setting; throws std::invalid_argument naming what is wrong.
+ImitationConfig ImitationConfigFromJson(const nlohmann::json& j);
+// Throws std::invalid_argument naming the bad field.
+void Validate(const ImitationConfig& c);
+
+}  // namespace critiq

@@ -1,0 +1,156 @@
+// The checkpoint payload: config, counters, normaliser, agent, replay buffer, generators, lanes,
+// banks, the best round so far and the rows, then an end marker.
+#include "retry_checkpoint.h"
+
+#include <sstream>
+
+#include "binary_io.h"
+
+namespace critiq {
+namespace {
+
+constexpr Magic kCkptMagic = {'C', 'R', 'Q', 'C', 'K', 'P', 'T', '\1'};
+constexpr Magic kCkptEnd = {'C', 'R', 'Q', 'E', 'N', 'D', '\0', '\1'};
+constexpr uint32_t kCkptVersion = 2;  // 2: n-step rings, bank_replace
+
+BinaryReader PayloadReader(std::istream& in, const std::string& source) {
+  return BinaryReader(in, "checkpoint '" + source + "' is corrupt: ");
+}
+
+void PutSnapshot(BinaryWriter& w, const EnvSnapshot& s) {
+  w.PutVec(s.sim);
+  w.PutVec(s.tried);
+  w.Put(static_cast<int32_t>(s.context));
+  w.Put(static_cast<int32_t>(s.steps));
+  w.Put(static_cast<uint8_t>(s.done));
+}
+void GetSnapshot(BinaryReader& r, EnvSnapshot* s) {
+  r.GetVec(&s->sim, 1 << 20);
+  r.GetVec(&s->tried, 1 << 10);
+  s->context = r.Get<int32_t>();
+  s->steps = r.Get<int32_t>();
+  s->done = r.Get<uint8_t>() != 0;
+}
+void PutBank(BinaryWriter& w, const StateBank& b) {
+  w.Put(b.offered);
+  w.Put(static_cast<uint64_t>(b.items.size()));
+  for (const auto& s : b.items) PutSnapshot(w, s);
+}
+void GetBank(BinaryReader& r, StateBank* b) {
+  b->offered = r.Get<int64_t>();
+  const auto n = r.Get<uint64_t>();
+  if (n > static_cast<uint64_t>(b->capacity)) r.Fail("a bank of " + std::to_string(n) + " states");
+  b->items.resize(n);
+  for (auto& s : b->items) GetSnapshot(r, &s);
+  b->Recount();
+}
+
+}  // namespace
+
+std::string CheckpointPath(const std::string& out_dir) { return out_dir + "/checkpoint.bin"; }
+
+void WriteCheckpoint(const std::string& path, const RetryConfig& c, const RunState& s, double elapsed_s) {
+  std::ostringstream out(std::ios::binary);
+  BinaryWriter w(out);
+  w.PutString(ToJson(c).dump());
+  w.Put(static_cast<int32_t>(s.rounds_done));
+  w.Put(s.env_steps);
+  w.Put(s.teacher_env_steps);
+  w.Put(s.nonfinite_transitions);
+  w.Put(elapsed_s);
+  w.Put(s.train_time_s);
+  w.Put(static_cast<uint8_t>(s.norm_fitted));
+  w.PutVec(std::vector<float>(s.norm.mean.data(), s.norm.mean.data() + s.norm.mean.size()));
+  w.PutVec(std::vector<float>(s.norm.inv_std.data(), s.norm.inv_std.data() + s.norm.inv_std.size()));
+  s.agent->SaveTo(out);
+  s.buffer.SaveTo(out);
+  w.Put(s.update_rng.GetState());
+  w.Put(s.bank_rng.GetState());
+  w.Put(static_cast<uint32_t>(s.lanes.size()));
+  EnvSnapshot snap;
+  for (const Lane& l : s.lanes) {
+    w.Put(l.rng.GetState());
+    w.Put(static_cast<uint8_t>(l.in_episode));
+    w.Put(static_cast<uint8_t>(l.from_bank));
+    w.Put(static_cast<int32_t>(l.start_tried));
+    w.Put(l.ep_return);
+    w.Put(static_cast<int32_t>(l.ep_length));
+    l.ring.SaveTo(out);
+    l.env->Save(&snap);
+    PutSnapshot(w, snap);
+  }
+  PutBank(w, s.bank);
+  PutBank(w, s.student);
+  w.Put(s.best_success);
+  w.Put(s.best_return);
+  w.Put(static_cast<int32_t>(s.best_round));
+  w.PutVec(s.best_params);
+  w.PutVec(s.rows);
+  w.PutMagic(kCkptEnd);
+  w.Check("the checkpoint");
+  WriteFramedFile(path, kCkptMagic, kCkptVersion, out.str());
+}
+
+std::string ReadCheckpointPayload(const std::string& path) {
+  return ReadFramedFile(path, kCkptMagic, kCkptVersion, "checkpoint");
+}
+
+RetryConfig ConfigFromPayload(const std::string& payload, const std::string& source) {
+  std::istringstream in(payload, std::ios::binary);
+  BinaryReader r = PayloadReader(in, source);
+  try {
+    return RetryConfigFromJson(nlohmann::json::parse(r.GetString(1 << 20)));
+  } catch (const std::exception& e) {
+    r.Fail(std::string("config: ") + e.what());
+  }
+}
+
+void LoadState(const std::string& payload, const std::string& source, RunState* s) {
+  std::istringstream in(payload, std::ios::binary);
+  BinaryReader r = PayloadReader(in, source);
+  r.set_truncated_message("unexpected end");
+  r.GetString(1 << 20);  // the config, read before the state was built
+  s->rounds_done = r.Get<int32_t>();
+  s->env_steps = r.Get<int64_t>();
+  s->teacher_env_steps = r.Get<int64_t>();
+  s->nonfinite_transitions = r.Get<int64_t>();
+  s->elapsed_s = r.Get<double>();
+  s->train_time_s = r.Get<double>();
+  s->norm_fitted = r.Get<uint8_t>() != 0;
+  std::vector<float> mean, inv_std;
+  r.GetVec(&mean, 1 << 20);
+  r.GetVec(&inv_std, 1 << 20);
+  if (mean.size() != static_cast<size_t>(s->norm.mean.size()) || inv_std.size() != mean.size()) {
+    r.Fail("normaliser size");
+  }
+  s->norm.mean = Eigen::Map<Eigen::VectorXf>(mean.data(), mean.size());
+  s->norm.inv_std = Eigen::Map<Eigen::VectorXf>(inv_std.data(), inv_std.size());
+  s->agent->LoadFrom(in, source);
+  s->buffer.LoadFrom(in, source);
+  s->update_rng.SetState(r.Get<Rng::State>());
+  s->bank_rng.SetState(r.Get<Rng::State>());
+  if (r.Get<uint32_t>() != s->lanes.size()) r.Fail("lane count");
+  EnvSnapshot snap;
+  for (Lane& l : s->lanes) {
+    l.rng.SetState(r.Get<Rng::State>());
+    l.in_episode = r.Get<uint8_t>() != 0;
+    l.from_bank = r.Get<uint8_t>() != 0;
+    l.start_tried = r.Get<int32_t>();
+    l.ep_return = r.Get<double>();
+    l.ep_length = r.Get<int32_t>();
+    l.ring.LoadFrom(in, source);
+    GetSnapshot(r, &snap);
+    l.env->Restore(snap);
+  }
+  GetBank(r, &s->bank);
+  GetBank(r, &s->student);
+  s->best_success = r.Get<double>();
+  s->best_return = r.Get<double>();
+  s->best_round = r.Get<int32_t>();
+  r.GetVec(&s->best_params, 1ull << 32);
+  r.GetVec(&s->rows, 1 << 20);
+  r.ExpectEnd(kCkptEnd);
+  if (s->best_params.size() != static_cast<size_t>(s->agent->actor().NumParams())) r.Fail("best actor size");
+}
+
+}  // namespace critiq

@@ -1,0 +1,48 @@
+// ReTRy's checkpoint: everything a round boundary needs to continue bit for bit (RunState), in
+// a framed file (binary_io.h) whose payload starts with the run's config.json.
+#pragma once
+
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "collector.h"
+#include "replay_buffer.h"
+#include "retry.h"
+#include "sac.h"
+#include "state_bank.h"
+#include "student.h"
+
+namespace critiq {
+
+struct RunState {
+  int rounds_done = 0;
+  int64_t env_steps = 0, teacher_env_steps = 0, nonfinite_transitions = 0;
+  double elapsed_s = 0.0;     // wall time of earlier processes of this run
+  double train_time_s = 0.0;  // student phases so far
+  bool norm_fitted = false;
+  Normalizer norm;
+  std::unique_ptr<SacAgent> agent;
+  ReplayBuffer buffer;
+  Rng update_rng, bank_rng;
+  std::vector<Lane> lanes;
+  StateBank bank, student;  // D_teacher, D_student
+  double best_success = -1.0, best_return = -std::numeric_limits<double>::infinity();
+  int best_round = 0;
+  std::vector<float> best_params;
+  std::vector<RetryRow> rows;
+};
+
+// out_dir/checkpoint.bin
+std::string CheckpointPath(const std::string& out_dir);
+void WriteCheckpoint(const std::string& path, const RetryConfig& c, const RunState& s, double elapsed_s);
+// Reads and checks the whole file; returns its payload (missing, foreign, truncated, corrupt
+// and other-version files are refused by name).
+std::string ReadCheckpointPayload(const std::string& path);
+// The config at the payload's start (migrated from older versions).
+RetryConfig ConfigFromPayload(const std::string& payload, const std::string& source);
+// Fills a RunState built for the payload's config.
+void LoadState(const std::string& payload, const std::string& source, RunState* s);
+
+}  // namespace critiq

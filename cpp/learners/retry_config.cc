@@ -1,0 +1,110 @@
+// RetryConfig's table, presets, JSON versions and the checks between fields.
+#include "retry_config.h"
+
+#include <stdexcept>
+
+namespace critiq {
+
+const FieldTable<RetryConfig>& RetryFields() {
+  using Config = RetryConfig;
+  static const FieldTable<RetryConfig> kFields = [] {
+    FieldTable<RetryConfig> f = {CRITIQ_RETRY_FIELDS(CRITIQ_FIELD_ENTRY)};
+    for (auto& s : Nest("sac", &RetryConfig::sac, SacFields())) f.push_back(std::move(s));
+    return f;
+  }();
+  return kFields;
+}
+
+const std::vector<Preset<RetryConfig>>& RetryPresets() {
+  static const std::vector<Preset<RetryConfig>> kPresets = {
+      {"coin-small", "Coin Search on a budget of seconds (the tests' setting)",
+       [](RetryConfig& c) {
+         c.task = "coin";
+         c.n_step = 1;
+         c.seed = 1;
+         c.steps = 3000;
+         c.rounds = 3;
+         c.lanes = 3;
+         c.chunk = 20;
+         c.warmup = 500;
+         c.batch = 32;
+         c.buffer = 10000;
+         c.sac.hidden = {16, 16};
+         c.teacher_episodes = 20;
+         c.teacher_rollouts = 10;
+         c.bank_size = 300;
+         c.student_states = 200;
+         c.reset_share = 0.2;
+         c.val_episodes = 6;
+         c.eval_episodes = 10;
+       }},
+      {"pendulum-sb3", "plain one-step SAC on Pendulum as SB3 and RLtools run it (the speed yardstick)",
+       [](RetryConfig& c) {
+         c.task = "pendulum";
+         c.method = RetryMethod::kSac;
+         c.n_step = 1;
+         c.rounds = 1;
+         c.lanes = 1;
+         c.chunk = 1;
+         c.updates_per_step = 1.0;
+         c.normalize = false;
+         c.sac.actor_lr = c.sac.critic_lr = c.sac.alpha_lr = 1e-3f;
+         c.val_episodes = 1;
+         c.eval_episodes = 1;
+       }},
+  };
+  return kPresets;
+}
+
+void ApplyPreset(const std::string& name, RetryConfig* c) {
+  std::string known;
+  for (const auto& p : RetryPresets()) {
+    if (name == p.name) return p.apply(*c);
+    known += (known.empty() ? "" : ", ") + std::string(p.name);
+  }
+  throw std::invalid_argument("unknown preset '" + name + "' (expected " + known + ")");
+}
+
+nlohmann::json ToJson(const RetryConfig& c) { return FieldsToJson(RetryFields(), c, kRetryConfigVersion); }
+
+nlohmann::json MigrateRetryConfig(nlohmann::json j) {
+  if (!j.is_object()) throw std::invalid_argument("config: not a JSON object");
+  if (!j.contains("version")) {
+    // Version 1 held the thread count, and older runs lacked settings added later; they ran
+    // with what the code did before those settings existed.
+    j.erase("threads");
+    if (!j.contains("n_step")) j["n_step"] = 1;
+    if (!j.contains("bank_replace")) j["bank_replace"] = "reservoir";
+    if (!j.contains("bank_sampling")) j["bank_sampling"] = "uniform";
+    if (!j.contains("student_from_initial")) j["student_from_initial"] = false;
+    if (j.contains("sac") && j["sac"].is_object() && !j["sac"].contains("q_max")) j["sac"]["q_max"] = nullptr;
+    j["version"] = kRetryConfigVersion;
+  }
+  if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
+    throw std::invalid_argument("config: version " + j["version"].dump() + " (this build reads " +
+                                std::to_string(kRetryConfigVersion) + " and migrates 1)");
+  }
+  return j;
+}
+
+RetryConfig RetryConfigFromJson(const nlohmann::json& j) {
+  return FieldsFromJson(RetryFields(), MigrateRetryConfig(j), "config");
+}
+
+void Validate(const RetryConfig& c) {
+  CheckFields(RetryFields(), c);
+  Validate(c.sac);
+  const TaskSpec& task = FindTask(c.task);
+  try {
+    task.ResolveOptions(c.options);
+  } catch (const std::runtime_error& e) {
+    throw std::invalid_argument(e.what());
+  }
+  auto fail = [](const std::string& what) { throw std::invalid_argument(what); };
+  if (c.method == RetryMethod::kRetry && !task.has_success) {
+    fail("method retry needs successful teacher episodes, and " + c.task + " has no success condition");
+  }
+  if (c.rounds > c.steps) fail("rounds must be in 1..steps, got " + std::to_string(c.rounds));
+}
+
+}  // namespace critiq

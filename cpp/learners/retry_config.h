@@ -1,0 +1,84 @@
+// ReTRy's and SAC's settings, declared once (settings.h): the struct, the flags of retry_train,
+// config.json (version 2; version 1 files load through MigrateRetryConfig) and validation.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "sac.h"
+#include "settings.h"
+#include "tasks.h"
+
+namespace critiq {
+
+enum class RetryMethod { kSac, kRetry };
+CRITIQ_ENUM_NAMES(RetryMethod, {RetryMethod::kSac, "sac"}, {RetryMethod::kRetry, "retry"});
+enum class BankReplace { kUniform, kReservoir };
+CRITIQ_ENUM_NAMES(BankReplace, {BankReplace::kUniform, "uniform"}, {BankReplace::kReservoir, "reservoir"});
+enum class BankSampling { kUniform, kByLevel };
+CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampling::kByLevel, "by_level"});
+
+// type, name, default, doc, range/choices (the struct's members and the flags, in this order).
+#define CRITIQ_RETRY_FIELDS(X)                                                                     \
+  X(std::string, task, "drawer", "task", OneOf(TaskNames))                                       \
+  X(RetryMethod, method, RetryMethod::kRetry,                                                      \
+    "sac: episodes start at the task's initial states; retry: also from the teacher's bank", Any()) \
+  X(uint64_t, seed, 0, "training seed (networks, episodes, banks)", Any())                        \
+  X(int, options, 0, "number of options (0: the task's default)", In(0, 64))                      \
+  X(int, horizon, 0, "training episode horizon (0: the task's training horizon)", AtLeast(0))     \
+  X(std::string, models_dir, "", "models directory (empty: the default)", Any().Flag("models"))   \
+  /* Budget and schedule. */                                                                       \
+  X(int64_t, steps, 300000, "student env steps (the RL budget; teacher steps not included)", AtLeast(1)) \
+  X(int, rounds, 15,                                                                               \
+    "rounds = evaluation periods (validation, metrics row, teacher phase, checkpoint)", AtLeast(1)) \
+  X(int, lanes, 2, "environments stepping the student side by side (results depend on it)", In(1, 256)) \
+  X(int, chunk, 50, "steps per lane between update phases", AtLeast(1))                           \
+  X(int64_t, warmup, 5000, "first env steps act uniformly at random; no updates before", AtLeast(0)) \
+  X(double, updates_per_step, 1.0, "gradient steps per env step after warm-up", In(0, 1000))       \
+  X(int, batch, 128, "minibatch size", In(1, 1 << 20))                                             \
+  X(int, n_step, 5, "n-step returns (1: plain one-step SAC targets, as SB3)", In(1, 100))          \
+  X(int64_t, buffer, 1000000, "replay capacity (transitions)", AtLeast(1))                         \
+  X(bool, normalize, true, "fit the observation normaliser on the warm-up data, then fix it", Any()) \
+  X(float, norm_min_std, 0.05f, "floor on each fitted observation std", Above(0))                  \
+  /* ReTRy. */                                                                                     \
+  X(int, teacher_episodes, 200, "initial bank: teacher episodes from the task's initial states", AtLeast(0)) \
+  X(int, teacher_rollouts, 300, "per round: teacher rollouts from sampled student states", AtLeast(0)) \
+  X(int64_t, bank_size, 50000, "D_teacher capacity (states)", AtLeast(1))                         \
+  X(BankReplace, bank_replace, BankReplace::kUniform,                                              \
+    "a full bank replaces a uniformly chosen state (uniform) or keeps a reservoir sample", Any())  \
+  X(BankSampling, bank_sampling, BankSampling::kUniform,                                           \
+    "resets and teacher starts draw states uniformly (the paper), or a level (options tried) "     \
+    "uniformly, then a state of it (by_level)", Any())                                             \
+  X(bool, student_from_initial, true,                                                              \
+    "D_student only from episodes started at the task's initial states", Any().Negation("student-from-all")) \
+  X(int64_t, student_states, 50000, "D_student capacity (then uniform replacement)", AtLeast(1))  \
+  X(int, state_stride, 1, "every k-th state of an episode is offered to the banks", AtLeast(1))   \
+  X(double, reset_share, 0.5, "share of student episodes from the task's initial states", In(0, 1)) \
+  X(bool, zero_velocities, true, "bank resets zero the velocities (as the authors did)", Any())   \
+  /* Evaluation. */                                                                                \
+  X(int, val_episodes, 30, "validation episodes per round (picks the best round)", AtLeast(1))    \
+  X(int, eval_episodes, 100, "final test episodes", AtLeast(1))                                   \
+  X(uint64_t, eval_seed, 12345, "test episodes' seed: the same for every run and method", Any())
+
+struct RetryConfig {
+  CRITIQ_RETRY_FIELDS(CRITIQ_DECLARE_FIELD)
+  SacConfig sac;  // networks and update settings (config.json: "sac": {...}; flags as they are)
+};
+
+constexpr int kRetryConfigVersion = 2;  // 2: settings declared once, threads out of the config
+
+const FieldTable<RetryConfig>& RetryFields();
+const std::vector<Preset<RetryConfig>>& RetryPresets();
+// Throws std::invalid_argument naming the preset and the known ones.
+void ApplyPreset(const std::string& name, RetryConfig* c);
+
+nlohmann::json ToJson(const RetryConfig& c);
+// Version 1 (no "version" key: written before settings were declared once) -> the current one.
+nlohmann::json MigrateRetryConfig(nlohmann::json j);
+// Migrates, then reads every setting; throws std::invalid_argument naming what is wrong.
+RetryConfig RetryConfigFromJson(const nlohmann::json& j);
+// Throws std::invalid_argument naming the bad field.
+void Validate(const RetryConfig& c);
+
+}  // namespace critiq

@@ -1,0 +1,36 @@
+// The one rollout loop: evaluation, BC demonstrations, DAgger/CritiQ student rollouts, their
+// teacher queries and ReTRy's teacher phase all step an episode through Rollout.
+#pragma once
+
+#include <vector>
+
+#include "env.h"
+#include "teacher.h"
+
+namespace critiq {
+
+// Steps `env` from its current state to the episode's end: act(env, action) writes each step's
+// action (action_dim floats), after(env, action, result) sees its result. Returns the last result.
+template <typename Act, typename After>
+StepResult Rollout(Env& env, float* action, Act&& act, After&& after) {
+  StepResult sr;
+  while (!env.done()) {
+    act(static_cast<const Env&>(env), action);
+    sr = env.Step(action);
+    after(static_cast<const Env&>(env), static_cast<const float*>(action), sr);
+  }
+  return sr;
+}
+
+// The teacher from the env's current state to the episode's end, keeping every stride-th state
+// before a step (reused storage: no allocation once sized).
+struct TeacherRollout {
+  bool success = false;
+  int steps = 0;
+  std::vector<EnvSnapshot> states;
+  int n_states = 0;
+};
+
+void RunTeacher(Env& env, const Teacher& teacher, int stride, TeacherRollout* out);
+
+}  // namespace critiq

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# A fixed set of short runs (every learner, task and the resume path) for refactors that must
+# not change a number.  scripts/compare_runs.sh run BUILD OUT   runs them with BUILD's binaries;
+# scripts/compare_runs.sh diff A B   compares two such folders: final.json without its wall-time
+# fields, metrics.csv without its time columns, policy.bin byte for byte.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ "${1:-}" = diff ]; then exec python3 python/analysis/compare_runs.py "$2" "$3"; fi
+[ "${1:-}" = run ] || { echo "usage: $0 run BUILD OUT | diff A B" >&2; exit 2; }
+b=$2 out=$3
+mkdir -p "$out"
+q="--quiet --overwrite"
+small_imit="--demos 3 --iterations 2 --rollouts 3 --bc-steps 100 --train-steps 50 --disc-steps 50 --val-episodes 4 --eval-episodes 5"
+small_rl="--steps 2000 --rounds 2 --warmup 500 --teacher-episodes 4 --teacher-rollouts 6 --val-episodes 4 --eval-episodes 5"
+for m in bc dagger critiq; do
+  "$b/critiq_train" --task coin --method $m --seed 1 --out "$out/coin__$m" $q
+done
+"$b/critiq_train" --task coin --method critiq --query state --seed 2 --out "$out/coin__critiq-state" $q
+"$b/critiq_train" --task drawer --method critiq $small_imit --out "$out/drawer__critiq" $q
+"$b/critiq_train" --task nav --method dagger --beta 0.3 $small_imit --out "$out/nav__dagger" $q
+"$b/critiq_train" --task push --method bc --demos 3 --bc-steps 100 --val-episodes 4 --eval-episodes 5 --out "$out/push__bc" $q
+"$b/retry_train" --task coin --method retry --steps 6000 --rounds 3 --warmup 500 --bank-sampling by_level --out "$out/coin__retry" $q
+"$b/retry_train" --task drawer --method retry $small_rl --threads 2 --out "$out/drawer__retry" $q
+"$b/retry_train" --task push --method sac --n-step 1 --bank-replace reservoir $small_rl --out "$out/push__sac" $q
+"$b/retry_train" --task nav --method retry $small_rl --student-from-all --out "$out/nav__retry" $q
+"$b/retry_train" --task pendulum --method sac --steps 3000 --rounds 3 --warmup 1000 --eval-episodes 5 --out "$out/pendulum__sac" $q
+"$b/retry_train" --task coin --method retry --steps 6000 --rounds 3 --warmup 500 --checkpoint-every-s 0 \
+  --stop-after-checkpoints 1 --out "$out/coin__retry-resumed" $q >/dev/null
+"$b/retry_train" --resume "$out/coin__retry-resumed" --quiet >/dev/null
+for t in drawer push nav; do
+  "$b/evaluate" --task $t --policy teacher --episodes 5 --seed 3 --out "$out/${t}__teacher" $q >/dev/null
+done
+"$b/evaluate" --task drawer --policy teacher --episodes 5 --perturb drawer_friction=1.5,obs_noise=0.01 \
+  --random-start-steps 10 --out "$out/drawer__teacher-perturbed" $q >/dev/null
+"$b/evaluate" --policy "$out/coin__critiq/policy.bin" --episodes 20 --out "$out/coin__critiq-eval" $q >/dev/null
+echo "compare_runs: wrote $(ls "$out" | wc -l) run folders to $out"
