@@ -4,7 +4,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 scripts/build.sh
-(cd build && ctest --output-on-failure -j "$(nproc)" "$@")
+# Label "experiment": single-seed learning checks that depend on the CPU (ctest -L experiment).
+(cd build && ctest --output-on-failure -j "$(nproc)" -LE experiment "$@")
 # pytest exits 5 when it collects no tests; that is not a failure.
 set +e
 python3 -m pytest -q python/tests

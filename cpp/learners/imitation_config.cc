@@ -24,14 +24,7 @@ const std::vector<Preset<ImitationConfig>>& ImitationPresets() {
   return kPresets;
 }
 
-void ApplyPreset(const std::string& name, ImitationConfig* c) {
-  std::string known;
-  for (const auto& p : ImitationPresets()) {
-    if (name == p.name) return p.apply(*c);
-    known += (known.empty() ? "" : ", ") + std::string(p.name);
-  }
-  throw std::invalid_argument("unknown preset '" + name + "' (expected " + known + ")");
-}
+void ApplyPreset(const std::string& name, ImitationConfig* c) { ApplyNamedPreset(ImitationPresets(), name, c); }
 
 nlohmann::json ToJson(const ImitationConfig& c) {
   return FieldsToJson(ImitationFields(), c, kImitationConfigVersion);

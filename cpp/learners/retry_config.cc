@@ -56,14 +56,7 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
   return kPresets;
 }
 
-void ApplyPreset(const std::string& name, RetryConfig* c) {
-  std::string known;
-  for (const auto& p : RetryPresets()) {
-    if (name == p.name) return p.apply(*c);
-    known += (known.empty() ? "" : ", ") + std::string(p.name);
-  }
-  throw std::invalid_argument("unknown preset '" + name + "' (expected " + known + ")");
-}
+void ApplyPreset(const std::string& name, RetryConfig* c) { ApplyNamedPreset(RetryPresets(), name, c); }
 
 nlohmann::json ToJson(const RetryConfig& c) { return FieldsToJson(RetryFields(), c, kRetryConfigVersion); }
 

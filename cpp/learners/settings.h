@@ -391,4 +391,15 @@ struct Preset {
   void (*apply)(C&);
 };
 
+// Applies the preset called `name`; throws std::invalid_argument naming it and the known ones.
+template <typename C>
+void ApplyNamedPreset(const std::vector<Preset<C>>& presets, const std::string& name, C* c) {
+  std::string known;
+  for (const auto& p : presets) {
+    if (name == p.name) return p.apply(*c);
+    known += (known.empty() ? "" : ", ") + std::string(p.name);
+  }
+  throw std::invalid_argument("unknown preset '" + name + "' (expected " + known + ")");
+}
+
 }  // namespace critiq

@@ -16,6 +16,10 @@ add_test(NAME bench_mlp_smoke COMMAND bench_mlp --seconds 0.05)
 set_tests_properties(bench_mlp_smoke PROPERTIES TIMEOUT 60)
 critiq_test(imitation_test)
 critiq_test(cli_test)
+# Settings tables, the binary file formats, the discriminator and the critical-state test.
+critiq_test(settings_test)
+critiq_test(binary_io_test)
+critiq_test(discriminator_test)
 target_compile_definitions(cli_test PRIVATE CRITIQ_BUILD_DIR="${CMAKE_BINARY_DIR}")
 add_dependencies(cli_test evaluate critiq_train bench_sim retry_train)
 
@@ -25,9 +29,11 @@ critiq_test(state_bank_test)
 foreach(name sac_test retry_test)
   add_executable(${name} ${name}.cc)
   target_link_libraries(${name} PRIVATE critiq_learners GTest::gtest_main)
-  gtest_discover_tests(${name} TEST_FILTER "-*Slow*" DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300)
+  gtest_discover_tests(${name} TEST_FILTER "-*Slow*:*Experiment*" DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300)
   gtest_discover_tests(${name} TEST_FILTER "*Slow*" DISCOVERY_TIMEOUT 30
                        PROPERTIES TIMEOUT 1200 LABELS slow)
+  gtest_discover_tests(${name} TEST_FILTER "*Experiment*" DISCOVERY_TIMEOUT 30
+                       PROPERTIES TIMEOUT 1200 LABELS experiment)
 endforeach()
 add_test(NAME bench_sac_smoke COMMAND bench_sac --steps 300 --seconds 0.05)
 set_tests_properties(bench_sac_smoke PROPERTIES TIMEOUT 60)

@@ -341,7 +341,10 @@ TEST(RetrySlow, RetryLearnsToSearchCoinBoxes) {
 // With five boxes the last level (four boxes tried) is a sliver of the bank; drawing the level
 // first lets the student learn it (README: with uniform draws seed 0 never finds the fifth box
 // in 150k steps, and seed 1 needs 120k steps instead of 70k).
-TEST(RetrySlow, SamplingByLevelLearnsToSearchAllFiveCoinBoxes) {
+// A single-seed learning check whose outcome depends on the CPU's rounding (0.83, exploration 4
+// on some machines, before and after the settings redesign alike): label "experiment", run by
+// `ctest -L experiment`, not by scripts/test.sh, until a statistic over seeds replaces it.
+TEST(RetryExperiment, SamplingByLevelLearnsToSearchAllFiveCoinBoxes) {
   RetryConfig c = CoinLearning("retry", 1);
   c.options = 5;
   c.steps = 100000;
