@@ -43,17 +43,11 @@ class ConfigFlags {
     for (const Field<C>& f : fields) {
       std::string help = f.doc;
       if (!f.choices.empty()) help += " {" + f.choices + "}";
-      CLI::Option* o;
-      if (f.is_bool) {
-        bools_.push_back(false);
-        o = app.add_flag(f.flag() + ",!" + f.negation(), bools_.back(),
-                         help + " (default " + f.show(defaults) + ")");
-      } else {
-        texts_.emplace_back();
-        o = app.add_option(f.flag(), texts_.back(), help + " (default " + f.show(defaults) + ")");
-      }
-      if (f.spec.hidden) o->group("");
-      options_.push_back(o);
+      help += " (default " + f.show(defaults) + ")";
+      Slot& slot = slots_.emplace_back();  // deque: stable addresses for CLI11
+      slot.option = f.is_bool ? app.add_flag(f.flag() + ",!" + f.negation(), slot.on, help)
+                              : app.add_option(f.flag(), slot.text, help);
+      if (f.spec.hidden) slot.option->group("");
     }
     std::string names;
     for (const auto& p : presets) names += std::string(names.empty() ? "" : "; ") + p.name + ": " + p.doc;
@@ -62,30 +56,39 @@ class ConfigFlags {
 
   C Build() const {
     C c;
-    if (!preset_.empty()) ApplyPreset(preset_, &c);
-    size_t b = 0, t = 0;
+    if (!preset_.empty()) ApplyNamedPreset(presets_, preset_, &c);
     for (size_t i = 0; i < fields_.size(); ++i) {
-      const Field<C>& f = fields_[i];
-      const bool given = options_[i]->count() > 0;
-      if (f.is_bool) {
-        if (given) f.set_bool(c, bools_[b]);
-        ++b;
+      const Slot& slot = slots_[i];
+      if (slot.option->count() == 0) continue;
+      if (fields_[i].is_bool) {
+        fields_[i].set_bool(c, slot.on);
       } else {
-        if (given) f.parse(c, texts_[t], f.flag());
-        ++t;
+        fields_[i].parse(c, slot.text, fields_[i].flag());
       }
     }
     return c;
   }
 
  private:
+  struct Slot {
+    CLI::Option* option = nullptr;
+    std::string text;  // options
+    bool on = false;   // flags
+  };
   const FieldTable<C>& fields_;
   const std::vector<Preset<C>>& presets_;
-  std::deque<std::string> texts_;  // deque: stable addresses for CLI11
-  std::deque<bool> bools_;
-  std::vector<CLI::Option*> options_;
+  std::deque<Slot> slots_;
   std::string preset_;
 };
+
+// A new run needs --out, and --task and --method unless a --preset names them.
+inline void RequireRunFlags(const CLI::App& app, const std::string& alternative) {
+  for (const char* f : {"--task", "--method", "--out"}) {
+    if (app.count(f) == 0 && (std::string(f) == "--out" || app.count("--preset") == 0)) {
+      throw std::runtime_error(std::string(f) + " is required" + alternative);
+    }
+  }
+}
 
 // The execution flags: --threads, --quiet, and with `checkpoints` those of the checkpoint.
 inline void AddRunFlags(CLI::App& app, RunOptions* run, bool* quiet, bool checkpoints) {

@@ -19,11 +19,7 @@ int main(int argc, char** argv) {
 
   return RunMain(app, argc, argv, [&]() {
     run.progress = !quiet;
-    for (const char* f : {"--task", "--method", "--out"}) {
-      if (app.count(f) == 0 && (std::string(f) == "--out" || app.count("--preset") == 0)) {
-        throw std::runtime_error(std::string(f) + " is required");
-      }
-    }
+    RequireRunFlags(app, "");
     const ImitationConfig c = flags.Build();
     Validate(c);
     PrepareOutDir(out, {"config.json", "metrics.csv", "final.json", "policy.bin"}, overwrite);

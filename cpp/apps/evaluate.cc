@@ -137,16 +137,11 @@ int main(int argc, char** argv) {
     };
     const EvalResult r = Evaluate(*env, noisy ? *noisy : *policy, opt);
 
-    nlohmann::json j;
-    j["task"] = task;
-    j["policy"] = policy_name;
-    j["seed"] = seed;
-    j["options"] = env->num_options();
+    nlohmann::json j = FinalJson(task, policy_name, seed, std::nullopt, env->num_options(), r);
     j["horizon"] = horizon > 0 ? horizon : env->eval_horizon();
     j["random_start_steps"] = random_start;
     j["perturb"] = nlohmann::json::object();
     for (const auto& [key, value] : perturbation.Changed()) j["perturb"][key] = value;
-    j.update(EvalToJson(r));
     std::printf("%s %s seed=%llu episodes=%d success=%.3f return=%.2f length=%.1f "
                 "exploration=%d diverged=%d steps/s=%.0f%s%s\n",
                 task.c_str(), policy_name.c_str(), static_cast<unsigned long long>(seed),

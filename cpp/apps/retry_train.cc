@@ -37,11 +37,7 @@ int main(int argc, char** argv) {
       run.resume = true;  // a missing, truncated or foreign checkpoint fails by name
     } else {
       if (run.extend_rounds > 0) throw std::runtime_error("--extend-rounds needs --resume DIR");
-      for (const char* f : {"--task", "--method", "--out"}) {
-        if (app.count(f) == 0 && (std::string(f) == "--out" || app.count("--preset") == 0)) {
-          throw std::runtime_error(std::string(f) + " is required (or --resume DIR)");
-        }
-      }
+      RequireRunFlags(app, " (or --resume DIR)");
       c = flags.Build();
       Validate(c);
       Validate(run);

@@ -9,10 +9,10 @@ namespace critiq {
 namespace {
 
 void StartEpisode(Lane& l, const CollectContext& cx) {
-  const bool from_bank = cx.bank && !cx.bank->items.empty() && l.rng.Uniform() >= cx.reset_share;
+  const bool from_bank = cx.bank && !cx.bank->items.empty() && l.rng.Uniform() >= cx.c->reset_share;
   if (from_bank) {
-    l.env->Restore(cx.bank->Sample(l.rng, cx.by_level));
-    if (cx.zero_velocities) l.env->ZeroVelocities();
+    l.env->Restore(cx.bank->Sample(l.rng, cx.c->bank_sampling == BankSampling::kByLevel));
+    if (cx.c->zero_velocities) l.env->ZeroVelocities();
   } else {
     l.env->Reset(l.rng.Next());
   }
@@ -50,8 +50,7 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
   for (int t = 0; t < steps; ++t) {
     if (!l.in_episode) StartEpisode(l, cx);
     env.StudentObservation(&l.sobs);
-    if (cx.keep_states && l.ep_length % cx.state_stride == 0 &&
-        !(l.from_bank && cx.student_from_initial)) {
+    if (cx.bank && l.ep_length % cx.c->state_stride == 0 && !(l.from_bank && cx.c->student_from_initial)) {
       if (l.n_visited == static_cast<int>(l.visited.size())) l.visited.emplace_back();
       env.Save(&l.visited[l.n_visited++]);
     }
@@ -60,7 +59,7 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
       for (int i = 0; i < na; ++i) a[i] = static_cast<float>(l.rng.Uniform(-1.0, 1.0));
     } else {
       cx.norm->Apply(l.sobs.x.data(), l.x.data());
-      ActTanhGaussian(*cx.actor, l.x.data(), false, cx.log_std_min, cx.log_std_max, l.rng, &l.ws,
+      ActTanhGaussian(*cx.actor, l.x.data(), false, cx.c->sac.log_std_min, cx.c->sac.log_std_max, l.rng, &l.ws,
                       l.head.data(), a);
     }
     const StepResult sr = env.Step(a);

@@ -10,6 +10,7 @@
 #include "env.h"
 #include "mlp.h"
 #include "replay_buffer.h"
+#include "retry_config.h"
 #include "rng.h"
 #include "state_bank.h"
 #include "student.h"
@@ -49,17 +50,12 @@ struct Lane {
 
 // What the lanes read during a chunk (nothing writes it while they run).
 struct CollectContext {
+  const RetryConfig* c = nullptr;
   const Mlp* actor = nullptr;       // the policy as of the chunk's start
   const Normalizer* norm = nullptr;
-  const StateBank* bank = nullptr;  // D_teacher; null: every episode from the initial states
-  bool by_level = false;            // bank draws: a level uniformly, then a state of it
-  double reset_share = 0.5;         // share of episodes from the task's initial states
-  bool zero_velocities = true;      // bank resets zero the velocities
-  float log_std_min = -20.f, log_std_max = 2.f;
+  const StateBank* bank = nullptr;  // ReTRy's D_teacher: episodes may start from it, and
+                                    // visited states are offered to D_student; null for SAC
   bool random = false;              // warm-up: uniform actions
-  bool keep_states = false;         // offer visited states to D_student
-  int state_stride = 1;             // every k-th state of an episode
-  bool student_from_initial = true; // only from episodes started at the initial states
 };
 
 // Steps the lane `steps` times, starting episodes as needed.

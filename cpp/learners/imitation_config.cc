@@ -42,11 +42,7 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
 
 void Validate(const ImitationConfig& c) {
   CheckFields(ImitationFields(), c);
-  try {
-    FindTask(c.task).ResolveOptions(c.options);
-  } catch (const std::runtime_error& e) {
-    throw std::invalid_argument(e.what());
-  }
+  FindTask(c.task).ResolveOptions(c.options);
 }
 
 }  // namespace critiq

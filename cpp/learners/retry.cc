@@ -134,7 +134,7 @@ class RetryRun {
  public:
   RetryRun(const RetryConfig& c, const std::string& out_dir, const RunOptions& run)
       : c_(c), out_dir_(out_dir), run_(run), retry_(c.method == RetryMethod::kRetry),
-        by_level_(c.bank_sampling == BankSampling::kByLevel), pool_(run.threads) {
+        pool_(run.threads) {
     EnvOptions eo;
     eo.options = c.options;
     eo.horizon = c.horizon;
@@ -254,7 +254,7 @@ class RetryRun {
   // the best round's actor.
   void ValidationPhase(RetryRow* row) {
     const auto t0 = Clock::now();
-    const StudentNet current = Student(s_.agent->actor().GetParams());
+    const StudentNet current = Student(nullptr);
     std::vector<EvalResult> groups(kEvalGroups);
     pool_.Run(kEvalGroups, [&](int g, int slot) {
       EvalOptions eo;
@@ -287,7 +287,8 @@ class RetryRun {
     if (!retry_ || row->round == c_.rounds || s_.student.items.empty() || c_.teacher_rollouts == 0) return;
     const auto t0 = Clock::now();
     std::vector<const EnvSnapshot*> starts(c_.teacher_rollouts);
-    for (auto& p : starts) p = &s_.student.Sample(s_.bank_rng, by_level_);
+    const bool by_level = c_.bank_sampling == BankSampling::kByLevel;
+    for (auto& p : starts) p = &s_.student.Sample(s_.bank_rng, by_level);
     std::vector<TeacherRollout> ro(c_.teacher_rollouts);
     pool_.Run(c_.teacher_rollouts, [&](int i, int slot) {
       Env& e = *slot_env_[slot];
@@ -374,7 +375,7 @@ class RetryRun {
   RetryResult Finish() {
     RetryResult res;
     res.config = c_;
-    res.student = Student(s_.best_params);
+    res.student = Student(&s_.best_params);
     {
       MlpStudentPolicy policy(res.student);
       EvalOptions test;
@@ -414,18 +415,11 @@ class RetryRun {
  private:
   CollectContext Context(bool random) const {
     CollectContext cx;
+    cx.c = &c_;
     cx.actor = &rollout_actor_;
     cx.norm = &s_.norm;
     cx.bank = retry_ ? &s_.bank : nullptr;
-    cx.by_level = by_level_;
-    cx.reset_share = c_.reset_share;
-    cx.zero_velocities = c_.zero_velocities;
-    cx.log_std_min = c_.sac.log_std_min;
-    cx.log_std_max = c_.sac.log_std_max;
     cx.random = random;
-    cx.keep_states = retry_;
-    cx.state_stride = c_.state_stride;
-    cx.student_from_initial = c_.student_from_initial;
     return cx;
   }
 
@@ -506,14 +500,15 @@ class RetryRun {
     return ok;
   }
 
-  StudentNet Student(const std::vector<float>& params) const {
+  // The student with the actor's current weights, or with `params` (the best round's).
+  StudentNet Student(const std::vector<float>* params) const {
     StudentNet s;
     s.task = c_.task;
     s.num_options = num_options_;
     s.head = PolicyHead::kTanhGaussian;
     s.norm = s_.norm;
     s.net = WeightsOnly(s_.agent->actor());
-    s.net.SetParams(params);
+    if (params) s.net.SetParams(*params);
     return s;
   }
 
@@ -534,7 +529,7 @@ class RetryRun {
   const RetryConfig c_;
   const std::string out_dir_;
   const RunOptions run_;
-  const bool retry_, by_level_;
+  const bool retry_;
   const Clock::time_point t_start_ = Clock::now();
   WorkerPool pool_;
   std::vector<std::unique_ptr<Env>> slot_env_;

@@ -88,11 +88,7 @@ void Validate(const RetryConfig& c) {
   CheckFields(RetryFields(), c);
   Validate(c.sac);
   const TaskSpec& task = FindTask(c.task);
-  try {
-    task.ResolveOptions(c.options);
-  } catch (const std::runtime_error& e) {
-    throw std::invalid_argument(e.what());
-  }
+  task.ResolveOptions(c.options);
   auto fail = [](const std::string& what) { throw std::invalid_argument(what); };
   if (c.method == RetryMethod::kRetry && !task.has_success) {
     fail("method retry needs successful teacher episodes, and " + c.task + " has no success condition");

@@ -43,7 +43,7 @@ nlohmann::json FinalJson(const std::string& task, const std::string& policy, uin
   j["task"] = task;
   j["policy"] = policy;
   j["seed"] = seed;
-  if (eval_seed) j["eval_seed"] = *eval_seed;  // training runs: the test seed beside the training one
+  if (eval_seed) j["eval_seed"] = *eval_seed;
   j["options"] = options;
   j.update(EvalToJson(test));
   return j;

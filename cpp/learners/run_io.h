@@ -33,7 +33,9 @@ void Validate(const RunOptions& run);
 void WriteFileAtomic(const std::string& path, const std::string& text);
 void WriteJsonAtomic(const std::string& path, const nlohmann::json& j);
 
-// The fields of final.json every binary writes: what ran, where, and its test evaluation.
+// The fields of final.json every binary writes: what ran and its test evaluation. Training runs
+// give eval_seed (the test seed beside the training seed); evaluate, whose seed is the test
+// seed, gives none.
 struct EvalResult;
 nlohmann::json FinalJson(const std::string& task, const std::string& policy, uint64_t seed,
                          std::optional<uint64_t> eval_seed, int options,

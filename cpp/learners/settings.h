@@ -6,13 +6,13 @@
 // whose strings live in their EnumNames table only.
 #pragma once
 
-#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <functional>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -78,6 +78,13 @@ std::string RangeText(const Spec& s) {
 }
 
 template <typename T>
+std::string ShowNumber(T v) {
+  if (std::is_floating_point<T>::value) return Num(static_cast<double>(v));
+  return std::is_unsigned<T>::value ? std::to_string(static_cast<uint64_t>(v))
+                                    : std::to_string(static_cast<long long>(v));
+}
+
+template <typename T>
 void CheckNumber(T v, const Spec& s, const std::string& name) {
   const double d = static_cast<double>(v);
   bool ok = !std::isnan(d) && (s.lo_open ? d > s.lo : d >= s.lo) && (s.hi_open ? d < s.hi : d <= s.hi);
@@ -86,9 +93,7 @@ void CheckNumber(T v, const Spec& s, const std::string& name) {
   std::string range = RangeText<T>(s);
   if (range.empty()) range = s.allow_inf ? "must be a number (or +inf)" : "must be finite";
   else if (std::is_floating_point<T>::value && !s.allow_inf) range += " and finite";
-  std::string got = std::is_integral<T>::value ? std::to_string(static_cast<long long>(v)) : Num(d);
-  if (std::is_same<T, uint64_t>::value) got = std::to_string(static_cast<uint64_t>(v));
-  throw std::invalid_argument(name + " " + range + ", got " + got);
+  throw std::invalid_argument(name + " " + range + ", got " + ShowNumber(v));
 }
 
 template <typename E, typename = void>
@@ -126,15 +131,12 @@ struct Codec<T, std::enable_if_t<std::is_arithmetic<T>::value && !std::is_same<T
       throw std::invalid_argument(flag + ": '" + text + "' is not " + kind);
     }
   }
-  static std::string Show(T v) {
-    if (std::is_integral<T>::value) return std::is_unsigned<T>::value ? std::to_string(static_cast<uint64_t>(v)) : std::to_string(static_cast<long long>(v));
-    return Num(static_cast<double>(v));
-  }
+  static std::string Show(T v) { return ShowNumber(v); }
   static nlohmann::json ToJson(T v) {
     if (std::is_floating_point<T>::value && std::isinf(static_cast<double>(v))) return nullptr;
     return v;
   }
-  static T FromJson(const nlohmann::json& j) {
+  static T FromJson(const nlohmann::json& j, const std::string&) {
     if (std::is_floating_point<T>::value && j.is_null()) return std::numeric_limits<T>::infinity();
     if (std::is_integral<T>::value && !j.is_number_integer()) throw std::invalid_argument("not an integer");
     if (!j.is_number()) throw std::invalid_argument("not a number");
@@ -152,7 +154,7 @@ struct Codec<bool> {
   }
   static std::string Show(bool v) { return v ? "on" : "off"; }
   static nlohmann::json ToJson(bool v) { return v; }
-  static bool FromJson(const nlohmann::json& j) {
+  static bool FromJson(const nlohmann::json& j, const std::string&) {
     if (!j.is_boolean()) throw std::invalid_argument("not true or false");
     return j.get<bool>();
   }
@@ -164,7 +166,7 @@ struct Codec<std::string> {
   static std::string Parse(const std::string& text, const std::string&) { return text; }
   static std::string Show(const std::string& v) { return v.empty() ? "\"\"" : v; }
   static nlohmann::json ToJson(const std::string& v) { return v; }
-  static std::string FromJson(const nlohmann::json& j) {
+  static std::string FromJson(const nlohmann::json& j, const std::string&) {
     if (!j.is_string()) throw std::invalid_argument("not a string");
     return j.get<std::string>();
   }
@@ -184,9 +186,9 @@ struct Codec<E, std::enable_if_t<IsNamedEnum<E>::value>> {
   static E Parse(const std::string& text, const std::string& what) { return ParseEnum<E>(text, what); }
   static std::string Show(E v) { return NameOf(v); }
   static nlohmann::json ToJson(E v) { return NameOf(v); }
-  static E FromJson(const nlohmann::json& j) {
+  static E FromJson(const nlohmann::json& j, const std::string& what) {
     if (!j.is_string()) throw std::invalid_argument("not a string");
-    return ParseEnum<E>(j.get<std::string>(), "value");
+    return ParseEnum<E>(j.get<std::string>(), what);
   }
   static void Check(E, const Spec&, const std::string&) {}
 };
@@ -215,10 +217,10 @@ struct Codec<std::vector<T>> {
     for (const T& x : v) j.push_back(Codec<T>::ToJson(x));
     return j;
   }
-  static std::vector<T> FromJson(const nlohmann::json& j) {
+  static std::vector<T> FromJson(const nlohmann::json& j, const std::string& what) {
     if (!j.is_array()) throw std::invalid_argument("not a list");
     std::vector<T> v;
-    for (const auto& x : j) v.push_back(Codec<T>::FromJson(x));
+    for (const auto& x : j) v.push_back(Codec<T>::FromJson(x, what));
     return v;
   }
   static void Check(const std::vector<T>& v, const Spec& s, const std::string& name) {
@@ -275,15 +277,7 @@ Field<C> MakeField(const char* name, T C::*member, const char* doc, Spec spec) {
   };
   f.show = [member](const C& c) { return Codec::Show(c.*member); };
   f.to_json = [member](const C& c) { return Codec::ToJson(c.*member); };
-  f.from_json = [member, n](C& c, const nlohmann::json& j) {
-    if constexpr (settings_detail::IsNamedEnum<T>::value) {
-      if (j.is_string()) {
-        c.*member = ParseEnum<T>(j.get<std::string>(), n);
-        return;
-      }
-    }
-    c.*member = Codec::FromJson(j);
-  };
+  f.from_json = [member, n](C& c, const nlohmann::json& j) { c.*member = Codec::FromJson(j, n); };
   const Spec s = f.spec;
   f.check = [member, s, n](const C& c) { Codec::Check(c.*member, s, n); };
   return f;
@@ -337,41 +331,30 @@ C FieldsFromJson(const FieldTable<C>& fields, const nlohmann::json& j, const std
   auto fail = [&](const std::string& problem) { throw std::invalid_argument(what + ": " + problem); };
   if (!j.is_object()) fail("not a JSON object");
   C c;
-  size_t known = j.contains("version") ? 1 : 0;
-  std::vector<std::string> groups;
+  std::set<std::string> keys = {"version"}, groups;  // keys: "name" or "group.name"
   for (const Field<C>& f : fields) {
     const nlohmann::json* obj = &j;
     if (!f.group.empty()) {
       if (!j.contains(f.group) || !j.at(f.group).is_object()) fail("missing object '" + f.group + "'");
       obj = &j.at(f.group);
-      if (std::find(groups.begin(), groups.end(), f.group) == groups.end()) groups.push_back(f.group);
+      groups.insert(f.group);
     }
     const std::string key = (f.group.empty() ? "" : f.group + ".") + f.name;
+    keys.insert(key);
     if (!obj->contains(f.name)) fail("missing setting '" + key + "'");
     try {
       f.from_json(c, obj->at(f.name));
     } catch (const std::exception& e) {
       fail("setting '" + key + "': " + e.what());
     }
-    if (f.group.empty()) ++known;
   }
-  known += groups.size();
-  if (known != j.size()) {
-    for (const auto& item : j.items()) {
-      bool found = item.key() == "version" || std::find(groups.begin(), groups.end(), item.key()) != groups.end();
-      for (const Field<C>& f : fields) found = found || (f.group.empty() && f.name == item.key());
-      if (!found) fail("unknown setting '" + item.key() + "'");
-    }
-  }
-  for (const std::string& g : groups) {
-    size_t n = 0;
-    for (const Field<C>& f : fields) n += f.group == g ? 1 : 0;
-    if (j.at(g).size() != n) {
-      for (const auto& item : j.at(g).items()) {
-        bool found = false;
-        for (const Field<C>& f : fields) found = found || (f.group == g && f.name == item.key());
-        if (!found) fail("unknown setting '" + g + "." + item.key() + "'");
+  for (const auto& item : j.items()) {
+    if (groups.count(item.key())) {
+      for (const auto& sub : item.value().items()) {
+        if (!keys.count(item.key() + "." + sub.key())) fail("unknown setting '" + item.key() + "." + sub.key() + "'");
       }
+    } else if (!keys.count(item.key())) {
+      fail("unknown setting '" + item.key() + "'");
     }
   }
   return c;

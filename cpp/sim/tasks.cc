@@ -47,7 +47,11 @@ const std::vector<TaskSpec>& Tasks() {
 }
 
 int TaskSpec::ResolveOptions(int requested) const {
-  return CheckOptions(name.c_str(), requested, default_options, min_options, max_options);
+  try {
+    return CheckOptions(name.c_str(), requested, default_options, min_options, max_options);
+  } catch (const std::runtime_error& e) {
+    throw std::invalid_argument(e.what());  // a config's value, refused before anything is built
+  }
 }
 
 const TaskSpec& FindTask(const std::string& name) {

@@ -25,7 +25,8 @@ struct TaskSpec {
   std::function<std::unique_ptr<Teacher>(int num_options)> make_teacher;
 
   // The option count a run uses (0 = the default), without building the task; throws
-  // "<task>: number of options must be in a..b, got n".
+  // std::invalid_argument "<task>: number of options must be in a..b, got n" (the task's
+  // constructor throws the same text as std::runtime_error).
   int ResolveOptions(int requested) const;
 };
 

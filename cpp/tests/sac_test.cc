@@ -404,19 +404,13 @@ TEST(NStepRingTest, SaveAndLoadKeepOpenEntries) {
 
 RetryConfig PendulumConfig(uint64_t seed) {
   RetryConfig c;
-  c.n_step = 1;
-  c.task = "pendulum";
-  c.method = RetryMethod::kSac;
+  ApplyPreset("pendulum-sb3", &c);  // one-step SAC, lr 1e-3, no normaliser, one lane
   c.seed = seed;
   c.steps = 20000;
   c.rounds = 10;
-  c.lanes = 1;
-  c.chunk = 1;
   c.warmup = 100;
   c.batch = 256;
-  c.normalize = false;
   c.sac.hidden = {64, 64};
-  c.sac.actor_lr = c.sac.critic_lr = c.sac.alpha_lr = 1e-3f;
   c.val_episodes = 50;  // 10 can miss the starts a policy cannot swing up from
   c.eval_episodes = 100;
   return c;

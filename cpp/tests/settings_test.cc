@@ -111,7 +111,7 @@ TEST(SettingsTest, PresetsApplyAndUnknownOnesAreNamed) {
 TEST(SettingsTest, OptionCountsResolveWithoutBuildingATask) {
   EXPECT_EQ(FindTask("nav").ResolveOptions(0), 4);
   EXPECT_EQ(FindTask("drawer").ResolveOptions(5), 5);
-  EXPECT_THROW(FindTask("drawer").ResolveOptions(6), std::runtime_error);
+  EXPECT_THROW(FindTask("drawer").ResolveOptions(6), std::invalid_argument);
   EXPECT_EQ(FindTask("pendulum").ResolveOptions(0), 0);
   EXPECT_FALSE(FindTask("pendulum").has_success);
   for (const TaskSpec& t : Tasks()) EXPECT_GE(t.eval_horizon, t.train_horizon) << t.name;
