@@ -20,3 +20,7 @@ add_library(critiq_learners STATIC
 )
 target_include_directories(critiq_learners PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(critiq_learners PUBLIC critiq_sim nlohmann_json::nlohmann_json Threads::Threads)
+# build/evaluate's job (policies by name, traces, frames): its own library, so that only what
+# renders links OSMesa.
+add_library(critiq_evaluate STATIC evaluate_job.cc)
+target_link_libraries(critiq_evaluate PUBLIC critiq_learners critiq_render)

@@ -1,6 +1,9 @@
 // What evaluation and rollouts call: a policy reads the one view it is allowed to see.
 #pragma once
 
+#include <utility>
+#include <vector>
+
 #include "env.h"
 #include "rng.h"
 #include "teacher.h"
@@ -61,6 +64,34 @@ class ZeroPolicy : public StudentPolicy {
 
  private:
   int n_;
+};
+
+// The realizable ceiling: the teacher told only what the student knows. It reads the student
+// observation (features and tried flags) and hands the teacher, as the goal, the first option
+// not yet tried in a fixed order (the last one once all are tried). Both views share their
+// features (env.h), so the teacher sees exactly the student's state.
+class SearcherPolicy : public StudentPolicy {
+ public:
+  SearcherPolicy(const Teacher& teacher, std::vector<int> order) : teacher_(teacher), order_(std::move(order)) {}
+  void ActStudent(const StudentObs& obs, Rng&, float* action) override {
+    const int n = static_cast<int>(order_.size());
+    const int f = static_cast<int>(obs.x.size()) - n;
+    int goal = order_.back();
+    for (int o : order_) {
+      if (obs.x[f + o] < 0.5f) {
+        goal = o;
+        break;
+      }
+    }
+    teacher_obs_.x = obs.x;
+    for (int i = 0; i < n; ++i) teacher_obs_.x[f + i] = i == goal ? 1.0f : 0.0f;
+    teacher_.Act(teacher_obs_, action);
+  }
+
+ private:
+  const Teacher& teacher_;
+  std::vector<int> order_;
+  TeacherObs teacher_obs_;
 };
 
 }  // namespace critiq

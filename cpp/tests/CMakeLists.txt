@@ -20,6 +20,15 @@ critiq_test(cli_test)
 critiq_test(settings_test)
 critiq_test(binary_io_test)
 critiq_test(discriminator_test)
+# One test file per library source: the run folder, metrics table, worker pool, rollouts, lanes,
+# and evaluate's job (policies by name, the searcher ceiling, traces).
+critiq_test(run_io_test)
+critiq_test(metrics_test)
+critiq_test(worker_pool_test)
+critiq_test(rollout_test)
+critiq_test(collector_test)
+critiq_test(evaluate_job_test)
+target_link_libraries(evaluate_job_test PRIVATE critiq_evaluate)
 target_compile_definitions(cli_test PRIVATE CRITIQ_BUILD_DIR="${CMAKE_BINARY_DIR}")
 add_dependencies(cli_test evaluate critiq_train bench_sim retry_train)
 
