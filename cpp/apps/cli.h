@@ -81,6 +81,12 @@ class ConfigFlags {
   std::string preset_;
 };
 
+// --print-config: the config.json a run would write (sweep.py compares it with a run folder's).
+inline int PrintConfig(const nlohmann::json& j) {
+  std::printf("%s\n", j.dump(2).c_str());
+  return 0;
+}
+
 // A new run needs --out, and --task and --method unless a --preset names them.
 inline void RequireRunFlags(const CLI::App& app, const std::string& alternative) {
   for (const char* f : {"--task", "--method", "--out"}) {

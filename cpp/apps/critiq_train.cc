@@ -12,16 +12,18 @@ int main(int argc, char** argv) {
   ConfigFlags<ImitationConfig> flags(app, ImitationFields(), ImitationPresets());
   RunOptions run;
   std::string out;
-  bool overwrite = false, quiet = false;
+  bool overwrite = false, quiet = false, print_config = false;
   app.add_option("--out", out, "run folder");
   app.add_flag("--overwrite", overwrite, "replace a previous run's files in --out");
+  app.add_flag("--print-config", print_config, "print the config.json this run would write, and exit (no run, no --out needed)");
   AddRunFlags(app, &run, &quiet, /*checkpoints=*/false);
 
   return RunMain(app, argc, argv, [&]() {
     run.progress = !quiet;
-    RequireRunFlags(app, "");
+    if (!print_config) RequireRunFlags(app, "");
     const ImitationConfig c = flags.Build();
     Validate(c);
+    if (print_config) return PrintConfig(ToJson(c));
     PrepareOutDir(out, {"config.json", "metrics.csv", "final.json", "policy.bin"}, overwrite);
     const ImitationResult r = TrainImitation(c, out, run);
     std::printf("%s %s seed=%llu: test success %.3f over %d episodes, exploration %d, "

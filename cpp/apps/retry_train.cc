@@ -15,10 +15,11 @@ int main(int argc, char** argv) {
   ConfigFlags<RetryConfig> flags(app, RetryFields(), RetryPresets());
   RunOptions run;
   std::string out, resume;
-  bool overwrite = false, quiet = false;
+  bool overwrite = false, quiet = false, print_config = false;
   app.add_option("--out", out, "run folder");
   app.add_option("--resume", resume, "continue the run in this folder from its checkpoint (its settings are used)");
   app.add_flag("--overwrite", overwrite, "replace a previous run's files in --out");
+  app.add_flag("--print-config", print_config, "print the config.json this run would write, and exit (no run, no --out needed)");
   AddRunFlags(app, &run, &quiet, /*checkpoints=*/true);
 
   return RunMain(app, argc, argv, [&]() {
@@ -37,9 +38,10 @@ int main(int argc, char** argv) {
       run.resume = true;  // a missing, truncated or foreign checkpoint fails by name
     } else {
       if (run.extend_rounds > 0) throw std::runtime_error("--extend-rounds needs --resume DIR");
-      RequireRunFlags(app, " (or --resume DIR)");
-      c = flags.Build();
+      if (!print_config) RequireRunFlags(app, " (or --resume DIR)");
+      c = Resolve(flags.Build());
       Validate(c);
+      if (print_config) return PrintConfig(ToJson(c));
       Validate(run);
       PrepareOutDir(out, {"config.json", "metrics.csv", "final.json", "policy.bin", "checkpoint.bin"}, overwrite);
     }

@@ -550,7 +550,7 @@ class RetryRun {
 RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, const RunOptions& run) {
   Validate(run);
   std::string payload;
-  const RetryConfig c = RunConfig(config, out_dir, run, &payload);
+  const RetryConfig c = Resolve(RunConfig(config, out_dir, run, &payload));
   Validate(c);
   RetryRun r(c, out_dir, run);
   if (run.resume) {

@@ -1,6 +1,7 @@
 // RetryConfig's table, presets, JSON versions and the checks between fields.
 #include "retry_config.h"
 
+#include <algorithm>
 #include <stdexcept>
 
 namespace critiq {
@@ -24,6 +25,7 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
          c.seed = 1;
          c.steps = 3000;
          c.rounds = 3;
+         c.bank_sampling = BankSampling::kUniform;
          c.lanes = 3;
          c.chunk = 20;
          c.warmup = 500;
@@ -84,6 +86,12 @@ RetryConfig RetryConfigFromJson(const nlohmann::json& j) {
   return FieldsFromJson(RetryFields(), MigrateRetryConfig(j), "config");
 }
 
+RetryConfig Resolve(RetryConfig c) {
+  if (c.steps == 0) c.steps = FindTask(c.task).rl_steps;
+  if (c.rounds == 0) c.rounds = static_cast<int>(std::max<int64_t>(1, c.steps / 20000));
+  return c;
+}
+
 void Validate(const RetryConfig& c) {
   CheckFields(RetryFields(), c);
   Validate(c.sac);
@@ -93,7 +101,8 @@ void Validate(const RetryConfig& c) {
   if (c.method == RetryMethod::kRetry && !task.has_success) {
     fail("method retry needs successful teacher episodes, and " + c.task + " has no success condition");
   }
-  if (c.rounds > c.steps) fail("rounds must be in 1..steps, got " + std::to_string(c.rounds));
+  const RetryConfig r = Resolve(c);
+  if (r.rounds > r.steps) fail("rounds must be in 1..steps, got " + std::to_string(r.rounds));
 }
 
 }  // namespace critiq

@@ -29,9 +29,12 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
   X(int, horizon, 0, "training episode horizon (0: the task's training horizon)", AtLeast(0))     \
   X(std::string, models_dir, "", "models directory (empty: the default)", Any().Flag("models"))   \
   /* Budget and schedule. */                                                                       \
-  X(int64_t, steps, 300000, "student env steps (the RL budget; teacher steps not included)", AtLeast(1)) \
-  X(int, rounds, 15,                                                                               \
-    "rounds = evaluation periods (validation, metrics row, teacher phase, checkpoint)", AtLeast(1)) \
+  X(int64_t, steps, 0,                                                                             \
+    "student env steps, the RL budget, teacher steps not included (0: the task's recommended budget)", \
+    AtLeast(0))                                                                                    \
+  X(int, rounds, 0,                                                                                \
+    "rounds = evaluation periods (validation, metrics row, teacher phase, checkpoint; 0: one per " \
+    "20,000 steps)", AtLeast(0))                                                                   \
   X(int, lanes, 2, "environments stepping the student side by side (results depend on it)", In(1, 256)) \
   X(int, chunk, 50, "steps per lane between update phases", AtLeast(1))                           \
   X(int64_t, warmup, 5000, "first env steps act uniformly at random; no updates before", AtLeast(0)) \
@@ -47,9 +50,9 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
   X(int64_t, bank_size, 50000, "D_teacher capacity (states)", AtLeast(1))                         \
   X(BankReplace, bank_replace, BankReplace::kUniform,                                              \
     "a full bank replaces a uniformly chosen state (uniform) or keeps a reservoir sample", Any())  \
-  X(BankSampling, bank_sampling, BankSampling::kUniform,                                           \
-    "resets and teacher starts draw states uniformly (the paper), or a level (options tried) "     \
-    "uniformly, then a state of it (by_level)", Any())                                             \
+  X(BankSampling, bank_sampling, BankSampling::kByLevel,                                           \
+    "resets and teacher starts draw a level (options tried) uniformly, then a state of it "        \
+    "(by_level, recommended), or states uniformly (uniform, the paper's)", Any())                  \
   X(bool, student_from_initial, true,                                                              \
     "D_student only from episodes started at the task's initial states", Any().Negation("student-from-all")) \
   X(int64_t, student_states, 50000, "D_student capacity (then uniform replacement)", AtLeast(1))  \
@@ -78,7 +81,10 @@ nlohmann::json ToJson(const RetryConfig& c);
 nlohmann::json MigrateRetryConfig(nlohmann::json j);
 // Migrates, then reads every setting; throws std::invalid_argument naming what is wrong.
 RetryConfig RetryConfigFromJson(const nlohmann::json& j);
-// Throws std::invalid_argument naming the bad field.
+// The settings whose 0 means "recommended" made explicit (what config.json records): steps from
+// the task's entry (TaskSpec::rl_steps), rounds one per 20,000 steps (at least 1).
+RetryConfig Resolve(RetryConfig c);
+// Throws std::invalid_argument naming the bad field (steps and rounds as Resolve makes them).
 void Validate(const RetryConfig& c);
 
 }  // namespace critiq

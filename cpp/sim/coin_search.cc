@@ -8,7 +8,7 @@ namespace critiq {
 
 CoinSearch::CoinSearch(const EnvOptions& opt)
     : Env(CheckOptions("coin", opt.options, kDefaultOptions, kMinOptions, kMaxOptions),
-          opt.horizon > 0 ? opt.horizon : kTrainHorizon) {}
+          opt.horizon > 0 ? opt.horizon : kHorizons.train) {}
 
 void CoinSearch::BoxXY(int n, int i, double* xy) {
   const double phi = M_PI - M_PI * i / (n - 1);  // from the left (i = 0) to the right

@@ -19,7 +19,7 @@ namespace critiq {
 class CoinSearch : public Env {
  public:
   static constexpr int kDefaultOptions = 3, kMinOptions = 2, kMaxOptions = 6;
-  static constexpr int kTrainHorizon = 60, kEvalHorizon = 60;  // steps (TASKS.md)
+  static constexpr HorizonRule kHorizons{60, 60, 0, kDefaultOptions};  // steps (docs/tasks.md)
   static constexpr double kStep = 0.1;   // distance per step per unit action
   static constexpr double kOpen = 0.15;  // a box opens within this distance
 
@@ -28,7 +28,7 @@ class CoinSearch : public Env {
   int action_dim() const override { return 2; }
   int teacher_obs_dim() const override { return 2 + num_options_; }
   int student_obs_dim() const override { return 2 + num_options_; }
-  int eval_horizon() const override { return kEvalHorizon; }
+  int eval_horizon() const override { return kHorizons.Eval(num_options_); }
   void ZeroVelocities() override {}
 
   static void BoxXY(int n, int i, double* xy);

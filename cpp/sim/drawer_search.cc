@@ -64,7 +64,7 @@ UniqueMjModel BuildModel(const EnvOptions& opt) {
 }  // namespace
 
 DrawerSearch::DrawerSearch(const EnvOptions& opt)
-    : MujocoEnv(BuildModel(opt), Options(opt), /*frame_skip=*/20, opt.horizon > 0 ? opt.horizon : kTrainHorizon),
+    : MujocoEnv(BuildModel(opt), Options(opt), /*frame_skip=*/20, opt.horizon > 0 ? opt.horizon : kHorizons.Train(Options(opt))),
       robot_(model_.get()) {
   // The base never moves here: stiff damping holds it against the drawers' pull.
   robot_.SetBaseDrive(model_.get(), 2e4, 2e3);

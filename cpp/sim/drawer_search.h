@@ -26,7 +26,7 @@ namespace critiq {
 class DrawerSearch : public MujocoEnv {
  public:
   static constexpr int kDefaultOptions = 3, kMinOptions = 2, kMaxOptions = 5;
-  static constexpr int kTrainHorizon = 150, kEvalHorizon = 200;  // steps (TASKS.md)
+  static constexpr HorizonRule kHorizons{150, 200, 80, kDefaultOptions};  // steps (docs/tasks.md)
   static constexpr double kOpened = 0.07;      // opened_i and success threshold (m)
   static constexpr double kClosed = 0.025;     // other drawers must be at most this open (m)
   static constexpr double kFrontY = 0.63;      // cabinet front face, world y (m)
@@ -39,7 +39,7 @@ class DrawerSearch : public MujocoEnv {
   int action_dim() const override { return 4; }
   int teacher_obs_dim() const override { return 4 + 5 * num_options_; }
   int student_obs_dim() const override { return 4 + 5 * num_options_; }
-  int eval_horizon() const override { return kEvalHorizon; }
+  int eval_horizon() const override { return kHorizons.Eval(num_options_); }
 
   double opening(int i) const;
 

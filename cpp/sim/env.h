@@ -154,6 +154,19 @@ class MujocoEnv : public Env {
   bool CheckDiverged() const;
 };
 
+// A task's horizons at an option count n. The evaluation horizon grows by per_option steps for
+// every option beyond the default, enough for the realizable searcher (the teacher told only
+// the tried flags, evaluate --policy searcher) in its best order to succeed in >= 99% of the
+// episodes at every supported count; the training horizon keeps its ratio to it. The rule and
+// its measurements: docs/tasks.md.
+struct HorizonRule {
+  int train = 0, eval = 0;  // steps at the default option count (TASKS.md, or as docs/tasks.md says)
+  int per_option = 0;       // evaluation steps per option beyond the default
+  int default_options = 0;
+  constexpr int Eval(int n) const { return eval + per_option * (n - default_options); }
+  constexpr int Train(int n) const { return train * Eval(n) / eval; }
+};
+
 // Validates an option count against a task's range; throws with the task's name.
 int CheckOptions(const char* task, int requested, int default_n, int min_n, int max_n);
 

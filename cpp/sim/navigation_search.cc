@@ -45,7 +45,7 @@ void NavigationSearch::RoomXY(int i, double* xy) {
 }
 
 NavigationSearch::NavigationSearch(const EnvOptions& opt)
-    : MujocoEnv(BuildModel(opt), Options(opt), /*frame_skip=*/40, opt.horizon > 0 ? opt.horizon : kTrainHorizon),
+    : MujocoEnv(BuildModel(opt), Options(opt), /*frame_skip=*/40, opt.horizon > 0 ? opt.horizon : kHorizons.Train(Options(opt))),
       robot_(model_.get()) {
   robot_.SetBaseDrive(model_.get(), 1000.0, 200.0);
 }

@@ -21,7 +21,7 @@ namespace critiq {
 class NavigationSearch : public MujocoEnv {
  public:
   static constexpr int kDefaultOptions = 4, kMinOptions = 2, kMaxOptions = 6;
-  static constexpr int kTrainHorizon = 400, kEvalHorizon = 500;  // steps (TASKS.md)
+  static constexpr HorizonRule kHorizons{400, 500, 100, kDefaultOptions};  // steps (docs/tasks.md)
   static constexpr double kReach = 1.0;       // visited / success radius (m)
   static constexpr double kSpeed = 0.3;       // m/s per unit action (Stretch's maximum)
   static constexpr double kTurnRate = 1.0;    // rad/s per unit action
@@ -32,7 +32,7 @@ class NavigationSearch : public MujocoEnv {
   int action_dim() const override { return 2; }
   int teacher_obs_dim() const override { return 2 + 3 * num_options_; }
   int student_obs_dim() const override { return 2 + 3 * num_options_; }
-  int eval_horizon() const override { return kEvalHorizon; }
+  int eval_horizon() const override { return kHorizons.Eval(num_options_); }
 
   // Room i's centre (world xy): the authors' four, then two more.
   static void RoomXY(int i, double* xy);

@@ -9,7 +9,7 @@
 namespace critiq {
 
 Pendulum::Pendulum(const EnvOptions& opt)
-    : Env(0, opt.horizon > 0 ? opt.horizon : kTrainHorizon) {
+    : Env(0, opt.horizon > 0 ? opt.horizon : kHorizons.train) {
   if (opt.options != 0) throw std::runtime_error("pendulum has no options, got " + std::to_string(opt.options));
 }
 

@@ -22,14 +22,14 @@ class Pendulum : public Env {
   static constexpr double kDt = 0.05;        // s per step
   static constexpr double kG = 10.0, kMass = 1.0, kLength = 1.0;
   static constexpr int kDefaultOptions = 0, kMinOptions = 0, kMaxOptions = 0;  // no hidden options
-  static constexpr int kTrainHorizon = 200, kEvalHorizon = 200;  // Gymnasium Pendulum-v1
+  static constexpr HorizonRule kHorizons{200, 200, 0, kDefaultOptions};  // steps (docs/tasks.md)
 
   explicit Pendulum(const EnvOptions& opt);
   const char* name() const override { return "pendulum"; }
   int action_dim() const override { return 1; }
   int teacher_obs_dim() const override { return 3; }
   int student_obs_dim() const override { return 3; }
-  int eval_horizon() const override { return kEvalHorizon; }
+  int eval_horizon() const override { return kHorizons.Eval(num_options_); }
   void ZeroVelocities() override { thdot_ = 0.0; }
 
   double theta() const { return th_; }

@@ -53,7 +53,7 @@ void PushBlockSearch::TargetXY(int n, int j, double* xy) {
 }
 
 PushBlockSearch::PushBlockSearch(const EnvOptions& opt)
-    : MujocoEnv(BuildModel(opt), Options(opt), /*frame_skip=*/20, opt.horizon > 0 ? opt.horizon : kTrainHorizon),
+    : MujocoEnv(BuildModel(opt), Options(opt), /*frame_skip=*/20, opt.horizon > 0 ? opt.horizon : kHorizons.Train(Options(opt))),
       robot_(model_.get()) {
   robot_.SetBaseDrive(model_.get(), 2e4, 2e3);
   block_joint_ = JointId(model_.get(), "block");

@@ -23,7 +23,7 @@ namespace critiq {
 class PushBlockSearch : public MujocoEnv {
  public:
   static constexpr int kDefaultOptions = 3, kMinOptions = 2, kMaxOptions = 5;
-  static constexpr int kTrainHorizon = 150, kEvalHorizon = 150;  // steps (TASKS.md)
+  static constexpr HorizonRule kHorizons{150, 200, 0, kDefaultOptions};  // steps (docs/tasks.md)
   static constexpr double kReach = 0.06;        // visited / success radius (m)
   static constexpr double kBaseSpeed = 0.1;     // m/s per unit action
   static constexpr double kTableTop = 0.30;     // table surface height (m)
@@ -36,7 +36,7 @@ class PushBlockSearch : public MujocoEnv {
   int action_dim() const override { return 3; }
   int teacher_obs_dim() const override { return 4 + 3 * num_options_; }
   int student_obs_dim() const override { return 4 + 3 * num_options_; }
-  int eval_horizon() const override { return kEvalHorizon; }
+  int eval_horizon() const override { return kHorizons.Eval(num_options_); }
 
   // Target j's xy (world).
   static void TargetXY(int n, int j, double* xy);

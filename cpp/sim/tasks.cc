@@ -13,15 +13,15 @@ namespace critiq {
 namespace {
 
 template <typename E, typename T>
-TaskSpec Entry(const char* name, const char* doc) {
+TaskSpec Entry(const char* name, const char* doc, int64_t rl_steps) {
   TaskSpec t;
+  t.rl_steps = rl_steps;
   t.name = name;
   t.doc = doc;
   t.min_options = E::kMinOptions;
   t.default_options = E::kDefaultOptions;
   t.max_options = E::kMaxOptions;
-  t.train_horizon = E::kTrainHorizon;
-  t.eval_horizon = E::kEvalHorizon;
+  t.horizons = E::kHorizons;
   t.searches = E::kMaxOptions > 0;
   t.has_success = E::kMaxOptions > 0;
   t.make_env = [](const EnvOptions& o) -> std::unique_ptr<Env> { return std::make_unique<E>(o); };
@@ -37,11 +37,15 @@ TaskSpec Entry(const char* name, const char* doc) {
 
 const std::vector<TaskSpec>& Tasks() {
   static const std::vector<TaskSpec> kTasks = {
-      Entry<DrawerSearch, DrawerTeacher>("drawer", "Drawer Search: open the drawer that holds the object"),
-      Entry<PushBlockSearch, PushTeacher>("push", "Push Block Search: push the block onto the goal spot"),
-      Entry<NavigationSearch, NavTeacher>("nav", "Navigation Search: drive into the room with the item"),
-      Entry<CoinSearch, CoinTeacher>("coin", "Coin Search: open the box with the coin (no physics)"),
-      Entry<Pendulum, PendulumTeacher>("pendulum", "Pendulum-v1: swing up (no hidden options, no success)"),
+      Entry<DrawerSearch, DrawerTeacher>("drawer", "Drawer Search: open the drawer that holds the object",
+                                         600000),
+      Entry<PushBlockSearch, PushTeacher>("push", "Push Block Search: push the block onto the goal spot",
+                                           600000),
+      Entry<NavigationSearch, NavTeacher>("nav", "Navigation Search: drive into the room with the item",
+                                            1000000),
+      Entry<CoinSearch, CoinTeacher>("coin", "Coin Search: open the box with the coin (no physics)", 150000),
+      Entry<Pendulum, PendulumTeacher>("pendulum", "Pendulum-v1: swing up (no hidden options, no success)",
+                                     20000),
   };
   return kTasks;
 }

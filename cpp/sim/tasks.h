@@ -1,9 +1,10 @@
 // The explicit list of tasks: every task, its teacher, option range and horizons, in one place.
 // To add a task: its MJCF in models/, a <name>.{h,cc} pair here (the Env and its Teacher, with
-// the constants kDefaultOptions, kMinOptions, kMaxOptions, kTrainHorizon, kEvalHorizon) and
+// the constants kDefaultOptions, kMinOptions, kMaxOptions, kHorizons) and
 // one line in Tasks() (tasks.cc).
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
@@ -18,7 +19,8 @@ struct TaskSpec {
   std::string name;
   std::string doc;
   int min_options = 0, default_options = 0, max_options = 0;  // all 0: no hidden options
-  int train_horizon = 0, eval_horizon = 0;                    // steps
+  HorizonRule horizons;                                        // steps, by option count
+  int64_t rl_steps = 0;     // the recommended RL budget (retry_train --steps 0)
   bool searches = true;     // has hidden options the student must search (not Pendulum)
   bool has_success = true;  // episodes can succeed (ReTRy's bank needs successful teachers)
   std::function<std::unique_ptr<Env>(const EnvOptions&)> make_env;

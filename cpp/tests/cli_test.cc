@@ -188,7 +188,7 @@ TEST(CliTest, RetryTrainBadInput) {
   const std::string base = "retry_train --task coin --out /tmp/critiq_cli_retry_x ";
   ExpectError(base + "--method ppo", "unknown method 'ppo'");
   ExpectError(base + "--method sac --steps abc", "--steps");
-  ExpectError(base + "--method sac --steps -5", "steps must be >= 1");
+  ExpectError(base + "--method sac --steps -5", "steps must be >= 0, got -5");
   ExpectError(base + "--method sac --gamma 1.5", "gamma must be in [0, 1]");
   ExpectError(base + "--method sac --tau nan", "tau");
   ExpectError(base + "--method retry --reset-share 2", "reset_share must be in [0, 1]");

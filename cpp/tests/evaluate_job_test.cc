@@ -119,5 +119,38 @@ TEST(EvaluateJob, WritesFinalJsonAndTraceAndRefusesToOverwrite) {
   fs::remove_all(dir);
 }
 
+
+// The horizon rule (env.h HorizonRule, docs/tasks.md): the searcher in its best order (measured
+// with python/analysis/horizons.py on seed 12345) succeeds in >= 99% of the episodes of another
+// seed at the default option counts and beyond.
+struct CeilingCase {
+  const char* task;
+  int options;
+  const char* order;
+};
+
+class SearcherCeiling : public ::testing::TestWithParam<CeilingCase> {};
+
+TEST_P(SearcherCeiling, BestOrderSucceedsWithinTheEvaluationHorizon) {
+  const CeilingCase& c = GetParam();
+  EvaluateJob job;
+  job.task = c.task;
+  job.options = c.options;
+  job.policy = std::string("searcher:") + c.order;
+  job.seed = 777;
+  job.progress = false;
+  const nlohmann::json j = RunEvaluateJob(job);
+  EXPECT_GE(j["success_rate"].get<double>(), 0.99) << c.task << " " << c.options;
+  EXPECT_EQ(j["exploration_level"], c.options);
+}
+
+INSTANTIATE_TEST_SUITE_P(DefaultAndLarger, SearcherCeiling,
+                         ::testing::Values(CeilingCase{"drawer", 3, "2,1,0"}, CeilingCase{"push", 3, "2,1,0"},
+                                           CeilingCase{"nav", 4, "0,2,1,3"}, CeilingCase{"drawer", 4, "0,1,2,3"},
+                                           CeilingCase{"push", 4, "3,1,0,2"}, CeilingCase{"nav", 6, "0,4,1,2,5,3"}),
+                         [](const auto& info) {
+                           return std::string(info.param.task) + std::to_string(info.param.options);
+                         });
+
 }  // namespace
 }  // namespace critiq

@@ -50,6 +50,25 @@ fs::path FreshDir(const std::string& name) {
   return dir;
 }
 
+// steps and rounds 0 mean the task's recommended budget, a round per 20,000 steps; config.json
+// records the resolved values.
+TEST(RetryTest, RecommendedBudgetsResolvePerTask) {
+  RetryConfig c;
+  EXPECT_EQ(c.steps, 0);
+  EXPECT_EQ(c.bank_sampling, BankSampling::kByLevel);
+  c.task = "drawer";
+  EXPECT_EQ(Resolve(c).steps, 600000);
+  EXPECT_EQ(Resolve(c).rounds, 30);
+  c.task = "nav";
+  EXPECT_EQ(Resolve(c).steps, 1000000);
+  EXPECT_EQ(Resolve(c).rounds, 50);
+  c.steps = 5000;
+  EXPECT_EQ(Resolve(c).rounds, 1);
+  c.rounds = 4;
+  EXPECT_EQ(Resolve(c).rounds, 4);
+  EXPECT_EQ(ToJson(Resolve(c))["steps"], 5000);
+}
+
 TEST(RetryTest, ConfigRoundTripsThroughJsonAndValidates) {
   RetryConfig c = CoinConfig("retry");
   c.sac.hidden = {7, 9, 11};
@@ -115,7 +134,8 @@ TEST(RetryTest, ConfigRoundTripsThroughJsonAndValidates) {
   bad([](RetryConfig& b) { b.reset_share = 1.5; }, "reset_share");
   bad([](RetryConfig& b) { b.sac.gamma = 1.5f; }, "gamma");
   bad([](RetryConfig& b) { b.sac.tau = 0.f; }, "tau");
-  bad([](RetryConfig& b) { b.steps = 0; }, "steps");
+  bad([](RetryConfig& b) { b.steps = -1; }, "steps must be >= 0");
+  bad([](RetryConfig& b) { b.rounds = 5000; }, "rounds must be in 1..steps");
   bad([](RetryConfig& b) { b.sac.actor_lr = std::nanf(""); }, "actor_lr must be > 0");
   bad([](RetryConfig& b) { b.options = 9; }, "number of options must be in 2..6");
 }

@@ -114,7 +114,23 @@ TEST(SettingsTest, OptionCountsResolveWithoutBuildingATask) {
   EXPECT_THROW(FindTask("drawer").ResolveOptions(6), std::invalid_argument);
   EXPECT_EQ(FindTask("pendulum").ResolveOptions(0), 0);
   EXPECT_FALSE(FindTask("pendulum").has_success);
-  for (const TaskSpec& t : Tasks()) EXPECT_GE(t.eval_horizon, t.train_horizon) << t.name;
+  for (const TaskSpec& t : Tasks()) {
+    for (int n = t.min_options; n <= t.max_options; ++n) {
+      EXPECT_GE(t.horizons.Eval(n), t.horizons.Train(n)) << t.name << " " << n;
+      EXPECT_GT(t.horizons.Train(n), 0) << t.name << " " << n;
+      if (n > t.min_options) {
+        EXPECT_GE(t.horizons.Eval(n), t.horizons.Eval(n - 1)) << t.name;
+      }
+    }
+    // The env agrees with its entry.
+    if (t.name != "pendulum") {
+      EnvOptions o;
+      o.options = t.max_options;
+      auto env = t.make_env(o);
+      EXPECT_EQ(env->eval_horizon(), t.horizons.Eval(t.max_options)) << t.name;
+      EXPECT_EQ(env->horizon(), t.horizons.Train(t.max_options)) << t.name;
+    }
+  }
 }
 
 }  // namespace

@@ -15,19 +15,23 @@ import sys
 
 import numpy as np
 
-# Two-sided 95% Student-t quantiles by degrees of freedom.
-T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
-       9: 2.262, 10: 2.228}
 METHOD_ORDER = ["bc", "dagger", "critiq", "sac", "retry"]
 
 
 def ci95(values):
-    """Mean and half-width of the 95% t-interval (0 for a single value)."""
+    """Mean and half-width of the two-sided 95% Student-t interval (None for a single value:
+    one seed says nothing about the spread)."""
+    from scipy.stats import t as student_t
     v = np.asarray(values, dtype=float)
     if len(v) < 2:
-        return float(v.mean()), 0.0
-    t = T95.get(len(v) - 1, 1.96)
-    return float(v.mean()), float(t * v.std(ddof=1) / math.sqrt(len(v)))
+        return float(v.mean()), None
+    q = float(student_t.ppf(0.975, len(v) - 1))
+    return float(v.mean()), float(q * v.std(ddof=1) / math.sqrt(len(v)))
+
+
+def show(mean, half):
+    """'0.82 ± 0.18', or '0.82' without an interval."""
+    return f"{mean:.2f}" if half is None else f"{mean:.2f} ± {half:.2f}"
 
 
 def read_metrics(path):
@@ -170,7 +174,7 @@ def table(runs):
             alls = ", ".join(f"{r['tried'][-1]}/{r['final'].get('episodes', '?')}"
                              if r["tried"] else "-" for r in rs)
             reach = "; ".join(first_reach(r["metrics"]) for r in rs)
-            lines.append(f"| {t} | {m} | {len(rs)} | {mean:.2f} ± {half:.2f} | {per} | "
+            lines.append(f"| {t} | {m} | {len(rs)} | {show(mean, half)} | {per} | "
                          f"{min(expl)}-{max(expl)} | {q} | {w} | {lv} | {alls} | {reach} |")
     return "\n".join(lines) + "\n", summary
 
@@ -193,7 +197,7 @@ def figures(runs, summary, out):
             if (t, m) in summary:
                 xs.append(i + j * width)
                 ys.append(summary[(t, m)][0])
-                es.append(summary[(t, m)][1])
+                es.append(summary[(t, m)][1] or 0.0)
         ax.bar(xs, ys, width, yerr=es, capsize=3, label=m)
     ax.set_xticks([i + width * (len(methods) - 1) / 2 for i in range(len(tasks))])
     ax.set_xticklabels(tasks)

@@ -1,6 +1,10 @@
 #!/usr/bin/env python3
 """Launches critiq_train / retry_train runs as processes, a few at a time, one run folder each.
 
+    python3 python/analysis/sweep.py experiments/paper.toml [--jobs N] [--overwrite]
+
+runs an experiment file (experiment.py: runs, evaluations, robustness, report). Without one:
+
     python3 python/analysis/sweep.py --tasks drawer,push,nav --methods bc,dagger,critiq \
         --seeds 0,1,2 --out runs/sweep [--jobs N] [-- extra flags for every run]
 
@@ -88,6 +92,9 @@ def draw(done, total, fractions, failed, started, force=False):
 
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0].endswith(".toml"):  # an experiment file: experiment.py runs it
+        import experiment
+        return experiment.main(argv)
     extra = []
     if "--" in argv:
         i = argv.index("--")

@@ -3,6 +3,7 @@ reported by name and skipped."""
 import json
 import os
 
+import numpy as np
 import pytest
 
 import report
@@ -61,10 +62,16 @@ def test_first_reach():
 
 
 def test_ci95():
-    assert report.ci95([1.0]) == (1.0, 0.0)
+    assert report.ci95([1.0]) == (1.0, None)  # one seed: no interval
+    assert report.show(*report.ci95([1.0])) == "1.00"
     mean, half = report.ci95([0.0, 1.0])
     assert mean == pytest.approx(0.5)
     assert half == pytest.approx(12.706 * 0.70710678 / 1.41421356, rel=1e-4)
+    # Beyond the old 10-row table: the exact quantile, t(0.975, 29) = 2.0452, not z = 1.96.
+    v = [0.0, 1.0] * 15
+    _, half = report.ci95(v)
+    sd = np.std(v, ddof=1)
+    assert half == pytest.approx(2.04523 * sd / np.sqrt(30), rel=1e-4)
 
 
 def test_bad_run_folders_are_reported_and_skipped(tmp_path, capsys):

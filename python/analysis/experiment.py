@@ -1,0 +1,307 @@
+#!/usr/bin/env python3
+"""Runs an experiment file (experiments/*.toml) to its report: every training run, the teacher
+and realizable-ceiling rows, the robustness evaluations, then the markdown and figures.
+
+    python3 python/analysis/sweep.py experiments/paper.toml [--jobs N] [--overwrite] [--build DIR]
+                                     [--runs-only] [--report-only]
+
+Run folders live in results/<name>/<task>__<method>__<seed>/. A folder is skipped only when its
+config.json equals the config the binary would write for what the file asks now (the binary's
+--print-config); a different one is refused, naming the settings that differ, unless
+--overwrite; a run killed with a checkpoint resumes; anything else (re)starts. Nothing runs
+before every folder has been checked. The report (the file's `report` path, docs/results.md
+for the paper) carries the experiment file's hash and the machine (CPU, build flags).
+"""
+import argparse
+import hashlib
+import json
+import os
+import platform
+import shlex
+import shutil
+import subprocess
+import sys
+import time
+
+try:
+    import tomllib
+except ImportError:  # Python < 3.11
+    import tomli as tomllib
+
+from procs import run_parallel
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+IMITATION = ("bc", "dagger", "critiq")
+RL = ("sac", "retry")
+KEYS = {"name", "description", "tasks", "methods", "seeds", "test_seed", "threads", "jobs", "report",
+        "figures", "flags", "task_flags", "ceiling", "robustness"}
+RUN_FILES = ("config.json", "metrics.csv", "final.json", "policy.bin", "checkpoint.bin", "progress.json",
+             "log.txt")
+
+
+class ExperimentError(Exception):
+    pass
+
+
+def load(path):
+    """The experiment file, checked: unknown keys, methods or tasks are refused by name."""
+    try:
+        with open(path, "rb") as f:
+            text = f.read()
+        e = tomllib.loads(text.decode())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+        raise ExperimentError(f"{path}: {err}")
+    unknown = set(e) - KEYS
+    if unknown:
+        raise ExperimentError(f"{path}: unknown keys {', '.join(sorted(unknown))} (expected {', '.join(sorted(KEYS))})")
+    for key in ("name", "tasks", "methods", "seeds"):
+        if key not in e:
+            raise ExperimentError(f"{path}: '{key}' is required")
+    for m in e["methods"]:
+        if m not in IMITATION + RL:
+            raise ExperimentError(f"{path}: unknown method '{m}' (expected {', '.join(IMITATION + RL)})")
+    e.setdefault("test_seed", 12345)
+    e.setdefault("threads", 1)
+    e.setdefault("jobs", os.cpu_count() or 1)
+    e.setdefault("flags", {})
+    e.setdefault("task_flags", {})
+    e.setdefault("ceiling", {})
+    e.setdefault("robustness", {})
+    e["hash"] = hashlib.sha256(text).hexdigest()[:16]
+    e["path"] = path
+    return e
+
+
+def run_name(task, method, seed):
+    return f"{task}__{method}__{seed}"
+
+
+def train_command(build, e, task, method, seed):
+    """The trainer's command line for one run, without --out (the experiment's settings only)."""
+    binary = "critiq_train" if method in IMITATION else "retry_train"
+    flags = shlex.split(e["flags"].get(method, "")) + shlex.split(e["task_flags"].get(task, {}).get(method, ""))
+    return [os.path.join(build, binary), "--task", task, "--method", method, "--seed", str(seed),
+            "--eval-seed", str(e["test_seed"])] + flags
+
+
+def expected_config(cmd):
+    r = subprocess.run(cmd + ["--print-config"], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise ExperimentError(f"{' '.join(cmd[1:])}: {r.stderr.strip()}")
+    return json.loads(r.stdout)
+
+
+def config_difference(have, want, prefix=""):
+    """'steps: 10 here, 600000 asked; ...' for the keys whose values differ."""
+    out = []
+    for k in sorted(set(have) | set(want)):
+        a, b = have.get(k, "(missing)"), want.get(k, "(missing)")
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += config_difference(a, b, prefix + k + ".")
+        elif a != b:
+            out.append(f"{prefix}{k}: {json.dumps(a)} here, {json.dumps(b)} asked")
+    return out
+
+
+def plan_runs(e, build, root, overwrite):
+    """(todo, skipped, refused): what to run, how many are done, and the folders that differ."""
+    todo, skipped, refused = [], 0, []
+    for method in e["methods"]:  # in the file's order: it says what runs first
+        for task in e["tasks"]:
+            for seed in e["seeds"]:
+                name = run_name(task, method, seed)
+                folder = os.path.join(root, name)
+                cmd = train_command(build, e, task, method, seed)
+                want = expected_config(cmd)
+                config = os.path.join(folder, "config.json")
+                if os.path.exists(config):
+                    try:
+                        with open(config) as f:
+                            have = json.load(f)
+                    except ValueError:
+                        have = {"config.json": "unreadable"}
+                    diff = config_difference(have, want)
+                    if diff and not overwrite:
+                        refused.append(f"{name}: {'; '.join(diff)}")
+                        continue
+                    if not diff and os.path.exists(os.path.join(folder, "final.json")):
+                        skipped += 1
+                        continue
+                    if not diff and os.path.exists(os.path.join(folder, "checkpoint.bin")):
+                        todo.append((name, folder, [cmd[0], "--resume", folder, "--quiet", "--threads",
+                                                    str(e["threads"])]))
+                        continue
+                for f in RUN_FILES:  # a killed run without a checkpoint, or --overwrite
+                    if os.path.exists(os.path.join(folder, f)):
+                        os.remove(os.path.join(folder, f))
+                shutil.rmtree(os.path.join(folder, "robust"), ignore_errors=True)
+                todo.append((name, folder, cmd + ["--out", folder, "--quiet", "--threads", str(e["threads"])]))
+    return todo, skipped, refused
+
+
+def evaluation_jobs(e, build, root):
+    """The teacher's and the realizable ceiling's rows, and the robustness evaluations."""
+    jobs = []
+    episodes = int(e["ceiling"].get("episodes", 100))
+    for task in e["tasks"]:
+        orders = e["ceiling"].get("order", {})
+        for row, policy in (("teacher", "teacher"),
+                            ("ceiling", "searcher" + (":" + orders[task] if task in orders else ""))):
+            folder = os.path.join(root, run_name(task, row, "test"))
+            args = ["--task", task, "--policy", policy, "--episodes", str(episodes), "--seed", str(e["test_seed"])]
+            jobs.append((f"{task} {row}", folder, args))
+    rob = e["robustness"]
+    for task in e["tasks"]:
+        for spec in rob.get("perturb", {}).get(task, []):
+            for method in rob.get("methods", e["methods"]):
+                for seed in e["seeds"]:
+                    run = os.path.join(root, run_name(task, method, seed))
+                    if not os.path.exists(os.path.join(run, "final.json")):
+                        continue
+                    folder = os.path.join(run, "robust", spec.replace("=", "_").replace(",", "+"))
+                    args = ["--policy", os.path.join(run, "policy.bin"), "--episodes",
+                            str(rob.get("episodes", 50)), "--seed", str(e["test_seed"]), "--perturb", spec]
+                    jobs.append((f"{run_name(task, method, seed)} {spec}", folder, args))
+    todo = []
+    for label, folder, args in jobs:
+        final = os.path.join(folder, "final.json")
+        record = os.path.join(folder, "command.json")
+        if os.path.exists(final) and os.path.exists(record):
+            with open(record) as f:
+                if json.load(f) == args:
+                    continue
+        todo.append((label, folder, args))
+    return [(label, folder, [os.path.join(build, "evaluate")] + args + ["--out", folder, "--overwrite", "--quiet"])
+            for label, folder, args in todo]
+
+
+def run_all(todo, jobs, what):
+    started, done, failed = time.time(), [0], []
+    logs = {}
+
+    def start(item):
+        name, folder, cmd = item
+        os.makedirs(folder, exist_ok=True)
+        log = open(os.path.join(folder, "log.txt"), "a")
+        log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
+        log.flush()
+        logs[folder] = log
+        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+
+    def finish(item, proc, error):
+        name, folder, cmd = item
+        done[0] += 1
+        if folder in logs:
+            logs.pop(folder).close()
+        if error is not None or proc.returncode != 0 or not os.path.exists(os.path.join(folder, "final.json")):
+            with open(os.path.join(folder, "log.txt"), errors="replace") as f:
+                tail = "".join(f.readlines()[-5:])
+            failed.append(name)
+            sys.stderr.write(f"{what}: {name} failed:\n{tail}\n")
+        elif cmd[0].endswith("evaluate"):
+            with open(os.path.join(folder, "command.json"), "w") as f:
+                json.dump(cmd[1:cmd.index("--out")], f)
+        sys.stderr.write(f"{what}: {done[0]}/{len(todo)} done, {len(failed)} failed, "
+                         f"{(time.time() - started) / 60:.1f} min ({name})\n")
+
+    run_parallel(todo, jobs, start, finish)
+    return failed
+
+
+def machine(build):
+    cpu = platform.processor() or "?"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    flags = {}
+    try:
+        with open(os.path.join(build, "CMakeCache.txt")) as f:
+            for line in f:
+                for key in ("CMAKE_CXX_COMPILER:", "CMAKE_CXX_FLAGS_RELEASE:", "CRITIQ_MARCH:"):
+                    if line.startswith(key):
+                        flags[key.rstrip(":")] = line.split("=", 1)[1].strip()
+    except OSError:
+        pass
+    return cpu, os.cpu_count(), flags
+
+
+def write_report(e, build, root):
+    import report
+    out_md = os.path.join(ROOT, e.get("report", os.path.join("results", e["name"], "report.md")))
+    figures = os.path.join(ROOT, e.get("figures", os.path.join("results", e["name"], "figures")))
+    os.makedirs(figures, exist_ok=True)
+    rc = report.main([root, "--out", figures])
+    if rc != 0:
+        return rc
+    with open(os.path.join(figures, "results.md")) as f:
+        body = f.read()
+    os.remove(os.path.join(figures, "results.md"))
+    cpu, cores, flags = machine(build)
+    rel = os.path.relpath(figures, os.path.dirname(out_md))
+    pics = sorted(p for p in os.listdir(figures) if p.endswith(".png"))
+    head = [f"# {e.get('description', e['name'])}", "",
+            "Generated by `python3 python/analysis/sweep.py " + os.path.relpath(e["path"], ROOT) +
+            "` from the run folders in `" + os.path.relpath(root, ROOT) + "/`; do not edit by hand.", "",
+            f"- Experiment file: `{os.path.relpath(e['path'], ROOT)}`, sha256 `{e['hash']}...`",
+            f"- Machine: {cpu}, {cores} cores; build: " + ", ".join(f"{k} `{v}`" for k, v in flags.items()),
+            f"- Test seed {e['test_seed']} (100 test episodes per run unless the file says otherwise); "
+            f"seeds {', '.join(map(str, e['seeds']))}; "
+            "rows `teacher` (privileged) and `ceiling` (`evaluate --policy searcher:ORDER`, the teacher told only "
+            "the tried flags: what a realizable student can reach) are evaluations, not training runs.",
+            "- Intervals are 95% Student-t intervals over seeds; a single seed shows none. The same seed gives "
+            "other numbers on another CPU (README, Reproducibility): compare statistics over seeds.", ""]
+    with open(out_md, "w") as f:
+        f.write("\n".join(head) + "\n" + body + "\n")
+        for p in pics:
+            f.write(f"\n![{p[:-4]}]({rel}/{p})\n")
+    print(f"experiment: wrote {os.path.relpath(out_md, ROOT)}")
+    return 0
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("experiment", help="experiment file (TOML)")
+    p.add_argument("--jobs", type=int, help="processes at a time (default: the file's, else the core count)")
+    p.add_argument("--overwrite", action="store_true", help="replace run folders whose config differs")
+    p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
+    p.add_argument("--out", help="run folders' root (default: results/<name>)")
+    p.add_argument("--runs-only", action="store_true", help="training runs only: no evaluations, no report")
+    p.add_argument("--report-only", action="store_true", help="the report from the folders as they are")
+    args = p.parse_args(argv)
+    try:
+        e = load(args.experiment)
+        root = args.out or os.path.join(ROOT, "results", e["name"])
+        jobs = args.jobs or int(e["jobs"])
+        if jobs < 1:
+            p.error("--jobs must be >= 1")
+        os.makedirs(root, exist_ok=True)
+        started = time.time()
+        failed = []
+        if not args.report_only:
+            todo, skipped, refused = plan_runs(e, args.build, root, args.overwrite)
+            if refused:
+                sys.stderr.write("experiment: refused, these run folders hold other settings than "
+                                 f"{args.experiment} asks (rerun with --overwrite to replace them):\n")
+                for r in refused:
+                    sys.stderr.write(f"  {r}\n")
+                return 2
+            sys.stderr.write(f"experiment {e['name']}: {len(todo)} runs to do, {skipped} done\n")
+            failed += run_all(todo, jobs, "runs")
+            if not args.runs_only:
+                failed += run_all(evaluation_jobs(e, args.build, root), jobs, "evaluations")
+        if not args.runs_only:
+            write_report(e, args.build, root)
+    except ExperimentError as err:
+        sys.stderr.write(f"error: {err}\n")
+        return 2
+    print(f"experiment {e['name']}: {len(failed)} failed, {(time.time() - started) / 60:.1f} min")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

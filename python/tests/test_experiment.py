@@ -1,0 +1,121 @@
+"""Experiment files on a tiny real experiment: runs, evaluations and report; a rerun skips what
+is done; a changed setting is refused naming it, with nothing overwritten; --overwrite replaces."""
+import hashlib
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from conftest import BUILD, ROOT
+
+import experiment
+
+SWEEP = os.path.join(ROOT, "python", "analysis", "sweep.py")
+needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")),
+                                 reason="build/ not built")
+
+TINY = """
+name = "tiny"
+tasks = ["coin"]
+methods = ["bc", "retry"]
+seeds = [0, 1]
+jobs = 2
+report = "{report}"
+figures = "{figures}"
+[flags]
+bc = "--demos 3 --bc-steps {bc_steps} --val-episodes 2 --eval-episodes 5"
+retry = "--preset coin-small --eval-episodes 5"
+[ceiling]
+episodes = 10
+order = {{ coin = "2,0,1" }}
+[robustness]
+episodes = 5
+methods = ["bc"]
+perturb = {{ coin = ["obs_noise=0.05"] }}
+"""
+
+
+def write(tmp_path, bc_steps=50):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY.format(report=tmp_path / "report.md", figures=tmp_path / "figures", bc_steps=bc_steps))
+    return path
+
+
+def run(path, out, *args):
+    cmd = [sys.executable, SWEEP, str(path), "--out", str(out), *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+
+
+def digest(folder):
+    h = hashlib.sha256()
+    for root, _, files in sorted(os.walk(folder)):
+        for f in sorted(files):
+            if f == "log.txt":
+                continue
+            with open(os.path.join(root, f), "rb") as fh:
+                h.update(f.encode() + fh.read())
+    return h.hexdigest()
+
+
+@needs_build
+def test_experiment_runs_skips_refuses_and_overwrites(tmp_path):
+    out = tmp_path / "runs"
+    path = write(tmp_path)
+    r = run(path, out)
+    assert r.returncode == 0, r.stderr
+    for name in ("coin__bc__0", "coin__bc__1", "coin__retry__0", "coin__retry__1"):
+        final = json.load(open(out / name / "final.json"))
+        assert final["eval_seed"] == 12345
+    assert json.load(open(out / "coin__bc__0" / "config.json"))["bc_steps"] == 50
+    ceiling = json.load(open(out / "coin__ceiling__test" / "final.json"))
+    assert ceiling["policy"] == "searcher:2,0,1" and ceiling["success_rate"] >= 0.9
+    assert (out / "coin__bc__0" / "robust" / "obs_noise_0.05" / "final.json").exists()
+    report = (tmp_path / "report.md").read_text()
+    assert "| coin | bc | 2 |" in report and "| coin | ceiling | 1 |" in report
+    assert "sha256" in report and "Machine:" in report
+
+    # The same file again: every run and evaluation is skipped.
+    before = digest(out)
+    again = run(path, out)
+    assert again.returncode == 0, again.stderr
+    assert "0 runs to do, 4 done" in again.stderr
+    assert digest(out) == before
+
+    # A changed setting: refused, naming the run and the setting, nothing touched.
+    changed = write(tmp_path, bc_steps=60)
+    refused = run(changed, out)
+    assert refused.returncode == 2
+    assert "coin__bc__0: bc_steps: 50 here, 60 asked" in refused.stderr
+    assert "coin__retry__0" not in refused.stderr  # unchanged runs are not named
+    assert digest(out) == before
+
+    # --overwrite replaces exactly the changed runs.
+    retry_final = (out / "coin__retry__0" / "final.json").read_bytes()
+    done = run(changed, out, "--overwrite", "--runs-only")
+    assert done.returncode == 0, done.stderr
+    assert "2 runs to do, 2 done" in done.stderr
+    assert json.load(open(out / "coin__bc__0" / "config.json"))["bc_steps"] == 60
+    assert (out / "coin__retry__0" / "final.json").read_bytes() == retry_final
+
+
+def test_bad_experiment_files_are_refused_by_name(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\ntasks = ["coin"]\nmethods = ["bc", "ppo"]\nseeds = [0]\n')
+    with pytest.raises(experiment.ExperimentError, match="unknown method 'ppo'"):
+        experiment.load(str(bad))
+    bad.write_text('name = "x"\ntasks = ["coin"]\nmethods = ["bc"]\nseeds = [0]\nseed = 3\n')
+    with pytest.raises(experiment.ExperimentError, match="unknown keys seed"):
+        experiment.load(str(bad))
+    bad.write_text('name = "x"\ntasks = [\n')
+    with pytest.raises(experiment.ExperimentError, match="bad.toml"):
+        experiment.load(str(bad))
+    assert experiment.load(os.path.join(ROOT, "experiments", "paper.toml"))["name"] == "paper"
+    assert experiment.load(os.path.join(ROOT, "experiments", "smoke.toml"))["name"] == "smoke"
+
+
+def test_config_difference_names_nested_keys():
+    have = {"steps": 10, "sac": {"gamma": 0.99, "hidden": [64, 64]}}
+    want = {"steps": 600000, "sac": {"gamma": 0.99, "hidden": [256, 256]}}
+    assert experiment.config_difference(have, want) == [
+        "sac.hidden: [64, 64] here, [256, 256] asked", "steps: 10 here, 600000 asked"]
