@@ -34,7 +34,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 IMITATION = ("bc", "dagger", "critiq")
 RL = ("sac", "retry")
 KEYS = {"name", "description", "tasks", "methods", "seeds", "test_seed", "threads", "jobs", "report",
-        "figures", "flags", "task_flags", "ceiling", "robustness"}
+        "figures", "flags", "task_flags", "ceiling", "robustness", "paper"}
 RUN_FILES = ("config.json", "metrics.csv", "final.json", "policy.bin", "checkpoint.bin", "progress.json",
              "log.txt")
 
@@ -67,6 +67,7 @@ def load(path):
     e.setdefault("task_flags", {})
     e.setdefault("ceiling", {})
     e.setdefault("robustness", {})
+    e.setdefault("paper", {})
     e["hash"] = hashlib.sha256(text).hexdigest()[:16]
     e["path"] = path
     return e
@@ -230,6 +231,32 @@ def machine(build):
     return cpu, os.cpu_count(), flags
 
 
+def summary_table(e, root):
+    """The short table (README's): per task and method, finished seeds, mean ± 95% interval, the
+    paper's number; then the teacher and ceiling rows."""
+    import report
+    lines = ["| task | method | seeds done | success (mean ± 95% CI) | per seed | paper |", "|---|---|---|---|---|---|"]
+    for task in e["tasks"]:
+        for method in report.ordered(set(e["methods"])) + ["ceiling", "teacher"]:
+            seeds = ["test"] if method in ("ceiling", "teacher") else e["seeds"]
+            vals = []
+            for seed in seeds:
+                try:
+                    with open(os.path.join(root, run_name(task, method, seed), "final.json")) as f:
+                        vals.append(float(json.load(f)["success_rate"]))
+                except (OSError, ValueError, KeyError):
+                    pass
+            paper = e["paper"].get(task, {}).get(method)
+            paper = "-" if paper is None else f"{paper:.2f}"
+            if not vals:
+                lines.append(f"| {task} | {method} | 0/{len(seeds)} | not run yet | - | {paper} |")
+                continue
+            done = "-" if method in ("ceiling", "teacher") else f"{len(vals)}/{len(seeds)}"
+            per = ", ".join(f"{v:.2f}" for v in vals)
+            lines.append(f"| {task} | {method} | {done} | {report.show(*report.ci95(vals))} | {per} | {paper} |")
+    return "\n".join(lines) + "\n"
+
+
 def write_report(e, build, root):
     import report
     out_md = os.path.join(ROOT, e.get("report", os.path.join("results", e["name"], "report.md")))
@@ -255,8 +282,11 @@ def write_report(e, build, root):
             "the tried flags: what a realizable student can reach) are evaluations, not training runs.",
             "- Intervals are 95% Student-t intervals over seeds; a single seed shows none. The same seed gives "
             "other numbers on another CPU (README, Reproducibility): compare statistics over seeds.", ""]
+    summary = summary_table(e, root)
+    with open(os.path.join(root, "summary.md"), "w") as f:
+        f.write(summary)
     with open(out_md, "w") as f:
-        f.write("\n".join(head) + "\n" + body + "\n")
+        f.write("\n".join(head) + "\n## Summary\n\n" + summary + "\n## Every row\n\n" + body + "\n")
         for p in pics:
             f.write(f"\n![{p[:-4]}]({rel}/{p})\n")
     print(f"experiment: wrote {os.path.relpath(out_md, ROOT)}")

@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Sets up, builds, and runs (or completes) the paper experiment: experiments/paper.toml, into
+# results/paper/, then docs/results.md and docs/figures/paper/. Many hours on 2 cores; a killed
+# run resumes from its checkpoint when this is started again. Extra arguments go to sweep.py
+# (e.g. --jobs 4, --runs-only, --report-only).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+scripts/build.sh
+exec python3 python/analysis/sweep.py experiments/paper.toml "$@"
