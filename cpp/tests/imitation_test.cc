@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
@@ -26,9 +27,20 @@ RunOptions Quiet() {
   return r;
 }
 
-TEST(ImitationTest, DaggerAliasingGrowsCritiqStaysAndWins) {
-  const ImitationResult dagger = TrainImitation(CoinConfig("dagger"), "", Quiet());
-  const ImitationResult critiq = TrainImitation(CoinConfig("critiq"), "", Quiet());
+// On every seed it uses, with room (README, Reproducibility).
+class ImitationSeeds : public ::testing::TestWithParam<uint64_t> {};
+
+TEST_P(ImitationSeeds, DaggerAliasingGrowsCritiqStaysAndWins) {
+  ImitationConfig dc = CoinConfig("dagger"), cc = CoinConfig("critiq");
+  dc.seed = cc.seed = GetParam();
+  const ImitationResult dagger = TrainImitation(dc, "", Quiet());
+  const ImitationResult critiq = TrainImitation(cc, "", Quiet());
+  std::printf("seed %llu: dagger success %.2f floor %.4f -> %.4f queries %lld; critiq success %.2f exploration %d "
+              "floor %.4f -> %.4f queries %lld\n",
+              static_cast<unsigned long long>(GetParam()), dagger.test.success_rate, dagger.rows.front().loss_imitation,
+              dagger.rows.back().loss_imitation, static_cast<long long>(dagger.teacher_queries),
+              critiq.test.success_rate, critiq.test.exploration_level, critiq.rows.front().loss_imitation,
+              critiq.rows.back().loss_imitation, static_cast<long long>(critiq.teacher_queries));
   ASSERT_EQ(dagger.rows.size(), 7u);
   ASSERT_EQ(critiq.rows.size(), 7u);
   const double d0 = dagger.rows.front().loss_imitation, d_end = dagger.rows.back().loss_imitation;
@@ -45,6 +57,8 @@ TEST(ImitationTest, DaggerAliasingGrowsCritiqStaysAndWins) {
   EXPECT_GE(critiq.test.exploration_level, 3);  // it learned to search all three boxes
   EXPECT_LT(critiq.teacher_queries * 4, dagger.teacher_queries);
 }
+
+INSTANTIATE_TEST_SUITE_P(ImitationTest, ImitationSeeds, ::testing::Values(0, 1, 2));
 
 // Algorithm 1's query: one teacher label at each critical state, nothing else.
 TEST(ImitationTest, StateQueryLabelsExactlyTheCriticalStates) {

@@ -418,14 +418,19 @@ RetryConfig PendulumConfig(uint64_t seed) {
 
 // The learner's yardstick: stable-baselines3's SAC reaches about -150 to -200 on Pendulum-v1 in
 // 20,000 steps (its rl-zoo settings: lr 1e-3, batch 256, learning_starts 100).
-TEST(SacSlow, PendulumReachesMinus250In20kSteps) {
+class PendulumSeeds : public ::testing::TestWithParam<uint64_t> {};
+
+TEST_P(PendulumSeeds, ReachesMinus250In20kSteps) {
   RunOptions run;
   run.progress = false;
-  const RetryResult r = TrainRetry(PendulumConfig(0), "", run);
+  const RetryResult r = TrainRetry(PendulumConfig(GetParam()), "", run);
+  std::printf("seed %llu: test return %.1f\n", static_cast<unsigned long long>(GetParam()), r.test.mean_return);
   EXPECT_EQ(r.env_steps, 20000);
   EXPECT_EQ(r.updates, 19900);
   EXPECT_GE(r.test.mean_return, -250.0) << "test return over 100 episodes";
 }
+
+INSTANTIATE_TEST_SUITE_P(SacSlow, PendulumSeeds, ::testing::Values(0, 1, 2));
 
 }  // namespace
 }  // namespace critiq
