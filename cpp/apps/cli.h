@@ -8,6 +8,7 @@
 #include <deque>
 #include <exception>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "run_io.h"
@@ -54,8 +55,9 @@ class ConfigFlags {
     app.add_option("--preset", preset_, "named settings applied before the other flags (" + names + ")");
   }
 
-  C Build() const {
-    C c;
+  // The defaults, or `base` (a --config file's settings), then the preset, then the flags given.
+  C Build(const C* base = nullptr) const {
+    C c = base ? *base : C();
     if (!preset_.empty()) ApplyNamedPreset(presets_, preset_, &c);
     for (size_t i = 0; i < fields_.size(); ++i) {
       const Slot& slot = slots_[i];
@@ -81,16 +83,28 @@ class ConfigFlags {
   std::string preset_;
 };
 
+// --config FILE: a config.json (a run folder's reruns it exactly), its older versions migrated;
+// the flags given beside it override its settings. Errors name the file.
+template <typename C, typename FromJson>
+std::optional<C> ReadConfigFile(const std::string& path, FromJson from_json) {
+  if (path.empty()) return std::nullopt;
+  try {
+    return from_json(ReadJsonFile(path));
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error("'" + path + "': " + e.what());
+  }
+}
+
 // --print-config: the config.json a run would write (sweep.py compares it with a run folder's).
 inline int PrintConfig(const nlohmann::json& j) {
   std::printf("%s\n", j.dump(2).c_str());
   return 0;
 }
 
-// A new run needs --out, and --task and --method unless a --preset names them.
+// A new run needs --out, and --task and --method unless a --preset or --config names them.
 inline void RequireRunFlags(const CLI::App& app, const std::string& alternative) {
   for (const char* f : {"--task", "--method", "--out"}) {
-    if (app.count(f) == 0 && (std::string(f) == "--out" || app.count("--preset") == 0)) {
+    if (app.count(f) == 0 && (std::string(f) == "--out" || (app.count("--preset") == 0 && app.count("--config") == 0))) {
       throw std::runtime_error(std::string(f) + " is required" + alternative);
     }
   }

@@ -15,13 +15,16 @@ int main(int argc, char** argv) {
   bool overwrite = false, quiet = false, print_config = false;
   app.add_option("--out", out, "run folder");
   app.add_flag("--overwrite", overwrite, "replace a previous run's files in --out");
+  std::string config_file;
+  app.add_option("--config", config_file, "start from this config.json (e.g. a run folder's: reruns it); flags given override it");
   app.add_flag("--print-config", print_config, "print the config.json this run would write, and exit (no run, no --out needed)");
   AddRunFlags(app, &run, &quiet, /*checkpoints=*/false);
 
   return RunMain(app, argc, argv, [&]() {
     run.progress = !quiet;
     if (!print_config) RequireRunFlags(app, "");
-    const ImitationConfig c = flags.Build();
+    const std::optional<ImitationConfig> base = ReadConfigFile<ImitationConfig>(config_file, ImitationConfigFromJson);
+    const ImitationConfig c = flags.Build(base ? &*base : nullptr);
     Validate(c);
     if (print_config) return PrintConfig(ToJson(c));
     PrepareOutDir(out, {"config.json", "metrics.csv", "final.json", "policy.bin"}, overwrite);

@@ -19,6 +19,8 @@ int main(int argc, char** argv) {
   app.add_option("--out", out, "run folder");
   app.add_option("--resume", resume, "continue the run in this folder from its checkpoint (its settings are used)");
   app.add_flag("--overwrite", overwrite, "replace a previous run's files in --out");
+  std::string config_file;
+  app.add_option("--config", config_file, "start from this config.json (e.g. a run folder's: reruns it); flags given override it");
   app.add_flag("--print-config", print_config, "print the config.json this run would write, and exit (no run, no --out needed)");
   AddRunFlags(app, &run, &quiet, /*checkpoints=*/true);
 
@@ -39,7 +41,8 @@ int main(int argc, char** argv) {
     } else {
       if (run.extend_rounds > 0) throw std::runtime_error("--extend-rounds needs --resume DIR");
       if (!print_config) RequireRunFlags(app, " (or --resume DIR)");
-      c = Resolve(flags.Build());
+      const std::optional<RetryConfig> base = ReadConfigFile<RetryConfig>(config_file, RetryConfigFromJson);
+      c = Resolve(flags.Build(base ? &*base : nullptr));
       Validate(c);
       if (print_config) return PrintConfig(ToJson(c));
       Validate(run);

@@ -1,6 +1,8 @@
 // Run-folder file writing.
 #include "run_io.h"
 
+#include <sstream>
+
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -47,6 +49,18 @@ nlohmann::json FinalJson(const std::string& task, const std::string& policy, uin
   j["options"] = options;
   j.update(EvalToJson(test));
   return j;
+}
+
+nlohmann::json ReadJsonFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error("'" + path + "': cannot read");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  try {
+    return nlohmann::json::parse(ss.str());
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error("'" + path + "': not JSON (" + std::string(e.what()) + ")");
+  }
 }
 
 void PrepareOutDir(const std::string& dir, const std::vector<std::string>& files, bool overwrite) {

@@ -41,6 +41,9 @@ nlohmann::json FinalJson(const std::string& task, const std::string& policy, uin
                          std::optional<uint64_t> eval_seed, int options,
                          const EvalResult& test);
 
+// Reads a JSON file; throws std::runtime_error "'path': cannot read" or "'path': not JSON (...)".
+nlohmann::json ReadJsonFile(const std::string& path);
+
 // Creates `dir` (and parents). Unless `overwrite`, throws if any of `files` already exists there.
 void PrepareOutDir(const std::string& dir, const std::vector<std::string>& files, bool overwrite);
 

@@ -8,7 +8,8 @@ and realizable-ceiling rows, the robustness evaluations, then the markdown and f
 Run folders live in results/<name>/<task>__<method>__<seed>/. A folder is skipped only when its
 config.json equals the config the binary would write for what the file asks now (the binary's
 --print-config); a different one is refused, naming the settings that differ, unless
---overwrite; a run killed with a checkpoint resumes; anything else (re)starts. Nothing runs
+--overwrite (a config.json of an older version is compared as this build migrates it,
+`--config FILE --print-config`); a run killed with a checkpoint resumes; anything else (re)starts. Nothing runs
 before every folder has been checked. The report (the file's `report` path, docs/results.md
 for the paper) carries the experiment file's hash and the machine (CPU, build flags).
 """
@@ -86,9 +87,10 @@ def train_command(build, e, task, method, seed):
 
 
 def expected_config(cmd):
+    """The config.json `cmd` would write (the binary's --print-config)."""
     r = subprocess.run(cmd + ["--print-config"], capture_output=True, text=True)
     if r.returncode != 0:
-        raise ExperimentError(f"{' '.join(cmd[1:])}: {r.stderr.strip()}")
+        raise ExperimentError(f"{' '.join(cmd[1:])}: {r.stderr.strip().removeprefix('error: ')}")
     return json.loads(r.stdout)
 
 
@@ -116,11 +118,12 @@ def plan_runs(e, build, root, overwrite):
                 want = expected_config(cmd)
                 config = os.path.join(folder, "config.json")
                 if os.path.exists(config):
+                    # The folder's config as this build reads it (older versions migrated).
                     try:
-                        with open(config) as f:
-                            have = json.load(f)
-                    except ValueError:
-                        have = {"config.json": "unreadable"}
+                        have = expected_config([cmd[0], "--config", config])
+                    except ExperimentError as err:
+                        refused.append(f"{name}: {err}")
+                        continue
                     diff = config_difference(have, want)
                     if diff and not overwrite:
                         refused.append(f"{name}: {'; '.join(diff)}")

@@ -90,6 +90,16 @@ def test_experiment_runs_skips_refuses_and_overwrites(tmp_path):
     assert "coin__retry__0" not in refused.stderr  # unchanged runs are not named
     assert digest(out) == before
 
+    # A config.json this build cannot read: refused by name, nothing touched.
+    cfg = out / "coin__retry__1" / "config.json"
+    good = cfg.read_bytes()
+    cfg.write_text('{"task": 3}')
+    broken = run(path, out)
+    assert broken.returncode == 2
+    assert "coin__retry__1:" in broken.stderr and "setting 'task': not a string" in broken.stderr
+    cfg.write_bytes(good)
+    assert digest(out) == before
+
     # --overwrite replaces exactly the changed runs.
     retry_final = (out / "coin__retry__0" / "final.json").read_bytes()
     done = run(changed, out, "--overwrite", "--runs-only")
@@ -119,3 +129,24 @@ def test_config_difference_names_nested_keys():
     want = {"steps": 600000, "sac": {"gamma": 0.99, "hidden": [256, 256]}}
     assert experiment.config_difference(have, want) == [
         "sac.hidden: [64, 64] here, [256, 256] asked", "steps: 10 here, 600000 asked"]
+
+
+@needs_build
+def test_a_run_folders_config_reruns_it_exactly(tmp_path):
+    for binary, args in (("critiq_train", ["--task", "coin", "--method", "critiq", "--preset", "coin-small"]),
+                         ("retry_train", ["--preset", "coin-small", "--method", "retry"])):
+        a, b = tmp_path / f"{binary}_a", tmp_path / f"{binary}_b"
+        first = subprocess.run([os.path.join(BUILD, binary), *args, "--out", str(a), "--quiet"],
+                               capture_output=True, text=True, timeout=300)
+        assert first.returncode == 0, first.stderr
+        again = subprocess.run([os.path.join(BUILD, binary), "--config", str(a / "config.json"), "--out", str(b),
+                                "--quiet"], capture_output=True, text=True, timeout=300)
+        assert again.returncode == 0, again.stderr
+        assert (a / "config.json").read_text() == (b / "config.json").read_text()
+        assert (a / "policy.bin").read_bytes() == (b / "policy.bin").read_bytes()
+        untimed = lambda p: {k: v for k, v in json.load(open(p)).items() if "time" not in k and "per_s" not in k}
+        assert untimed(a / "final.json") == untimed(b / "final.json")
+        # A flag beside --config overrides the file's setting.
+        cfg = subprocess.run([os.path.join(BUILD, binary), "--config", str(a / "config.json"), "--seed", "7",
+                              "--print-config"], capture_output=True, text=True)
+        assert json.loads(cfg.stdout)["seed"] == 7
