@@ -4,7 +4,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 scripts/build.sh
-# Label "experiment": single-seed learning checks that depend on the CPU (ctest -L experiment).
+# Label "experiment": checks too long for CI, run with ctest -L experiment (none at present).
 (cd build && ctest --output-on-failure -j "$(nproc)" -LE experiment "$@")
 # pytest exits 5 when it collects no tests; that is not a failure.
 set +e

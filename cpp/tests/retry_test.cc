@@ -365,6 +365,7 @@ class RetryCoinSeeds : public ::testing::TestWithParam<uint64_t> {};
 TEST_P(RetryCoinSeeds, RetryLearnsToSearchThreeBoxes) {
   const RetryResult r = TrainRetry(CoinLearning("retry", GetParam()), "", Quiet());
   Report("3 boxes", GetParam(), r);
+  // Here: 1.00 with 39 of 100 found at the third box, on seeds 0, 1, 2.
   EXPECT_GE(r.test.success_rate, 0.8);
   EXPECT_EQ(r.test.exploration_level, 3);
   // Coins behind the third box tried are found too (a third of the episodes need it).
@@ -383,8 +384,10 @@ TEST_P(RetryCoinSeeds, SamplingByLevelLearnsToSearchFiveBoxes) {
   run.threads = 2;  // the numbers do not depend on it
   const RetryResult r = TrainRetry(c, "", run);
   Report("5 boxes", GetParam(), r);
+  // Here: 0.92 / 0.83 / 1.00 on seeds 0, 1, 2, with 33 / 14 / 37 of 100 found at the fourth or
+  // fifth box (seed 1 never reached the fifth: one seed's outcome is not a bar to test).
   EXPECT_GE(r.test.success_rate, 0.6);
-  EXPECT_GE(r.test.exploration_level, 4);
+  EXPECT_GE(r.test.successes_by_tried[4] + r.test.successes_by_tried[5], 7);
 }
 
 INSTANTIATE_TEST_SUITE_P(RetrySlow, RetryCoinSeeds, ::testing::Values(0, 1, 2));
