@@ -16,7 +16,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
 
-if ! python3 -c "import numpy, matplotlib, pytest, scipy" 2>/dev/null; then
+if ! python3 -c "import numpy, matplotlib, pytest, scipy, tqdm" 2>/dev/null; then
   echo "setup: installing python requirements"
   python3 -m pip install -q -r python/requirements.txt
 fi

@@ -3,11 +3,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
 #include "cli.h"
+#include "live_file.h"
 #include "env.h"
 #include "tasks.h"
 
@@ -85,6 +87,25 @@ int main(int argc, char** argv) {
       best_raw = std::min(best_raw, Seconds(t0));
     }
     const double physics = static_cast<double>(steps) * fs;
+    // The live file's cost beside the steps it reports: one counter update per chunk of 100
+    // env steps (ReTRy's default 2 lanes x 50), timed over many updates.
+    double live_s = 1e30;
+    {
+      const std::string path = std::filesystem::temp_directory_path() / "critiq_bench_live.bin";
+      LiveFile live(path, {"round", "env_steps"}, 16);
+      LiveCounters lc;
+      const int updates = 200000;
+      for (int rep = 0; rep < repeats; ++rep) {
+        const auto t0 = std::chrono::steady_clock::now();
+        for (int i = 0; i < updates; ++i) {
+          lc.env_steps = i;
+          live.SetCounters(lc);
+        }
+        live_s = std::min(live_s, Seconds(t0) / updates);
+      }
+      std::filesystem::remove(path);
+    }
+    const double live_share = live_s / (100.0 * best_env / steps);
     nlohmann::json j;
     j["task"] = task;
     j["env_steps"] = steps;
@@ -95,10 +116,14 @@ int main(int argc, char** argv) {
     j["env_physics_steps_per_s"] = physics / best_env;
     j["raw_mj_steps_per_s"] = physics / best_raw;
     j["overhead"] = 1.0 - best_raw / best_env;
+    j["live_update_ns"] = live_s * 1e9;
+    j["live_share_of_100_env_steps"] = live_share;
     std::printf("%s: %d env steps (%d physics steps each) in %.3f s: %.0f env steps/s; raw mj_step "
                 "%.0f steps/s; overhead %.3f\n",
                 task.c_str(), steps, fs, best_env, steps / best_env, physics / best_raw,
                 1.0 - best_raw / best_env);
+    std::printf("live.bin: %.0f ns per counter update, %.2g of the 100 env steps between two updates\n",
+                live_s * 1e9, live_share);
     std::printf("%s\n", j.dump().c_str());
     return 0;
   });

@@ -25,7 +25,9 @@ int main(int argc, char** argv) {
   app.add_option("--random-start-steps", job.random_start_steps, "uniform random actions before the policy acts")
       ->check(CLI::NonNegativeNumber)->capture_default_str();
   app.add_option("--models", job.models, "models directory (default: $CRITIQ_MODELS_DIR or the source tree's)");
-  app.add_option("--trace", job.trace, "write a CSV of every step (student observation, action, reward) of the first episodes");
+  app.add_option("--trace", job.trace,
+                 "every step of the first episodes: DIR gets .npy arrays (both views before the action, action, "
+                 "reward, flags, context, episode, step; np.load(..., mmap_mode='r')), FILE.csv a CSV");
   app.add_option("--trace-episodes", job.trace_episodes, "episodes in --trace")->capture_default_str();
   app.add_option("--perturb", job.perturb,
                  "changed dynamics, KEY=VALUE,...: factors drawer_friction, drawer_damping, block_mass, "

@@ -2,6 +2,8 @@
 # CritiQ, SAC and ReTRy.
 add_library(critiq_learners STATIC
   binary_io.cc
+  npy.cc
+  live_file.cc
   run_io.cc
   rollout.cc
   evaluation.cc

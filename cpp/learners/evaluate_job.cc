@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "noisy_policy.h"
+#include "npy.h"
 #include "perturbation.h"
 #include "run_io.h"
 #include "tasks.h"
@@ -88,6 +89,69 @@ class TraceWriter {
   StudentObs obs_;
 };
 
+// The trace as .npy arrays in a folder, one row per step of the first episodes; the views are
+// the ones the policy read before acting (the clean ones: observation noise is not in them).
+class NpyTrace {
+ public:
+  static const std::vector<std::string>& Files() {
+    static const std::vector<std::string> f = {"episode.npy", "step.npy", "context.npy", "tried.npy",
+                                                "reward.npy", "success.npy", "failure.npy", "action.npy",
+                                                "student_obs.npy", "teacher_obs.npy"};
+    return f;
+  }
+  NpyTrace(const std::string& dir, int episodes, bool overwrite) : dir_(dir), episodes_(episodes) {
+    PrepareOutDir(dir, Files(), overwrite);
+  }
+  void OnReset(int ep, const Env& e) {
+    if (ep < episodes_) Observe(e);
+  }
+  void OnStep(int ep, const Env& e, const float* a, const StepResult& sr) {
+    if (ep >= episodes_) return;
+    episode_.push_back(ep);
+    step_.push_back(e.steps() - 1);
+    context_.push_back(e.context());
+    tried_.push_back(e.num_tried());
+    reward_.push_back(sr.reward);
+    success_.push_back(sr.success);
+    failure_.push_back(sr.failure);
+    action_.insert(action_.end(), a, a + e.action_dim());
+    student_.insert(student_.end(), sobs_.x.data(), sobs_.x.data() + sobs_.x.size());
+    teacher_.insert(teacher_.end(), tobs_.x.data(), tobs_.x.data() + tobs_.x.size());
+    Observe(e);
+  }
+  void Write(const Env& env) const {
+    const int64_t n = static_cast<int64_t>(episode_.size());
+    WriteNpy(dir_ + "/episode.npy", episode_.data(), {n});
+    WriteNpy(dir_ + "/step.npy", step_.data(), {n});
+    WriteNpy(dir_ + "/context.npy", context_.data(), {n});
+    WriteNpy(dir_ + "/tried.npy", tried_.data(), {n});
+    WriteNpy(dir_ + "/reward.npy", reward_.data(), {n});
+    WriteNpy(dir_ + "/success.npy", success_.data(), {n});
+    WriteNpy(dir_ + "/failure.npy", failure_.data(), {n});
+    WriteNpy(dir_ + "/action.npy", action_.data(), {n, env.action_dim()});
+    WriteNpy(dir_ + "/student_obs.npy", student_.data(), {n, env.student_obs_dim()});
+    WriteNpy(dir_ + "/teacher_obs.npy", teacher_.data(), {n, env.teacher_obs_dim()});
+  }
+
+ private:
+  void Observe(const Env& e) {
+    e.StudentObservation(&sobs_);
+    e.TeacherObservation(&tobs_);
+  }
+  std::string dir_;
+  int episodes_;
+  StudentObs sobs_;
+  TeacherObs tobs_;
+  std::vector<int32_t> episode_, step_, context_, tried_;
+  std::vector<double> reward_;
+  std::vector<uint8_t> success_, failure_;
+  std::vector<float> action_, student_, teacher_;
+};
+
+bool EndsWith(const std::string& s, const std::string& tail) {
+  return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
+}
+
 }  // namespace
 
 nlohmann::json RunEvaluateJob(EvaluateJob job) {
@@ -146,15 +210,22 @@ nlohmann::json RunEvaluateJob(EvaluateJob job) {
     job.render.overwrite = job.overwrite;
     recorder = std::make_unique<EpisodeRecorder>(*mujoco_env, job.render);
     if (!recorder->encodes_mp4()) std::fprintf(stderr, "note: ffmpeg is not on PATH: PNG frames only, no MP4\n");
-    opt.on_reset = [&](int ep, const Env&) { recorder->OnReset(ep); };
   }
-  std::unique_ptr<TraceWriter> trace;
-  if (!job.trace.empty()) trace = std::make_unique<TraceWriter>(job.trace, job.trace_episodes, *env);
+  std::unique_ptr<TraceWriter> csv;
+  std::unique_ptr<NpyTrace> npy;
+  if (EndsWith(job.trace, ".csv")) csv = std::make_unique<TraceWriter>(job.trace, job.trace_episodes, *env);
+  if (!job.trace.empty() && !csv) npy = std::make_unique<NpyTrace>(job.trace, job.trace_episodes, job.overwrite);
+  opt.on_reset = [&](int ep, const Env& e) {
+    if (recorder) recorder->OnReset(ep);
+    if (npy) npy->OnReset(ep, e);
+  };
   opt.on_step = [&](int ep, const Env& e, const float* a, const StepResult& sr) {
     if (recorder) recorder->OnStep(ep);
-    if (trace) trace->OnStep(ep, e, a, sr);
+    if (csv) csv->OnStep(ep, e, a, sr);
+    if (npy) npy->OnStep(ep, e, a, sr);
   };
   const EvalResult r = Evaluate(*env, noisy ? *noisy : *policy, opt);
+  if (npy) npy->Write(*env);
 
   nlohmann::json j = FinalJson(job.task, job.policy, job.seed, std::nullopt, env->num_options(), r);
   j["horizon"] = job.horizon > 0 ? job.horizon : env->eval_horizon();

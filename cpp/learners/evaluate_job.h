@@ -27,7 +27,8 @@ struct EvaluateJob {
   int random_start_steps = 0;      // uniform random actions before the policy acts
   std::string models;              // models directory ("" = the default)
   std::string perturb;             // changed dynamics, "KEY=VALUE,..." (perturbation.h)
-  std::string trace;               // CSV of every step of the first trace_episodes episodes
+  std::string trace;               // every step of the first trace_episodes episodes: FILE.csv
+                                   // (text), else a folder of .npy arrays (NpyTrace)
   int trace_episodes = 5;
   RecordOptions render;            // frames when render.dir is set
   std::string out;                 // folder for final.json ("" = none)

@@ -2,6 +2,8 @@
 // discriminator and the critical-state test are in discriminator.h, the rollout loop in rollout.h.
 #include "imitation.h"
 
+#include "npy.h"
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -10,6 +12,8 @@
 #include <stdexcept>
 
 #include "discriminator.h"
+#include "live_file.h"
+#include "npy.h"
 #include "optim.h"
 #include "rollout.h"
 #include "run_io.h"
@@ -47,13 +51,24 @@ using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 // Column-major growing store of (student observation, teacher action) pairs.
+// Each pair records the iteration that added it (0: the demonstrations).
 struct Dataset {
   int obs_dim = 0, act_dim = 0;
   std::vector<float> obs, act;
+  std::vector<int32_t> iteration;
+  int32_t current_iteration = 0;
   int64_t size() const { return obs_dim ? static_cast<int64_t>(obs.size()) / obs_dim : 0; }
   void Add(const float* s, const float* a) {
     obs.insert(obs.end(), s, s + obs_dim);
     act.insert(act.end(), a, a + act_dim);
+    iteration.push_back(current_iteration);
+  }
+  // DIR/dataset/{student_obs,teacher_action,iteration}.npy (rows = pairs, in the order added).
+  void Save(const std::string& dir) const {
+    PrepareOutDir(dir, {}, true);
+    WriteNpy(dir + "/student_obs.npy", obs.data(), {size(), obs_dim});
+    WriteNpy(dir + "/teacher_action.npy", act.data(), {size(), act_dim});
+    WriteNpy(dir + "/iteration.npy", iteration.data(), {size()});
   }
   ConstMap Obs() const { return {obs.data(), obs_dim, size()}; }
   ConstMap Act() const { return {act.data(), act_dim, size()}; }
@@ -83,13 +98,17 @@ class ImitationRun {
     env_->set_horizon(c.horizon > 0 ? c.horizon : env_->eval_horizon());
     obs_dim_ = env_->student_obs_dim();
     act_dim_ = env_->action_dim();
-    data_ = Dataset{obs_dim_, act_dim_, {}, {}};
+    data_ = Dataset{};
+    data_.obs_dim = obs_dim_;
+    data_.act_dim = act_dim_;
     a_.resize(act_dim_);
     a_teacher_.resize(act_dim_);
     val_seed_ = Rng::Stream(c.seed, 0x5EED).Next();
     if (!out_dir.empty()) {
       WriteJsonAtomic(out_dir + "/config.json", ToJson(c));
       csv_ = MetricsCsv<ImitationRow>(out_dir + "/metrics.csv", &ImitationColumns());
+      // A row per iteration, and one for the BC start (iteration 0).
+      live_ = LiveFile(out_dir + "/live.bin", ColumnNames(ImitationColumns()), static_cast<uint64_t>(c.iterations) + 1);
     }
   }
 
@@ -97,6 +116,25 @@ class ImitationRun {
 
   // Teacher demonstrations from the task's initial states, then the student and G (in this
   // order, from the run's generator) and the BC fit: iteration 0.
+  ~ImitationRun() {
+    if (!live_done_) live_.SetState(LiveState::kFailed);
+  }
+
+  void BeginIteration(int it) { data_.current_iteration = it; }
+
+  // live.bin's counters: the fraction of iterations done, steps, queries (as teacher steps).
+  void UpdateLive(bool last_success) {
+    if (!live_.is_open()) return;
+    LiveCounters lc;
+    lc.fraction = static_cast<double>(res_.rows.size()) / (c_.iterations + 1.0);
+    lc.env_steps = static_cast<double>(env_steps_);
+    lc.teacher_env_steps = static_cast<double>(queries_);
+    lc.episodes = static_cast<double>(live_episodes_);
+    lc.wall_time_s = Since(t_start_);
+    lc.recent_success = last_success ? 1.0 : 0.0;
+    live_.SetCounters(lc);
+  }
+
   void Demonstrations() {
     auto t0 = Clock::now();
     for (int k = 0; k < c_.demos; ++k) {
@@ -154,6 +192,8 @@ class ImitationRun {
           },
           [&](const Env&, const float*, const StepResult&) { ++env_steps_; });
       successes += sr.success ? 1 : 0;
+      ++live_episodes_;
+      UpdateLive(sr.success);
     }
     row->train_success = static_cast<double>(successes) / c_.rollouts;
     row->time_rollout_s = Since(t0);
@@ -277,6 +317,8 @@ class ImitationRun {
       res_.best_iteration = row.iteration;
     }
     res_.rows.push_back(row);
+    live_.AppendRow(RowValues(ImitationColumns(), row));
+    UpdateLive(row.train_success > 0.5);
     if (csv_.is_open()) {
       csv_.Write(row);
       WriteJsonAtomic(out_dir_ + "/progress.json",
@@ -318,6 +360,9 @@ class ImitationRun {
       j["train_env_steps"] = env_steps_;
       j["train_wall_time_s"] = Since(t_start_);
       SaveStudent(out_dir_ + "/policy.bin", s);
+      data_.Save(out_dir_ + "/dataset");
+      live_.SetState(LiveState::kFinished);
+      live_done_ = true;
       WriteJsonAtomic(out_dir_ + "/final.json", j);
       WriteJsonAtomic(out_dir_ + "/progress.json", {{"fraction", 1.0}, {"done", true}});
     }
@@ -399,6 +444,9 @@ class ImitationRun {
   double best_val_ = -1.0;
   ImitationResult res_;
   MetricsCsv<ImitationRow> csv_;
+  LiveFile live_;  // DIR/live.bin (live_file.h)
+  bool live_done_ = false;
+  int64_t live_episodes_ = 0;
 };
 
 }  // namespace
@@ -410,6 +458,7 @@ ImitationResult TrainImitation(const ImitationConfig& c, const std::string& out_
   for (int it = 1; it <= r.iterations(); ++it) {
     ImitationRow row;
     row.iteration = it;
+    r.BeginIteration(it);
     r.StudentRollouts(&row);
     if (c.method == ImitationMethod::kDagger) r.QueryEveryState(&row);
     if (c.method == ImitationMethod::kCritiq) r.QueryCriticalStates(&row);

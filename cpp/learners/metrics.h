@@ -53,6 +53,22 @@ nlohmann::json RowJson(const std::vector<Column<Row>>& cols, const Row& r) {
   return j;
 }
 
+// The column names and a row's values as doubles (the live file's rows).
+template <typename Row>
+std::vector<std::string> ColumnNames(const std::vector<Column<Row>>& cols) {
+  std::vector<std::string> names;
+  for (const auto& c : cols) names.push_back(c.name);
+  return names;
+}
+
+template <typename Row>
+std::vector<double> RowValues(const std::vector<Column<Row>>& cols, const Row& r) {
+  std::vector<double> v;
+  v.reserve(cols.size());
+  for (const auto& c : cols) std::visit([&](auto m) { v.push_back(static_cast<double>(r.*m)); }, c.member);
+  return v;
+}
+
 // metrics.csv, written and flushed row by row.
 template <typename Row>
 class MetricsCsv {

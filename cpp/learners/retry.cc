@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "collector.h"
+#include "live_file.h"
 #include "retry_checkpoint.h"
 #include "rollout.h"
 #include "run_io.h"
@@ -171,6 +172,16 @@ class RetryRun {
     rollout_actor_ = WeightsOnly(s_.agent->actor());
   }
 
+  // A run that ends by an exception leaves live.bin marked failed.
+  ~RetryRun() {
+    if (!live_done_) live_.SetState(LiveState::kFailed);
+  }
+  // Stopped by the test hook: resume later.
+  void MarkStopped() {
+    live_.SetState(LiveState::kStopped);
+    live_done_ = true;
+  }
+
   RunState& state() { return s_; }
 
   // A new run: config.json, metrics.csv and ReTRy's initial bank, every state of the
@@ -179,6 +190,7 @@ class RetryRun {
     if (!out_dir_.empty()) {
       WriteJsonAtomic(out_dir_ + "/config.json", ToJson(c_));
       csv_ = MetricsCsv<RetryRow>(out_dir_ + "/metrics.csv", &RetryColumns());
+      OpenLive();
     }
     if (!retry_ || c_.teacher_episodes == 0) return;
     const auto t0 = Clock::now();
@@ -206,6 +218,7 @@ class RetryRun {
     }
     csv_ = MetricsCsv<RetryRow>(out_dir_ + "/metrics.csv", &RetryColumns());
     for (const RetryRow& r : s_.rows) csv_.Write(r);
+    OpenLive();
     last_checkpoint_ = Clock::now();
     Log("resumed after round %d/%d (%lld env steps)", s_.rounds_done, c_.rounds,
         static_cast<long long>(s_.env_steps));
@@ -239,6 +252,7 @@ class RetryRun {
       s_.env_steps += total;
       remaining -= total;
       pending = UpdatesDue(c_, s_.env_steps) - UpdatesDue(c_, before);
+      UpdateLive(*row, *sums);
     }
     Updates(pending, row->round, sums);
     row->time_train_s = Since(t_train);
@@ -332,6 +346,7 @@ class RetryRun {
     r.wall_time_s = s_.elapsed_s + Since(t_start_);
     s_.rows.push_back(r);
     s_.rounds_done = r.round;
+    live_.AppendRow(RowValues(RetryColumns(), r));
     if (csv_.is_open()) {
       csv_.Write(r);
       WriteJsonAtomic(out_dir_ + "/progress.json",
@@ -405,6 +420,8 @@ class RetryRun {
     SaveStudent(out_dir_ + "/policy.bin", res.student);
     WriteJsonAtomic(out_dir_ + "/final.json", j);
     WriteJsonAtomic(out_dir_ + "/progress.json", {{"fraction", 1.0}, {"done", true}});
+    live_.SetState(LiveState::kFinished);
+    live_done_ = true;
     if (!run_.keep_checkpoint) {
       std::error_code ec;
       std::filesystem::remove(CheckpointPath(out_dir_), ec);
@@ -459,6 +476,30 @@ class RetryRun {
   }
 
   // A lane's chunk into the replay buffer, D_student and the round's episode counts.
+  // live.bin: the rows so far (a resumed run's too); a row per round, counters per chunk.
+  void OpenLive() {
+    live_ = LiveFile(out_dir_ + "/live.bin", ColumnNames(RetryColumns()), static_cast<uint64_t>(c_.rounds));
+    for (const RetryRow& r : s_.rows) live_.AppendRow(RowValues(RetryColumns(), r));
+    UpdateLive(RetryRow(), RoundSums());
+  }
+  void UpdateLive(const RetryRow& row, const RoundSums& sums) {
+    if (!live_.is_open()) return;
+    LiveCounters lc;
+    lc.fraction = static_cast<double>(s_.env_steps) / std::max<int64_t>(1, c_.steps);
+    lc.env_steps = static_cast<double>(s_.env_steps);
+    lc.teacher_env_steps = static_cast<double>(s_.teacher_env_steps);
+    lc.updates = static_cast<double>(s_.agent->updates());
+    int64_t episodes = row.train_episodes;
+    for (const RetryRow& r : s_.rows) episodes += r.train_episodes;
+    lc.episodes = static_cast<double>(episodes);
+    lc.wall_time_s = s_.elapsed_s + Since(t_start_);
+    if (row.train_episodes > 0) {
+      lc.recent_return = sums.ret / row.train_episodes;
+      lc.recent_success = static_cast<double>(sums.successes) / row.train_episodes;
+    }
+    live_.SetCounters(lc);
+  }
+
   void Merge(const Lane& l, RetryRow* row, RoundSums* sums) {
     for (int t = 0; t < l.n; ++t) {
       const float* o = &l.obs[static_cast<size_t>(t) * obs_dim_];
@@ -540,6 +581,8 @@ class RetryRun {
   Mlp rollout_actor_;  // the lanes' copy of the actor, refreshed per chunk
   TransitionBatch tb_;
   MetricsCsv<RetryRow> csv_;
+  LiveFile live_;  // DIR/live.bin (live_file.h)
+  bool live_done_ = false;
   int checkpoints_ = 0;
   Clock::time_point last_checkpoint_ = Clock::now();
   int64_t skipped_in_a_row_ = 0;
@@ -571,6 +614,7 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
       RetryResult stopped;
       stopped.config = c;
       stopped.stopped = true;
+      r.MarkStopped();
       stopped.rows = r.state().rows;
       return stopped;
     }

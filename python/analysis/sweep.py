@@ -20,6 +20,7 @@ import subprocess
 import sys
 import time
 
+import live
 from procs import run_parallel
 
 IMITATION = {"bc", "dagger", "critiq"}
@@ -56,6 +57,13 @@ def command(build, task, method, seed, folder, extra, imitation_flags, rl_flags)
 
 
 def read_fraction(folder):
+    """The run's progress: its live.bin (updated every chunk of steps), else progress.json."""
+    try:
+        r = live.read(folder)
+        if r is not None:
+            return float(r.counters["fraction"])
+    except (OSError, ValueError):
+        pass
     try:
         with open(os.path.join(folder, "progress.json")) as f:
             return float(json.load(f).get("fraction", 0.0))

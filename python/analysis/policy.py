@@ -1,0 +1,132 @@
+#!/usr/bin/env python3
+"""A numpy reader of policy.bin (student.h: magic CRQPOL, version 1, task, head, options, the
+observation normaliser, then the MLP file format of mlp.h) and its forward pass, so that Python
+gets the C++ student's actions without the binaries.
+
+    python3 python/analysis/policy.py RUN/policy.bin [TRACE_DIR]
+
+prints the network; with a trace folder (`build/evaluate --policy RUN/policy.bin --trace DIR`)
+it also prints the largest difference between its actions and the C++ ones on that trace.
+"""
+import struct
+import sys
+
+import numpy as np
+
+POLICY_MAGIC = b"CRQPOL\x00\x01"
+MLP_MAGIC = b"CRQMLP\x00\x01"
+ACTIVATIONS = {0: "none", 1: "relu", 2: "tanh"}
+HEADS = {0: "direct", 1: "tanh_gaussian"}
+
+
+class PolicyFileError(ValueError):
+    pass
+
+
+class _Reader:
+    def __init__(self, data, path):
+        self.data, self.pos, self.path = data, 0, path
+
+    def take(self, n):
+        if self.pos + n > len(self.data):
+            raise PolicyFileError(f"'{self.path}': truncated policy file")
+        out = self.data[self.pos:self.pos + n]
+        self.pos += n
+        return out
+
+    def u32(self):
+        return struct.unpack("<I", self.take(4))[0]
+
+    def i32(self):
+        return struct.unpack("<i", self.take(4))[0]
+
+    def u64(self):
+        return struct.unpack("<Q", self.take(8))[0]
+
+    def f32(self, n):
+        return np.frombuffer(self.take(4 * n), dtype="<f4").copy()
+
+
+class Policy:
+    """The student: task, head, num_options, mean, inv_std, layers [(W (out, in), b, activation)]."""
+
+    def __init__(self, path):
+        with open(path, "rb") as f:
+            r = _Reader(f.read(), path)
+        if r.take(8) != POLICY_MAGIC:
+            raise PolicyFileError(f"'{path}': not a policy file")
+        if r.u32() != 1:
+            raise PolicyFileError(f"'{path}': unsupported policy file version")
+        n = r.u32()
+        if n > 64:
+            raise PolicyFileError(f"'{path}': corrupt policy file (task name)")
+        self.task = r.take(n).decode()
+        self.head = HEADS.get(r.u32())
+        if self.head is None:
+            raise PolicyFileError(f"'{path}': corrupt policy file (head)")
+        self.num_options, dim = r.i32(), r.i32()
+        if not 0 < dim <= 100000:
+            raise PolicyFileError(f"'{path}': corrupt policy file (shapes)")
+        self.mean, self.inv_std = r.f32(dim), r.f32(dim)
+        if r.take(8) != MLP_MAGIC or r.u32() != 1:
+            raise PolicyFileError(f"'{path}': not a critiq MLP after the header")
+        sizes = [r.u32() for _ in range(r.u32())]
+        hidden, output = ACTIVATIONS[r.u32()], ACTIVATIONS[r.u32()]
+        params = r.u64()
+        if params != sum(sizes[i] * sizes[i + 1] + sizes[i + 1] for i in range(len(sizes) - 1)):
+            raise PolicyFileError(f"'{path}': corrupt MLP header")
+        if sizes[0] != dim:
+            raise PolicyFileError(f"'{path}': the network reads {sizes[0]} inputs, the normaliser has {dim}")
+        self.layers = []
+        for i in range(len(sizes) - 1):
+            fan_in, fan_out = sizes[i], sizes[i + 1]
+            w = r.f32(fan_in * fan_out).reshape(fan_in, fan_out).T  # stored column-major (out, in)
+            b = r.f32(fan_out)
+            self.layers.append((w, b, output if i == len(sizes) - 2 else hidden))
+        if r.pos != len(r.data):
+            raise PolicyFileError(f"'{path}': {len(r.data) - r.pos} bytes after the network")
+        self.sizes = sizes
+
+    @property
+    def action_dim(self):
+        return self.sizes[-1] // 2 if self.head == "tanh_gaussian" else self.sizes[-1]
+
+    def act(self, student_obs):
+        """Deterministic actions for student observations (batch, dim) or (dim,), as the C++
+        MlpStudentPolicy computes them (in float64 here)."""
+        x = (np.asarray(student_obs, dtype=np.float64) - self.mean) * self.inv_std
+        for w, b, act in self.layers:
+            x = x @ w.T.astype(np.float64) + b
+            if act == "relu":
+                x = np.maximum(x, 0.0)
+            elif act == "tanh":
+                x = np.tanh(x)
+        if self.head == "tanh_gaussian":
+            return np.tanh(x[..., :self.action_dim])
+        return x
+
+    def __repr__(self):
+        acts = "/".join(a for _, _, a in self.layers)
+        return f"Policy({self.task}, {self.num_options} options, {self.head}, sizes {self.sizes}, {acts})"
+
+
+def main(argv):
+    if len(argv) not in (1, 2):
+        sys.stderr.write(__doc__)
+        return 2
+    try:
+        p = Policy(argv[0])
+    except (OSError, PolicyFileError) as e:
+        sys.stderr.write(f"error: {e}\n")
+        return 1
+    print(p)
+    if len(argv) == 2:
+        obs = np.load(f"{argv[1]}/student_obs.npy", mmap_mode="r")
+        act = np.load(f"{argv[1]}/action.npy", mmap_mode="r")
+        diff = np.abs(p.act(obs) - act).max()
+        print(f"{len(obs)} steps, largest |numpy - C++| action difference {diff:.2e}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
