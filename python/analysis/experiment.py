@@ -29,6 +29,7 @@ try:
 except ImportError:  # Python < 3.11
     import tomli as tomllib
 
+import sweep
 from procs import run_parallel
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -208,7 +209,11 @@ def run_all(todo, jobs, what):
         sys.stderr.write(f"{what}: {done[0]}/{len(todo)} done, {len(failed)} failed, "
                          f"{(time.time() - started) / 60:.1f} min ({name})\n")
 
-    run_parallel(todo, jobs, start, finish)
+    def tick(running, changed):  # the same live bar as sweep.py, from the runs' live.bin files
+        sweep.draw(done[0], len(todo), [sweep.read_fraction(item[1]) for item in running], len(failed), started,
+                   force=changed)
+
+    run_parallel(todo, jobs, start, finish, tick if what == "runs" else None, poll_s=0.5)
     return failed
 
 
