@@ -27,6 +27,16 @@ find_package(CLI11 REQUIRED)
 find_package(GTest REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# Sanitizer build (scripts/sanitize.sh): e.g. -DCRITIQ_SANITIZE=address,undefined with clang.
+# Every target, tests included, is instrumented; any report aborts the process.
+set(CRITIQ_SANITIZE "" CACHE STRING "sanitizers, e.g. address,undefined (empty: none)")
+if(CRITIQ_SANITIZE)
+  add_compile_options(-fsanitize=${CRITIQ_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=${CRITIQ_SANITIZE})
+endif()
+# libFuzzer targets for every loader of a file a user can hand in (cpp/fuzz/, scripts/fuzz.sh);
+# needs clang.
+option(CRITIQ_FUZZ "build the libFuzzer targets" OFF)
 # Where the binaries find models/ unless --models or CRITIQ_MODELS_DIR says otherwise.
 add_compile_definitions(CRITIQ_MODELS_DIR="${CMAKE_SOURCE_DIR}/models")
 
@@ -36,3 +46,6 @@ add_subdirectory(cpp/apps)
 
 enable_testing()
 add_subdirectory(cpp/tests)
+if(CRITIQ_FUZZ)
+  add_subdirectory(cpp/fuzz)
+endif()

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <istream>
 #include <ostream>
 #include <stdexcept>
@@ -77,10 +78,12 @@ class BinaryReader {
     }
   }
   // A uint64 length (refused above max_size), then the elements.
+  // A uint64 length (refused above max_size, or above what the stream still holds: no
+  // allocation is sized from an unchecked field), then the elements.
   template <typename T>
   void GetVec(std::vector<T>* v, uint64_t max_size) {
     const auto n = Get<uint64_t>();
-    if (n > max_size) Fail("corrupt: a length of " + std::to_string(n));
+    if (n > max_size || n > Remaining() / sizeof(T)) Fail("corrupt: a length of " + std::to_string(n));
     v->resize(n);
     GetArray(v->data(), n);
   }
@@ -114,6 +117,15 @@ class BinaryReader {
   }
   void ExpectEof(const std::string& what) {
     if (in_.peek() != std::char_traits<char>::eof()) Fail("trailing bytes after " + what);
+  }
+  // Bytes left in a seekable stream (the maximum for one that is not).
+  uint64_t Remaining() {
+    const auto pos = in_.tellg();
+    if (pos < 0) return std::numeric_limits<uint64_t>::max();
+    in_.seekg(0, std::ios::end);
+    const auto end = in_.tellg();
+    in_.seekg(pos);
+    return end < pos ? 0 : static_cast<uint64_t>(end - pos);
   }
   // What a short read reports (default "truncated").
   void set_truncated_message(std::string m) { truncated_ = std::move(m); }

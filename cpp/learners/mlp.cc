@@ -91,12 +91,20 @@ Header ReadHeader(BinaryReader& r) {
     r.Fail("corrupt header: " + std::to_string(h.num_params) + " parameters, but the sizes need " +
            std::to_string(CountParams(h.sizes)));
   }
+  // Nothing is allocated for more parameters than the file still holds.
+  if (h.num_params > r.Remaining() / sizeof(float)) {
+    r.Fail("truncated: the header promises " + std::to_string(h.num_params) + " parameters, " +
+           std::to_string(r.Remaining()) + " bytes are left");
+  }
   return h;
 }
 
 std::vector<float> ReadParams(BinaryReader& r, const Header& h) {
   std::vector<float> params(h.num_params);
   r.GetArray(params.data(), params.size());
+  for (float v : params) {
+    if (!std::isfinite(v)) r.Fail("non-finite parameter (a diverged network?)");
+  }
   return params;
 }
 

@@ -273,7 +273,11 @@ Field<C> MakeField(const char* name, T C::*member, const char* doc, Spec spec) {
     c.*member = Codec::Parse(text, settings_detail::IsNamedEnum<T>::value ? n : flag);
   };
   f.set_bool = [member](C& c, bool v) {
-    if constexpr (std::is_same<T, bool>::value) c.*member = v;
+    if constexpr (std::is_same<T, bool>::value) {
+      c.*member = v;
+    } else {
+      (void)member, (void)c, (void)v;
+    }
   };
   f.show = [member](const C& c) { return Codec::Show(c.*member); };
   f.to_json = [member](const C& c) { return Codec::ToJson(c.*member); };

@@ -85,6 +85,7 @@ StudentNet LoadStudent(const std::string& path) {
   s.norm.inv_std.resize(dim);
   r.GetArray(s.norm.mean.data(), dim);
   r.GetArray(s.norm.inv_std.data(), dim);
+  if (!s.norm.mean.allFinite() || !s.norm.inv_std.allFinite()) r.Fail("corrupt policy file (non-finite normaliser)");
   s.net = Mlp::LoadFrom(in, path);
   if (s.head == PolicyHead::kTanhGaussian && s.net.output_dim() % 2 != 0) {
     r.Fail("a tanh-Gaussian head needs an even output size");
@@ -93,6 +94,7 @@ StudentNet LoadStudent(const std::string& path) {
     r.Fail("network input " + std::to_string(s.net.input_dim()) + " does not match the normaliser's " +
            std::to_string(dim));
   }
+  r.ExpectEof("the network");
   return s;
 }
 

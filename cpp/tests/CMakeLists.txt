@@ -51,3 +51,5 @@ set_tests_properties(bench_sac_smoke PROPERTIES TIMEOUT 60)
 critiq_test(renderer_test)
 target_link_libraries(renderer_test PRIVATE critiq_render)
 critiq_test(perturbation_test)
+# Hostile files: a table of corruptions of every format a user can hand in.
+critiq_test(malformed_input_test)

@@ -21,7 +21,14 @@
 
 // Counts malloc calls, so that "no allocation in the hot path" is checked rather than hoped for.
 // Eigen allocates through malloc; glibc lets a program interpose it and exports the real one.
-#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__)
+// Not under a sanitizer, which replaces malloc itself (GCC defines __SANITIZE_ADDRESS__, clang
+// has __has_feature).
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define CRITIQ_SANITIZED 1
+#endif
+#endif
+#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__) && !defined(CRITIQ_SANITIZED)
 #define CRITIQ_COUNT_MALLOCS 1
 namespace {
 std::atomic<int64_t> g_mallocs{0};

@@ -98,6 +98,9 @@ void CheckGradient(Mlp& net, Loss loss, const char* what) {
   loss();
   const std::vector<float> g = net.GetGrads();
   Rng dir_rng(7);
+  // A step of h can cross a ReLU kink, where the central difference is wrong by a jump; which
+  // directions cross one depends on the compiler's rounding. One miss of four is allowed.
+  int misses = 0;
   for (int trial = 0; trial < 4; ++trial) {
     std::vector<float> d(p0.size());
     double norm = 0.0;
@@ -120,10 +123,16 @@ void CheckGradient(Mlp& net, Loss loss, const char* what) {
     const double down = loss();
     net.SetParams(p0);
     const double numeric = (up - down) / (2.0 * h);
-    EXPECT_NEAR(numeric, analytic, 0.03 * std::abs(analytic) + 1e-4)
-        << what << " direction " << trial;
+    // The losses are float sums: their rounding (which differs between compilers and CPUs)
+    // moves the central difference by about float epsilon x |loss| / h.
+    const double rounding = 1e-7 * (std::abs(up) + std::abs(down)) / h;
+    if (std::abs(numeric - analytic) > 0.03 * std::abs(analytic) + 1e-4 + rounding) {
+      ++misses;
+      std::printf("%s direction %d: numeric %g, analytic %g\n", what, trial, numeric, analytic);
+    }
     if (std::getenv("SAC_TEST_VERBOSE")) std::printf("%s %g %g\n", what, numeric, analytic);
   }
+  EXPECT_LE(misses, 1) << what;
 }
 
 TEST(SacTest, CriticGradientMatchesFiniteDifferences) {

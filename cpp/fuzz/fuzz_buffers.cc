@@ -1,0 +1,30 @@
+// The replay buffer, the n-step ring and the SAC agent's state as a checkpoint holds them: any
+// bytes are refused by name or load into the preallocated arrays.
+#include <sstream>
+#include <stdexcept>
+
+#include "replay_buffer.h"
+#include "sac.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  using namespace critiq;
+  static ReplayBuffer buffer(5, 2, 64);
+  static NStepRing ring(3, 5, 2, 0.99f);
+  static SacAgent agent = [] {
+    SacConfig c;
+    c.hidden = {8, 8};
+    Rng rng(1);
+    return SacAgent(5, 2, c, rng);
+  }();
+  const std::string bytes(reinterpret_cast<const char*>(data), size);
+  for (int which = 0; which < 3; ++which) {
+    std::istringstream in(bytes);
+    try {
+      if (which == 0) buffer.LoadFrom(in, "fuzz");
+      if (which == 1) ring.LoadFrom(in, "fuzz");
+      if (which == 2) agent.LoadFrom(in, "fuzz");
+    } catch (const std::runtime_error&) {
+    }
+  }
+  return 0;
+}

@@ -1,0 +1,30 @@
+// Shared by the libFuzzer targets: the input as a file (the loaders read paths, as users hand
+// them in), in a per-process temporary directory on tmpfs when there is one.
+#pragma once
+
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
+namespace critiq {
+
+inline std::string FuzzInputFile(const uint8_t* data, size_t size, const char* name) {
+  static const std::string dir = [] {
+    const char* base = access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp";
+    return std::string(base) + "/critiq_fuzz_" + std::to_string(getpid());
+  }();
+  static const int made = mkdir(dir.c_str(), 0755);
+  (void)made;
+  const std::string path = dir + "/" + name;
+  FILE* f = std::fopen(path.c_str(), "wb");
+  if (!f) std::abort();
+  if (size) std::fwrite(data, 1, size, f);
+  std::fclose(f);
+  return path;
+}
+
+}  // namespace critiq

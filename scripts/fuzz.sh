@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# Fuzzes every loader of a file a user can hand in (cpp/fuzz/: policy.bin and the MLP format,
+# config.json of both learners, --perturb specs, the ReTRy checkpoint, the replay buffer, the
+# n-step ring and the SAC state) for SECONDS each (default 60) under ASan + UBSan, from seed
+# corpora of real files the binaries write. Prints, per target, the corpus size, executions per
+# second and whether it found anything; exits 1 on any crash, sanitizer report or timeout.
+#   scripts/fuzz.sh [SECONDS]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds=${1:-60}
+scripts/sanitize.sh -R '^$' >/dev/null  # the sanitizer build (build-asan/, fuzz targets included), no tests
+b=build-asan
+seeds=$(mktemp -d)
+trap 'rm -rf "$seeds"' EXIT
+# Seed corpora: real files from short runs.
+build/critiq_train --preset coin-small --method critiq --out "$seeds/imit" --quiet >/dev/null
+build/retry_train --preset coin-small --method retry --checkpoint-every-s 0 --stop-after-checkpoints 1 \
+  --out "$seeds/rl" --quiet >/dev/null
+build/retry_train --task push --method sac --steps 1000 --rounds 1 --warmup 500 --val-episodes 1 \
+  --eval-episodes 1 --out "$seeds/push" --quiet >/dev/null
+mkdir -p fuzz-corpus
+for t in policy config perturb checkpoint buffers; do mkdir -p "fuzz-corpus/$t"; done
+cp "$seeds/imit/policy.bin" fuzz-corpus/policy/imitation.bin
+cp "$seeds/push/policy.bin" fuzz-corpus/policy/sac.bin
+cp "$seeds/imit/config.json" fuzz-corpus/config/imitation.json
+cp "$seeds/rl/config.json" fuzz-corpus/config/retry.json
+cp "$seeds/rl/checkpoint.bin" fuzz-corpus/checkpoint/coin.bin
+printf 'drawer_friction=4' > fuzz-corpus/perturb/a
+printf 'block_mass=4,block_friction=5,obs_noise=0.005' > fuzz-corpus/perturb/b
+printf 'actuator_gain=0.5,obs_noise=0.0025' > fuzz-corpus/perturb/c
+python3 - "$seeds/rl/checkpoint.bin" fuzz-corpus/buffers <<'PY'
+# The replay buffer's section of a real checkpoint: from its magic to the end.
+import sys
+data = open(sys.argv[1], "rb").read()
+i = data.find(b"CRQRPLY")
+if i >= 0:
+    open(sys.argv[2] + "/replay.bin", "wb").write(data[i:])
+PY
+export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+export LSAN_OPTIONS=suppressions=$PWD/scripts/lsan.supp:print_suppressions=0
+status=0
+printf '| target | corpus files | executions | executions/s | result |\n|---|---|---|---|---|\n'
+for t in policy config perturb checkpoint buffers; do
+  log=$(mktemp)
+  if "$b/fuzz_$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
+      -artifact_prefix="fuzz-corpus/$t-" "fuzz-corpus/$t" >"$log" 2>&1; then
+    result=clean
+  else
+    result="FOUND (see fuzz-corpus/$t-*)"
+    status=1
+    tail -30 "$log" >&2
+  fi
+  execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)
+  printf '| fuzz_%s | %s | %s | %s | %s |\n' "$t" "$(ls "fuzz-corpus/$t" | wc -l)" "$execs" \
+    "$(( execs / seconds ))" "$result"
+  rm -f "$log"
+done
+exit $status
