@@ -16,6 +16,9 @@ else()
   set(CRITIQ_MARCH x86-64-v2 CACHE STRING "target ISA")
 endif()
 set(CMAKE_CXX_FLAGS_RELEASE "-O2 -DNDEBUG -march=${CRITIQ_MARCH}")
+# What the experiment reports name as the build (python/analysis/experiment.py).
+file(WRITE ${CMAKE_BINARY_DIR}/build_flags.txt
+     "${CMAKE_CXX_COMPILER_ID} ${CMAKE_CXX_COMPILER_VERSION}, ${CMAKE_BUILD_TYPE}: ${CMAKE_CXX_FLAGS_RELEASE}\n")
 # Binaries land in build/ directly (build/evaluate, build/critiq_train, ...).
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 
