@@ -261,6 +261,32 @@ def summary_table(e, root):
     return "\n".join(lines) + "\n"
 
 
+def compact_table(e, root):
+    """README's table: a row per task, a column per method; each cell ours (seeds done) / paper."""
+    import report
+    methods = report.ordered(set(e["methods"]))
+    lines = ["| task | " + " | ".join(methods) + " | ceiling | teacher |",
+             "|---" * (len(methods) + 3) + "|"]
+    for task in e["tasks"]:
+        cells = []
+        for method in methods + ["ceiling", "teacher"]:
+            seeds = ["test"] if method in ("ceiling", "teacher") else e["seeds"]
+            vals = []
+            for seed in seeds:
+                try:
+                    with open(os.path.join(root, run_name(task, method, seed), "final.json")) as f:
+                        vals.append(float(json.load(f)["success_rate"]))
+                except (OSError, ValueError, KeyError):
+                    pass
+            paper = e["paper"].get(task, {}).get(method)
+            ours = "-" if not vals else report.show(*report.ci95(vals))
+            if vals and len(seeds) > 1:
+                ours += f" ({len(vals)}/{len(seeds)})"
+            cells.append(ours if paper is None else f"{ours} / {paper:.2f}")
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_report(e, build, root):
     import report
     out_md = os.path.join(ROOT, e.get("report", os.path.join("results", e["name"], "report.md")))
@@ -289,6 +315,8 @@ def write_report(e, build, root):
     summary = summary_table(e, root)
     with open(os.path.join(root, "summary.md"), "w") as f:
         f.write(summary)
+    with open(os.path.join(root, "summary_compact.md"), "w") as f:
+        f.write(compact_table(e, root))
     with open(out_md, "w") as f:
         f.write("\n".join(head) + "\n## Summary\n\n" + summary + "\n## Every row\n\n" + body + "\n")
         for p in pics:
