@@ -8,8 +8,9 @@ runs an experiment file (experiment.py: runs, evaluations, robustness, report). 
     python3 python/analysis/sweep.py --tasks drawer,push,nav --methods bc,dagger,critiq \
         --seeds 0,1,2 --out runs/sweep [--jobs N] [-- extra flags for every run]
 
-A run whose final.json exists is skipped; one with a checkpoint is resumed; anything else is
-(re)started. A failed run is reported with the tail of its log and does not stop the others.
+A finished run is skipped when its config.json equals what the flags ask now, and refused
+(named, nothing touched) when it differs, unless --overwrite; one with a checkpoint is resumed;
+anything else is (re)started. A failed run is reported with the tail of its log and does not stop the others.
 Progress comes from the progress.json each binary keeps in its run folder.
 """
 import argparse
@@ -116,6 +117,8 @@ def main(argv=None):
     p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
     p.add_argument("--imitation-flags", default="", help="extra flags for critiq_train only")
     p.add_argument("--rl-flags", default="", help="extra flags for retry_train only")
+    p.add_argument("--overwrite", action="store_true",
+                   help="rerun finished runs whose config.json differs from what the flags ask")
     args = p.parse_args(argv)
     tasks = [t for t in args.tasks.split(",") if t]
     methods = [m for m in args.methods.split(",") if m]
@@ -127,15 +130,33 @@ def main(argv=None):
         p.error("--jobs must be >= 1")
     os.makedirs(args.out, exist_ok=True)
 
-    todo, skipped = [], 0
+    import experiment
+    todo, skipped, refused = [], 0, []
     for task in tasks:
         for method in methods:
             for seed in seeds:
                 folder = os.path.join(args.out, run_name(task, method, seed))
                 if os.path.exists(os.path.join(folder, "final.json")):
-                    skipped += 1
-                    continue
+                    # Done only if it ran what is asked now: its config.json against --print-config.
+                    cmd = command(args.build, task, method, seed, folder, extra, args.imitation_flags,
+                                  args.rl_flags)
+                    try:
+                        want = experiment.expected_config(cmd)
+                        have = experiment.expected_config([cmd[0], "--config", os.path.join(folder, "config.json")])
+                        diff = experiment.config_difference(have, want)
+                    except experiment.ExperimentError as e:
+                        diff = [str(e)]
+                    if not diff:
+                        skipped += 1
+                        continue
+                    if not args.overwrite:
+                        refused.append(f"{os.path.basename(folder)}: {'; '.join(diff)}")
+                        continue
                 todo.append((task, method, seed, folder))
+    if refused:
+        sys.stderr.write("sweep: refused, these finished runs hold other settings than the flags ask "
+                         "(--overwrite reruns them):\n" + "".join(f"  {r}\n" for r in refused))
+        return 2
     total = len(todo)
     if skipped:
         sys.stderr.write(f"sweep: {skipped} runs already done, skipped\n")

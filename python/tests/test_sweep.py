@@ -38,6 +38,16 @@ def test_tiny_sweep_runs_then_skips(tmp_path):
     assert again.returncode == 0
     assert "4 runs already done, skipped" in again.stderr
     assert "0/0 runs finished, 4 skipped" in again.stdout
+    # Other flags for finished runs: refused, named, nothing rerun; --overwrite reruns them.
+    other = [*TINY[:-2], "--eval-episodes", "4"]
+    before = (tmp_path / "coin__bc__0" / "final.json").read_bytes()
+    refused = run_sweep(tmp_path, "--tasks", "coin", "--methods", "bc", "--seeds", "0", "--", *other)
+    assert refused.returncode == 2
+    assert "coin__bc__0: eval_episodes: 3 here, 4 asked" in refused.stderr
+    assert (tmp_path / "coin__bc__0" / "final.json").read_bytes() == before
+    redo = run_sweep(tmp_path, "--tasks", "coin", "--methods", "bc", "--seeds", "0", "--overwrite", "--", *other)
+    assert redo.returncode == 0, redo.stderr
+    assert json.load(open(tmp_path / "coin__bc__0" / "final.json"))["episodes"] == 4
 
 
 @needs_build
