@@ -122,10 +122,9 @@ def plan_runs(e, build, root, overwrite):
                     # The folder's config as this build reads it (older versions migrated).
                     try:
                         have = expected_config([cmd[0], "--config", config])
+                        diff = config_difference(have, want)
                     except ExperimentError as err:
-                        refused.append(f"{name}: {err}")
-                        continue
-                    diff = config_difference(have, want)
+                        diff = [str(err)]
                     if diff and not overwrite:
                         refused.append(f"{name}: {'; '.join(diff)}")
                         continue
