@@ -41,13 +41,13 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
   X(double, updates_per_step, 1.0, "gradient steps per env step after warm-up", In(0, 1000))       \
   X(int, batch, 128, "minibatch size", In(1, 1 << 20))                                             \
   X(int, n_step, 5, "n-step returns (1: plain one-step SAC targets, as SB3)", In(1, 100))          \
-  X(int64_t, buffer, 1000000, "replay capacity (transitions)", AtLeast(1))                         \
+  X(int64_t, buffer, 1000000, "replay capacity (transitions)", In(1, 1e8))                         \
   X(bool, normalize, true, "fit the observation normaliser on the warm-up data, then fix it", Any()) \
   X(float, norm_min_std, 0.05f, "floor on each fitted observation std", Above(0))                  \
   /* ReTRy. */                                                                                     \
   X(int, teacher_episodes, 200, "initial bank: teacher episodes from the task's initial states", AtLeast(0)) \
   X(int, teacher_rollouts, 300, "per round: teacher rollouts from sampled student states", AtLeast(0)) \
-  X(int64_t, bank_size, 50000, "D_teacher capacity (states)", AtLeast(1))                         \
+  X(int64_t, bank_size, 50000, "D_teacher capacity (states)", In(1, 1e7))                         \
   X(BankReplace, bank_replace, BankReplace::kUniform,                                              \
     "a full bank replaces a uniformly chosen state (uniform) or keeps a reservoir sample", Any())  \
   X(BankSampling, bank_sampling, BankSampling::kByLevel,                                           \
@@ -55,7 +55,7 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
     "(by_level, recommended), or states uniformly (uniform, the paper's)", Any())                  \
   X(bool, student_from_initial, true,                                                              \
     "D_student only from episodes started at the task's initial states", Any().Negation("student-from-all")) \
-  X(int64_t, student_states, 50000, "D_student capacity (then uniform replacement)", AtLeast(1))  \
+  X(int64_t, student_states, 50000, "D_student capacity (then uniform replacement)", In(1, 1e7))  \
   X(int, state_stride, 1, "every k-th state of an episode is offered to the banks", AtLeast(1))   \
   X(double, reset_share, 0.5, "share of student episodes from the task's initial states", In(0, 1)) \
   X(bool, zero_velocities, true, "bank resets zero the velocities (as the authors did)", Any())   \

@@ -189,6 +189,8 @@ TEST(CliTest, RetryTrainBadInput) {
   ExpectError(base + "--method ppo", "unknown method 'ppo'");
   ExpectError(base + "--method sac --steps abc", "--steps");
   ExpectError(base + "--method sac --steps -5", "steps must be >= 0, got -5");
+  // Sizes that would allocate more than any machine has are refused before anything runs.
+  ExpectError(base + "--method sac --buffer 10000000000000", "buffer must be in 1..100000000");
   ExpectError(base + "--method sac --gamma 1.5", "gamma must be in [0, 1]");
   ExpectError(base + "--method sac --tau nan", "tau");
   ExpectError(base + "--method retry --reset-share 2", "reset_share must be in [0, 1]");
