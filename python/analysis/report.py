@@ -96,6 +96,9 @@ def load_runs(sweep, warn):
         if not os.path.isdir(folder) or len(parts) != 3:
             continue
         task, method, seed = parts
+        if not os.path.exists(os.path.join(folder, "final.json")):
+            sys.stderr.write(f"report: {name}: not finished (no final.json); skipped\n")
+            continue
         try:
             with open(os.path.join(folder, "final.json")) as f:
                 final = json.load(f)

@@ -89,11 +89,12 @@ def test_bad_run_folders_are_reported_and_skipped(tmp_path, capsys):
     assert report.main([str(sweep), "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "push__bc__1: metrics.csv unreadable" in err
-    assert "push__bc__2: no usable final.json" in err
+    assert "push__bc__2: not finished (no final.json)" in err
     assert "push__bc__3: no usable final.json" in err
     md = (out / "results.md").read_text()
     assert "| push | bc | 2 | 0.35 ±" in md  # runs 0 and 1 count; 2 and 3 do not
-    assert "skipped: push__bc__2" in md
+    assert "skipped: push__bc__3" in md  # a broken file is listed; an unfinished run is not
+    assert "push__bc__2" not in md
 
 
 def test_no_usable_runs_is_an_error(tmp_path):
