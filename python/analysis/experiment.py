@@ -234,27 +234,36 @@ def machine(build):
     return cpu, os.cpu_count(), flags
 
 
+EVALUATION_ROWS = ("ceiling", "teacher")
+
+
+def row_results(e, root, task, method):
+    """(seeds asked, test successes of those finished) for one table row."""
+    seeds = ["test"] if method in EVALUATION_ROWS else e["seeds"]
+    vals = []
+    for seed in seeds:
+        try:
+            with open(os.path.join(root, run_name(task, method, seed), "final.json")) as f:
+                vals.append(float(json.load(f)["success_rate"]))
+        except (OSError, ValueError, KeyError):
+            pass
+    return seeds, vals
+
+
 def summary_table(e, root):
-    """The short table (README's): per task and method, finished seeds, mean ± 95% interval, the
-    paper's number; then the teacher and ceiling rows."""
+    """docs/results.md's summary: per task and method, finished seeds, mean ± 95% interval, per
+    seed, the paper's number; then the teacher and ceiling rows."""
     import report
     lines = ["| task | method | seeds done | success (mean ± 95% CI) | per seed | paper |", "|---|---|---|---|---|---|"]
     for task in e["tasks"]:
-        for method in report.ordered(set(e["methods"])) + ["ceiling", "teacher"]:
-            seeds = ["test"] if method in ("ceiling", "teacher") else e["seeds"]
-            vals = []
-            for seed in seeds:
-                try:
-                    with open(os.path.join(root, run_name(task, method, seed), "final.json")) as f:
-                        vals.append(float(json.load(f)["success_rate"]))
-                except (OSError, ValueError, KeyError):
-                    pass
+        for method in report.ordered(set(e["methods"])) + list(EVALUATION_ROWS):
+            seeds, vals = row_results(e, root, task, method)
             paper = e["paper"].get(task, {}).get(method)
             paper = "-" if paper is None else f"{paper:.2f}"
             if not vals:
                 lines.append(f"| {task} | {method} | 0/{len(seeds)} | not run yet | - | {paper} |")
                 continue
-            done = "-" if method in ("ceiling", "teacher") else f"{len(vals)}/{len(seeds)}"
+            done = "-" if method in EVALUATION_ROWS else f"{len(vals)}/{len(seeds)}"
             per = ", ".join(f"{v:.2f}" for v in vals)
             lines.append(f"| {task} | {method} | {done} | {report.show(*report.ci95(vals))} | {per} | {paper} |")
     return "\n".join(lines) + "\n"
@@ -268,15 +277,8 @@ def compact_table(e, root):
              "|---" * (len(methods) + 3) + "|"]
     for task in e["tasks"]:
         cells = []
-        for method in methods + ["ceiling", "teacher"]:
-            seeds = ["test"] if method in ("ceiling", "teacher") else e["seeds"]
-            vals = []
-            for seed in seeds:
-                try:
-                    with open(os.path.join(root, run_name(task, method, seed), "final.json")) as f:
-                        vals.append(float(json.load(f)["success_rate"]))
-                except (OSError, ValueError, KeyError):
-                    pass
+        for method in methods + list(EVALUATION_ROWS):
+            seeds, vals = row_results(e, root, task, method)
             paper = e["paper"].get(task, {}).get(method)
             ours = "-" if not vals else report.show(*report.ci95(vals))
             if vals and len(seeds) > 1:
