@@ -99,9 +99,8 @@ class NStepRing {
       --count_;
     }
   }
-  int open() const { return count_; }
+  int open() const { return count_; }  // steps whose transition is not complete yet
   int n() const { return n_; }
-  int pending() const { return count_; }  // steps whose transition is not complete yet
 
   void SaveTo(std::ostream& out) const;
   void LoadFrom(std::istream& in, const std::string& source);

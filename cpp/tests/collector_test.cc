@@ -83,7 +83,7 @@ TEST(Collector, NStepTransitionsCoverEveryStepOnceEpisodesEnd) {
     total += 1;
   }
   // Entries still open in the ring are the only steps without a transition yet.
-  EXPECT_EQ(total + s.lane.ring.pending(), 600);
+  EXPECT_EQ(total + s.lane.ring.open(), 600);
 }
 
 TEST(Collector, EpisodesStartFromTheBankAtOneMinusResetShareAndOfferVisitedStates) {
