@@ -9,6 +9,7 @@
 #include <exception>
 #include <functional>
 #include <optional>
+#include <set>
 #include <string>
 
 #include "run_io.h"
@@ -110,22 +111,39 @@ inline void RequireRunFlags(const CLI::App& app, const std::string& alternative)
   }
 }
 
-// The execution flags: --threads, --quiet, and with `checkpoints` those of the checkpoint.
-inline void AddRunFlags(CLI::App& app, RunOptions* run, bool* quiet, bool checkpoints) {
+// The execution flags: --threads, --quiet, the checkpoint's, and with `extend` --extend-rounds.
+inline void AddRunFlags(CLI::App& app, RunOptions* run, bool* quiet, bool extend) {
   app.add_option("--threads", run->threads, "worker threads, this one included (results do not depend on it)")
       ->capture_default_str();
   app.add_flag("--quiet", *quiet, "no progress lines");
-  if (!checkpoints) return;
   app.add_option("--checkpoint-every-s", run->checkpoint_every_s,
-                 "checkpoint at the first round end this long after the last (0: every round, < 0: never)")
+                 extend ? "checkpoint at the first round end this long after the last (0: every round, < 0: never)"
+                        : "< 0: no checkpoints (else one after every iteration: they are small)")
       ->capture_default_str();
   app.add_flag("--keep-checkpoint", run->keep_checkpoint, "keep checkpoint.bin after the run completes");
-  app.add_option("--extend-rounds", run->extend_rounds,
-                 "with --resume: run to this many rounds of the same size (the numbers of a run started with that budget)")
-      ->check(CLI::Range(1, 1 << 20));
+  if (extend) {
+    app.add_option("--extend-rounds", run->extend_rounds,
+                   "with --resume: run to this many rounds of the same size (the numbers of a run started with that budget)")
+        ->check(CLI::Range(1, 1 << 20));
+  }
   app.add_option("--stop-after-checkpoints", run->stop_after_checkpoints, "test hook: stop after writing this many checkpoints")
       ->group("");
-  app.add_option("--inject-nan-every", run->inject_nan_every, "test hook: every n-th update gets a NaN reward")->group("");
+  app.add_option("--request-stop-at", run->request_stop_at, "test hook: act as on SIGTERM once this many env steps are done")
+      ->group("");
+  if (extend) {
+    app.add_option("--inject-nan-every", run->inject_nan_every, "test hook: every n-th update gets a NaN reward")->group("");
+  }
+}
+
+// With --resume the run's own settings come from its checkpoint: only execution flags may be given.
+inline void RequireOnlyRunFlags(const CLI::App& app) {
+  const std::set<std::string> allowed = {"--resume", "--extend-rounds", "--threads", "--quiet", "--checkpoint-every-s",
+                                         "--keep-checkpoint", "--stop-after-checkpoints", "--help"};
+  for (const CLI::Option* o : app.get_options()) {
+    if (o->count() > 0 && allowed.count(o->get_name()) == 0) {
+      throw std::runtime_error(o->get_name() + " cannot be combined with --resume (the run's settings come from its checkpoint)");
+    }
+  }
 }
 
 }  // namespace critiq

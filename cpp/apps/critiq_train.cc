@@ -1,37 +1,62 @@
 // build/critiq_train: trains a student by BC, DAgger or CritiQ and writes a run folder
-// (config.json, metrics.csv, final.json, policy.bin).
+// (config.json, metrics.csv, final.json, policy.bin, dataset/; checkpoint.bin while it runs).
+// --resume DIR continues a killed or stopped run. SIGTERM or SIGINT: the run stops at once, back
+// to its last iteration's checkpoint, and exits with status 75.
 #include <cstdio>
 #include <string>
 
 #include "cli.h"
 #include "imitation.h"
+#include "stop_signal.h"
 
 int main(int argc, char** argv) {
   using namespace critiq;
   CLI::App app("Train a student by imitation: BC, DAgger or CritiQ (critical state query).");
   ConfigFlags<ImitationConfig> flags(app, ImitationFields(), ImitationPresets());
   RunOptions run;
-  std::string out;
+  std::string out, resume;
   bool overwrite = false, quiet = false, print_config = false;
   app.add_option("--out", out, "run folder");
+  app.add_option("--resume", resume, "continue the run in this folder from its checkpoint (its settings are used)");
   app.add_flag("--overwrite", overwrite, "replace a previous run's files in --out");
   std::string config_file;
   app.add_option("--config", config_file, "start from this config.json (e.g. a run folder's: reruns it); flags given override it");
   app.add_flag("--print-config", print_config, "print the config.json this run would write, and exit (no run, no --out needed)");
-  AddRunFlags(app, &run, &quiet, /*checkpoints=*/false);
+  AddRunFlags(app, &run, &quiet, /*extend=*/false);
 
   return RunMain(app, argc, argv, [&]() {
     run.progress = !quiet;
-    if (!print_config) RequireRunFlags(app, "");
-    const std::optional<ImitationConfig> base = ReadConfigFile<ImitationConfig>(config_file, ImitationConfigFromJson);
-    const ImitationConfig c = flags.Build(base ? &*base : nullptr);
-    Validate(c);
-    if (print_config) return PrintConfig(ToJson(c));
-    PrepareOutDir(out, {"config.json", "metrics.csv", "final.json", "policy.bin"}, overwrite);
+    ImitationConfig c;
+    if (!resume.empty()) {
+      RequireOnlyRunFlags(app);
+      out = resume;
+      run.resume = true;  // a missing, truncated or foreign checkpoint fails by name
+    } else {
+      if (!print_config) RequireRunFlags(app, " (or --resume DIR)");
+      const std::optional<ImitationConfig> base = ReadConfigFile<ImitationConfig>(config_file, ImitationConfigFromJson);
+      c = flags.Build(base ? &*base : nullptr);
+      Validate(c);
+      if (print_config) return PrintConfig(ToJson(c));
+      Validate(run);
+      PrepareOutDir(out, {"config.json", "metrics.csv", "final.json", "policy.bin", "checkpoint.bin"}, overwrite);
+    }
+    InstallStopHandlers();
     const ImitationResult r = TrainImitation(c, out, run);
+    if (r.stopped) {
+      const bool by_signal = StopRequested();
+      if (r.checkpointed) {
+        std::printf("stopped%s after iteration %d, checkpoint written; continue with --resume %s\n",
+                    by_signal ? (" by signal " + std::to_string(r.stop_signal)).c_str() : " (--stop-after-checkpoints)",
+                    r.rows.empty() ? 0 : r.rows.back().iteration, out.c_str());
+      } else {
+        std::printf("stopped by signal %d before the first checkpoint; rerun from the start\n", r.stop_signal);
+      }
+      return by_signal ? kStoppedExitCode : 0;
+    }
+    const ImitationConfig& rc = r.config;
     std::printf("%s %s seed=%llu: test success %.3f over %d episodes, exploration %d, "
                 "teacher queries %lld, dataset %lld, best iteration %d -> %s\n",
-                c.task.c_str(), NameOf(c.method), static_cast<unsigned long long>(c.seed),
+                rc.task.c_str(), NameOf(rc.method), static_cast<unsigned long long>(rc.seed),
                 r.test.success_rate, r.test.episodes, r.test.exploration_level,
                 static_cast<long long>(r.teacher_queries), static_cast<long long>(r.dataset_size),
                 r.best_iteration, out.c_str());

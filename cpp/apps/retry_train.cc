@@ -1,13 +1,14 @@
 // build/retry_train: trains a student by reinforcement learning, plain SAC or ReTRy (SAC with
 // resets to teacher recovery states), and writes a run folder (config.json, metrics.csv,
 // final.json, policy.bin; checkpoint.bin while it runs). --resume DIR continues a killed run.
+// SIGTERM or SIGINT: a checkpoint at the next chunk boundary, then exit status 75.
 #include <algorithm>
 #include <cstdio>
-#include <set>
 #include <string>
 
 #include "cli.h"
 #include "retry.h"
+#include "stop_signal.h"
 
 int main(int argc, char** argv) {
   using namespace critiq;
@@ -22,20 +23,13 @@ int main(int argc, char** argv) {
   std::string config_file;
   app.add_option("--config", config_file, "start from this config.json (e.g. a run folder's: reruns it); flags given override it");
   app.add_flag("--print-config", print_config, "print the config.json this run would write, and exit (no run, no --out needed)");
-  AddRunFlags(app, &run, &quiet, /*checkpoints=*/true);
+  AddRunFlags(app, &run, &quiet, /*extend=*/true);
 
   return RunMain(app, argc, argv, [&]() {
     run.progress = !quiet;
     RetryConfig c;
     if (!resume.empty()) {
-      // The run's own settings come from its checkpoint; only execution flags may be given.
-      const std::set<std::string> allowed = {"--resume", "--extend-rounds", "--threads", "--quiet", "--checkpoint-every-s",
-                                             "--keep-checkpoint", "--stop-after-checkpoints", "--help"};
-      for (const CLI::Option* o : app.get_options()) {
-        if (o->count() > 0 && allowed.count(o->get_name()) == 0) {
-          throw std::runtime_error(o->get_name() + " cannot be combined with --resume (the run's settings come from its checkpoint)");
-        }
-      }
+      RequireOnlyRunFlags(app);
       out = resume;
       run.resume = true;  // a missing, truncated or foreign checkpoint fails by name
     } else {
@@ -48,7 +42,13 @@ int main(int argc, char** argv) {
       Validate(run);
       PrepareOutDir(out, {"config.json", "metrics.csv", "final.json", "policy.bin", "checkpoint.bin"}, overwrite);
     }
+    InstallStopHandlers();
     const RetryResult r = TrainRetry(c, out, run);
+    if (r.stopped && StopRequested()) {
+      std::printf("stopped by signal %d after %lld env steps, checkpoint written; continue with --resume %s\n",
+                  r.stop_signal, static_cast<long long>(r.env_steps), out.c_str());
+      return kStoppedExitCode;
+    }
     if (r.stopped) {
       std::printf("stopped after %d checkpoint(s) (--stop-after-checkpoints); continue with --resume %s\n",
                   run.stop_after_checkpoints, out.c_str());

@@ -5,6 +5,7 @@ add_library(critiq_learners STATIC
   npy.cc
   live_file.cc
   run_io.cc
+  stop_signal.cc
   rollout.cc
   evaluation.cc
   mlp.cc

@@ -55,6 +55,11 @@ void WriteFramedFile(const std::string& path, const Magic& magic, uint32_t versi
 
 std::string ReadFramedFile(const std::string& path, const Magic& magic, uint32_t version,
                            const std::string& what) {
+  return ReadFramedFileVersions(path, magic, version, version, what).payload;
+}
+
+FramedPayload ReadFramedFileVersions(const std::string& path, const Magic& magic, uint32_t oldest,
+                                     uint32_t newest, const std::string& what) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error("no " + what + " to resume: cannot read '" + path + "'");
   std::stringstream ss;
@@ -74,9 +79,11 @@ std::string ReadFramedFile(const std::string& path, const Magic& magic, uint32_t
   std::memcpy(&got_version, &bytes[8], 4);
   std::memcpy(&size, &bytes[12], 8);
   std::memcpy(&hash, &bytes[20], 8);
-  if (got_version != version) {
+  if (got_version < oldest || got_version > newest) {
     throw std::runtime_error(name + " has format version " + std::to_string(got_version) +
-                             "; this build reads version " + std::to_string(version));
+                             "; this build reads version " +
+                             (oldest == newest ? std::to_string(newest)
+                                               : std::to_string(oldest) + " to " + std::to_string(newest)));
   }
   if (bytes.size() - kFrameHeader != size) {
     throw std::runtime_error(name + " is truncated (" + std::to_string(bytes.size() - kFrameHeader) +
@@ -85,7 +92,7 @@ std::string ReadFramedFile(const std::string& path, const Magic& magic, uint32_t
   if (Fnv1a(bytes.data() + kFrameHeader, size) != hash) {
     throw std::runtime_error(name + " is corrupt (checksum mismatch)");
   }
-  return bytes.substr(kFrameHeader);
+  return {got_version, bytes.substr(kFrameHeader)};
 }
 
 }  // namespace critiq

@@ -148,5 +148,12 @@ void WriteFramedFile(const std::string& path, const Magic& magic, uint32_t versi
 // and the path: missing, bad magic, other version, truncated, checksum mismatch.
 std::string ReadFramedFile(const std::string& path, const Magic& magic, uint32_t version,
                            const std::string& what);
+// The same for a format this build reads in versions oldest..newest; the payload and its version.
+struct FramedPayload {
+  uint32_t version = 0;
+  std::string payload;
+};
+FramedPayload ReadFramedFileVersions(const std::string& path, const Magic& magic, uint32_t oldest,
+                                     uint32_t newest, const std::string& what);
 
 }  // namespace critiq

@@ -100,4 +100,14 @@ int RolloutStart(const std::vector<int>& critical, const ConstMap& episode, cons
   return -1;
 }
 
+void Discriminator::SaveTo(std::ostream& out) const {
+  net_.SaveTo(out);
+  adam_.SaveTo(out);
+}
+
+void Discriminator::LoadFrom(std::istream& in, const std::string& source) {
+  net_.LoadWeightsFrom(in, source);
+  adam_.LoadFrom(in, source);
+}
+
 }  // namespace critiq

@@ -30,6 +30,10 @@ class Discriminator {
   // batch, (A, n). G's own gradients are left zero (the student's loss does not train it).
   Eigen::MatrixXf ActionGradient(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& actions, float lambda);
 
+  // G's weights and Adam state, for checkpoints (Load refuses another shape, naming `source`).
+  void SaveTo(std::ostream& out) const;
+  void LoadFrom(std::istream& in, const std::string& source);
+
  private:
   int obs_dim_, act_dim_;
   Mlp net_;

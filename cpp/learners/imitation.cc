@@ -2,21 +2,23 @@
 // discriminator and the critical-state test are in discriminator.h, the rollout loop in rollout.h.
 #include "imitation.h"
 
-#include "npy.h"
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <optional>
+#include <sstream>
 #include <stdexcept>
 
+#include "binary_io.h"
 #include "discriminator.h"
 #include "live_file.h"
 #include "npy.h"
 #include "optim.h"
 #include "rollout.h"
 #include "run_io.h"
+#include "stop_signal.h"
 #include "tasks.h"
 
 namespace critiq {
@@ -50,6 +52,16 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
+// The checkpoint (DIR/checkpoint.bin, a framed file of binary_io.h): the config, then all an
+// iteration boundary needs to continue bit for bit (Save/Load below), then an end marker.
+constexpr Magic kCkptMagic = {'C', 'R', 'Q', 'I', 'M', 'C', 'K', '\1'};
+constexpr Magic kCkptEnd = {'C', 'R', 'Q', 'I', 'E', 'N', 'D', '\1'};
+constexpr uint32_t kCkptVersion = 1;
+
+// Thrown inside an iteration when a stop was requested: the run goes back to its last
+// iteration's checkpoint, which is on disk already.
+struct StopNow {};
+
 // Column-major growing store of (student observation, teacher action) pairs.
 // Each pair records the iteration that added it (0: the demonstrations).
 struct Dataset {
@@ -69,6 +81,21 @@ struct Dataset {
     WriteNpy(dir + "/student_obs.npy", obs.data(), {size(), obs_dim});
     WriteNpy(dir + "/teacher_action.npy", act.data(), {size(), act_dim});
     WriteNpy(dir + "/iteration.npy", iteration.data(), {size()});
+  }
+  void Put(BinaryWriter& w) const {
+    w.PutVec(obs);
+    w.PutVec(act);
+    w.PutVec(iteration);
+  }
+  void Get(BinaryReader& r) {
+    r.GetVec(&obs, 1ull << 34);
+    r.GetVec(&act, 1ull << 34);
+    r.GetVec(&iteration, 1ull << 32);
+    if (obs.size() % obs_dim != 0 || act.size() != static_cast<size_t>(size()) * act_dim ||
+        iteration.size() != static_cast<size_t>(size())) {
+      r.Fail("dataset shape (" + std::to_string(obs.size()) + " observation, " + std::to_string(act.size()) +
+             " action and " + std::to_string(iteration.size()) + " iteration values)");
+    }
   }
   ConstMap Obs() const { return {obs.data(), obs_dim, size()}; }
   ConstMap Act() const { return {act.data(), act_dim, size()}; }
@@ -104,20 +131,54 @@ class ImitationRun {
     a_.resize(act_dim_);
     a_teacher_.resize(act_dim_);
     val_seed_ = Rng::Stream(c.seed, 0x5EED).Next();
-    if (!out_dir.empty()) {
-      WriteJsonAtomic(out_dir + "/config.json", ToJson(c));
-      csv_ = MetricsCsv<ImitationRow>(out_dir + "/metrics.csv", &ImitationColumns());
-      // A row per iteration, and one for the BC start (iteration 0).
-      live_ = LiveFile(out_dir + "/live.bin", ColumnNames(ImitationColumns()), static_cast<uint64_t>(c.iterations) + 1);
-    }
   }
 
   int iterations() const { return c_.method == ImitationMethod::kBc ? 0 : c_.iterations; }
 
-  // Teacher demonstrations from the task's initial states, then the student and G (in this
-  // order, from the run's generator) and the BC fit: iteration 0.
   ~ImitationRun() {
     if (!live_done_) live_.SetState(LiveState::kFailed);
+  }
+
+  // A new run: config.json and metrics.csv.
+  void Start() {
+    if (out_dir_.empty()) return;
+    WriteJsonAtomic(out_dir_ + "/config.json", ToJson(c_));
+    csv_ = MetricsCsv<ImitationRow>(out_dir_ + "/metrics.csv", &ImitationColumns());
+    OpenLive();
+  }
+
+  // A resumed run: its state from the checkpoint, metrics.csv rewritten with its rows. Returns
+  // the last iteration done.
+  int Resume(const std::string& payload) {
+    Load(payload, CheckpointPath(out_dir_));
+    csv_ = MetricsCsv<ImitationRow>(out_dir_ + "/metrics.csv", &ImitationColumns());
+    for (const ImitationRow& r : res_.rows) csv_.Write(r);
+    OpenLive();
+    Log("resumed after iteration %d/%d", res_.rows.back().iteration, iterations());
+    return res_.rows.back().iteration;
+  }
+
+  // After iteration `it`: a checkpoint (they are small, so after every iteration but the last),
+  // unless checkpoints are off. True when the run is to stop here (a stop request, the hook).
+  bool CheckpointPhase(int it) {
+    if (out_dir_.empty() || it == iterations() || run_.checkpoint_every_s < 0.0) return false;
+    WriteFramedFile(CheckpointPath(out_dir_), kCkptMagic, kCkptVersion, Save());
+    ++checkpoints_;
+    return StopRequested() || (run_.stop_after_checkpoints > 0 && checkpoints_ >= run_.stop_after_checkpoints);
+  }
+
+  // What TrainImitation returns for a run that stopped (its last checkpoint, if any, is on disk).
+  ImitationResult Stopped() {
+    ImitationResult r;
+    r.config = c_;
+    r.stopped = true;
+    r.stop_signal = StopSignal();
+    r.rows = res_.rows;
+    r.checkpointed = !out_dir_.empty() && std::filesystem::exists(CheckpointPath(out_dir_));
+    live_.SetState(LiveState::kStopped);
+    live_done_ = true;
+    Log("stopped %s", r.checkpointed ? "(its last iteration's checkpoint continues it)" : "before its first checkpoint");
+    return r;
   }
 
   void BeginIteration(int it) { data_.current_iteration = it; }
@@ -130,30 +191,24 @@ class ImitationRun {
     lc.env_steps = static_cast<double>(env_steps_);
     lc.teacher_env_steps = static_cast<double>(queries_);
     lc.episodes = static_cast<double>(live_episodes_);
-    lc.wall_time_s = Since(t_start_);
+    lc.wall_time_s = elapsed_s_ + Since(t_start_);
     lc.recent_success = last_success ? 1.0 : 0.0;
     live_.SetCounters(lc);
   }
 
+  // Teacher demonstrations from the task's initial states, then the student and G (in this
+  // order, from the run's generator) and the BC fit: iteration 0.
   void Demonstrations() {
     auto t0 = Clock::now();
     for (int k = 0; k < c_.demos; ++k) {
+      CheckStop();
       env_->Reset(NextEpisodeSeed());
       TeacherRolloutLabelled();
     }
     ImitationRow row;
     row.time_rollout_s = Since(t0);
-    StudentNet& s = res_.student;
-    s.task = c_.task;
-    s.num_options = env_->num_options();
-    s.norm = Normalizer::Fit(data_.Obs(), env_->num_options());
-    std::vector<int> sizes = {obs_dim_};
-    sizes.insert(sizes.end(), c_.hidden.begin(), c_.hidden.end());
-    sizes.push_back(act_dim_);
-    s.net = Mlp(sizes, c_.activation, Activation::kTanh, rng_);
-    adam_cfg_.lr = c_.lr;
-    adam_ = std::make_unique<Adam>(s.net, adam_cfg_);
-    disc_.emplace(obs_dim_, act_dim_, c_.disc_hidden, c_.disc_lr, rng_);
+    res_.student.norm = Normalizer::Fit(data_.Obs(), env_->num_options());
+    BuildNets(rng_);
     t0 = Clock::now();
     row.loss_imitation = TrainStudent(c_.bc_steps, false);
     row.time_train_s = Since(t0);
@@ -172,6 +227,7 @@ class ImitationRun {
     TeacherObs tobs;
     int successes = 0;
     for (int e = 0; e < c_.rollouts; ++e) {
+      CheckStop();
       env_->Reset(NextEpisodeSeed());
       const StepResult sr = Rollout(
           *env_, a_.data(),
@@ -211,6 +267,7 @@ class ImitationRun {
     const auto t0 = Clock::now();
     TeacherObs tobs;
     for (const auto& ep : episodes_) {
+      CheckStop();
       for (const auto& v : ep) {
         tobs.x = v.teacher;
         teacher_->Act(tobs, a_teacher_.data());
@@ -259,6 +316,7 @@ class ImitationRun {
     TeacherObs tobs;
     int64_t first = 0;
     for (size_t e = 0; e < episodes_.size(); ++e) {
+      CheckStop();
       const auto& ep = episodes_[e];
       const int n = static_cast<int>(ep.size());
       const std::vector<int> critical = CriticalSteps(g_student.data() + first, n, c_.kappa);
@@ -307,7 +365,7 @@ class ImitationRun {
       row.val_exploration_level = v.exploration_level;
     }
     row.time_eval_s = Since(te);
-    row.wall_time_s = Since(t_start_);
+    row.wall_time_s = elapsed_s_ + Since(t_start_);
     row.env_steps = env_steps_;
     row.teacher_queries = queries_;
     row.dataset_size = data_.size();
@@ -342,6 +400,7 @@ class ImitationRun {
 
   // The best iterate on the test episodes; final.json and policy.bin.
   ImitationResult Finish() {
+    res_.config = c_;
     StudentNet& s = res_.student;
     s.net.SetParams(best_params_);
     res_.teacher_queries = queries_;
@@ -358,18 +417,114 @@ class ImitationRun {
       j["teacher_queries"] = res_.teacher_queries;
       j["dataset_size"] = res_.dataset_size;
       j["train_env_steps"] = env_steps_;
-      j["train_wall_time_s"] = Since(t_start_);
+      j["train_wall_time_s"] = elapsed_s_ + Since(t_start_);
       SaveStudent(out_dir_ + "/policy.bin", s);
       data_.Save(out_dir_ + "/dataset");
       live_.SetState(LiveState::kFinished);
       live_done_ = true;
       WriteJsonAtomic(out_dir_ + "/final.json", j);
       WriteJsonAtomic(out_dir_ + "/progress.json", {{"fraction", 1.0}, {"done", true}});
+      if (!run_.keep_checkpoint) {
+        std::error_code ec;
+        std::filesystem::remove(CheckpointPath(out_dir_), ec);
+      }
     }
     return res_;
   }
 
  private:
+  // The student and G, in this order from `rng` (a resumed run loads their weights over them).
+  void BuildNets(Rng& rng) {
+    StudentNet& s = res_.student;
+    s.task = c_.task;
+    s.num_options = env_->num_options();
+    std::vector<int> sizes = {obs_dim_};
+    sizes.insert(sizes.end(), c_.hidden.begin(), c_.hidden.end());
+    sizes.push_back(act_dim_);
+    s.net = Mlp(sizes, c_.activation, Activation::kTanh, rng);
+    adam_cfg_.lr = c_.lr;
+    adam_ = std::make_unique<Adam>(s.net, adam_cfg_);
+    disc_.emplace(obs_dim_, act_dim_, c_.disc_hidden, c_.disc_lr, rng);
+  }
+
+  void CheckStop() const {
+    if (run_.request_stop_at > 0 && env_steps_ >= run_.request_stop_at) RequestStop();
+    if (StopRequested() && !out_dir_.empty()) throw StopNow();
+  }
+
+  // live.bin: a row per iteration and one for the BC start (iteration 0); a resumed run's rows.
+  void OpenLive() {
+    live_ = LiveFile(out_dir_ + "/live.bin", ColumnNames(ImitationColumns()), static_cast<uint64_t>(c_.iterations) + 1);
+    for (const ImitationRow& r : res_.rows) live_.AppendRow(RowValues(ImitationColumns(), r));
+  }
+
+  // The state at an iteration boundary. What is rebuilt each iteration (the rollouts, their
+  // snapshots and states) is not kept; the environments are reset at every episode's start.
+  std::string Save() const {
+    std::ostringstream out(std::ios::binary);
+    BinaryWriter w(out);
+    w.PutString(ToJson(c_).dump());
+    w.Put(rng_.GetState());
+    w.Put(episode_counter_);
+    w.Put(env_steps_);
+    w.Put(queries_);
+    w.Put(live_episodes_);
+    w.Put(elapsed_s_ + Since(t_start_));
+    data_.Put(w);
+    res_.student.norm.Put(w);
+    res_.student.net.SaveTo(out);
+    adam_->SaveTo(out);
+    disc_->SaveTo(out);
+    w.PutVec(best_params_);
+    w.Put(best_val_);
+    w.Put(static_cast<int32_t>(res_.best_iteration));
+    w.PutVec(res_.rows);
+    w.PutMagic(kCkptEnd);
+    w.Check("the checkpoint");
+    return out.str();
+  }
+
+  void Load(const std::string& payload, const std::string& source) {
+    std::istringstream in(payload, std::ios::binary);
+    BinaryReader r(in, "checkpoint '" + source + "' is corrupt: ");
+    r.set_truncated_message("unexpected end");
+    r.GetString(1 << 20);  // the config, read before this run was built
+    rng_.SetState(r.Get<Rng::State>());
+    episode_counter_ = r.Get<uint64_t>();
+    env_steps_ = r.Get<int64_t>();
+    queries_ = r.Get<int64_t>();
+    live_episodes_ = r.Get<int64_t>();
+    elapsed_s_ = r.Get<double>();
+    data_.Get(r);
+    res_.student.norm.Get(r, obs_dim_);
+    Rng scratch(0);
+    BuildNets(scratch);
+    res_.student.net.LoadWeightsFrom(in, source);
+    adam_->LoadFrom(in, source);
+    disc_->LoadFrom(in, source);
+    r.GetVec(&best_params_, 1ull << 32);
+    best_val_ = r.Get<double>();
+    res_.best_iteration = r.Get<int32_t>();
+    r.GetVec(&res_.rows, 1 << 20);
+    r.ExpectEnd(kCkptEnd);
+    if (best_params_.size() != static_cast<size_t>(res_.student.net.NumParams())) r.Fail("best student size");
+    if (res_.rows.empty() || res_.rows.back().iteration >= iterations() ||
+        res_.rows.back().iteration != static_cast<int>(res_.rows.size()) - 1) {
+      r.Fail("iteration rows (" + std::to_string(res_.rows.size()) + " for " + std::to_string(iterations()) +
+             " iterations)");
+    }
+    data_.current_iteration = res_.rows.back().iteration;
+  }
+
+  template <typename... Args>
+  void Log(const char* fmt, Args... args) const {
+    if (!run_.progress) return;
+    std::fprintf(stderr, "[%s %s seed %llu] ", c_.task.c_str(), NameOf(c_.method),
+                 static_cast<unsigned long long>(c_.seed));
+    std::fprintf(stderr, fmt, args...);
+    std::fprintf(stderr, "\n");
+  }
+
   // Training episodes draw their seeds from one stream.
   uint64_t NextEpisodeSeed() { return Rng::Stream(c_.seed, 0x7000000 + episode_counter_++).Next(); }
 
@@ -398,6 +553,7 @@ class ImitationRun {
     const ConstMap acts = data_.Act();
     const int batch = static_cast<int>(std::min<int64_t>(c_.batch, data_.size()));
     for (int step = 0; step < steps; ++step) {
+      if (step % 64 == 0) CheckStop();
       SampleIndices(rng_, data_.size(), batch, &idx_);
       Gather(nobs, idx_, &xb_);
       Gather(acts, idx_, &yb_);
@@ -447,23 +603,61 @@ class ImitationRun {
   LiveFile live_;  // DIR/live.bin (live_file.h)
   bool live_done_ = false;
   int64_t live_episodes_ = 0;
+  double elapsed_s_ = 0.0;  // wall time of earlier processes of this run
+  int checkpoints_ = 0;
 };
 
 }  // namespace
 
-ImitationResult TrainImitation(const ImitationConfig& c, const std::string& out_dir, const RunOptions& run) {
+std::string ImitationCheckpointPayload(const std::string& path) {
+  return ReadFramedFile(path, kCkptMagic, kCkptVersion, "checkpoint");
+}
+
+ImitationConfig ImitationConfigFromPayload(const std::string& payload, const std::string& source) {
+  std::istringstream in(payload, std::ios::binary);
+  BinaryReader r(in, "checkpoint '" + source + "' is corrupt: ");
+  try {
+    return ImitationConfigFromJson(nlohmann::json::parse(r.GetString(1 << 20)));
+  } catch (const std::exception& e) {
+    r.Fail(std::string("config: ") + e.what());
+  }
+}
+
+ImitationResult TrainImitation(const ImitationConfig& config, const std::string& out_dir, const RunOptions& run) {
+  Validate(run);
+  if (run.extend_rounds > 0) throw std::invalid_argument("extend_rounds is ReTRy's (imitation runs have iterations)");
+  std::string payload;
+  ImitationConfig c = config;
+  if (run.resume) {
+    if (out_dir.empty()) throw std::invalid_argument("resume needs a run folder");
+    payload = ImitationCheckpointPayload(CheckpointPath(out_dir));
+    c = ImitationConfigFromPayload(payload, CheckpointPath(out_dir));
+    RemoveTemporaryCheckpoints(out_dir);
+  }
   Validate(c);
   ImitationRun r(c, out_dir, run);
-  r.Demonstrations();
-  for (int it = 1; it <= r.iterations(); ++it) {
-    ImitationRow row;
-    row.iteration = it;
-    r.BeginIteration(it);
-    r.StudentRollouts(&row);
-    if (c.method == ImitationMethod::kDagger) r.QueryEveryState(&row);
-    if (c.method == ImitationMethod::kCritiq) r.QueryCriticalStates(&row);
-    r.Train(&row);
-    r.FinishRow(row);
+  try {
+    int first = 1;
+    if (run.resume) {
+      first = r.Resume(payload) + 1;
+    } else {
+      r.Start();
+      r.Demonstrations();
+      if (r.CheckpointPhase(0)) return r.Stopped();
+    }
+    for (int it = first; it <= r.iterations(); ++it) {
+      ImitationRow row;
+      row.iteration = it;
+      r.BeginIteration(it);
+      r.StudentRollouts(&row);
+      if (c.method == ImitationMethod::kDagger) r.QueryEveryState(&row);
+      if (c.method == ImitationMethod::kCritiq) r.QueryCriticalStates(&row);
+      r.Train(&row);
+      r.FinishRow(row);
+      if (r.CheckpointPhase(it)) return r.Stopped();
+    }
+  } catch (const StopNow&) {
+    return r.Stopped();
   }
   return r.Finish();
 }

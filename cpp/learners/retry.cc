@@ -18,6 +18,7 @@
 #include "rollout.h"
 #include "run_io.h"
 #include "state_bank.h"
+#include "stop_signal.h"
 #include "tasks.h"
 #include "worker_pool.h"
 
@@ -113,22 +114,9 @@ RetryConfig RunConfig(const RetryConfig& given, const std::string& out_dir, cons
     c.steps = c.steps / c.rounds * run.extend_rounds;
     c.rounds = run.extend_rounds;
   }
-  // A kill during a checkpoint leaves a temporary file; the renamed checkpoint is whole.
-  for (const auto& e : std::filesystem::directory_iterator(out_dir)) {
-    if (e.path().filename().string().rfind("checkpoint.bin.tmp.", 0) == 0) std::filesystem::remove(e.path());
-  }
+  RemoveTemporaryCheckpoints(out_dir);
   return c;
 }
-
-// Sums of one round's update statistics and finished episodes.
-struct RoundSums {
-  double critic = 0.0, actor = 0.0, alpha_loss = 0.0, entropy = 0.0, q = 0.0;
-  int64_t n_stats = 0;
-  int64_t bank_starts = 0, successes = 0;
-  int64_t initial_starts = 0, initial_successes = 0, recovery_starts = 0, recovery_successes = 0;
-  double ret = 0.0;
-  double update_s = 0.0;
-};
 
 // One run: its settings, environments, teacher and state, and the phases of a round.
 class RetryRun {
@@ -224,14 +212,34 @@ class RetryRun {
         static_cast<long long>(s_.env_steps));
   }
 
-  // Student phase: lanes collect chunk k while this thread runs chunk k-1's updates.
-  void StudentPhase(RetryRow* row, RoundSums* sums) {
+  // A round's progress before its first chunk: all of the round's student steps left.
+  RoundProgress BeginRound(int round) const {
+    RoundProgress p;
+    p.active = true;
+    p.row.round = round;
+    p.remaining = c_.steps / c_.rounds + (round == c_.rounds ? c_.steps % c_.rounds : 0);
+    p.skipped_before = s_.agent->skipped_updates();
+    return p;
+  }
+
+  // Student phase: lanes collect chunk k while this thread runs chunk k-1's updates. Returns
+  // false when a stop was requested (stop_signal.h) with steps of the round left: `p` then holds
+  // what the checkpoint needs to continue the round from this chunk boundary.
+  bool StudentPhase(RoundProgress* p) {
     const auto t_train = Clock::now();
-    int64_t remaining = c_.steps / c_.rounds + (row->round == c_.rounds ? c_.steps % c_.rounds : 0);
-    int64_t pending = 0;
+    auto account_time = [&]() {
+      const double t = Since(t_train);
+      p->row.time_train_s += t;
+      s_.train_time_s += t;
+      p->row.time_update_s = p->sums.update_s;
+    };
     std::vector<int> lane_steps(c_.lanes);
-    while (remaining > 0) {
-      const int64_t total = std::min<int64_t>(static_cast<int64_t>(c_.lanes) * c_.chunk, remaining);
+    while (p->remaining > 0) {
+      if (StopDue()) {
+        account_time();
+        return false;
+      }
+      const int64_t total = std::min<int64_t>(static_cast<int64_t>(c_.lanes) * c_.chunk, p->remaining);
       for (int i = 0; i < c_.lanes; ++i) {
         lane_steps[i] = static_cast<int>(total / c_.lanes + (i < total % c_.lanes ? 1 : 0));
       }
@@ -245,23 +253,23 @@ class RetryRun {
       const CollectContext cx = Context(random);
       auto collect = [&](int i, int) { Collect(s_.lanes[i], lane_steps[i], cx); };
       pool_.Launch(c_.lanes, collect);
-      Updates(pending, row->round, sums);
+      Updates(p->pending, p->row.round, &p->sums);
       pool_.Wait();
-      for (Lane& l : s_.lanes) Merge(l, row, sums);
+      for (Lane& l : s_.lanes) Merge(l, &p->row, &p->sums);
       const int64_t before = s_.env_steps;
       s_.env_steps += total;
-      remaining -= total;
-      pending = UpdatesDue(c_, s_.env_steps) - UpdatesDue(c_, before);
-      UpdateLive(*row, *sums);
+      p->remaining -= total;
+      p->pending = UpdatesDue(c_, s_.env_steps) - UpdatesDue(c_, before);
+      UpdateLive(p->row, p->sums);
     }
-    Updates(pending, row->round, sums);
-    row->time_train_s = Since(t_train);
-    row->time_update_s = sums->update_s;
-    s_.train_time_s += row->time_train_s;
+    Updates(p->pending, p->row.round, &p->sums);
+    p->pending = 0;
+    account_time();
     if (!s_.agent->AllFinite()) {
-      throw std::runtime_error("the networks became non-finite in round " + std::to_string(row->round) +
+      throw std::runtime_error("the networks became non-finite in round " + std::to_string(p->row.round) +
                                ResumeHint());
     }
+    return true;
   }
 
   // Validation on the task's own initial states (seed streams distinct from the test's); keeps
@@ -372,18 +380,34 @@ class RetryRun {
         (c_.steps / c_.rounds) / std::max(1e-9, r.time_train_s), r.wall_time_s);
   }
 
-  // A checkpoint at the round boundary when due; true when the test hook says stop.
+  // A checkpoint at the round boundary when due, or when a stop was requested (then the run
+  // stops; the last round goes on to its test instead). True when the run is to stop here.
   bool CheckpointPhase(int round) {
-    if (out_dir_.empty() || round == c_.rounds || run_.checkpoint_every_s < 0.0 ||
-        Since(last_checkpoint_) < run_.checkpoint_every_s) {
+    if (out_dir_.empty() || round == c_.rounds) return false;
+    const bool stop = StopDue();
+    if (!stop && (run_.checkpoint_every_s < 0.0 || Since(last_checkpoint_) < run_.checkpoint_every_s)) {
       return false;
     }
-    const auto t0 = Clock::now();
-    WriteCheckpoint(CheckpointPath(out_dir_), c_, s_, s_.elapsed_s + Since(t_start_));
-    last_checkpoint_ = Clock::now();
-    ++checkpoints_;
-    Log("checkpoint after round %d (%.1f s)", round, Since(t0));
-    return run_.stop_after_checkpoints > 0 && checkpoints_ >= run_.stop_after_checkpoints;
+    Checkpoint("after round " + std::to_string(round));
+    return stop || (run_.stop_after_checkpoints > 0 && checkpoints_ >= run_.stop_after_checkpoints);
+  }
+
+  // A stop inside a round (StudentPhase returned false): the checkpoint holds the round's progress.
+  void CheckpointInRound() {
+    Checkpoint("inside round " + std::to_string(s_.round.row.round) + " (" +
+               std::to_string(s_.env_steps) + " env steps)");
+  }
+
+  // What TrainRetry returns for a run that stopped at a checkpoint.
+  RetryResult Stopped() {
+    RetryResult r;
+    r.config = c_;
+    r.stopped = true;
+    r.stop_signal = StopSignal();
+    r.rows = s_.rows;
+    r.env_steps = s_.env_steps;
+    MarkStopped();
+    return r;
   }
 
   // The best round's actor on the test episodes; final.json and policy.bin.
@@ -475,7 +499,20 @@ class RetryRun {
     sums->update_s += Since(t0);
   }
 
-  // A lane's chunk into the replay buffer, D_student and the round's episode counts.
+  // A stop request (a signal, or the test hook's env step count reached) in a run with a folder.
+  bool StopDue() const {
+    if (run_.request_stop_at > 0 && s_.env_steps >= run_.request_stop_at) RequestStop();
+    return StopRequested() && !out_dir_.empty();
+  }
+
+  void Checkpoint(const std::string& where) {
+    const auto t0 = Clock::now();
+    WriteCheckpoint(CheckpointPath(out_dir_), c_, s_, s_.elapsed_s + Since(t_start_));
+    last_checkpoint_ = Clock::now();
+    ++checkpoints_;
+    Log("checkpoint %s (%.1f s)", where.c_str(), Since(t0));
+  }
+
   // live.bin: the rows so far (a resumed run's too); a row per round, counters per chunk.
   void OpenLive() {
     live_ = LiveFile(out_dir_ + "/live.bin", ColumnNames(RetryColumns()), static_cast<uint64_t>(c_.rounds));
@@ -500,6 +537,7 @@ class RetryRun {
     live_.SetCounters(lc);
   }
 
+  // A lane's chunk into the replay buffer, D_student and the round's episode counts.
   void Merge(const Lane& l, RetryRow* row, RoundSums* sums) {
     for (int t = 0; t < l.n; ++t) {
       const float* o = &l.obs[static_cast<size_t>(t) * obs_dim_];
@@ -601,23 +639,18 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
   } else {
     r.Start();
   }
-  for (int round = r.state().rounds_done + 1; round <= c.rounds; ++round) {
-    RetryRow row;
-    row.round = round;
-    RoundSums sums;
-    const int64_t skipped_before = r.state().agent->skipped_updates();
-    r.StudentPhase(&row, &sums);
-    r.ValidationPhase(&row);
-    r.TeacherPhase(&row);
-    r.FinishRow(&row, sums, skipped_before);
-    if (r.CheckpointPhase(round)) {
-      RetryResult stopped;
-      stopped.config = c;
-      stopped.stopped = true;
-      r.MarkStopped();
-      stopped.rows = r.state().rows;
-      return stopped;
+  RoundProgress& p = r.state().round;  // a resumed run may be inside a round
+  for (int round = p.active ? p.row.round : r.state().rounds_done + 1; round <= c.rounds; ++round) {
+    if (!p.active) p = r.BeginRound(round);
+    if (!r.StudentPhase(&p)) {
+      r.CheckpointInRound();
+      return r.Stopped();
     }
+    r.ValidationPhase(&p.row);
+    r.TeacherPhase(&p.row);
+    p.active = false;
+    r.FinishRow(&p.row, p.sums, p.skipped_before);
+    if (r.CheckpointPhase(round)) return r.Stopped();
   }
   return r.Finish();
 }

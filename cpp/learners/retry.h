@@ -61,7 +61,9 @@ struct RetryResult {
   EvalResult test;      // the best actor on the test episodes
   int64_t env_steps = 0, teacher_env_steps = 0, updates = 0;
   double train_time_s = 0.0;  // student phases only (for steps per second)
-  bool stopped = false;       // the stop_after_checkpoints hook returned early: no test, no files
+  bool stopped = false;       // returned early at a checkpoint (a stop request or the
+                              // stop_after_checkpoints hook): no test, no final files
+  int stop_signal = 0;        // the signal that asked for the stop (stop_signal.h), if one did
 };
 
 // Runs the method. With a non-empty out_dir it writes config.json, a metrics.csv row per round,

@@ -11,7 +11,7 @@ namespace {
 
 constexpr Magic kCkptMagic = {'C', 'R', 'Q', 'C', 'K', 'P', 'T', '\1'};
 constexpr Magic kCkptEnd = {'C', 'R', 'Q', 'E', 'N', 'D', '\0', '\1'};
-constexpr uint32_t kCkptVersion = 2;  // 2: n-step rings, bank_replace
+constexpr uint32_t kCkptVersion = 3;  // 2: n-step rings, bank_replace; 3: the round in progress
 
 BinaryReader PayloadReader(std::istream& in, const std::string& source) {
   return BinaryReader(in, "checkpoint '" + source + "' is corrupt: ");
@@ -47,8 +47,6 @@ void GetBank(BinaryReader& r, StateBank* b) {
 
 }  // namespace
 
-std::string CheckpointPath(const std::string& out_dir) { return out_dir + "/checkpoint.bin"; }
-
 void WriteCheckpoint(const std::string& path, const RetryConfig& c, const RunState& s, double elapsed_s) {
   std::ostringstream out(std::ios::binary);
   BinaryWriter w(out);
@@ -60,8 +58,7 @@ void WriteCheckpoint(const std::string& path, const RetryConfig& c, const RunSta
   w.Put(elapsed_s);
   w.Put(s.train_time_s);
   w.Put(static_cast<uint8_t>(s.norm_fitted));
-  w.PutVec(std::vector<float>(s.norm.mean.data(), s.norm.mean.data() + s.norm.mean.size()));
-  w.PutVec(std::vector<float>(s.norm.inv_std.data(), s.norm.inv_std.data() + s.norm.inv_std.size()));
+  s.norm.Put(w);
   s.agent->SaveTo(out);
   s.buffer.SaveTo(out);
   w.Put(s.update_rng.GetState());
@@ -86,13 +83,27 @@ void WriteCheckpoint(const std::string& path, const RetryConfig& c, const RunSta
   w.Put(static_cast<int32_t>(s.best_round));
   w.PutVec(s.best_params);
   w.PutVec(s.rows);
+  w.Put(static_cast<uint8_t>(s.round.active));
+  if (s.round.active) {
+    w.Put(s.round.row);
+    w.Put(s.round.sums);
+    w.Put(s.round.remaining);
+    w.Put(s.round.pending);
+    w.Put(s.round.skipped_before);
+  }
   w.PutMagic(kCkptEnd);
   w.Check("the checkpoint");
   WriteFramedFile(path, kCkptMagic, kCkptVersion, out.str());
 }
 
 std::string ReadCheckpointPayload(const std::string& path) {
-  return ReadFramedFile(path, kCkptMagic, kCkptVersion, "checkpoint");
+  FramedPayload f = ReadFramedFileVersions(path, kCkptMagic, 2, kCkptVersion, "checkpoint");
+  if (f.version == 2 && f.payload.size() >= sizeof(Magic)) {
+    // A version-2 payload is a version-3 one stopped at a round boundary: insert its "no round
+    // in progress" byte before the end marker.
+    f.payload.insert(f.payload.size() - sizeof(Magic), 1, '\0');
+  }
+  return std::move(f.payload);
 }
 
 RetryConfig ConfigFromPayload(const std::string& payload, const std::string& source) {
@@ -117,14 +128,7 @@ void LoadState(const std::string& payload, const std::string& source, RunState* 
   s->elapsed_s = r.Get<double>();
   s->train_time_s = r.Get<double>();
   s->norm_fitted = r.Get<uint8_t>() != 0;
-  std::vector<float> mean, inv_std;
-  r.GetVec(&mean, 1 << 20);
-  r.GetVec(&inv_std, 1 << 20);
-  if (mean.size() != static_cast<size_t>(s->norm.mean.size()) || inv_std.size() != mean.size()) {
-    r.Fail("normaliser size");
-  }
-  s->norm.mean = Eigen::Map<Eigen::VectorXf>(mean.data(), mean.size());
-  s->norm.inv_std = Eigen::Map<Eigen::VectorXf>(inv_std.data(), inv_std.size());
+  s->norm.Get(r, static_cast<int>(s->norm.mean.size()));
   s->agent->LoadFrom(in, source);
   s->buffer.LoadFrom(in, source);
   s->update_rng.SetState(r.Get<Rng::State>());
@@ -149,6 +153,20 @@ void LoadState(const std::string& payload, const std::string& source, RunState* 
   s->best_round = r.Get<int32_t>();
   r.GetVec(&s->best_params, 1ull << 32);
   r.GetVec(&s->rows, 1 << 20);
+  s->round = RoundProgress();
+  s->round.active = r.Get<uint8_t>() != 0;
+  if (s->round.active) {
+    s->round.row = r.Get<RetryRow>();
+    s->round.sums = r.Get<RoundSums>();
+    s->round.remaining = r.Get<int64_t>();
+    s->round.pending = r.Get<int64_t>();
+    s->round.skipped_before = r.Get<int64_t>();
+    const RetryRow& row = s->round.row;
+    if (row.round != s->rounds_done + 1 || s->round.remaining <= 0 || s->round.pending < 0) {
+      r.Fail("the round in progress (round " + std::to_string(row.round) + " after " +
+             std::to_string(s->rounds_done) + " done, " + std::to_string(s->round.remaining) + " steps left)");
+    }
+  }
   r.ExpectEnd(kCkptEnd);
   if (s->best_params.size() != static_cast<size_t>(s->agent->actor().NumParams())) r.Fail("best actor size");
 }

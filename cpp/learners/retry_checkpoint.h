@@ -1,5 +1,6 @@
-// ReTRy's checkpoint: everything a round boundary needs to continue bit for bit (RunState), in
-// a framed file (binary_io.h) whose payload starts with the run's config.json.
+// ReTRy's checkpoint: everything a round boundary, or a chunk boundary inside a round, needs to
+// continue bit for bit (RunState), in a framed file (binary_io.h) whose payload starts with the
+// run's config.json.
 #pragma once
 
 #include <limits>
@@ -10,11 +11,32 @@
 #include "collector.h"
 #include "replay_buffer.h"
 #include "retry.h"
+#include "run_io.h"
 #include "sac.h"
 #include "state_bank.h"
 #include "student.h"
 
 namespace critiq {
+
+// Sums of one round's update statistics and finished episodes.
+struct RoundSums {
+  double critic = 0.0, actor = 0.0, alpha_loss = 0.0, entropy = 0.0, q = 0.0;
+  int64_t n_stats = 0;
+  int64_t bank_starts = 0, successes = 0;
+  int64_t initial_starts = 0, initial_successes = 0, recovery_starts = 0, recovery_successes = 0;
+  double ret = 0.0;
+  double update_s = 0.0;
+};
+
+// The round in progress: its row and sums so far, the student steps left of it and the updates
+// owed for the last chunk. Checkpointed when a signal stops the run inside a round.
+struct RoundProgress {
+  bool active = false;
+  RetryRow row;
+  RoundSums sums;
+  int64_t remaining = 0, pending = 0;
+  int64_t skipped_before = 0;  // the agent's skipped updates when the round began
+};
 
 struct RunState {
   int rounds_done = 0;
@@ -32,10 +54,9 @@ struct RunState {
   int best_round = 0;
   std::vector<float> best_params;
   std::vector<RetryRow> rows;
+  RoundProgress round;
 };
 
-// out_dir/checkpoint.bin
-std::string CheckpointPath(const std::string& out_dir);
 void WriteCheckpoint(const std::string& path, const RetryConfig& c, const RunState& s, double elapsed_s);
 // Reads and checks the whole file; returns its payload (missing, foreign, truncated, corrupt
 // and other-version files are refused by name).

@@ -77,4 +77,12 @@ void PrepareOutDir(const std::string& dir, const std::vector<std::string>& files
   }
 }
 
+std::string CheckpointPath(const std::string& out_dir) { return out_dir + "/checkpoint.bin"; }
+
+void RemoveTemporaryCheckpoints(const std::string& out_dir) {
+  for (const auto& e : std::filesystem::directory_iterator(out_dir)) {
+    if (e.path().filename().string().rfind("checkpoint.bin.tmp.", 0) == 0) std::filesystem::remove(e.path());
+  }
+}
+
 }  // namespace critiq

@@ -15,8 +15,9 @@ namespace critiq {
 struct RunOptions {
   int threads = 1;                  // worker threads, the calling one included
   bool progress = true;             // progress lines on stderr
-  double checkpoint_every_s = 300;  // checkpoint at the first round end this long after the last
-                                    // (0: every round; < 0: never)
+  double checkpoint_every_s = 300;  // ReTRy: checkpoint at the first round end this long after
+                                    // the last (0: every round; < 0: never). Imitation: after
+                                    // every iteration (< 0: never)
   bool keep_checkpoint = false;     // keep checkpoint.bin after the run completes
   bool resume = false;              // continue from out_dir/checkpoint.bin (its config wins)
   int extend_rounds = 0;            // with resume: run to this many rounds of the checkpoint's
@@ -24,6 +25,8 @@ struct RunOptions {
                                     // started with that budget; needs steps % rounds == 0 and
                                     // more rounds than the checkpoint has done.
   int stop_after_checkpoints = 0;   // test hook: return after writing this many (0: never)
+  int64_t request_stop_at = 0;      // test hook: request a stop, as SIGTERM does, once this many
+                                    // env steps are done (0: never)
   int64_t inject_nan_every = 0;     // test hook: every n-th update gets a NaN reward (0: never)
 };
 // Throws std::invalid_argument naming the bad field.
@@ -43,6 +46,12 @@ nlohmann::json FinalJson(const std::string& task, const std::string& policy, uin
 
 // Reads a JSON file; throws std::runtime_error "'path': cannot read" or "'path': not JSON (...)".
 nlohmann::json ReadJsonFile(const std::string& path);
+
+// DIR/checkpoint.bin (both learners').
+std::string CheckpointPath(const std::string& out_dir);
+// A kill during a checkpoint leaves a temporary file beside it (the renamed checkpoint is
+// whole): removes them.
+void RemoveTemporaryCheckpoints(const std::string& out_dir);
 
 // Creates `dir` (and parents). Unless `overwrite`, throws if any of `files` already exists there.
 void PrepareOutDir(const std::string& dir, const std::vector<std::string>& files, bool overwrite);

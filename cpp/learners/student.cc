@@ -46,6 +46,20 @@ Eigen::MatrixXf Normalizer::Apply(const Eigen::MatrixXf& x) const {
   return ((x.colwise() - mean).array().colwise() * inv_std.array()).matrix();
 }
 
+void Normalizer::Put(BinaryWriter& w) const {
+  w.PutVec(std::vector<float>(mean.data(), mean.data() + mean.size()));
+  w.PutVec(std::vector<float>(inv_std.data(), inv_std.data() + inv_std.size()));
+}
+
+void Normalizer::Get(BinaryReader& r, int dim) {
+  std::vector<float> m, s;
+  r.GetVec(&m, 1 << 20);
+  r.GetVec(&s, 1 << 20);
+  if (m.size() != static_cast<size_t>(dim) || s.size() != m.size()) r.Fail("normaliser size");
+  mean = Eigen::Map<Eigen::VectorXf>(m.data(), dim);
+  inv_std = Eigen::Map<Eigen::VectorXf>(s.data(), dim);
+}
+
 void SaveStudent(const std::string& path, const StudentNet& s) {
   std::ostringstream out;
   BinaryWriter w(out);

@@ -13,6 +13,9 @@
 namespace critiq {
 
 // Per-input affine normalisation x' = (x - mean) / std, fixed after it is fitted.
+class BinaryWriter;
+class BinaryReader;
+
 struct Normalizer {
   Eigen::VectorXf mean;  // (dim)
   Eigen::VectorXf inv_std;  // (dim)
@@ -22,6 +25,11 @@ struct Normalizer {
   static Normalizer Identity(int dim);
   void Apply(const float* in, float* out) const;
   Eigen::MatrixXf Apply(const Eigen::MatrixXf& x) const;  // (dim, batch)
+
+  // In checkpoints: mean and inv_std as two length-prefixed vectors. Get refuses other than
+  // `dim` entries.
+  void Put(BinaryWriter& w) const;
+  void Get(BinaryReader& r, int dim);
 };
 
 // How the network's output becomes the action. Stored in policy.bin: never renumber.

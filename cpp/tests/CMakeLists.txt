@@ -53,3 +53,5 @@ target_link_libraries(renderer_test PRIVATE critiq_render)
 critiq_test(perturbation_test)
 # Hostile files: a table of corruptions of every format a user can hand in.
 critiq_test(malformed_input_test)
+# Preemption: stop requests (SIGTERM, SIGINT) and --resume to the same numbers, both learners.
+critiq_test(stop_signal_test)

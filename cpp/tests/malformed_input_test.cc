@@ -17,19 +17,15 @@
 #include "retry_checkpoint.h"
 #include "run_io.h"
 #include "student.h"
+#include "test_util.h"
 
 namespace critiq {
 namespace {
 
 namespace fs = std::filesystem;
 using Bytes = std::string;
+using testutil::ReadAll;
 
-std::string ReadAll(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 void WriteAll(const fs::path& p, const Bytes& b) {
   std::ofstream out(p, std::ios::binary | std::ios::trunc);

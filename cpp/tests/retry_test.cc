@@ -10,6 +10,7 @@
 
 #include "retry.h"
 #include "student.h"
+#include "test_util.h"
 
 namespace critiq {
 namespace {
@@ -29,26 +30,9 @@ RunOptions Quiet() {
   return r;
 }
 
-std::string ReadAll(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-// final.json without its wall-clock fields.
-nlohmann::json FinalWithoutTimes(const fs::path& dir) {
-  nlohmann::json j = nlohmann::json::parse(ReadAll(dir / "final.json"));
-  for (const char* k : {"wall_time_s", "train_wall_time_s", "train_steps_per_s"}) j.erase(k);
-  return j;
-}
-
-fs::path FreshDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / name;
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
+using testutil::FreshDir;
+using testutil::ReadAll;
+using testutil::FinalWithoutTimes;
 
 // steps and rounds 0 mean the task's recommended budget, a round per 20,000 steps; config.json
 // records the resolved values.

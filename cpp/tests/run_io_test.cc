@@ -9,24 +9,15 @@
 #include <sstream>
 
 #include "evaluation.h"
+#include "test_util.h"
 
 namespace critiq {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string ReadAll(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-fs::path FreshDir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / name;
-  fs::remove_all(d);
-  return d;
-}
+using testutil::FreshDir;
+using testutil::ReadAll;
 
 TEST(RunIo, PrepareOutDirCreatesParentsAndRefusesExistingFiles) {
   const fs::path d = FreshDir("critiq_run_io_test") / "a" / "b";
