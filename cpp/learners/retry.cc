@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 
 #include "collector.h"
@@ -630,6 +631,8 @@ class RetryRun {
 
 RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, const RunOptions& run) {
   Validate(run);
+  std::optional<RunFolderLock> lock;
+  if (!out_dir.empty() && std::filesystem::is_directory(out_dir)) lock.emplace(out_dir);
   std::string payload;
   const RetryConfig c = Resolve(RunConfig(config, out_dir, run, &payload));
   Validate(c);

@@ -53,6 +53,21 @@ std::string CheckpointPath(const std::string& out_dir);
 // whole): removes them.
 void RemoveTemporaryCheckpoints(const std::string& out_dir);
 
+// An exclusive lock on DIR/.lock (created; it holds the owner's pid) for the object's life. The
+// system drops it when the process ends, however it ends, so a folder is never written by two
+// runs at once (two sweeps, or a retried task beside its predecessor that is still writing its
+// checkpoint). Throws std::runtime_error "'DIR' is in use by another run (pid N)".
+class RunFolderLock {
+ public:
+  explicit RunFolderLock(const std::string& dir);
+  ~RunFolderLock();
+  RunFolderLock(const RunFolderLock&) = delete;
+  RunFolderLock& operator=(const RunFolderLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
 // Creates `dir` (and parents). Unless `overwrite`, throws if any of `files` already exists there.
 void PrepareOutDir(const std::string& dir, const std::vector<std::string>& files, bool overwrite);
 

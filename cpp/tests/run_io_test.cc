@@ -3,6 +3,7 @@
 #include "run_io.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -74,6 +75,22 @@ TEST(RunIo, BadRunOptionsAreRefusedByName) {
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("threads"), std::string::npos) << e.what();
   }
+}
+
+TEST(RunIo, RunFolderLockKeepsASecondRunOut) {
+  const fs::path d = FreshDir("critiq_run_io_lock");
+  {
+    RunFolderLock first(d.string());
+    try {
+      RunFolderLock second(d.string());
+      ADD_FAILURE() << "two locks on one folder";
+    } catch (const std::runtime_error& e) {
+      const std::string want = "'" + d.string() + "' is in use by another run (pid " + std::to_string(::getpid()) + ")";
+      EXPECT_EQ(e.what(), want);
+    }
+  }
+  EXPECT_NO_THROW(RunFolderLock again(d.string()));  // released with the first
+  EXPECT_THROW(RunFolderLock missing((d / "missing").string()), std::runtime_error);
 }
 
 }  // namespace

@@ -3,14 +3,15 @@
 and realizable-ceiling rows, the robustness evaluations, then the markdown and figures.
 
     python3 python/analysis/sweep.py experiments/paper.toml [--jobs N] [--overwrite] [--build DIR]
-                                     [--runs-only] [--report-only]
+                                     [--runs-only] [--report-only] [--backend ray [--address ADDR]]
 
 Run folders live in results/<name>/<task>__<method>__<seed>/. A folder is skipped only when its
 config.json equals the config the binary would write for what the file asks now (the binary's
 --print-config); a different one is refused, naming the settings that differ, unless
 --overwrite (a config.json of an older version is compared as this build migrates it,
-`--config FILE --print-config`); a run killed with a checkpoint resumes; anything else (re)starts. Nothing runs
-before every folder has been checked. The report (the file's `report` path, docs/results.md
+`--config FILE --print-config`); a run killed or stopped with a checkpoint resumes; anything
+else (re)starts. Nothing runs before every folder has been checked. --backend ray runs the same
+commands as Ray tasks (ray_backend.py), on folders every node sees. The report (the file's `report` path, docs/results.md
 for the paper) carries the experiment file's hash and the machine (CPU, build flags).
 """
 import argparse
@@ -37,6 +38,7 @@ IMITATION = ("bc", "dagger", "critiq")
 RL = ("sac", "retry")
 KEYS = {"name", "description", "tasks", "methods", "seeds", "test_seed", "threads", "jobs", "report",
         "figures", "flags", "task_flags", "ceiling", "robustness", "paper"}
+STOPPED = 75  # the trainers' exit status when a signal stopped them at a checkpoint
 RUN_FILES = ("config.json", "metrics.csv", "final.json", "policy.bin", "checkpoint.bin", "progress.json",
              "log.txt")
 
@@ -131,16 +133,35 @@ def plan_runs(e, build, root, overwrite):
                     if not diff and os.path.exists(os.path.join(folder, "final.json")):
                         skipped += 1
                         continue
-                    if not diff and os.path.exists(os.path.join(folder, "checkpoint.bin")):
-                        todo.append((name, folder, [cmd[0], "--resume", folder, "--quiet", "--threads",
-                                                    str(e["threads"])]))
-                        continue
-                for f in RUN_FILES:  # a killed run without a checkpoint, or --overwrite
-                    if os.path.exists(os.path.join(folder, f)):
-                        os.remove(os.path.join(folder, f))
-                shutil.rmtree(os.path.join(folder, "robust"), ignore_errors=True)
+                    if diff:  # --overwrite
+                        clear_run(folder)
+                # Resumed from its checkpoint or (re)started, as launch_command decides when it runs.
                 todo.append((name, folder, cmd + ["--out", folder, "--quiet", "--threads", str(e["threads"])]))
     return todo, skipped, refused
+
+
+def clear_run(folder):
+    """A run folder as before its run (its robustness evaluations go too)."""
+    for f in RUN_FILES:
+        if os.path.exists(os.path.join(folder, f)):
+            os.remove(os.path.join(folder, f))
+    shutil.rmtree(os.path.join(folder, "robust"), ignore_errors=True)
+
+
+def is_training(cmd):
+    return os.path.basename(cmd[0]) in ("retry_train", "critiq_train")
+
+
+def launch_command(folder, cmd):
+    """What to run for a training run's folder now (for a retried task too): None when it has
+    finished, --resume when it has a checkpoint, else `cmd` in a cleared folder (a run killed, or
+    whose node vanished, before its first checkpoint)."""
+    if os.path.exists(os.path.join(folder, "final.json")):
+        return None
+    if os.path.exists(os.path.join(folder, "checkpoint.bin")):
+        return [cmd[0], "--resume", folder, "--quiet", "--threads", cmd[cmd.index("--threads") + 1]]
+    clear_run(folder)
+    return cmd
 
 
 def evaluation_jobs(e, build, root):
@@ -179,41 +200,64 @@ def evaluation_jobs(e, build, root):
             for label, folder, args in todo]
 
 
-def run_all(todo, jobs, what):
+def run_all(todo, jobs, what, backend="local", address=None):
+    """Runs `todo` ((name, folder, command) items) to their end on the backend; returns the names
+    that failed. Training runs start as launch_command says, so a rerun or retry resumes them."""
     started, done, failed = time.time(), [0], []
-    logs = {}
 
-    def start(item):
-        name, folder, cmd = item
-        os.makedirs(folder, exist_ok=True)
-        log = open(os.path.join(folder, "log.txt"), "a")
-        log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
-        log.flush()
-        logs[folder] = log
-        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
-
-    def finish(item, proc, error):
+    def finish(item, returncode, tail):
         name, folder, cmd = item
         done[0] += 1
-        if folder in logs:
-            logs.pop(folder).close()
-        if error is not None or proc.returncode != 0 or not os.path.exists(os.path.join(folder, "final.json")):
-            with open(os.path.join(folder, "log.txt"), errors="replace") as f:
-                tail = "".join(f.readlines()[-5:])
+        if returncode != 0 or not os.path.exists(os.path.join(folder, "final.json")):
+            if returncode == STOPPED:
+                tail = "stopped by a signal with a checkpoint: rerun the same command to resume\n" + tail
             failed.append(name)
             sys.stderr.write(f"{what}: {name} failed:\n{tail}\n")
-        elif cmd[0].endswith("evaluate"):
+        elif not is_training(cmd):
             with open(os.path.join(folder, "command.json"), "w") as f:
                 json.dump(cmd[1:cmd.index("--out")], f)
         sys.stderr.write(f"{what}: {done[0]}/{len(todo)} done, {len(failed)} failed, "
                          f"{(time.time() - started) / 60:.1f} min ({name})\n")
 
     def tick(running, changed):  # the same live bar as sweep.py, from the runs' live.bin files
-        sweep.draw(done[0], len(todo), [sweep.read_fraction(item[1]) for item in running], len(failed), started,
-                   force=changed)
+        if what == "runs":
+            sweep.draw(done[0], len(todo), [sweep.read_fraction(item[1]) for item in running], len(failed), started,
+                       force=changed)
 
-    run_parallel(todo, jobs, start, finish, tick if what == "runs" else None, poll_s=0.5)
+    if backend == "ray":
+        import ray_backend
+        ray_backend.run(todo, address, finish, tick)
+        return failed
+
+    logs = {}
+
+    def start(item):
+        name, folder, cmd = item
+        os.makedirs(folder, exist_ok=True)
+        if is_training(cmd):
+            cmd = launch_command(folder, cmd) or [sys.executable, "-c", ""]
+        log = open(os.path.join(folder, "log.txt"), "a")
+        log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
+        log.flush()
+        logs[folder] = log
+        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+
+    def finish_local(item, proc, error):
+        folder = item[1]
+        if folder in logs:
+            logs.pop(folder).close()
+        finish(item, proc.returncode if error is None else -1, log_tail(folder) if error is None else str(error))
+
+    run_parallel(todo, jobs, start, finish_local, tick, poll_s=0.5)
     return failed
+
+
+def log_tail(folder, lines=5):
+    try:
+        with open(os.path.join(folder, "log.txt"), errors="replace") as f:
+            return "".join(f.readlines()[-lines:])
+    except OSError:
+        return ""
 
 
 def machine(build):
@@ -337,7 +381,13 @@ def main(argv=None):
     p.add_argument("--skip-runs", action="store_true",
                    help="no training: evaluations of what is finished, then the report (beside a running --runs-only)")
     p.add_argument("--report-only", action="store_true", help="the report from the folders as they are")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local processes (default), or Ray tasks (python/analysis/ray_backend.py)")
+    p.add_argument("--address", help="with --backend ray: the cluster to join (e.g. auto, or HOST:6379; "
+                                     "default: start a local one)")
     args = p.parse_args(argv)
+    if args.address and args.backend != "ray":
+        p.error("--address needs --backend ray")
     try:
         e = load(args.experiment)
         root = args.out or os.path.join(ROOT, "results", e["name"])
@@ -356,14 +406,17 @@ def main(argv=None):
                     sys.stderr.write(f"  {r}\n")
                 return 2
             sys.stderr.write(f"experiment {e['name']}: {len(todo)} runs to do, {skipped} done\n")
-            failed += run_all(todo, jobs, "runs")
+            failed += run_all(todo, jobs, "runs", args.backend, args.address)
         if not args.report_only and not args.runs_only:
-            failed += run_all(evaluation_jobs(e, args.build, root), jobs, "evaluations")
+            failed += run_all(evaluation_jobs(e, args.build, root), jobs, "evaluations", args.backend, args.address)
         if not args.runs_only:
             write_report(e, args.build, root)
     except ExperimentError as err:
         sys.stderr.write(f"error: {err}\n")
         return 2
+    except KeyboardInterrupt:  # the trainers got the SIGINT too: each wrote a checkpoint
+        sys.stderr.write("\nexperiment: interrupted; rerun the same command to resume\n")
+        return 130
     print(f"experiment {e['name']}: {len(failed)} failed, {(time.time() - started) / 60:.1f} min")
     return 1 if failed else 0
 

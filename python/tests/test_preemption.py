@@ -1,0 +1,84 @@
+"""SIGTERM at random moments: retry_train and critiq_train are each stopped 10 times and resumed as
+the experiment runner would (experiment.launch_command: --resume from a checkpoint, else a fresh
+start). Every stop leaves a readable folder (config.json, whole metrics.csv rows, live.bin), and
+the final numbers equal an uninterrupted run's."""
+import csv
+import json
+import os
+import random
+import signal
+import subprocess
+import time
+
+import pytest
+from conftest import BUILD
+
+import experiment
+import live
+
+pytestmark = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")), reason="build/ not built")
+
+RUNS = {
+    "retry_train": ["--preset", "coin-small", "--method", "retry", "--steps", "150000", "--rounds", "5",
+                    "--eval-episodes", "10"],
+    "critiq_train": ["--preset", "coin-small", "--method", "critiq", "--iterations", "16", "--eval-episodes", "10"],
+}
+# Seconds from start to SIGTERM. ReTRy keeps every chunk (its checkpoint is the moment it
+# stopped); imitation goes back to its last iteration (about 1.1 s each here), so it needs
+# longer to get anywhere.
+DELAY = {"retry_train": (0.2, 1.0), "critiq_train": (0.3, 2.5)}
+STOPS = 10
+
+
+def command(binary, folder):
+    return [os.path.join(BUILD, binary)] + RUNS[binary] + ["--out", folder, "--quiet", "--threads", "1"]
+
+
+def numbers(folder):
+    """final.json, policy.bin and metrics.csv without their wall-clock fields."""
+    final = json.load(open(os.path.join(folder, "final.json")))
+    for k in ("wall_time_s", "train_wall_time_s", "train_steps_per_s"):
+        final.pop(k, None)
+    rows = list(csv.reader(open(os.path.join(folder, "metrics.csv"))))
+    keep = [i for i, c in enumerate(rows[0]) if not c.startswith("time/") and c != "wall_time_s"]
+    return final, open(os.path.join(folder, "policy.bin"), "rb").read(), [[r[i] for i in keep] for r in rows]
+
+
+def assert_readable(folder):
+    json.load(open(os.path.join(folder, "config.json")))
+    rows = list(csv.reader(open(os.path.join(folder, "metrics.csv"))))
+    assert rows and all(len(r) == len(rows[0]) for r in rows), rows
+    if os.path.exists(os.path.join(folder, "live.bin")):
+        assert live.read(folder).state in ("stopped", "finished", "failed")
+
+
+@pytest.mark.parametrize("binary", sorted(RUNS))
+def test_sigterm_at_random_moments_then_resume_gives_the_same_numbers(binary, tmp_path):
+    full, cut = str(tmp_path / "full"), str(tmp_path / "cut")
+    subprocess.run(command(binary, full), check=True, capture_output=True, timeout=600)
+    rng = random.Random(binary)
+    stops, resumed, attempts = 0, 0, 0
+    while not os.path.exists(os.path.join(cut, "final.json")):
+        attempts += 1
+        assert attempts < 40, f"{binary}: no end after {attempts} starts"
+        os.makedirs(cut, exist_ok=True)
+        cmd = experiment.launch_command(cut, command(binary, cut))
+        resumed += "--resume" in cmd
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        if stops < STOPS:
+            time.sleep(rng.uniform(*DELAY[binary]))
+            proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=600)
+        if proc.returncode == experiment.STOPPED:
+            stops += 1
+            assert "stopped by signal 15" in out, out
+            assert_readable(cut)
+        else:
+            assert proc.returncode == 0, err  # it ended before the signal came
+    assert stops == STOPS, f"{binary}: only {stops} stops before it finished"
+    assert resumed >= 3, f"{binary}: {resumed} of {attempts} starts resumed a checkpoint"
+    a, b = numbers(cut), numbers(full)
+    assert a[0] == b[0]
+    assert a[1] == b[1]
+    assert a[2] == b[2]
+    assert not os.path.exists(os.path.join(cut, "checkpoint.bin"))

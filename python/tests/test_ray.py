@@ -1,0 +1,121 @@
+"""--backend ray on a real local Ray cluster (`ray start --head`, not a mock): a small experiment in
+which one run's Ray worker is killed mid-way (Ray retries the task; the trainer, told by
+PR_SET_PDEATHSIG, wrote a checkpoint and the retried task resumes from it) and another run's
+trainer is killed outright, ends with the numbers of the same experiment on the local backend."""
+import json
+import os
+import secrets
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+import pytest
+from conftest import BUILD, ROOT
+
+SWEEP = os.path.join(ROOT, "python", "analysis", "sweep.py")
+pytestmark = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")), reason="build/ not built")
+
+SMALL = """
+name = "small"
+tasks = ["coin"]
+methods = ["critiq", "retry"]
+seeds = [0]
+threads = 1
+jobs = 2
+report = "{tmp}/report.md"
+figures = "{tmp}/figures"
+[flags]
+critiq = "--preset coin-small --eval-episodes 10"
+retry = "--preset coin-small --steps 40000 --rounds 4 --eval-episodes 10"
+"""
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def processes(needle):
+    """(pid, parent pid) of the processes whose command line contains `needle`."""
+    out = []
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+            with open(f"/proc/{pid}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+        except OSError:
+            continue
+        if needle in cmd and ("retry_train" in cmd or "critiq_train" in cmd):
+            out.append((int(pid), ppid))
+    return out
+
+
+def without_times(folder):
+    final = json.load(open(os.path.join(folder, "final.json")))
+    for k in ("wall_time_s", "train_wall_time_s", "train_steps_per_s"):
+        final.pop(k, None)
+    rows = [line.split(",") for line in open(os.path.join(folder, "metrics.csv")).read().splitlines()]
+    keep = [i for i, c in enumerate(rows[0]) if not c.startswith("time/") and c != "wall_time_s"]
+    metrics = [[r[i] for i in keep] for r in rows]
+    return final, open(os.path.join(folder, "policy.bin"), "rb").read(), metrics
+
+
+def test_ray_backend_survives_killed_worker_and_trainer(tmp_path):
+    exp = tmp_path / "small.toml"
+    exp.write_text(SMALL.format(tmp=tmp_path))
+    local, on_ray = tmp_path / "local", tmp_path / "ray"
+    r = subprocess.run([sys.executable, SWEEP, str(exp), "--out", str(local), "--runs-only"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+
+    port = free_port()
+    ray_tmp = tempfile.mkdtemp(prefix="ray", dir="/tmp")  # short: Ray's socket paths are limited
+    token = os.path.join(ray_tmp, "auth_token")  # the cluster's token (README: one file on every node)
+    with open(token, "w") as f:
+        f.write(secrets.token_hex(32) + "\n")
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_TOKEN_PATH=token)
+    subprocess.run(["ray", "start", "--head", f"--port={port}", "--num-cpus=2", f"--temp-dir={ray_tmp}",
+                    "--include-dashboard=false", "--disable-usage-stats"],
+                   check=True, capture_output=True, env=env, timeout=120)
+    try:
+        sweep = subprocess.Popen([sys.executable, SWEEP, str(exp), "--out", str(on_ray), "--runs-only",
+                                  "--backend", "ray", "--address", f"127.0.0.1:{port}"],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        retry_dir, critiq_dir = str(on_ray / "coin__retry__0"), str(on_ray / "coin__critiq__0")
+        killed_worker = killed_trainer = False
+        deadline = time.time() + 300
+        while sweep.poll() is None and time.time() < deadline and not (killed_worker and killed_trainer):
+            if not killed_trainer:
+                for pid, _ in processes(critiq_dir):  # the trainer itself, as soon as it runs
+                    os.kill(pid, signal.SIGKILL)
+                    killed_trainer = True
+            if not killed_worker and os.path.exists(os.path.join(retry_dir, "metrics.csv")):
+                # Its first round done: kill the Ray worker running it (the trainer's parent).
+                with open(os.path.join(retry_dir, "metrics.csv")) as f:
+                    if len(f.readlines()) >= 2:
+                        for _, worker in processes(retry_dir):
+                            os.kill(worker, signal.SIGKILL)
+                            killed_worker = True
+            time.sleep(0.05)
+        out, err = sweep.communicate(timeout=600)
+        assert killed_worker and killed_trainer, err
+        assert sweep.returncode == 0, err
+    finally:
+        subprocess.run(["ray", "stop", "--force"], capture_output=True, env=env, timeout=120)
+
+    log = open(os.path.join(retry_dir, "log.txt")).read()
+    assert "--resume" in log, log  # the retried task continued from the dying trainer's checkpoint
+    assert log.count("$ ") >= 2, log
+    for name in ("coin__critiq__0", "coin__retry__0"):
+        a, b = without_times(local / name), without_times(on_ray / name)
+        assert a[0] == b[0], name
+        assert a[1] == b[1], name
+        assert a[2] == b[2], name
+    assert not os.path.exists(os.path.join(retry_dir, "checkpoint.bin"))
