@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Fuzzes every loader of a file a user can hand in (cpp/fuzz/: policy.bin and the MLP format,
-# config.json of both learners, --perturb specs, the ReTRy checkpoint, the replay buffer, the
-# n-step ring and the SAC state) for SECONDS each (default 60) under ASan + UBSan, from seed
+# config.json of both learners, --perturb specs, the ReTRy checkpoint's frame and config, the
+# replay buffer, the n-step ring and the SAC state, and resuming from either learner's checkpoint
+# with any payload: every state loader behind --resume) for SECONDS each (default 60) under ASan + UBSan, from seed
 # corpora of real files the binaries write. Prints, per target, the corpus size, executions per
 # second and whether it found anything; exits 1 on any crash, sanitizer report or timeout.
 #   scripts/fuzz.sh [SECONDS]
@@ -16,15 +17,27 @@ trap 'rm -rf "$seeds"' EXIT
 build/critiq_train --preset coin-small --method critiq --out "$seeds/imit" --quiet >/dev/null
 build/retry_train --preset coin-small --method retry --checkpoint-every-s 0 --stop-after-checkpoints 1 \
   --out "$seeds/rl" --quiet >/dev/null
+# Small enough for fuzz_resume to load (its caps): at a round boundary and inside a round.
+build/retry_train --preset coin-small --method retry --eval-episodes 5 --val-episodes 5 --checkpoint-every-s 0 \
+  --stop-after-checkpoints 1 --out "$seeds/rl_small" --quiet >/dev/null
+build/retry_train --preset coin-small --method retry --eval-episodes 5 --val-episodes 5 --request-stop-at 1500 \
+  --out "$seeds/rl_inside" --quiet >/dev/null || [ $? -eq 75 ]
+build/critiq_train --preset coin-small --method critiq --rollouts 5 --train-steps 100 --bc-steps 100 \
+  --disc-steps 100 --eval-episodes 5 --val-episodes 5 --stop-after-checkpoints 2 --out "$seeds/imit_small" \
+  --quiet >/dev/null
 build/retry_train --task push --method sac --steps 1000 --rounds 1 --warmup 500 --val-episodes 1 \
   --eval-episodes 1 --out "$seeds/push" --quiet >/dev/null
 mkdir -p fuzz-corpus
-for t in policy config perturb checkpoint buffers; do mkdir -p "fuzz-corpus/$t"; done
+targets="policy config perturb checkpoint buffers resume"
+for t in $targets; do mkdir -p "fuzz-corpus/$t"; done
 cp "$seeds/imit/policy.bin" fuzz-corpus/policy/imitation.bin
 cp "$seeds/push/policy.bin" fuzz-corpus/policy/sac.bin
 cp "$seeds/imit/config.json" fuzz-corpus/config/imitation.json
 cp "$seeds/rl/config.json" fuzz-corpus/config/retry.json
 cp "$seeds/rl/checkpoint.bin" fuzz-corpus/checkpoint/coin.bin
+cp "$seeds/rl_small/checkpoint.bin" fuzz-corpus/resume/retry_boundary.bin
+cp "$seeds/rl_inside/checkpoint.bin" fuzz-corpus/resume/retry_inside.bin
+cp "$seeds/imit_small/checkpoint.bin" fuzz-corpus/resume/imitation.bin
 printf 'drawer_friction=4' > fuzz-corpus/perturb/a
 printf 'block_mass=4,block_friction=5,obs_noise=0.005' > fuzz-corpus/perturb/b
 printf 'actuator_gain=0.5,obs_noise=0.0025' > fuzz-corpus/perturb/c
@@ -40,7 +53,7 @@ export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktra
 export LSAN_OPTIONS=suppressions=$PWD/scripts/lsan.supp:print_suppressions=0
 status=0
 printf '| target | corpus files | executions | executions/s | result |\n|---|---|---|---|---|\n'
-for t in policy config perturb checkpoint buffers; do
+for t in $targets; do
   log=$(mktemp)
   if "$b/fuzz_$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
       -artifact_prefix="fuzz-corpus/$t-" "fuzz-corpus/$t" >"$log" 2>&1; then

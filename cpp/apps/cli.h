@@ -135,8 +135,10 @@ inline void AddRunFlags(CLI::App& app, RunOptions* run, bool* quiet, bool extend
   }
 }
 
-// With --resume the run's own settings come from its checkpoint: only execution flags may be given.
-inline void RequireOnlyRunFlags(const CLI::App& app) {
+// --resume DIR: the run's folder and settings come from its checkpoint, so only execution flags
+// may be given beside it. Returns whether the run resumes.
+inline bool TakeResume(const CLI::App& app, const std::string& resume, std::string* out, RunOptions* run) {
+  if (resume.empty()) return false;
   const std::set<std::string> allowed = {"--resume", "--extend-rounds", "--threads", "--quiet", "--checkpoint-every-s",
                                          "--keep-checkpoint", "--stop-after-checkpoints", "--help"};
   for (const CLI::Option* o : app.get_options()) {
@@ -144,6 +146,9 @@ inline void RequireOnlyRunFlags(const CLI::App& app) {
       throw std::runtime_error(o->get_name() + " cannot be combined with --resume (the run's settings come from its checkpoint)");
     }
   }
+  *out = resume;
+  run->resume = true;  // a missing, truncated or foreign checkpoint fails by name
+  return true;
 }
 
 }  // namespace critiq

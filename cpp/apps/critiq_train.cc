@@ -27,11 +27,7 @@ int main(int argc, char** argv) {
   return RunMain(app, argc, argv, [&]() {
     run.progress = !quiet;
     ImitationConfig c;
-    if (!resume.empty()) {
-      RequireOnlyRunFlags(app);
-      out = resume;
-      run.resume = true;  // a missing, truncated or foreign checkpoint fails by name
-    } else {
+    if (!TakeResume(app, resume, &out, &run)) {
       if (!print_config) RequireRunFlags(app, " (or --resume DIR)");
       const std::optional<ImitationConfig> base = ReadConfigFile<ImitationConfig>(config_file, ImitationConfigFromJson);
       c = flags.Build(base ? &*base : nullptr);

@@ -28,11 +28,7 @@ int main(int argc, char** argv) {
   return RunMain(app, argc, argv, [&]() {
     run.progress = !quiet;
     RetryConfig c;
-    if (!resume.empty()) {
-      RequireOnlyRunFlags(app);
-      out = resume;
-      run.resume = true;  // a missing, truncated or foreign checkpoint fails by name
-    } else {
+    if (!TakeResume(app, resume, &out, &run)) {
       if (run.extend_rounds > 0) throw std::runtime_error("--extend-rounds needs --resume DIR");
       if (!print_config) RequireRunFlags(app, " (or --resume DIR)");
       const std::optional<RetryConfig> base = ReadConfigFile<RetryConfig>(config_file, RetryConfigFromJson);

@@ -12,14 +12,19 @@
 
 namespace critiq {
 
-inline std::string FuzzInputFile(const uint8_t* data, size_t size, const char* name) {
+// This process's scratch folder (created on first use).
+inline const std::string& FuzzDir() {
   static const std::string dir = [] {
     const char* base = access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp";
-    return std::string(base) + "/critiq_fuzz_" + std::to_string(getpid());
+    std::string d = std::string(base) + "/critiq_fuzz_" + std::to_string(getpid());
+    mkdir(d.c_str(), 0755);
+    return d;
   }();
-  static const int made = mkdir(dir.c_str(), 0755);
-  (void)made;
-  const std::string path = dir + "/" + name;
+  return dir;
+}
+
+inline std::string FuzzInputFile(const uint8_t* data, size_t size, const char* name) {
+  const std::string path = FuzzDir() + "/" + name;
   FILE* f = std::fopen(path.c_str(), "wb");
   if (!f) std::abort();
   if (size) std::fwrite(data, 1, size, f);

@@ -386,16 +386,11 @@ class ImitationRun {
                        {"wall_time_s", row.wall_time_s},
                        {"val_success", row.val_success}});
     }
-    if (run_.progress) {
-      std::fprintf(stderr,
-                   "[%s %s seed %llu] iter %d/%d: val success %.2f, exploration %d, data %lld, "
-                   "queries %lld, critical %d, loss %.4f, G teacher/student %.2f/%.2f, %.0f s\n",
-                   c_.task.c_str(), NameOf(c_.method), static_cast<unsigned long long>(c_.seed),
-                   row.iteration, iterations(), row.val_success, row.val_exploration_level,
-                   static_cast<long long>(row.dataset_size), static_cast<long long>(row.teacher_queries),
-                   row.critical_states, row.loss_imitation, row.disc_teacher_mean, row.disc_student_mean,
-                   row.wall_time_s);
-    }
+    Log("iter %d/%d: val success %.2f, exploration %d, data %lld, queries %lld, critical %d, loss %.4f, "
+        "G teacher/student %.2f/%.2f, %.0f s",
+        row.iteration, iterations(), row.val_success, row.val_exploration_level,
+        static_cast<long long>(row.dataset_size), static_cast<long long>(row.teacher_queries), row.critical_states,
+        row.loss_imitation, row.disc_teacher_mean, row.disc_student_mean, row.wall_time_s);
   }
 
   // The best iterate on the test episodes; final.json and policy.bin.
@@ -518,11 +513,7 @@ class ImitationRun {
 
   template <typename... Args>
   void Log(const char* fmt, Args... args) const {
-    if (!run_.progress) return;
-    std::fprintf(stderr, "[%s %s seed %llu] ", c_.task.c_str(), NameOf(c_.method),
-                 static_cast<unsigned long long>(c_.seed));
-    std::fprintf(stderr, fmt, args...);
-    std::fprintf(stderr, "\n");
+    if (run_.progress) LogLine(c_.task, NameOf(c_.method), c_.seed, fmt, args...);
   }
 
   // Training episodes draw their seeds from one stream.

@@ -599,11 +599,7 @@ class RetryRun {
 
   template <typename... Args>
   void Log(const char* fmt, Args... args) const {
-    if (!run_.progress) return;
-    std::fprintf(stderr, "[%s %s seed %llu] ", c_.task.c_str(), NameOf(c_.method),
-                 static_cast<unsigned long long>(c_.seed));
-    std::fprintf(stderr, fmt, args...);
-    std::fprintf(stderr, "\n");
+    if (run_.progress) LogLine(c_.task, NameOf(c_.method), c_.seed, fmt, args...);
   }
 
   const RetryConfig c_;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -31,6 +32,14 @@ struct RunOptions {
 };
 // Throws std::invalid_argument naming the bad field.
 void Validate(const RunOptions& run);
+
+// A progress line on stderr: "[task method seed S] " and the printf-formatted rest.
+template <typename... Args>
+void LogLine(const std::string& task, const char* method, uint64_t seed, const char* fmt, Args... args) {
+  std::fprintf(stderr, "[%s %s seed %llu] ", task.c_str(), method, static_cast<unsigned long long>(seed));
+  std::fprintf(stderr, fmt, args...);
+  std::fprintf(stderr, "\n");
+}
 
 // Writes `text` to `path` through a temporary file and a rename. Throws on failure.
 void WriteFileAtomic(const std::string& path, const std::string& text);
