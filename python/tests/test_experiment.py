@@ -150,3 +150,35 @@ def test_a_run_folders_config_reruns_it_exactly(tmp_path):
         cfg = subprocess.run([os.path.join(BUILD, binary), "--config", str(a / "config.json"), "--seed", "7",
                               "--print-config"], capture_output=True, text=True)
         assert json.loads(cfg.stdout)["seed"] == 7
+
+
+def test_a_folder_left_before_its_first_checkpoint_restarts_and_one_with_a_checkpoint_resumes(tmp_path):
+    """What a vanished node leaves: config.json, a header-only metrics.csv, a log; no checkpoint.
+    The runner restarts it (not refused); a folder with a checkpoint resumes; both end with the
+    numbers of an uninterrupted run."""
+    out = tmp_path / "runs"
+    path = write(tmp_path)
+    assert run(path, out, "--runs-only").returncode == 0
+    want = {n: json.load(open(out / n / "final.json")) for n in ("coin__bc__0", "coin__retry__0")}
+    for name in want:
+        for f in ("final.json", "policy.bin", "progress.json"):
+            os.remove(out / name / f)
+        with open(out / name / "metrics.csv") as f:
+            header = f.readline()
+        (out / name / "metrics.csv").write_text(header)
+    # coin__retry__0 with a checkpoint from a run stopped at its first one.
+    stopped = subprocess.run(experiment.train_command(BUILD, experiment.load(str(path)), "coin", "retry", 0)
+                             + ["--out", str(out / "coin__retry__0"), "--overwrite", "--quiet",
+                                "--checkpoint-every-s", "0", "--stop-after-checkpoints", "1"],
+                             capture_output=True, text=True)
+    assert stopped.returncode == 0, stopped.stderr
+    assert (out / "coin__retry__0" / "checkpoint.bin").exists()
+    r = run(path, out, "--runs-only")
+    assert r.returncode == 0, r.stderr
+    assert "2 runs to do, 2 done" in r.stderr
+    assert "--resume" in (out / "coin__retry__0" / "log.txt").read_text()
+    for name, final in want.items():
+        got = json.load(open(out / name / "final.json"))
+        for k in ("wall_time_s", "train_wall_time_s", "train_steps_per_s"):
+            got.pop(k, None), final.pop(k, None)
+        assert got == final, name
