@@ -38,8 +38,12 @@ if(CRITIQ_SANITIZE)
   add_link_options(-fsanitize=${CRITIQ_SANITIZE})
 endif()
 # libFuzzer targets for every loader of a file a user can hand in (cpp/fuzz/, scripts/fuzz.sh);
-# needs clang.
+# needs clang. All code is compiled with libFuzzer's coverage instrumentation, so that it steers
+# by the loaders' branches (not only by the target files'); the targets link the fuzzer itself.
 option(CRITIQ_FUZZ "build the libFuzzer targets" OFF)
+if(CRITIQ_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 # Where the binaries find models/ unless --models or CRITIQ_MODELS_DIR says otherwise.
 add_compile_definitions(CRITIQ_MODELS_DIR="${CMAKE_SOURCE_DIR}/models")
 

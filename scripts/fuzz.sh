@@ -9,7 +9,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-60}
-scripts/sanitize.sh -R '^$' >/dev/null  # the sanitizer build (build-asan/, fuzz targets included), no tests
+targets="policy config perturb checkpoint buffers resume"
+scripts/sanitize.sh --build-only $(printf 'fuzz_%s ' $targets) >/dev/null  # the sanitizer build's fuzz targets
 b=build-asan
 seeds=$(mktemp -d)
 trap 'rm -rf "$seeds"' EXIT
@@ -28,7 +29,6 @@ build/critiq_train --preset coin-small --method critiq --rollouts 5 --train-step
 build/retry_train --task push --method sac --steps 1000 --rounds 1 --warmup 500 --val-episodes 1 \
   --eval-episodes 1 --out "$seeds/push" --quiet >/dev/null
 mkdir -p fuzz-corpus
-targets="policy config perturb checkpoint buffers resume"
 for t in $targets; do mkdir -p "fuzz-corpus/$t"; done
 cp "$seeds/imit/policy.bin" fuzz-corpus/policy/imitation.bin
 cp "$seeds/push/policy.bin" fuzz-corpus/policy/sac.bin

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The sanitizer build: clang with AddressSanitizer and UndefinedBehaviorSanitizer into
 # build-asan/, then ctest's fast suite (no slow or experiment labels) under them. Any report
-# (leak, overflow, use after free, undefined behaviour) fails its test. Extra arguments go to ctest.
+# (leak, overflow, use after free, undefined behaviour) fails its test. Extra arguments go to ctest;
+# `scripts/sanitize.sh --build-only TARGET...` builds only those targets (fuzz.sh's), no tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -14,6 +15,11 @@ fi
 if [ ! -f build-asan/build.ninja ]; then
   CC=clang CXX=clang++ cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=Release \
     -DCRITIQ_SANITIZE=address,undefined -DCRITIQ_FUZZ=ON >/dev/null
+fi
+if [ "${1:-}" = "--build-only" ]; then
+  shift
+  cmake --build build-asan -j "$(nproc)" --target "$@"
+  exit 0
 fi
 cmake --build build-asan -j "$(nproc)"
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:strict_string_checks=1

@@ -5,6 +5,7 @@ trainer is killed outright, ends with the numbers of the same experiment on the 
 import json
 import os
 import secrets
+import shutil
 import signal
 import socket
 import subprocess
@@ -16,6 +17,8 @@ import pytest
 from conftest import BUILD, ROOT
 
 SWEEP = os.path.join(ROOT, "python", "analysis", "sweep.py")
+# Ray's command line, installed beside this interpreter by pip (PATH may not have it yet).
+RAY = os.path.join(os.path.dirname(sys.executable), "ray")
 pytestmark = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")), reason="build/ not built")
 
 SMALL = """
@@ -81,7 +84,7 @@ def test_ray_backend_survives_killed_worker_and_trainer(tmp_path):
     with open(token, "w") as f:
         f.write(secrets.token_hex(32) + "\n")
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_TOKEN_PATH=token)
-    subprocess.run(["ray", "start", "--head", f"--port={port}", "--num-cpus=2", f"--temp-dir={ray_tmp}",
+    subprocess.run([RAY, "start", "--head", f"--port={port}", "--num-cpus=2", f"--temp-dir={ray_tmp}",
                     "--include-dashboard=false", "--disable-usage-stats"],
                    check=True, capture_output=True, env=env, timeout=120)
     try:
@@ -108,7 +111,9 @@ def test_ray_backend_survives_killed_worker_and_trainer(tmp_path):
         assert killed_worker and killed_trainer, err
         assert sweep.returncode == 0, err
     finally:
-        subprocess.run(["ray", "stop", "--force"], capture_output=True, env=env, timeout=120)
+        # Stops every Ray process of this machine: do not run this test beside a cluster of yours.
+        subprocess.run([RAY, "stop", "--force"], capture_output=True, env=env, timeout=120)
+        shutil.rmtree(ray_tmp, ignore_errors=True)
 
     log = open(os.path.join(retry_dir, "log.txt")).read()
     assert "--resume" in log, log  # the retried task continued from the dying trainer's checkpoint
