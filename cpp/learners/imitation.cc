@@ -139,9 +139,10 @@ class ImitationRun {
     if (!live_done_) live_.SetState(LiveState::kFailed);
   }
 
-  // A new run: config.json and metrics.csv.
+  // A new run: config.json and metrics.csv; no earlier run's checkpoint (--overwrite) stays.
   void Start() {
     if (out_dir_.empty()) return;
+    std::filesystem::remove(CheckpointPath(out_dir_));
     WriteJsonAtomic(out_dir_ + "/config.json", ToJson(c_));
     csv_ = MetricsCsv<ImitationRow>(out_dir_ + "/metrics.csv", &ImitationColumns());
     OpenLive();

@@ -177,6 +177,7 @@ class RetryRun {
   // successful teacher episodes from the task's initial states.
   void Start() {
     if (!out_dir_.empty()) {
+      std::filesystem::remove(CheckpointPath(out_dir_));  // an earlier run's (--overwrite)
       WriteJsonAtomic(out_dir_ + "/config.json", ToJson(c_));
       csv_ = MetricsCsv<RetryRow>(out_dir_ + "/metrics.csv", &RetryColumns());
       OpenLive();

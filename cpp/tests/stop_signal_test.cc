@@ -217,6 +217,29 @@ TEST_F(StopTest, ImitationStoppedBeforeItsFirstCheckpointHasNothingToResume) {
   EXPECT_FALSE(fs::exists(bc / "checkpoint.bin"));
 }
 
+// A new run over an earlier one's folder (--overwrite) never leaves that run's checkpoint to be
+// resumed in its name, even when it stops before writing its own.
+TEST_F(StopTest, NewRunRemovesAnEarlierRunsCheckpoint) {
+  const fs::path dir = FreshDir("critiq_stop_stale");
+  RunOptions one = Quiet();
+  one.stop_after_checkpoints = 1;
+  ASSERT_TRUE(TrainImitation(CoinImitation("critiq"), dir.string(), one).stopped);
+  ASSERT_TRUE(fs::exists(dir / "checkpoint.bin"));
+  EXPECT_FALSE(TrainImitation(CoinImitation("dagger"), dir.string(), StopAt(1)).checkpointed);
+  EXPECT_FALSE(fs::exists(dir / "checkpoint.bin"));
+  ClearStop();
+  RunOptions first = Quiet();
+  first.checkpoint_every_s = 0;
+  first.stop_after_checkpoints = 1;
+  ASSERT_TRUE(TrainRetry(CoinRetry("retry"), dir.string(), first).stopped);
+  ASSERT_TRUE(fs::exists(dir / "checkpoint.bin"));
+  RunOptions never = Quiet();
+  never.checkpoint_every_s = -1;
+  never.stop_after_checkpoints = 1;
+  TrainRetry(CoinRetry("sac"), dir.string(), never);
+  EXPECT_FALSE(fs::exists(dir / "checkpoint.bin"));
+}
+
 TEST_F(StopTest, ImitationCheckpointIsRefusedWhenCorrupt) {
   const fs::path dir = FreshDir("critiq_stop_imit_corrupt");
   RunOptions one = Quiet();
