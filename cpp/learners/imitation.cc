@@ -482,7 +482,7 @@ class ImitationRun {
 
   void Load(const std::string& payload, const std::string& source) {
     std::istringstream in(payload, std::ios::binary);
-    BinaryReader r(in, "checkpoint '" + source + "' is corrupt: ");
+    BinaryReader r = CheckpointPayloadReader(in, source);
     r.set_truncated_message("unexpected end");
     r.GetString(1 << 20);  // the config, read before this run was built
     rng_.SetState(r.Get<Rng::State>());
@@ -606,13 +606,7 @@ std::string ImitationCheckpointPayload(const std::string& path) {
 }
 
 ImitationConfig ImitationConfigFromPayload(const std::string& payload, const std::string& source) {
-  std::istringstream in(payload, std::ios::binary);
-  BinaryReader r(in, "checkpoint '" + source + "' is corrupt: ");
-  try {
-    return ImitationConfigFromJson(nlohmann::json::parse(r.GetString(1 << 20)));
-  } catch (const std::exception& e) {
-    r.Fail(std::string("config: ") + e.what());
-  }
+  return ConfigAtPayloadStart(payload, source, ImitationConfigFromJson);
 }
 
 ImitationResult TrainImitation(const ImitationConfig& config, const std::string& out_dir, const RunOptions& run) {

@@ -13,10 +13,6 @@ constexpr Magic kCkptMagic = {'C', 'R', 'Q', 'C', 'K', 'P', 'T', '\1'};
 constexpr Magic kCkptEnd = {'C', 'R', 'Q', 'E', 'N', 'D', '\0', '\1'};
 constexpr uint32_t kCkptVersion = 3;  // 2: n-step rings, bank_replace; 3: the round in progress
 
-BinaryReader PayloadReader(std::istream& in, const std::string& source) {
-  return BinaryReader(in, "checkpoint '" + source + "' is corrupt: ");
-}
-
 void PutSnapshot(BinaryWriter& w, const EnvSnapshot& s) {
   w.PutVec(s.sim);
   w.PutVec(s.tried);
@@ -107,18 +103,12 @@ std::string ReadCheckpointPayload(const std::string& path) {
 }
 
 RetryConfig ConfigFromPayload(const std::string& payload, const std::string& source) {
-  std::istringstream in(payload, std::ios::binary);
-  BinaryReader r = PayloadReader(in, source);
-  try {
-    return RetryConfigFromJson(nlohmann::json::parse(r.GetString(1 << 20)));
-  } catch (const std::exception& e) {
-    r.Fail(std::string("config: ") + e.what());
-  }
+  return ConfigAtPayloadStart(payload, source, RetryConfigFromJson);
 }
 
 void LoadState(const std::string& payload, const std::string& source, RunState* s) {
   std::istringstream in(payload, std::ios::binary);
-  BinaryReader r = PayloadReader(in, source);
+  BinaryReader r = CheckpointPayloadReader(in, source);
   r.set_truncated_message("unexpected end");
   r.GetString(1 << 20);  // the config, read before the state was built
   s->rounds_done = r.Get<int32_t>();

@@ -6,8 +6,11 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <vector>
+
+#include "binary_io.h"
 
 namespace critiq {
 
@@ -58,6 +61,22 @@ nlohmann::json ReadJsonFile(const std::string& path);
 
 // DIR/checkpoint.bin (both learners').
 std::string CheckpointPath(const std::string& out_dir);
+// A reader of a checkpoint's payload whose errors read "checkpoint 'SOURCE' is corrupt: ...".
+inline BinaryReader CheckpointPayloadReader(std::istream& in, const std::string& source) {
+  return BinaryReader(in, "checkpoint '" + source + "' is corrupt: ");
+}
+// Both learners' checkpoint payloads start with the run's config.json: that config, read by
+// `from_json`. A bad string, JSON or config is "checkpoint 'SOURCE' is corrupt: config: ...".
+template <typename C>
+C ConfigAtPayloadStart(const std::string& payload, const std::string& source, C (*from_json)(const nlohmann::json&)) {
+  std::istringstream in(payload, std::ios::binary);
+  BinaryReader r = CheckpointPayloadReader(in, source);
+  try {
+    return from_json(nlohmann::json::parse(r.GetString(1 << 20)));
+  } catch (const std::exception& e) {
+    r.Fail(std::string("config: ") + e.what());
+  }
+}
 // A kill during a checkpoint leaves a temporary file beside it (the renamed checkpoint is
 // whole): removes them.
 void RemoveTemporaryCheckpoints(const std::string& out_dir);

@@ -236,10 +236,7 @@ def run_all(todo, jobs, what, backend="local", address=None):
         os.makedirs(folder, exist_ok=True)
         if is_training(cmd):
             cmd = launch_command(folder, cmd) or [sys.executable, "-c", ""]
-        log = open(os.path.join(folder, "log.txt"), "a")
-        log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
-        log.flush()
-        logs[folder] = log
+        log = logs[folder] = open_log(folder, cmd)
         return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
 
     def finish_local(item, proc, error):
@@ -250,6 +247,14 @@ def run_all(todo, jobs, what, backend="local", address=None):
 
     run_parallel(todo, jobs, start, finish_local, tick, poll_s=0.5)
     return failed
+
+
+def open_log(folder, cmd):
+    """The run folder's log.txt, opened for appending, with the command line written first."""
+    log = open(os.path.join(folder, "log.txt"), "a")
+    log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
+    log.flush()
+    return log
 
 
 def log_tail(folder, lines=5):

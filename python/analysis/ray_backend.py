@@ -18,7 +18,6 @@ The driver collects each task's status and log tail and draws the same progress 
 local backend from the runs' live.bin files.
 """
 import os
-import shlex
 import signal
 import subprocess
 
@@ -52,9 +51,7 @@ def run_task(name, folder, cmd):
         c = experiment.launch_command(folder, cmd) if training else cmd
         if c is None:
             return 0, ""
-        with open(os.path.join(folder, "log.txt"), "a") as log:
-            log.write("$ " + " ".join(shlex.quote(x) for x in c) + "\n")
-            log.flush()
+        with experiment.open_log(folder, c) as log:
             status = subprocess.call(c, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
                                      preexec_fn=_die_with_parent)
         if status == 0 or not training or not (status == experiment.STOPPED or status < 0):
