@@ -1,5 +1,9 @@
 #include "npy.h"
 
+#include <cstring>
+#include <fstream>
+#include <regex>
+#include <sstream>
 #include <stdexcept>
 
 #include "run_io.h"
@@ -39,6 +43,57 @@ void WriteNpy(const std::string& path, const T* data, const std::vector<int64_t>
   std::string bytes = NpyHeader(NpyDtype<T>(), shape);
   bytes.append(reinterpret_cast<const char*>(data), static_cast<size_t>(n) * sizeof(T));
   WriteFileAtomic(path, bytes);
+}
+
+NpyMatrix ReadNpyMatrix(const std::string& path) {
+  auto fail = [&](const std::string& what) -> void {
+    throw std::runtime_error("cannot read '" + path + "': " + what);
+  };
+  std::ifstream in(path, std::ios::binary);
+  if (!in) fail("no such file or not readable");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  const std::string b = ss.str();
+  if (b.size() < 10 || b.compare(0, 6, "\x93NUMPY") != 0) fail("not a .npy file");
+  const int major = static_cast<unsigned char>(b[6]);
+  size_t len = 0, start = 0;
+  if (major == 1) {
+    len = static_cast<unsigned char>(b[8]) | static_cast<size_t>(static_cast<unsigned char>(b[9])) << 8;
+    start = 10;
+  } else if (major == 2 || major == 3) {
+    if (b.size() < 12) fail("truncated header");
+    for (int i = 0; i < 4; ++i) len |= static_cast<size_t>(static_cast<unsigned char>(b[8 + i])) << (8 * i);
+    start = 12;
+  } else {
+    fail(".npy format version " + std::to_string(major));
+  }
+  if (b.size() < start + len) fail("truncated header");
+  const std::string dict = b.substr(start, len);
+  std::smatch m;
+  if (!std::regex_search(dict, m, std::regex("'descr'\\s*:\\s*'([^']*)'")) || m[1] != "<f4") {
+    fail("dtype is not float32 ('<f4')");
+  }
+  if (!std::regex_search(dict, m, std::regex("'fortran_order'\\s*:\\s*False"))) fail("not C order");
+  if (!std::regex_search(dict, m, std::regex("'shape'\\s*:\\s*\\(\\s*(\\d+)\\s*,\\s*(\\d+)\\s*,?\\s*\\)"))) {
+    fail("not a 2-D array");
+  }
+  NpyMatrix out;
+  try {
+    out.rows = std::stoll(m[1]);
+    out.cols = std::stoll(m[2]);
+  } catch (const std::exception&) {
+    fail("shape out of range");
+  }
+  const size_t data_start = start + len;
+  const size_t avail = (b.size() - data_start) / sizeof(float);
+  if (out.cols > 0 && static_cast<uint64_t>(out.rows) > avail / static_cast<uint64_t>(out.cols)) {
+    fail("truncated data");
+  }
+  const size_t n = static_cast<size_t>(out.rows) * static_cast<size_t>(out.cols);
+  if (b.size() - data_start != n * sizeof(float)) fail("data size does not match the shape");
+  out.data.resize(n);
+  if (n > 0) std::memcpy(out.data.data(), b.data() + data_start, n * sizeof(float));
+  return out;
 }
 
 template void WriteNpy<float>(const std::string&, const float*, const std::vector<int64_t>&);

@@ -16,6 +16,16 @@ const char* NpyDtype();
 template <typename T>
 void WriteNpy(const std::string& path, const T* data, const std::vector<int64_t>& shape);
 
+// A 2-D float32 array read back (np.save of a float32 matrix, or WriteNpy's): rows x cols
+// values in C order.
+struct NpyMatrix {
+  int64_t rows = 0, cols = 0;
+  std::vector<float> data;
+};
+// Reads format 1.0 / 2.0, dtype '<f4', C order, two dimensions; anything else (or a truncated
+// file) is a one-line std::runtime_error naming the file.
+NpyMatrix ReadNpyMatrix(const std::string& path);
+
 // The header alone (tests and readers of the format): magic, version, padded dict.
 std::string NpyHeader(const char* dtype, const std::vector<int64_t>& shape);
 

@@ -15,6 +15,7 @@
 
 #include "collector.h"
 #include "live_file.h"
+#include "npy.h"
 #include "retry_checkpoint.h"
 #include "rollout.h"
 #include "run_io.h"
@@ -156,6 +157,8 @@ class RetryRun {
       l.x.resize(obs_dim_);
       l.head.resize(2 * act_dim_);
     }
+    if (!c.init_policy.empty()) InitActor(c.init_policy);
+    if (!c.bc_dataset.empty()) LoadBcDataset(c.bc_dataset);
     val_seed_ = Rng::Stream(c.seed, 0x5EED).Next();
     s_.best_params = s_.agent->actor().GetParams();
     rollout_actor_ = WeightsOnly(s_.agent->actor());
@@ -462,8 +465,98 @@ class RetryRun {
     cx.actor = &rollout_actor_;
     cx.norm = &s_.norm;
     cx.bank = retry_ ? &s_.bank : nullptr;
-    cx.random = random;
+    cx.random = random && c_.init_policy.empty();  // a head start acts with its actor from the first step
     return cx;
+  }
+
+  // The actor from a student's policy.bin (the head start of critiq+retry): the student's action
+  // before its tanh as the actor's mean, c.init_log_std as its log std (a ReTRy student keeps its
+  // own), and the student's normaliser, fitted already. The critics stay as initialised.
+  void InitActor(const std::string& path) {
+    const StudentNet st = LoadStudent(path);
+    auto fail = [&](const std::string& what) {
+      throw std::invalid_argument("init_policy '" + path + "': " + what);
+    };
+    const Mlp& net = st.net;
+    if (st.task != c_.task) fail("trained for task " + st.task + ", this run is " + c_.task);
+    if (st.num_options != num_options_) {
+      fail("trained with " + std::to_string(st.num_options) + " options, this run has " + std::to_string(num_options_));
+    }
+    const std::vector<int> hidden(net.sizes().begin() + 1, net.sizes().end() - 1);
+    auto join = [](const std::vector<int>& v) {
+      std::string out;
+      for (int h : v) out += (out.empty() ? "" : ",") + std::to_string(h);
+      return out;
+    };
+    if (hidden != c_.sac.hidden) {
+      fail("its hidden sizes are " + join(hidden) + " and the actor's " + join(c_.sac.hidden) +
+           " (run with --hidden " + join(hidden) + ")");
+    }
+    if (net.input_dim() != obs_dim_ || net.hidden_activation() != Activation::kRelu) {
+      fail("not a " + std::to_string(obs_dim_) + "-input ReLU network (" + net.Describe() + ")");
+    }
+    Mlp& actor = s_.agent->mutable_actor();
+    if (st.head == PolicyHead::kTanhGaussian) {
+      if (!actor.SameArchitecture(net)) fail("architecture " + net.Describe() + ", the actor's " + actor.Describe());
+      actor.CopyFrom(net);
+    } else {
+      if (net.output_dim() != act_dim_ || net.output_activation() != Activation::kTanh) {
+        fail("not a " + std::to_string(act_dim_) + "-action tanh policy (" + net.Describe() + ")");
+      }
+      const int last = net.num_layers() - 1;
+      for (int i = 0; i < last; ++i) {
+        actor.layer(i).w = net.layer(i).w;
+        actor.layer(i).b = net.layer(i).b;
+      }
+      DenseLayer& out = actor.layer(last);
+      out.w.topRows(act_dim_) = net.layer(last).w;
+      out.w.bottomRows(act_dim_).setZero();
+      out.b.head(act_dim_) = net.layer(last).b;
+      out.b.tail(act_dim_).setConstant(c_.init_log_std);
+    }
+    s_.norm = st.norm;
+    s_.norm_fitted = true;
+  }
+
+  // The BC term's data: the teacher-labelled states of critiq_train's DIR/dataset.
+  void LoadBcDataset(const std::string& dir) {
+    const NpyMatrix obs = ReadNpyMatrix(dir + "/student_obs.npy");
+    const NpyMatrix act = ReadNpyMatrix(dir + "/teacher_action.npy");
+    auto fail = [&](const std::string& what) { throw std::invalid_argument("bc_dataset '" + dir + "': " + what); };
+    if (obs.rows == 0) fail("no pairs");
+    if (obs.cols != obs_dim_ || act.cols != act_dim_ || act.rows != obs.rows) {
+      fail(std::to_string(obs.rows) + "x" + std::to_string(obs.cols) + " observations and " +
+           std::to_string(act.rows) + "x" + std::to_string(act.cols) + " actions, this task's are " +
+           std::to_string(obs_dim_) + " and " + std::to_string(act_dim_) + " wide");
+    }
+    // .npy rows are pairs: as column-major (dim, pairs) matrices they are the columns.
+    bc_obs_all_ = Eigen::Map<const Eigen::MatrixXf>(obs.data.data(), obs_dim_, obs.rows);
+    bc_act_all_ = Eigen::Map<const Eigen::MatrixXf>(act.data.data(), act_dim_, act.rows);
+  }
+
+  // What update number `updates` adds to SAC: the critics alone for the first c.critic_warmup,
+  // then the BC term on a batch drawn by the update's number (no generator to checkpoint).
+  UpdateExtras Extras(int64_t updates) {
+    UpdateExtras x;
+    x.critics_only = updates < c_.critic_warmup;
+    if (x.critics_only || c_.bc_weight <= 0.f || bc_obs_all_.cols() == 0) return x;
+    const int64_t k = updates - c_.critic_warmup;  // actor updates so far
+    double w = c_.bc_weight;
+    if (c_.bc_decay_updates > 0) w *= std::max(0.0, 1.0 - static_cast<double>(k) / c_.bc_decay_updates);
+    if (w <= 0.0) return x;
+    Rng rng = Rng::Stream(c_.seed ^ 0xBC0000000000ull, static_cast<uint64_t>(updates));
+    bc_obs_.resize(obs_dim_, c_.batch);
+    bc_act_.resize(act_dim_, c_.batch);
+    const uint64_t n = static_cast<uint64_t>(bc_obs_all_.cols());
+    for (int b = 0; b < c_.batch; ++b) {
+      const auto j = static_cast<Eigen::Index>(rng.Next() % n);
+      bc_obs_.col(b) = (bc_obs_all_.col(j) - s_.norm.mean).cwiseProduct(s_.norm.inv_std);
+      bc_act_.col(b) = bc_act_all_.col(j);
+    }
+    x.bc_obs = &bc_obs_;
+    x.bc_act = &bc_act_;
+    x.bc_weight = static_cast<float>(w);
+    return x;
   }
 
   // n gradient steps on this thread; batches are normalised in place.
@@ -471,7 +564,7 @@ class RetryRun {
     const auto t0 = Clock::now();
     for (int64_t k = 0; k < n; ++k) {
       s_.buffer.Sample(s_.update_rng, c_.batch, &tb_);
-      if (c_.normalize) {
+      if (c_.normalize || s_.norm_fitted) {
         tb_.obs = ((tb_.obs.colwise() - s_.norm.mean).array().colwise() * s_.norm.inv_std.array()).matrix();
         tb_.next_obs =
             ((tb_.next_obs.colwise() - s_.norm.mean).array().colwise() * s_.norm.inv_std.array()).matrix();
@@ -480,7 +573,7 @@ class RetryRun {
       if (run_.inject_nan_every > 0 && attempt % run_.inject_nan_every == 0) {
         tb_.reward(0, 0) = std::numeric_limits<float>::quiet_NaN();
       }
-      const SacStats st = s_.agent->Update(tb_, s_.update_rng);
+      const SacStats st = s_.agent->Update(tb_, s_.update_rng, Extras(s_.agent->updates()));
       if (st.skipped) {
         if (++skipped_in_a_row_ >= kMaxSkippedInARow) {
           throw std::runtime_error(std::to_string(kMaxSkippedInARow) +
@@ -616,6 +709,8 @@ class RetryRun {
   uint64_t val_seed_ = 0;
   Mlp rollout_actor_;  // the lanes' copy of the actor, refreshed per chunk
   TransitionBatch tb_;
+  Eigen::MatrixXf bc_obs_all_, bc_act_all_;  // the BC term's pairs, one per column (raw observations)
+  Eigen::MatrixXf bc_obs_, bc_act_;          // an update's BC batch (normalised observations)
   MetricsCsv<RetryRow> csv_;
   LiveFile live_;  // DIR/live.bin (live_file.h)
   bool live_done_ = false;

@@ -73,11 +73,20 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
     if (!j.contains("bank_sampling")) j["bank_sampling"] = "uniform";
     if (!j.contains("student_from_initial")) j["student_from_initial"] = false;
     if (j.contains("sac") && j["sac"].is_object() && !j["sac"].contains("q_max")) j["sac"]["q_max"] = nullptr;
+    j["version"] = 2;
+  }
+  if (j["version"].is_number_integer() && j["version"].get<int>() == 2) {
+    for (const char* k : {"init_policy", "bc_dataset"}) j[k] = "";
+    j["init_log_std"] = -1.0;
+    j["critic_warmup"] = 0;
+    j["bc_weight"] = 0.0;
+    j["bc_decay_updates"] = 0;
+    if (j.contains("sac") && j["sac"].is_object()) j["sac"]["critic_hidden"] = nlohmann::json::array();
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
     throw std::invalid_argument("config: version " + j["version"].dump() + " (this build reads " +
-                                std::to_string(kRetryConfigVersion) + " and migrates 1)");
+                                std::to_string(kRetryConfigVersion) + " and migrates 1 and 2)");
   }
   return j;
 }
@@ -101,6 +110,7 @@ void Validate(const RetryConfig& c) {
   if (c.method == RetryMethod::kRetry && !task.has_success) {
     fail("method retry needs successful teacher episodes, and " + c.task + " has no success condition");
   }
+  if (c.bc_weight > 0 && c.bc_dataset.empty()) fail("bc_weight needs bc_dataset");
   const RetryConfig r = Resolve(c);
   if (r.rounds > r.steps) fail("rounds must be in 1..steps, got " + std::to_string(r.rounds));
 }

@@ -59,6 +59,23 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
   X(int, state_stride, 1, "every k-th state of an episode is offered to the banks", AtLeast(1))   \
   X(double, reset_share, 0.5, "share of student episodes from the task's initial states", In(0, 1)) \
   X(bool, zero_velocities, true, "bank resets zero the velocities (as the authors did)", Any())   \
+  /* A head start (method critiq+retry): the actor from a student, then a BC term. */            \
+  X(std::string, init_policy, "",                                                                  \
+    "policy.bin of a student (critiq_train's or retry_train's) the actor starts from: its action " \
+    "as the actor's mean, its normaliser; --hidden must be its hidden sizes; warm-up steps act with it", \
+    Any())                                                                                         \
+  X(float, init_log_std, -1.0f, "with init-policy from critiq_train: the actor's initial log std", \
+    In(-20, 2))                                                                                    \
+  X(int64_t, critic_warmup, 0,                                                                     \
+    "the first updates train the critics alone (the actor and temperature held)", AtLeast(0))      \
+  X(std::string, bc_dataset, "",                                                                   \
+    "folder with student_obs.npy and teacher_action.npy (critiq_train's DIR/dataset) for the BC term", \
+    Any())                                                                                         \
+  X(float, bc_weight, 0.0f,                                                                        \
+    "weight of the BC term, mean (tanh(mean(s)) - a_teacher)^2 on dataset batches, at the first "  \
+    "actor update", AtLeast(0))                                                                    \
+  X(int64_t, bc_decay_updates, 0,                                                                  \
+    "the BC weight falls linearly to 0 over this many actor updates (0: it stays)", AtLeast(0))   \
   /* Evaluation. */                                                                                \
   X(int, val_episodes, 30, "validation episodes per round (picks the best round)", AtLeast(1))    \
   X(int, eval_episodes, 100, "final test episodes", AtLeast(1))                                   \
@@ -69,7 +86,8 @@ struct RetryConfig {
   SacConfig sac;  // networks and update settings (config.json: "sac": {...}; flags as they are)
 };
 
-constexpr int kRetryConfigVersion = 2;  // 2: settings declared once, threads out of the config
+constexpr int kRetryConfigVersion = 3;  // 2: settings declared once, threads out of the config;
+                                        // 3: the head start (init_policy, bc_*) and critic_hidden
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();
@@ -77,7 +95,8 @@ const std::vector<Preset<RetryConfig>>& RetryPresets();
 void ApplyPreset(const std::string& name, RetryConfig* c);
 
 nlohmann::json ToJson(const RetryConfig& c);
-// Version 1 (no "version" key: written before settings were declared once) -> the current one.
+// Versions 1 (no "version" key: written before settings were declared once) and 2 -> the current
+// one (the settings added since, at the values that reproduce those runs).
 nlohmann::json MigrateRetryConfig(nlohmann::json j);
 // Migrates, then reads every setting; throws std::invalid_argument naming what is wrong.
 RetryConfig RetryConfigFromJson(const nlohmann::json& j);

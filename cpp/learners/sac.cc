@@ -28,6 +28,10 @@ std::vector<int> Sizes(int in, const std::vector<int>& hidden, int out) {
   return s;
 }
 
+const std::vector<int>& CriticHidden(const SacConfig& c) {
+  return c.critic_hidden.empty() ? c.hidden : c.critic_hidden;
+}
+
 bool GradsFinite(Mlp& net) {
   for (int i = 0; i < net.num_param_blocks(); ++i) {
     const ParamBlock b = net.param_block(i);
@@ -102,8 +106,8 @@ SacAgent::SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng)
       config_(config),
       target_entropy_(config.target_entropy_per_dim * act_dim),
       actor_(Sizes(obs_dim, config.hidden, 2 * act_dim), Activation::kRelu, Activation::kNone, rng),
-      q1_(Sizes(obs_dim + act_dim, config.hidden, 1), Activation::kRelu, Activation::kNone, rng),
-      q2_(Sizes(obs_dim + act_dim, config.hidden, 1), Activation::kRelu, Activation::kNone, rng),
+      q1_(Sizes(obs_dim + act_dim, CriticHidden(config), 1), Activation::kRelu, Activation::kNone, rng),
+      q2_(Sizes(obs_dim + act_dim, CriticHidden(config), 1), Activation::kRelu, Activation::kNone, rng),
       q1_target_(q1_),
       q2_target_(q2_),
       actor_opt_(actor_, {config.actor_lr}),
@@ -272,7 +276,26 @@ double SacAgent::ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacSt
   return actor_sum / n;
 }
 
-SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
+double SacAgent::AddBcGrads(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& act, float bc_weight) {
+  const int a = act_dim_, n = static_cast<int>(obs.cols());
+  if (act.rows() != a || act.cols() != n) throw std::invalid_argument("AddBcGrads: action batch shape");
+  const Eigen::MatrixXf& head = actor_.Forward(obs);
+  dbc_.setZero(2 * a, n);
+  const float scale = 2.f * bc_weight / (static_cast<float>(a) * n);
+  double se = 0.0;
+  for (int b = 0; b < n; ++b) {
+    for (int i = 0; i < a; ++i) {
+      const float y = std::tanh(head(i, b));
+      const float e = y - act(i, b);
+      se += e * e;
+      dbc_(i, b) = scale * e * (1.f - y * y);
+    }
+  }
+  actor_.BackwardParams(dbc_);  // adds to the SAC gradients already there
+  return se / (static_cast<double>(a) * n);
+}
+
+SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateExtras& extras) {
   SacStats st;
   st.alpha = alpha();
   // 1. Critics.
@@ -284,10 +307,17 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng) {
   }
   q1_opt_.Step(q1_);
   q2_opt_.Step(q2_);
+  if (extras.critics_only) {
+    q1_target_.PolyakUpdate(q1_, config_.tau);
+    q2_target_.PolyakUpdate(q2_, config_.tau);
+    ++updates_;
+    return st;
+  }
 
-  // 2. Actor, against the updated critics (as SB3).
+  // 2. Actor, against the updated critics (as SB3), with the behaviour-cloning term if asked.
   st.actor_loss = ActorLossAndGrads(batch, rng, &st);
-  if (!std::isfinite(st.actor_loss) || !GradsFinite(actor_)) {
+  if (extras.bc_weight > 0.f) st.bc_loss = AddBcGrads(*extras.bc_obs, *extras.bc_act, extras.bc_weight);
+  if (!std::isfinite(st.actor_loss) || !std::isfinite(st.bc_loss) || !GradsFinite(actor_)) {
     st.skipped = true;
     ++skipped_;
     return st;

@@ -24,6 +24,8 @@ namespace critiq {
   X(std::vector<int>, hidden, (std::vector<int>{64, 64}),                                         \
     "hidden sizes of the actor and of each critic (ReLU; SB3 uses 256 x 256, the authors 5 x 256)", \
     In(1, 65536).NonEmpty())                                                                      \
+  X(std::vector<int>, critic_hidden, (std::vector<int>{}),                                        \
+    "hidden sizes of each critic (empty: the same as hidden)", In(1, 65536))                       \
   X(float, actor_lr, 3e-4f, "Adam learning rate of the actor", Above(0))                          \
   X(float, critic_lr, 3e-4f, "Adam learning rate of the critics", Above(0))                       \
   X(float, alpha_lr, 3e-4f, "Adam learning rate of log(alpha)", Above(0))                         \
@@ -53,8 +55,20 @@ struct SacStats {
   double alpha = 0.0;        // the temperature the update used
   double entropy = 0.0;      // -E[log pi(a|s)] on the batch
   double q_mean = 0.0;       // mean Q1 on the batch's actions
+  double bc_loss = 0.0;      // the behaviour-cloning term before its weight (0 when off)
   bool skipped = false;      // a loss or gradient was not finite: nothing (or only the finite
                              // critic step) was applied
+};
+
+// What an update does beyond the SAC step (retry_train --init-policy, --bc-dataset): train the
+// critics alone (the actor and the temperature held, the targets averaged), and add to the
+// actor's loss bc_weight x the mean over actions and batch of (tanh(mean(s)) - a_teacher)^2 on
+// a batch of teacher-labelled states.
+struct UpdateExtras {
+  bool critics_only = false;
+  const Eigen::MatrixXf* bc_obs = nullptr;  // (obs, B) normalised; B = the SAC batch's size
+  const Eigen::MatrixXf* bc_act = nullptr;  // (A, B) the teacher's actions
+  float bc_weight = 0.f;                    // 0: no term (bc_obs and bc_act unused)
 };
 
 // The actor's output (2A) is [mean, log_std]; the action is tanh(mean + std * eps).
@@ -71,12 +85,15 @@ class SacAgent {
   // One gradient step of the critics, the actor and the temperature on a batch whose
   // observations are already normalised, then the target update. Allocates nothing once the
   // batch size is fixed. Non-finite losses or gradients skip the step (stats.skipped).
-  SacStats Update(const TransitionBatch& batch, Rng& rng);
+  SacStats Update(const TransitionBatch& batch, Rng& rng, const UpdateExtras& extras = {});
 
   // The parts of Update, without applying anything: the loss, with the gradients left in the
   // networks (Q1 and Q2, or the actor). Public for the gradient tests.
   double CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* stats);
   double ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* stats);
+  // Adds bc_weight x d(BC term)/d(actor parameters) to the actor's gradients; returns the term
+  // before its weight.
+  double AddBcGrads(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& act, float bc_weight);
 
   // Multiply-adds of one Update per batch element, counting the matrix products Update runs:
   // forwards of the actor (next and current observations) and of the critics (two targets, two
@@ -130,6 +147,7 @@ class SacAgent {
   Eigen::MatrixXf dq1_, dq2_;  // (1, B) d loss / d Q
   Eigen::MatrixXf dhead_;      // (2A, B) d actor loss / d [mean, log_std]
   Eigen::MatrixXf da1_, da2_;  // (A, B) d actor loss / d a through Q1 and Q2
+  Eigen::MatrixXf dbc_;        // (2A, B) d BC term / d [mean, log_std]
   Eigen::MatrixXf scratch0_, scratch1_;  // (hidden, B) back-propagation through a critic
 };
 

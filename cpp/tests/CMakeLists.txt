@@ -19,6 +19,7 @@ critiq_test(cli_test)
 # Settings tables, the binary file formats, the discriminator and the critical-state test.
 critiq_test(settings_test)
 critiq_test(binary_io_test)
+critiq_test(npy_test)
 critiq_test(discriminator_test)
 # One test file per library source: the run folder, metrics table, worker pool, rollouts, lanes,
 # and evaluate's job (policies by name, the searcher ceiling, traces).

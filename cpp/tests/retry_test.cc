@@ -8,6 +8,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "imitation.h"
+#include "npy.h"
 #include "retry.h"
 #include "student.h"
 #include "test_util.h"
@@ -200,6 +202,129 @@ TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
     fs::remove_all(full);
     fs::remove_all(cut);
   }
+}
+
+// ---- The head start (critiq+retry): the actor from a CritiQ student, critics first, a BC term.
+
+// A coin CritiQ student (64 x 64) and its dataset, trained once for the tests below.
+const fs::path& CoinStudent() {
+  static const fs::path dir = [] {
+    const fs::path d = FreshDir("critiq_head_start_student");
+    ImitationConfig c;
+    ApplyPreset("coin-small", &c);
+    c.iterations = 2;
+    TrainImitation(c, d.string(), Quiet());
+    return d;
+  }();
+  return dir;
+}
+
+RetryConfig HeadStartConfig() {
+  RetryConfig c = CoinConfig("retry");
+  c.sac.hidden = {64, 64};  // the student's
+  c.sac.critic_hidden = {16, 16};
+  c.init_policy = (CoinStudent() / "policy.bin").string();
+  c.bc_dataset = (CoinStudent() / "dataset").string();
+  c.bc_weight = 1.f;
+  c.bc_decay_updates = 1000;
+  c.critic_warmup = 300;
+  c.sac.init_alpha = 0.01f;
+  return c;
+}
+
+// Until its first actor update the actor acts as the student (the same action on any
+// observation, up to rounding), with the log std asked for; the critics have their own sizes.
+TEST(RetryTest, HeadStartActorActsAsTheStudentUntilItMoves) {
+  RetryConfig c = HeadStartConfig();
+  c.critic_warmup = 1000000;  // the actor never moves
+  c.init_log_std = -1.5f;
+  const RetryResult r = TrainRetry(c, "", Quiet());
+  EXPECT_GT(r.updates, 0);
+  const StudentNet student = LoadStudent(c.init_policy);
+  ASSERT_EQ(r.student.head, PolicyHead::kTanhGaussian);
+  EXPECT_EQ(r.student.norm.mean, student.norm.mean);
+  EXPECT_EQ(r.student.norm.inv_std, student.norm.inv_std);
+  MlpStudentPolicy ours(r.student), theirs(student);
+  Rng rng(3);
+  StudentObs obs;
+  obs.x.resize(student.net.input_dim());
+  std::vector<float> a(ours.action_dim()), b(theirs.action_dim());
+  ASSERT_EQ(a.size(), b.size());
+  for (int k = 0; k < 200; ++k) {
+    for (int i = 0; i < obs.x.size(); ++i) obs.x[i] = static_cast<float>(rng.Uniform(-2, 2));
+    ours.ActStudent(obs, rng, a.data());
+    theirs.ActStudent(obs, rng, b.data());
+    for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i], b[i], 1e-5f);
+  }
+  const DenseLayer& out = r.student.net.layer(r.student.net.num_layers() - 1);
+  const int act = ours.action_dim();
+  EXPECT_TRUE((out.b.tail(act).array() == -1.5f).all());
+  EXPECT_TRUE((out.w.bottomRows(act).array() == 0.f).all());
+}
+
+TEST(RetryTest, HeadStartRefusesAPolicyOrDatasetThatDoesNotFit) {
+  auto refused = [](RetryConfig c, const std::string& needle) {
+    try {
+      TrainRetry(c, "", Quiet());
+      ADD_FAILURE() << "accepted; wanted " << needle;
+    } catch (const std::exception& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  RetryConfig c = HeadStartConfig();
+  c.sac.hidden = {32, 32};
+  refused(c, "run with --hidden 64,64");
+  c = HeadStartConfig();
+  c.options = 4;
+  refused(c, "trained with 3 options, this run has 4");
+  c = HeadStartConfig();
+  c.init_policy = "/nonexistent/policy.bin";
+  refused(c, "/nonexistent/policy.bin");
+  c = HeadStartConfig();
+  c.bc_dataset = "/nonexistent";
+  refused(c, "/nonexistent/student_obs.npy");
+  const fs::path bad = FreshDir("critiq_head_start_bad_dataset");
+  const float x[6] = {0, 1, 2, 3, 4, 5};
+  WriteNpy(bad / "student_obs.npy", x, {2, 3});
+  WriteNpy(bad / "teacher_action.npy", x, {2, 3});
+  c.bc_dataset = bad.string();
+  refused(c, "observations and 2x3 actions");
+  c = HeadStartConfig();
+  c.bc_dataset = "";
+  EXPECT_THROW(Validate(c), std::invalid_argument);  // bc_weight without a dataset
+  fs::remove_all(bad);
+}
+
+// Critic warm-up, the BC schedule and its batches continue across a checkpoint bit for bit.
+TEST(RetryTest, HeadStartResumesBitForBit) {
+  const fs::path full = FreshDir("critiq_head_start_full");
+  const fs::path cut = FreshDir("critiq_head_start_cut");
+  const RetryConfig c = HeadStartConfig();
+  TrainRetry(c, full.string(), Quiet());
+  RunOptions stop = Quiet();
+  stop.checkpoint_every_s = 0;
+  stop.stop_after_checkpoints = 1;
+  EXPECT_TRUE(TrainRetry(c, cut.string(), stop).stopped);
+  RunOptions resume = Quiet();
+  resume.resume = true;
+  TrainRetry(RetryConfig(), cut.string(), resume);
+  EXPECT_EQ(FinalWithoutTimes(cut), FinalWithoutTimes(full));
+  EXPECT_EQ(ReadAll(cut / "policy.bin"), ReadAll(full / "policy.bin"));
+  fs::remove_all(full);
+  fs::remove_all(cut);
+}
+
+// A version-2 config.json (before the head start) reads as a run without one.
+TEST(RetryTest, Version2ConfigReadsWithoutAHeadStart) {
+  const RetryConfig c = CoinConfig("retry");
+  nlohmann::json j = ToJson(c);
+  j["version"] = 2;
+  for (const char* k : {"init_policy", "init_log_std", "critic_warmup", "bc_dataset", "bc_weight", "bc_decay_updates"}) {
+    ASSERT_TRUE(j.contains(k)) << k;
+    j.erase(k);
+  }
+  j["sac"].erase("critic_hidden");
+  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(c));
 }
 
 // A run stopped at its first checkpoint and extended to 5 rounds gives the numbers of a run

@@ -168,6 +168,74 @@ TEST(SacTest, ActorGradientMatchesFiniteDifferences) {
   }
 }
 
+// The head start's BC term: its gradient, alone and added to the SAC actor's.
+TEST(SacTest, BcGradientMatchesFiniteDifferences) {
+  Rng rng(13);
+  SacAgent agent(kObs, kAct, SmallConfig(), rng);
+  ReplayBuffer buf = RandomBuffer(64, rng);
+  TransitionBatch b;
+  buf.Sample(rng, 32, &b);
+  Eigen::MatrixXf obs = Eigen::MatrixXf::Random(kObs, 32), act = 0.8f * Eigen::MatrixXf::Random(kAct, 32);
+  const float w = 2.5f;
+  CheckGradient(agent.mutable_actor(), [&]() {
+    agent.mutable_actor().ZeroGrad();
+    return w * agent.AddBcGrads(obs, act, w);
+  }, "bc");
+  const Rng fixed(14);
+  CheckGradient(agent.mutable_actor(), [&]() {
+    Rng r = fixed;
+    const double sac = agent.ActorLossAndGrads(b, r, nullptr);
+    return sac + w * agent.AddBcGrads(obs, act, w);
+  }, "actor + bc");
+}
+
+TEST(SacTest, CriticsOnlyUpdateHoldsTheActorAndTemperature) {
+  Rng rng(15);
+  SacAgent agent(kObs, kAct, SmallConfig(), rng);
+  ReplayBuffer buf = RandomBuffer(64, rng);
+  TransitionBatch b;
+  buf.Sample(rng, 32, &b);
+  const std::vector<float> actor = agent.actor().GetParams(), q1 = agent.q1().GetParams();
+  const float alpha = agent.alpha();
+  UpdateExtras x;
+  x.critics_only = true;
+  for (int k = 0; k < 5; ++k) EXPECT_FALSE(agent.Update(b, rng, x).skipped);
+  EXPECT_EQ(agent.actor().GetParams(), actor);
+  EXPECT_EQ(agent.alpha(), alpha);
+  EXPECT_NE(agent.q1().GetParams(), q1);
+  EXPECT_EQ(agent.updates(), 5);
+  agent.Update(b, rng);
+  EXPECT_NE(agent.actor().GetParams(), actor);
+  EXPECT_NE(agent.alpha(), alpha);
+}
+
+TEST(SacTest, BcTermPullsTheActorsActionToTheTeachers) {
+  Rng rng(16);
+  SacConfig c = SmallConfig();
+  c.actor_lr = 3e-3f;
+  SacAgent agent(kObs, kAct, c, rng);
+  ReplayBuffer buf = RandomBuffer(64, rng);
+  TransitionBatch b;
+  Eigen::MatrixXf obs = Eigen::MatrixXf::Random(kObs, 32);
+  Eigen::MatrixXf act(kAct, 32);
+  act.row(0) = 0.6f * obs.row(0).array().sin().matrix();  // a smooth teacher
+  act.row(1) = -0.5f * obs.row(1);
+  UpdateExtras x;
+  x.bc_obs = &obs;
+  x.bc_act = &act;
+  x.bc_weight = 50.f;  // the term dominates the SAC loss
+  double first = 0.0, last = 0.0;
+  for (int k = 0; k < 400; ++k) {
+    buf.Sample(rng, 32, &b);
+    const SacStats st = agent.Update(b, rng, x);
+    ASSERT_FALSE(st.skipped);
+    if (k == 0) first = st.bc_loss;
+    last = st.bc_loss;
+  }
+  EXPECT_GT(first, 0.02);
+  EXPECT_LT(last, 0.25 * first);
+}
+
 // The transition (o, a, r = 1.5, o2) as a one-sample batch, terminal or truncated, and the
 // critics' Q1(o, a), Q2(o, a) before any update.
 struct OneStep {
