@@ -35,7 +35,7 @@ inline int RunMain(CLI::App& app, int argc, char** argv, const std::function<int
 }
 
 // One flag per field of C, plus --preset. Values are kept as given and applied by Build(), after
-// the defaults and the preset, so a flag always overrides the preset.
+// the defaults and the presets, so a flag always overrides a preset.
 template <typename C>
 class ConfigFlags {
  public:
@@ -53,13 +53,15 @@ class ConfigFlags {
     }
     std::string names;
     for (const auto& p : presets) names += std::string(names.empty() ? "" : "; ") + p.name + ": " + p.doc;
-    app.add_option("--preset", preset_, "named settings applied before the other flags (" + names + ")");
+    app.add_option("--preset", presets_given_,
+                   "named settings applied before the other flags, several in the order given (" + names + ")")
+        ->delimiter(',');
   }
 
   // The defaults, or `base` (a --config file's settings), then the preset, then the flags given.
   C Build(const C* base = nullptr) const {
     C c = base ? *base : C();
-    if (!preset_.empty()) ApplyNamedPreset(presets_, preset_, &c);
+    for (const std::string& p : presets_given_) ApplyNamedPreset(presets_, p, &c);
     for (size_t i = 0; i < fields_.size(); ++i) {
       const Slot& slot = slots_[i];
       if (slot.option->count() == 0) continue;
@@ -81,7 +83,7 @@ class ConfigFlags {
   const FieldTable<C>& fields_;
   const std::vector<Preset<C>>& presets_;
   std::deque<Slot> slots_;
-  std::string preset_;
+  std::vector<std::string> presets_given_;
 };
 
 // --config FILE: a config.json (a run folder's reruns it exactly), its older versions migrated;

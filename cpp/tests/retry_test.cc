@@ -206,10 +206,12 @@ TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
 
 // ---- The head start (critiq+retry): the actor from a CritiQ student, critics first, a BC term.
 
-// A coin CritiQ student (64 x 64) and its dataset, trained once for the tests below.
+// A coin CritiQ student (64 x 64) and its dataset, trained once per test (ctest runs each test in
+// a process of its own, side by side: the folder is the test's).
 const fs::path& CoinStudent() {
   static const fs::path dir = [] {
-    const fs::path d = FreshDir("critiq_head_start_student");
+    const fs::path d =
+        FreshDir(std::string("critiq_head_start_student_") + testing::UnitTest::GetInstance()->current_test_info()->name());
     ImitationConfig c;
     ApplyPreset("coin-small", &c);
     c.iterations = 2;

@@ -104,7 +104,7 @@ TEST(SettingsTest, PresetsApplyAndUnknownOnesAreNamed) {
     ApplyPreset("papr", &c);
     FAIL();
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("coin-small, pendulum-sb3"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("coin-small, head-start, pendulum-sb3"), std::string::npos) << e.what();
   }
 }
 

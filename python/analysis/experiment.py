@@ -36,6 +36,12 @@ from procs import run_parallel
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 IMITATION = ("bc", "dagger", "critiq")
 RL = ("sac", "retry")
+# A head start: the run's CritiQ student (trained first, in the run folder's critiq/ subfolder,
+# with the critiq method's flags) starts ReTRy's actor and feeds its BC term (retry_train
+# --preset head-start --init-policy ... --bc-dataset ...; the method's flags come after).
+HYBRID = ("critiq+retry",)
+HEAD_START_STAGE = "critiq"
+THEN = "&&"  # joins the commands of a run with stages: each runs when the one before has finished
 KEYS = {"name", "description", "tasks", "methods", "seeds", "test_seed", "threads", "jobs", "report",
         "figures", "flags", "task_flags", "ceiling", "robustness", "paper"}
 STOPPED = 75  # the trainers' exit status when a signal stopped them at a checkpoint
@@ -62,8 +68,8 @@ def load(path):
         if key not in e:
             raise ExperimentError(f"{path}: '{key}' is required")
     for m in e["methods"]:
-        if m not in IMITATION + RL:
-            raise ExperimentError(f"{path}: unknown method '{m}' (expected {', '.join(IMITATION + RL)})")
+        if m not in IMITATION + RL + HYBRID:
+            raise ExperimentError(f"{path}: unknown method '{m}' (expected {', '.join(IMITATION + RL + HYBRID)})")
     e.setdefault("test_seed", 12345)
     e.setdefault("threads", 1)
     e.setdefault("jobs", os.cpu_count() or 1)
@@ -81,12 +87,42 @@ def run_name(task, method, seed):
     return f"{task}__{method}__{seed}"
 
 
-def train_command(build, e, task, method, seed):
-    """The trainer's command line for one run, without --out (the experiment's settings only)."""
+def train_command(build, e, task, method, seed, folder=""):
+    """The trainer's command line for one run, without --out (the experiment's settings only). A
+    critiq+retry run's is the ReTRy stage's, started from the CritiQ student in `folder`."""
     binary = "critiq_train" if method in IMITATION else "retry_train"
     flags = shlex.split(e["flags"].get(method, "")) + shlex.split(e["task_flags"].get(task, {}).get(method, ""))
+    if method in HYBRID:
+        stage = os.path.join(folder, HEAD_START_STAGE)
+        flags = ["--preset", "head-start", "--init-policy", os.path.join(stage, "policy.bin"),
+                 "--bc-dataset", os.path.join(stage, "dataset")] + flags
+        method = "retry"
     return [os.path.join(build, binary), "--task", task, "--method", method, "--seed", str(seed),
             "--eval-seed", str(e["test_seed"])] + flags
+
+
+def run_stages(build, e, task, method, seed, folder):
+    """[(folder, command without --out)] of one run: its own, or a head start's CritiQ then ReTRy."""
+    stages = []
+    if method in HYBRID:
+        stages.append((os.path.join(folder, HEAD_START_STAGE), train_command(build, e, task, "critiq", seed)))
+    return stages + [(folder, train_command(build, e, task, method, seed, folder))]
+
+
+def stages_of(cmd):
+    """The commands a run's command line joins with THEN."""
+    out = [[]]
+    for c in cmd:
+        if c == THEN:
+            out.append([])
+        else:
+            out[-1].append(c)
+    return out
+
+
+def stage_done(folder, last):
+    """A stage has finished: final.json, and a stage that starts the next one keeps its dataset."""
+    return os.path.exists(os.path.join(folder, "final.json")) and (last or os.path.isdir(os.path.join(folder, "dataset")))
 
 
 def expected_config(cmd):
@@ -117,26 +153,34 @@ def plan_runs(e, build, root, overwrite):
             for seed in e["seeds"]:
                 name = run_name(task, method, seed)
                 folder = os.path.join(root, name)
-                cmd = train_command(build, e, task, method, seed)
-                want = expected_config(cmd)
-                config = os.path.join(folder, "config.json")
-                if os.path.exists(config):
+                stages = run_stages(build, e, task, method, seed, folder)
+                diff = []
+                for stage, cmd in stages:
+                    config = os.path.join(stage, "config.json")
+                    if not os.path.exists(config):
+                        continue
                     # The folder's config as this build reads it (older versions migrated).
                     try:
                         have = expected_config([cmd[0], "--config", config])
-                        diff = config_difference(have, want)
+                        d = config_difference(have, expected_config(cmd))
                     except ExperimentError as err:
-                        diff = [str(err)]
-                    if diff and not overwrite:
-                        refused.append(f"{name}: {'; '.join(diff)}")
-                        continue
-                    if not diff and os.path.exists(os.path.join(folder, "final.json")):
-                        skipped += 1
-                        continue
-                    if diff:  # --overwrite
-                        clear_run(folder)
+                        d = [str(err)]
+                    where = os.path.relpath(stage, folder)
+                    diff += [x if where == "." else f"{where}/{x}" for x in d]
+                if diff and not overwrite:
+                    refused.append(f"{name}: {'; '.join(diff)}")
+                    continue
+                if not diff and os.path.exists(os.path.join(folder, "final.json")):
+                    skipped += 1
+                    continue
+                if diff:  # --overwrite
+                    for stage, _ in stages:
+                        clear_run(stage)
                 # Resumed from its checkpoint or (re)started, as launch_command decides when it runs.
-                todo.append((name, folder, cmd + ["--out", folder, "--quiet", "--threads", str(e["threads"])]))
+                run = []
+                for stage, cmd in stages:
+                    run += ([THEN] if run else []) + cmd + ["--out", stage, "--quiet", "--threads", str(e["threads"])]
+                todo.append((name, folder, run))
     return todo, skipped, refused
 
 
@@ -155,13 +199,26 @@ def is_training(cmd):
 def launch_command(folder, cmd):
     """What to run for a training run's folder now (for a retried task too): None when it has
     finished, --resume when it has a checkpoint, else `cmd` in a cleared folder (a run killed, or
-    whose node vanished, before its first checkpoint)."""
-    if os.path.exists(os.path.join(folder, "final.json")):
-        return None
-    if os.path.exists(os.path.join(folder, "checkpoint.bin")):
-        return [cmd[0], "--resume", folder, "--quiet", "--threads", cmd[cmd.index("--threads") + 1]]
-    clear_run(folder)
-    return cmd
+    whose node vanished, before its first checkpoint). A run with stages (THEN) runs its first
+    unfinished stage; the stages after it are cleared, since they start from its results."""
+    stages = stages_of(cmd)
+    for i, c in enumerate(stages):
+        stage = c[c.index("--out") + 1]
+        if stage_done(stage, i == len(stages) - 1):
+            continue
+        for later in stages[i + 1:]:
+            clear_run(later[later.index("--out") + 1])
+        os.makedirs(stage, exist_ok=True)
+        if os.path.exists(os.path.join(stage, "checkpoint.bin")):
+            return [c[0], "--resume", stage, "--quiet", "--threads", c[c.index("--threads") + 1]]
+        clear_run(stage)
+        return c
+    return None
+
+
+def more_stages(folder, cmd):
+    """True when a run with stages has finished one and has another to run."""
+    return len(stages_of(cmd)) > 1 and not os.path.exists(os.path.join(folder, "final.json"))
 
 
 def evaluation_jobs(e, build, root):
@@ -236,17 +293,29 @@ def run_all(todo, jobs, what, backend="local", address=None):
         os.makedirs(folder, exist_ok=True)
         if is_training(cmd):
             cmd = launch_command(folder, cmd) or [sys.executable, "-c", ""]
-        log = logs[folder] = open_log(folder, cmd)
-        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+        stage = command_folder(cmd, folder)
+        logs[folder] = (open_log(stage, cmd), stage)
+        return subprocess.Popen(cmd, stdout=logs[folder][0], stderr=subprocess.STDOUT)
 
     def finish_local(item, proc, error):
-        folder = item[1]
+        folder, stage = item[1], item[1]
         if folder in logs:
-            logs.pop(folder).close()
-        finish(item, proc.returncode if error is None else -1, log_tail(folder) if error is None else str(error))
+            log, stage = logs.pop(folder)
+            log.close()
+        if error is None and proc.returncode == 0 and more_stages(folder, item[2]):
+            return True  # its next stage: start the item again
+        finish(item, proc.returncode if error is None else -1, log_tail(stage) if error is None else str(error))
 
     run_parallel(todo, jobs, start, finish_local, tick, poll_s=0.5)
     return failed
+
+
+def command_folder(cmd, default):
+    """The folder a trainer's command writes (--out or --resume), else `default`."""
+    for flag in ("--out", "--resume"):
+        if flag in cmd[:-1]:
+            return cmd[cmd.index(flag) + 1]
+    return default
 
 
 def open_log(folder, cmd):

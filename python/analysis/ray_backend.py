@@ -12,7 +12,7 @@ after its worker or node died resumes. On a worker:
 - before it starts, the task waits for the folder's lock (DIR/.lock, which every trainer holds
   while it runs), so a retried task never runs beside its predecessor's trainer;
 - a trainer stopped by a signal (75) or killed (a negative status) is resumed or restarted in
-  the same task, up to ATTEMPTS times.
+  the same task, up to ATTEMPTS times; a run with stages (critiq+retry) runs them in turn.
 
 The driver collects each task's status and log tail and draws the same progress bar as the
 local backend from the runs' live.bin files.
@@ -45,18 +45,23 @@ def run_task(name, folder, cmd):
     import experiment  # on the worker: python/analysis is on its PYTHONPATH (runtime_env)
     os.makedirs(folder, exist_ok=True)
     training = experiment.is_training(cmd)
-    status = 0
+    status, stage = 0, folder
     for _ in range(ATTEMPTS):
-        _wait_for_folder(folder)
+        for c in experiment.stages_of(cmd) if training else []:
+            os.makedirs(experiment.command_folder(c, folder), exist_ok=True)
+            _wait_for_folder(experiment.command_folder(c, folder))
         c = experiment.launch_command(folder, cmd) if training else cmd
         if c is None:
             return 0, ""
-        with experiment.open_log(folder, c) as log:
+        stage = experiment.command_folder(c, folder)
+        with experiment.open_log(stage, c) as log:
             status = subprocess.call(c, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
                                      preexec_fn=_die_with_parent)
+        if status == 0 and training and experiment.more_stages(folder, cmd):
+            continue  # a head start's CritiQ stage has finished: its ReTRy stage next
         if status == 0 or not training or not (status == experiment.STOPPED or status < 0):
             break
-    return status, experiment.log_tail(folder)
+    return status, experiment.log_tail(stage)
 
 
 def run(todo, address, finish, tick, poll_s=0.5):

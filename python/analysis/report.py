@@ -15,7 +15,7 @@ import sys
 
 import numpy as np
 
-METHOD_ORDER = ["bc", "dagger", "critiq", "sac", "retry"]
+METHOD_ORDER = ["bc", "dagger", "critiq", "sac", "retry", "critiq+retry"]
 
 
 def ci95(values):

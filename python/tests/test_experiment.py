@@ -182,3 +182,63 @@ def test_a_folder_left_before_its_first_checkpoint_restarts_and_one_with_a_check
         for k in ("wall_time_s", "train_wall_time_s", "train_steps_per_s"):
             got.pop(k, None), final.pop(k, None)
         assert got == final, name
+
+
+HYBRID = """
+name = "hybrid"
+tasks = ["coin"]
+methods = ["critiq+retry"]
+seeds = [0]
+jobs = 1
+report = "{report}"
+figures = "{figures}"
+[flags]
+critiq = "--preset coin-small --iterations 2 --eval-episodes 5"
+"critiq+retry" = "--preset coin-small --hidden 64,64 --critic-warmup {warmup} --eval-episodes 5"
+[robustness]
+methods = []
+"""
+
+
+@needs_build
+def test_critiq_then_retry_runs_in_stages_and_resumes_between_them(tmp_path):
+    """critiq+retry: its CritiQ stage in critiq/, then ReTRy from that student and its dataset;
+    a rerun skips it; a stop between the stages runs only the second; a changed setting of
+    either stage is refused by name."""
+    out = tmp_path / "runs"
+    path = tmp_path / "hybrid.toml"
+    text = lambda warmup: HYBRID.format(report=tmp_path / "r.md", figures=tmp_path / "f", warmup=warmup)
+    path.write_text(text(300))
+    r = run(path, out, "--runs-only")
+    assert r.returncode == 0, r.stderr
+    run_dir = out / "coin__critiq+retry__0"
+    stage = run_dir / "critiq"
+    assert (stage / "final.json").exists() and (stage / "dataset" / "student_obs.npy").exists()
+    config = json.load(open(run_dir / "config.json"))
+    assert config["init_policy"] == str(stage / "policy.bin") and config["bc_dataset"] == str(stage / "dataset")
+    assert config["sac"]["critic_hidden"] == [64, 64] and config["critic_warmup"] == 300  # head-start, then flags
+    assert json.load(open(run_dir / "final.json"))["method"] == "retry"
+    assert "critiq_train" in (stage / "log.txt").read_text() and "retry_train" in (run_dir / "log.txt").read_text()
+    before = digest(out)
+    assert "0 runs to do, 1 done" in run(path, out, "--runs-only").stderr
+    assert digest(out) == before
+
+    # Stopped between the stages: only the ReTRy stage runs again, to the same numbers.
+    want = (run_dir / "policy.bin").read_bytes()
+    for f in ("final.json", "policy.bin"):
+        os.remove(run_dir / f)
+    critiq_policy = (stage / "policy.bin").read_bytes()
+    r = run(path, out, "--runs-only")
+    assert r.returncode == 0, r.stderr
+    assert (run_dir / "policy.bin").read_bytes() == want
+    assert (stage / "policy.bin").read_bytes() == critiq_policy
+    assert (stage / "log.txt").read_text().count("$ ") == 1
+
+    # A changed setting of the ReTRy stage is refused by name.
+    path.write_text(text(400))
+    refused = run(path, out, "--runs-only")
+    assert refused.returncode == 2 and "critic_warmup: 300 here, 400 asked" in refused.stderr
+    # The report has the row.
+    path.write_text(text(300))
+    assert run(path, out, "--report-only").returncode == 0
+    assert "| coin | critiq+retry | 1/1 |" in (tmp_path / "r.md").read_text()
