@@ -159,6 +159,7 @@ class RetryRun {
     }
     if (!c.init_policy.empty()) InitActor(c.init_policy);
     if (!c.bc_dataset.empty()) LoadBcDataset(c.bc_dataset);
+    if (c.init_bc_steps > 0) FitActorToDataset();
     val_seed_ = Rng::Stream(c.seed, 0x5EED).Next();
     s_.best_params = s_.agent->actor().GetParams();
     rollout_actor_ = WeightsOnly(s_.agent->actor());
@@ -465,7 +466,8 @@ class RetryRun {
     cx.actor = &rollout_actor_;
     cx.norm = &s_.norm;
     cx.bank = retry_ ? &s_.bank : nullptr;
-    cx.random = random && c_.init_policy.empty();  // a head start acts with its actor from the first step
+    // A head start acts with its actor from the first step.
+    cx.random = random && c_.init_policy.empty() && c_.init_bc_steps == 0;
     return cx;
   }
 
@@ -534,6 +536,47 @@ class RetryRun {
     bc_act_all_ = Eigen::Map<const Eigen::MatrixXf>(act.data.data(), act_dim_, act.rows);
   }
 
+  // The actor's action fit to the dataset's teacher actions (its mean outputs by the BC term; its
+  // log-std outputs held at c.init_log_std, or at a ReTRy init policy's), from the task's own
+  // normaliser fitted on the dataset unless an init policy brought one.
+  void FitActorToDataset() {
+    if (!s_.norm_fitted) {
+      s_.norm = Normalizer::Fit(bc_obs_all_, num_options_);
+      s_.norm.inv_std = s_.norm.inv_std.cwiseMin(1.f / c_.norm_min_std);
+      s_.norm_fitted = true;
+    }
+    Mlp& actor = s_.agent->mutable_actor();
+    DenseLayer& out = actor.layer(actor.num_layers() - 1);
+    if (c_.init_policy.empty()) {
+      out.w.bottomRows(act_dim_).setZero();  // then the BC term leaves the log std as set
+      out.b.tail(act_dim_).setConstant(c_.init_log_std);
+    }
+    Adam opt(actor, {c_.init_bc_lr});
+    Rng rng = Rng::Stream(c_.seed, 0xB1F17);
+    double first = 0.0, last = 0.0;
+    for (int k = 0; k < c_.init_bc_steps; ++k) {
+      SampleBcBatch(rng);
+      actor.ZeroGrad();
+      last = s_.agent->AddBcGrads(bc_obs_, bc_act_, 1.f);
+      if (k == 0) first = last;
+      opt.Step(actor);
+    }
+    Log("actor fit to %lld dataset pairs in %d steps: BC loss %.4g -> %.4g",
+        static_cast<long long>(bc_obs_all_.cols()), c_.init_bc_steps, first, last);
+  }
+
+  // A batch of the BC term's pairs (observations normalised) into bc_obs_, bc_act_.
+  void SampleBcBatch(Rng& rng) {
+    bc_obs_.resize(obs_dim_, c_.batch);
+    bc_act_.resize(act_dim_, c_.batch);
+    const uint64_t n = static_cast<uint64_t>(bc_obs_all_.cols());
+    for (int b = 0; b < c_.batch; ++b) {
+      const auto j = static_cast<Eigen::Index>(rng.Next() % n);
+      bc_obs_.col(b) = (bc_obs_all_.col(j) - s_.norm.mean).cwiseProduct(s_.norm.inv_std);
+      bc_act_.col(b) = bc_act_all_.col(j);
+    }
+  }
+
   // What update number `updates` adds to SAC: the critics alone for the first c.critic_warmup,
   // then the BC term on a batch drawn by the update's number (no generator to checkpoint).
   UpdateExtras Extras(int64_t updates) {
@@ -545,14 +588,7 @@ class RetryRun {
     if (c_.bc_decay_updates > 0) w *= std::max(0.0, 1.0 - static_cast<double>(k) / c_.bc_decay_updates);
     if (w <= 0.0) return x;
     Rng rng = Rng::Stream(c_.seed ^ 0xBC0000000000ull, static_cast<uint64_t>(updates));
-    bc_obs_.resize(obs_dim_, c_.batch);
-    bc_act_.resize(act_dim_, c_.batch);
-    const uint64_t n = static_cast<uint64_t>(bc_obs_all_.cols());
-    for (int b = 0; b < c_.batch; ++b) {
-      const auto j = static_cast<Eigen::Index>(rng.Next() % n);
-      bc_obs_.col(b) = (bc_obs_all_.col(j) - s_.norm.mean).cwiseProduct(s_.norm.inv_std);
-      bc_act_.col(b) = bc_act_all_.col(j);
-    }
+    SampleBcBatch(rng);
     x.bc_obs = &bc_obs_;
     x.bc_act = &bc_act_;
     x.bc_weight = static_cast<float>(w);

@@ -90,6 +90,8 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
     for (const char* k : {"init_policy", "bc_dataset"}) j[k] = "";
     j["init_log_std"] = -1.0;
     j["critic_warmup"] = 0;
+    j["init_bc_steps"] = 0;
+    j["init_bc_lr"] = 1e-3;
     j["bc_weight"] = 0.0;
     j["bc_decay_updates"] = 0;
     if (j.contains("sac") && j["sac"].is_object()) j["sac"]["critic_hidden"] = nlohmann::json::array();
@@ -122,6 +124,7 @@ void Validate(const RetryConfig& c) {
     fail("method retry needs successful teacher episodes, and " + c.task + " has no success condition");
   }
   if (c.bc_weight > 0 && c.bc_dataset.empty()) fail("bc_weight needs bc_dataset");
+  if (c.init_bc_steps > 0 && c.bc_dataset.empty()) fail("init_bc_steps needs bc_dataset");
   const RetryConfig r = Resolve(c);
   if (r.rounds > r.steps) fail("rounds must be in 1..steps, got " + std::to_string(r.rounds));
 }

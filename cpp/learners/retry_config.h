@@ -66,6 +66,11 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
     Any())                                                                                         \
   X(float, init_log_std, -1.0f, "with init-policy from critiq_train: the actor's initial log std", \
     In(-20, 2))                                                                                    \
+  X(int, init_bc_steps, 0,                                                                         \
+    "before RL, fit the actor's action to bc-dataset's teacher actions for this many Adam steps "  \
+    "(an actor of any size from CritiQ's data; without init-policy the normaliser is fitted on it)", \
+    AtLeast(0))                                                                                    \
+  X(float, init_bc_lr, 1e-3f, "Adam learning rate of that fit", Above(0))                          \
   X(int64_t, critic_warmup, 0,                                                                     \
     "the first updates train the critics alone (the actor and temperature held)", AtLeast(0))      \
   X(std::string, bc_dataset, "",                                                                   \

@@ -264,6 +264,39 @@ TEST(RetryTest, HeadStartActorActsAsTheStudentUntilItMoves) {
   EXPECT_TRUE((out.w.bottomRows(act).array() == 0.f).all());
 }
 
+// --init-bc-steps: an actor of another size than the student learns CritiQ's data before RL
+// (the normaliser fitted on it), and holds its log std where asked.
+TEST(RetryTest, HeadStartFitsAnActorOfAnySizeToTheDataset) {
+  RetryConfig c = CoinConfig("retry");
+  c.sac.hidden = {32, 32};
+  c.bc_dataset = (CoinStudent() / "dataset").string();
+  c.init_bc_steps = 1500;
+  c.init_log_std = -1.5f;
+  c.critic_warmup = 1000000;  // the actor never moves after the fit
+  const RetryResult r = TrainRetry(c, "", Quiet());
+  const NpyMatrix obs = ReadNpyMatrix(c.bc_dataset + "/student_obs.npy");
+  const NpyMatrix act = ReadNpyMatrix(c.bc_dataset + "/teacher_action.npy");
+  MlpStudentPolicy policy(r.student);
+  StudentObs o;
+  o.x.resize(obs.cols);
+  std::vector<float> a(act.cols);
+  Rng rng(1);
+  double fit = 0.0, zero = 0.0;
+  for (int64_t i = 0; i < obs.rows; ++i) {
+    for (int64_t j = 0; j < obs.cols; ++j) o.x[j] = obs.data[i * obs.cols + j];
+    policy.ActStudent(o, rng, a.data());
+    for (int64_t j = 0; j < act.cols; ++j) {
+      const double t = act.data[i * act.cols + j];
+      fit += (a[j] - t) * (a[j] - t);
+      zero += t * t;
+    }
+  }
+  EXPECT_LT(fit, 0.3 * zero) << "MSE " << fit / (obs.rows * act.cols) << ", of zero actions " << zero / (obs.rows * act.cols);
+  const DenseLayer& out = r.student.net.layer(r.student.net.num_layers() - 1);
+  EXPECT_TRUE((out.b.tail(act.cols).array() == -1.5f).all());
+  EXPECT_NE(r.student.norm.inv_std, Normalizer::Identity(static_cast<int>(obs.cols)).inv_std);  // fitted on the data
+}
+
 TEST(RetryTest, HeadStartRefusesAPolicyOrDatasetThatDoesNotFit) {
   auto refused = [](RetryConfig c, const std::string& needle) {
     try {
@@ -294,6 +327,9 @@ TEST(RetryTest, HeadStartRefusesAPolicyOrDatasetThatDoesNotFit) {
   c = HeadStartConfig();
   c.bc_dataset = "";
   EXPECT_THROW(Validate(c), std::invalid_argument);  // bc_weight without a dataset
+  c.bc_weight = 0.f;
+  c.init_bc_steps = 10;
+  EXPECT_THROW(Validate(c), std::invalid_argument);  // the fit without a dataset
   fs::remove_all(bad);
 }
 
@@ -321,7 +357,7 @@ TEST(RetryTest, Version2ConfigReadsWithoutAHeadStart) {
   const RetryConfig c = CoinConfig("retry");
   nlohmann::json j = ToJson(c);
   j["version"] = 2;
-  for (const char* k : {"init_policy", "init_log_std", "critic_warmup", "bc_dataset", "bc_weight", "bc_decay_updates"}) {
+  for (const char* k : {"init_policy", "init_log_std", "init_bc_steps", "init_bc_lr", "critic_warmup", "bc_dataset", "bc_weight", "bc_decay_updates"}) {
     ASSERT_TRUE(j.contains(k)) << k;
     j.erase(k);
   }

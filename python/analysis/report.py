@@ -125,10 +125,39 @@ def load_runs(sweep, warn):
             tried = tried or reeval.get("successes_by_tried")
         except (OSError, ValueError, KeyError):
             pass
+        if method in HEAD_STARTS and metrics is not None:
+            metrics = with_head_start(folder, metrics, name, warn)
         runs.append({"name": name, "task": task, "method": method, "seed": seed,
                      "final": final, "metrics": metrics, "needed": needed, "tried": tried,
                      "robust": read_robust(folder, name, warn)})
     return runs
+
+
+HEAD_STARTS = {"critiq+retry": "critiq"}  # method: the subfolder of the stage that starts it
+CURVE_KEYS = ("wall_time_s", "env_steps", "eval/val_success", "eval/val_exploration_level")
+
+
+def with_head_start(folder, metrics, name, warn):
+    """A head-started run's curves from its start: the first stage's rows (CritiQ's iterations),
+    then the run's own with the first stage's wall time and env steps (its student's and the
+    teacher's) added, so that time and steps to a level count the whole method."""
+    stage = os.path.join(folder, HEAD_STARTS[name.split("__")[1]])
+    try:
+        first = read_metrics(os.path.join(stage, "metrics.csv"))
+        with open(os.path.join(stage, "final.json")) as f:
+            final = json.load(f)
+        wall, steps = float(final["train_wall_time_s"]), float(final["train_env_steps"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        warn(f"{name}: its first stage is unreadable ({type(e).__name__}); its curves start at the second")
+        return metrics
+    out = dict(metrics)
+    out["wall_time_s"] = metrics["wall_time_s"] + wall
+    out["env_steps"] = metrics["env_steps"] + steps
+    for k in CURVE_KEYS:
+        if k in first:
+            out[k] = np.concatenate([first[k], out[k]])
+    n = len(out["wall_time_s"])
+    return {k: v for k, v in out.items() if len(v) == n}  # the rest belong to one stage only
 
 
 def ordered(methods):
