@@ -386,6 +386,21 @@ class RetryRun {
         (c_.steps / c_.rounds) / std::max(1e-9, r.time_train_s), r.wall_time_s);
   }
 
+  // --stop-success: validation at the target in this round and the stop_rounds - 1 before it.
+  bool TargetHeld(const RetryRow& current) const {
+    const int before = c_.stop_rounds - 1;
+    if (c_.stop_success <= 0.0 || current.val_success < c_.stop_success ||
+        static_cast<int>(s_.rows.size()) < before) {
+      return false;
+    }
+    for (size_t i = s_.rows.size() - before; i < s_.rows.size(); ++i) {
+      if (s_.rows[i].val_success < c_.stop_success) return false;
+    }
+    Log("validation success >= %.2f for %d rounds in a row: the run ends after round %d",
+        c_.stop_success, c_.stop_rounds, current.round);
+    return true;
+  }
+
   // A checkpoint at the round boundary when due, or when a stop was requested (then the run
   // stops; the last round goes on to its test instead). True when the run is to stop here.
   bool CheckpointPhase(int round) {
@@ -440,6 +455,7 @@ class RetryRun {
     j["best_round"] = res.best_round;
     j["best_val_success"] = s_.best_success;
     j["train_env_steps"] = s_.env_steps;
+    j["rounds_done"] = s_.rounds_done;
     j["teacher_env_steps"] = s_.teacher_env_steps;
     j["updates"] = res.updates;
     j["skipped_updates"] = s_.agent->skipped_updates();
@@ -778,9 +794,11 @@ RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, co
       return r.Stopped();
     }
     r.ValidationPhase(&p.row);
-    r.TeacherPhase(&p.row);
+    const bool target_held = r.TargetHeld(p.row);  // then no teacher phase: nothing will use it
+    if (!target_held) r.TeacherPhase(&p.row);
     p.active = false;
     r.FinishRow(&p.row, p.sums, p.skipped_before);
+    if (target_held) break;
     if (r.CheckpointPhase(round)) return r.Stopped();
   }
   return r.Finish();

@@ -92,6 +92,8 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
     j["critic_warmup"] = 0;
     j["init_bc_steps"] = 0;
     j["init_bc_lr"] = 1e-3;
+    j["stop_success"] = 0.0;
+    j["stop_rounds"] = 3;
     j["bc_weight"] = 0.0;
     j["bc_decay_updates"] = 0;
     if (j.contains("sac") && j["sac"].is_object()) j["sac"]["critic_hidden"] = nlohmann::json::array();

@@ -83,6 +83,10 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
     "the BC weight falls linearly to 0 over this many actor updates (0: it stays)", AtLeast(0))   \
   /* Evaluation. */                                                                                \
   X(int, val_episodes, 30, "validation episodes per round (picks the best round)", AtLeast(1))    \
+  X(double, stop_success, 0.0,                                                                     \
+    "end the run early once validation success has been >= this for stop-rounds rounds in a row " \
+    "(0: never; the test is of the best round as always)", In(0, 1))                              \
+  X(int, stop_rounds, 3, "rounds in a row at stop-success that end the run", AtLeast(1))         \
   X(int, eval_episodes, 100, "final test episodes", AtLeast(1))                                   \
   X(uint64_t, eval_seed, 12345, "test episodes' seed: the same for every run and method", Any())
 
@@ -92,7 +96,8 @@ struct RetryConfig {
 };
 
 constexpr int kRetryConfigVersion = 3;  // 2: settings declared once, threads out of the config;
-                                        // 3: the head start (init_policy, bc_*) and critic_hidden
+                                        // 3: the head start (init_policy, bc_*), critic_hidden,
+                                        // stop_success
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();

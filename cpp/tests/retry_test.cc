@@ -352,12 +352,46 @@ TEST(RetryTest, HeadStartResumesBitForBit) {
   fs::remove_all(cut);
 }
 
+// --stop-success ends a run once validation has held the target for --stop-rounds rounds; the
+// rounds before are the full run's.
+TEST(RetryTest, StopSuccessEndsTheRunWhenValidationHoldsTheTarget) {
+  RetryConfig c = HeadStartConfig();  // validation succeeds after a few rounds
+  c.steps = 9000;
+  c.rounds = 9;
+  const RetryResult full = TrainRetry(c, "", Quiet());
+  // The target: the lower success of the first two rounds in a row that both had some, so that
+  // the run with it ends at the second of them.
+  double target = 0.0;
+  int end = 0;
+  for (size_t i = 1; i < full.rows.size() && end == 0; ++i) {
+    const double low = std::min(full.rows[i - 1].val_success, full.rows[i].val_success);
+    if (low > 0.0) {
+      target = low;
+      end = full.rows[i].round;
+    }
+  }
+  ASSERT_GT(end, 0) << "no two rounds in a row with successes";
+  ASSERT_LT(end, c.rounds);
+  c.stop_success = target;
+  c.stop_rounds = 2;
+  const RetryResult early = TrainRetry(c, "", Quiet());
+  ASSERT_EQ(static_cast<int>(early.rows.size()), end);
+  for (int i = 0; i + 1 < end; ++i) {
+    EXPECT_EQ(early.rows[i].val_success, full.rows[i].val_success);
+    EXPECT_EQ(early.rows[i].updates, full.rows[i].updates);
+    EXPECT_EQ(early.rows[i].bank_size, full.rows[i].bank_size);
+  }
+  EXPECT_EQ(early.rows.back().teacher_rollouts, 0);  // the last round skips the teacher phase
+  EXPECT_EQ(early.env_steps, static_cast<int64_t>(end) * 1000);
+}
+
 // A version-2 config.json (before the head start) reads as a run without one.
 TEST(RetryTest, Version2ConfigReadsWithoutAHeadStart) {
   const RetryConfig c = CoinConfig("retry");
   nlohmann::json j = ToJson(c);
   j["version"] = 2;
-  for (const char* k : {"init_policy", "init_log_std", "init_bc_steps", "init_bc_lr", "critic_warmup", "bc_dataset", "bc_weight", "bc_decay_updates"}) {
+  for (const char* k : {"init_policy", "init_log_std", "init_bc_steps", "init_bc_lr", "critic_warmup", "bc_dataset", "bc_weight",
+                        "bc_decay_updates", "stop_success", "stop_rounds"}) {
     ASSERT_TRUE(j.contains(k)) << k;
     j.erase(k);
   }
