@@ -41,15 +41,20 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
          c.eval_episodes = 10;
        }},
       {"head-start", "critiq+retry: the actor from a CritiQ student (256 x 256 x 256, critiq_train's "
-                     "default; give --init-policy and --bc-dataset), 64 x 64 critics warmed up first, a "
-                     "decaying BC term and a low starting temperature",
+                     "default; give --init-policy and --bc-dataset) with a small log std and learning "
+                     "rate, 64 x 64 critics warmed up first, a decaying BC term, a low starting "
+                     "temperature, and an end once validation holds 0.95 for 3 rounds",
        [](RetryConfig& c) {
          c.sac.hidden = {256, 256, 256};
          c.sac.critic_hidden = {64, 64};
+         c.sac.actor_lr = 3e-5f;
          c.sac.init_alpha = 0.01f;
+         c.init_log_std = -2.f;
          c.critic_warmup = 20000;
          c.bc_weight = 10.f;
          c.bc_decay_updates = 200000;
+         c.stop_success = 0.95;
+         c.stop_rounds = 3;
        }},
       {"pendulum-sb3", "plain one-step SAC on Pendulum as SB3 and RLtools run it (the speed yardstick)",
        [](RetryConfig& c) {

@@ -109,6 +109,18 @@ def run_stages(build, e, task, method, seed, folder):
     return stages + [(folder, train_command(build, e, task, method, seed, folder))]
 
 
+def portable(config, name):
+    """A config with the paths into its run folder (a head start's init_policy and bc_dataset)
+    written from the folder's name on, so that a folder moved to another machine or checkout
+    compares equal."""
+    out = dict(config)
+    for key in ("init_policy", "bc_dataset"):
+        value = out.get(key)
+        if isinstance(value, str) and f"/{name}/" in value:
+            out[key] = name + "/" + value.split(f"/{name}/", 1)[1]
+    return out
+
+
 def stages_of(cmd):
     """The commands a run's command line joins with THEN."""
     out = [[]]
@@ -162,7 +174,7 @@ def plan_runs(e, build, root, overwrite):
                     # The folder's config as this build reads it (older versions migrated).
                     try:
                         have = expected_config([cmd[0], "--config", config])
-                        d = config_difference(have, expected_config(cmd))
+                        d = config_difference(portable(have, name), portable(expected_config(cmd), name))
                     except ExperimentError as err:
                         d = [str(err)]
                     where = os.path.relpath(stage, folder)

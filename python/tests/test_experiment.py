@@ -234,6 +234,12 @@ def test_critiq_then_retry_runs_in_stages_and_resumes_between_them(tmp_path):
     assert (stage / "policy.bin").read_bytes() == critiq_policy
     assert (stage / "log.txt").read_text().count("$ ") == 1
 
+    # The experiment moved to another folder (a clone elsewhere): still the same runs.
+    moved = tmp_path / "moved"
+    os.rename(out, moved)
+    assert "0 runs to do, 1 done" in run(path, moved, "--runs-only").stderr
+    os.rename(moved, out)
+
     # A changed setting of the ReTRy stage is refused by name.
     path.write_text(text(400))
     refused = run(path, out, "--runs-only")
