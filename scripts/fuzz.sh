@@ -9,7 +9,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-60}
-targets="policy config perturb checkpoint buffers resume"
+targets="policy config perturb checkpoint buffers resume npy"
 scripts/sanitize.sh --build-only $(printf 'fuzz_%s ' $targets) >/dev/null  # the sanitizer build's fuzz targets
 b=build-asan
 seeds=$(mktemp -d)
@@ -38,6 +38,7 @@ cp "$seeds/rl/checkpoint.bin" fuzz-corpus/checkpoint/coin.bin
 cp "$seeds/rl_small/checkpoint.bin" fuzz-corpus/resume/retry_boundary.bin
 cp "$seeds/rl_inside/checkpoint.bin" fuzz-corpus/resume/retry_inside.bin
 cp "$seeds/imit_small/checkpoint.bin" fuzz-corpus/resume/imitation.bin
+cp "$seeds/imit/dataset/student_obs.npy" fuzz-corpus/npy/student_obs.npy
 printf 'drawer_friction=4' > fuzz-corpus/perturb/a
 printf 'block_mass=4,block_friction=5,obs_noise=0.005' > fuzz-corpus/perturb/b
 printf 'actuator_gain=0.5,obs_noise=0.0025' > fuzz-corpus/perturb/c
