@@ -157,9 +157,10 @@ class RetryRun {
       l.x.resize(obs_dim_);
       l.head.resize(2 * act_dim_);
     }
-    if (!c.init_policy.empty()) InitActor(c.init_policy);
+    // The head start (a resumed run's actor and normaliser come from its checkpoint instead).
+    if (!c.init_policy.empty() && !run.resume) InitActor(c.init_policy);
     if (!c.bc_dataset.empty()) LoadBcDataset(c.bc_dataset);
-    if (c.init_bc_steps > 0) FitActorToDataset();
+    if (c.init_bc_steps > 0 && !run.resume) FitActorToDataset();
     val_seed_ = Rng::Stream(c.seed, 0x5EED).Next();
     s_.best_params = s_.agent->actor().GetParams();
     rollout_actor_ = WeightsOnly(s_.agent->actor());

@@ -64,7 +64,7 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
     "policy.bin of a student (critiq_train's or retry_train's) the actor starts from: its action " \
     "as the actor's mean, its normaliser; --hidden must be its hidden sizes; warm-up steps act with it", \
     Any())                                                                                         \
-  X(float, init_log_std, -1.0f, "with init-policy from critiq_train: the actor's initial log std", \
+  X(float, init_log_std, -1.0f, "the actor's initial log std with init-policy from critiq_train or init-bc-steps", \
     In(-20, 2))                                                                                    \
   X(int, init_bc_steps, 0,                                                                         \
     "before RL, fit the actor's action to bc-dataset's teacher actions for this many Adam steps "  \

@@ -333,11 +333,13 @@ TEST(RetryTest, HeadStartRefusesAPolicyOrDatasetThatDoesNotFit) {
   fs::remove_all(bad);
 }
 
-// Critic warm-up, the BC schedule and its batches continue across a checkpoint bit for bit.
+// The dataset fit, critic warm-up, the BC schedule and its batches continue across a checkpoint
+// bit for bit.
 TEST(RetryTest, HeadStartResumesBitForBit) {
   const fs::path full = FreshDir("critiq_head_start_full");
   const fs::path cut = FreshDir("critiq_head_start_cut");
-  const RetryConfig c = HeadStartConfig();
+  RetryConfig c = HeadStartConfig();
+  c.init_bc_steps = 200;  // not repeated on resume
   TrainRetry(c, full.string(), Quiet());
   RunOptions stop = Quiet();
   stop.checkpoint_every_s = 0;
