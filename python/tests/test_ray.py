@@ -32,7 +32,7 @@ report = "{tmp}/report.md"
 figures = "{tmp}/figures"
 [flags]
 critiq = "--preset coin-small --eval-episodes 10"
-retry = "--preset coin-small --steps 40000 --rounds 4 --eval-episodes 10"
+retry = "--preset coin-small --steps 100000 --rounds 10 --eval-episodes 10"  # rounds to spare after the kill at round 1, on a loaded machine too
 """
 
 
