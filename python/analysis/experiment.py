@@ -168,13 +168,14 @@ def plan_runs(e, build, root, overwrite):
                 stages = run_stages(build, e, task, method, seed, folder)
                 diff = []
                 for stage, cmd in stages:
+                    want = expected_config(cmd)  # a bad flag is refused before anything runs
                     config = os.path.join(stage, "config.json")
                     if not os.path.exists(config):
                         continue
                     # The folder's config as this build reads it (older versions migrated).
                     try:
                         have = expected_config([cmd[0], "--config", config])
-                        d = config_difference(portable(have, name), portable(expected_config(cmd), name))
+                        d = config_difference(portable(have, name), portable(want, name))
                     except ExperimentError as err:
                         d = [str(err)]
                     where = os.path.relpath(stage, folder)
