@@ -251,11 +251,7 @@ class RetryRun {
         lane_steps[i] = static_cast<int>(total / c_.lanes + (i < total % c_.lanes ? 1 : 0));
       }
       const bool random = s_.env_steps < c_.warmup;
-      if (!random && c_.normalize && !s_.norm_fitted) {
-        s_.norm = Normalizer::Fit(s_.buffer.observations(), num_options_);
-        s_.norm.inv_std = s_.norm.inv_std.cwiseMin(1.f / c_.norm_min_std);
-        s_.norm_fitted = true;
-      }
+      if (!random && c_.normalize && !s_.norm_fitted) FitNormalizer(s_.buffer.observations());
       rollout_actor_.CopyFrom(s_.agent->actor());
       const CollectContext cx = Context(random);
       auto collect = [&](int i, int) { Collect(s_.lanes[i], lane_steps[i], cx); };
@@ -553,15 +549,18 @@ class RetryRun {
     bc_act_all_ = Eigen::Map<const Eigen::MatrixXf>(act.data.data(), act_dim_, act.rows);
   }
 
+  // The observation normaliser from observations (dim, n), its std floored; then fixed.
+  void FitNormalizer(const Eigen::MatrixXf& obs) {
+    s_.norm = Normalizer::Fit(obs, num_options_);
+    s_.norm.inv_std = s_.norm.inv_std.cwiseMin(1.f / c_.norm_min_std);
+    s_.norm_fitted = true;
+  }
+
   // The actor's action fit to the dataset's teacher actions (its mean outputs by the BC term; its
   // log-std outputs held at c.init_log_std, or at a ReTRy init policy's), from the task's own
   // normaliser fitted on the dataset unless an init policy brought one.
   void FitActorToDataset() {
-    if (!s_.norm_fitted) {
-      s_.norm = Normalizer::Fit(bc_obs_all_, num_options_);
-      s_.norm.inv_std = s_.norm.inv_std.cwiseMin(1.f / c_.norm_min_std);
-      s_.norm_fitted = true;
-    }
+    if (!s_.norm_fitted) FitNormalizer(bc_obs_all_);
     Mlp& actor = s_.agent->mutable_actor();
     DenseLayer& out = actor.layer(actor.num_layers() - 1);
     if (c_.init_policy.empty()) {

@@ -307,12 +307,7 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateEx
   }
   q1_opt_.Step(q1_);
   q2_opt_.Step(q2_);
-  if (extras.critics_only) {
-    q1_target_.PolyakUpdate(q1_, config_.tau);
-    q2_target_.PolyakUpdate(q2_, config_.tau);
-    ++updates_;
-    return st;
-  }
+  if (extras.critics_only) return FinishUpdate(st);
 
   // 2. Actor, against the updated critics (as SB3), with the behaviour-cloning term if asked.
   st.actor_loss = ActorLossAndGrads(batch, rng, &st);
@@ -337,6 +332,10 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateEx
   log_alpha_ -= static_cast<float>(config_.alpha_lr / bc1) *
                 (alpha_m_ / (std::sqrt(alpha_v_) / static_cast<float>(std::sqrt(bc2)) + eps));
 
+  return FinishUpdate(st);
+}
+
+SacStats SacAgent::FinishUpdate(const SacStats& st) {
   // 4. Targets.
   q1_target_.PolyakUpdate(q1_, config_.tau);
   q2_target_.PolyakUpdate(q2_, config_.tau);

@@ -121,6 +121,9 @@ class SacAgent {
   void LoadFrom(std::istream& in, const std::string& source);
 
  private:
+  // An applied update's end: the target critics averaged, the update counted.
+  SacStats FinishUpdate(const SacStats& st);
+
   // Samples a ~ pi(.|x) for the columns of the actor's output `head` (2A, B), with the noise
   // eps, the squashed action and log pi kept for the backward pass.
   void SampleFromHead(const Eigen::MatrixXf& head, Rng& rng);

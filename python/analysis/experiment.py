@@ -216,11 +216,11 @@ def launch_command(folder, cmd):
     unfinished stage; the stages after it are cleared, since they start from its results."""
     stages = stages_of(cmd)
     for i, c in enumerate(stages):
-        stage = c[c.index("--out") + 1]
+        stage = command_folder(c, folder)
         if stage_done(stage, i == len(stages) - 1):
             continue
         for later in stages[i + 1:]:
-            clear_run(later[later.index("--out") + 1])
+            clear_run(command_folder(later, folder))
         os.makedirs(stage, exist_ok=True)
         if os.path.exists(os.path.join(stage, "checkpoint.bin")):
             return [c[0], "--resume", stage, "--quiet", "--threads", c[c.index("--threads") + 1]]
