@@ -38,6 +38,8 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
   l.reward.resize(cap);
   l.terminal.resize(cap);
   l.steps.resize(cap);
+  l.context.resize(cap);
+  // Every transition emitted belongs to the episode in progress (the ring empties at its end).
   auto emit = [&](const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
     const size_t t = static_cast<size_t>(l.n++);
     std::memcpy(&l.obs[t * d], o, sizeof(float) * d);
@@ -46,6 +48,7 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     l.reward[t] = r;
     l.terminal[t] = terminal ? 1 : 0;
     l.steps[t] = static_cast<uint8_t>(k);
+    l.context[t] = env.context();
   };
   for (int t = 0; t < steps; ++t) {
     if (!l.in_episode) StartEpisode(l, cx);

@@ -33,11 +33,12 @@ struct Lane {
   int start_tried = 0;
   double ep_return = 0.0;
   int ep_length = 0;
-  // This chunk's output: n transitions (column-major; n-step ones when n_step > 1), the states
-  // offered to D_student, the episodes that ended.
+  // This chunk's output: n transitions (column-major; n-step ones when n_step > 1) with their
+  // episode's hidden context, the states offered to D_student, the episodes that ended.
   int n = 0;
   std::vector<float> obs, act, reward, next_obs;
   std::vector<uint8_t> terminal, steps;
+  std::vector<int32_t> context;
   NStepRing ring;  // n-step returns: the steps whose transition is not complete yet
   std::vector<EnvSnapshot> visited;
   int n_visited = 0;

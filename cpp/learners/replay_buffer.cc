@@ -12,7 +12,8 @@ namespace critiq {
 namespace {
 
 constexpr char kMagic[8] = {'C', 'R', 'Q', 'R', 'P', 'L', 'Y', '\1'};
-constexpr uint32_t kVersion = 2;  // 2: a steps column (version 1 files read as 1-step)
+constexpr uint32_t kVersion = 3;  // 2: a steps column (version 1 files read as 1-step);
+                                  // 3: a context column (older files read as context 0)
 
 }  // namespace
 
@@ -27,16 +28,18 @@ ReplayBuffer::ReplayBuffer(int obs_dim, int act_dim, int64_t capacity)
   next_obs_.setZero(obs_dim, capacity);
   terminal_.setZero(capacity);
   steps_.setOnes(capacity);
+  context_.setZero(capacity);
 }
 
 void ReplayBuffer::Add(const float* obs, const float* act, float reward, const float* next_obs,
-                       bool terminal, int steps) {
+                       bool terminal, int steps, int context) {
   std::memcpy(obs_.col(next_).data(), obs, sizeof(float) * obs_dim_);
   std::memcpy(act_.col(next_).data(), act, sizeof(float) * act_dim_);
   reward_[next_] = reward;
   std::memcpy(next_obs_.col(next_).data(), next_obs, sizeof(float) * obs_dim_);
   terminal_[next_] = terminal ? 1.f : 0.f;
   steps_[next_] = static_cast<float>(steps);
+  context_[next_] = static_cast<float>(context);
   next_ = (next_ + 1) % capacity_;
   if (size_ < capacity_) ++size_;
 }
@@ -50,6 +53,7 @@ void ReplayBuffer::Sample(Rng& rng, int batch, TransitionBatch* out) const {
   out->next_obs.resize(obs_dim_, batch);
   out->terminal.resize(1, batch);
   out->steps.resize(1, batch);
+  out->context.resize(1, batch);
   for (int k = 0; k < batch; ++k) {
     const int64_t i = static_cast<int64_t>(rng.Uniform() * static_cast<double>(size_));
     std::memcpy(out->obs.col(k).data(), obs_.col(i).data(), sizeof(float) * obs_dim_);
@@ -58,6 +62,7 @@ void ReplayBuffer::Sample(Rng& rng, int batch, TransitionBatch* out) const {
     std::memcpy(out->next_obs.col(k).data(), next_obs_.col(i).data(), sizeof(float) * obs_dim_);
     out->terminal(0, k) = terminal_[i];
     out->steps(0, k) = steps_[i];
+    out->context(0, k) = context_[i];
   }
 }
 
@@ -78,6 +83,7 @@ void ReplayBuffer::SaveTo(std::ostream& out) const {
   cols(next_obs_.data(), obs_dim_);
   cols(terminal_.data(), 1);
   cols(steps_.data(), 1);
+  cols(context_.data(), 1);
   w.Check("the replay buffer");
 }
 
@@ -103,6 +109,11 @@ void ReplayBuffer::LoadFrom(std::istream& in, const std::string& source) {
     cols(steps_.data(), 1);
   } else {
     steps_.setOnes();
+  }
+  if (version >= 3) {
+    cols(context_.data(), 1);
+  } else {
+    context_.setZero();
   }
   size_ = size;
   next_ = next;

@@ -22,6 +22,8 @@ struct TransitionBatch {
                              // (a truncated step bootstraps from next_obs)
   Eigen::MatrixXf steps;     // (1, batch) env steps from obs to next_obs (n-step returns: the
                              // reward is their discounted sum, the bootstrap is gamma^steps)
+  Eigen::MatrixXf context;   // (1, batch) the episode's hidden context (an option index; the
+                             // same at obs and next_obs), for critics that see it
   int size() const { return static_cast<int>(obs.cols()); }
 };
 
@@ -33,8 +35,9 @@ class ReplayBuffer {
 
   // Overwrites the oldest transition once full. `terminal`: the step ended the episode by a
   // terminal event (not by the horizon). `steps`: env steps covered (1 for a plain transition).
+  // `context`: the episode's hidden context (asymmetric critics see it; the actor never does).
   void Add(const float* obs, const float* act, float reward, const float* next_obs, bool terminal,
-           int steps = 1);
+           int steps = 1, int context = 0);
 
   // `batch` uniform draws with replacement from what is stored (size() > 0), into `out` (which
   // keeps its storage from one call to the next).
@@ -65,6 +68,7 @@ class ReplayBuffer {
   Eigen::MatrixXf next_obs_;  // (obs_dim, capacity)
   Eigen::VectorXf terminal_;  // (capacity) 1 or 0
   Eigen::VectorXf steps_;     // (capacity) env steps of each transition
+  Eigen::VectorXf context_;   // (capacity) the episode's context
 };
 
 // n-step returns for one stream of steps (one environment): each step opens an entry (its

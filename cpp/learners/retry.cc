@@ -138,7 +138,7 @@ class RetryRun {
     num_options_ = env0.num_options();
     if (retry_) teacher_ = MakeTeacher(c.task, num_options_);
     Rng init_rng = Rng::Stream(c.seed, 0x1417);
-    s_.agent = std::make_unique<SacAgent>(obs_dim_, act_dim_, c.sac, init_rng);
+    s_.agent = std::make_unique<SacAgent>(obs_dim_, act_dim_, c.sac, init_rng, c.critic_context ? num_options_ : 0);
     s_.buffer = ReplayBuffer(obs_dim_, act_dim_, c.buffer);
     s_.norm = Normalizer::Identity(obs_dim_);
     s_.update_rng = Rng::Stream(c.seed, 0x0DA7E);
@@ -695,7 +695,7 @@ class RetryRun {
         ++s_.nonfinite_transitions;
         continue;
       }
-      s_.buffer.Add(o, a, l.reward[t], o2, l.terminal[t] != 0, l.steps[t]);
+      s_.buffer.Add(o, a, l.reward[t], o2, l.terminal[t] != 0, l.steps[t], l.context[t]);
     }
     for (int k = 0; k < l.n_visited; ++k) s_.student.Offer(l.visited[k], s_.bank_rng);
     for (const EpisodeEnd& e : l.ended) {

@@ -102,11 +102,15 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
     j["bc_weight"] = 0.0;
     j["bc_decay_updates"] = 0;
     if (j.contains("sac") && j["sac"].is_object()) j["sac"]["critic_hidden"] = nlohmann::json::array();
+    j["version"] = 3;
+  }
+  if (j["version"].is_number_integer() && j["version"].get<int>() == 3) {
+    j["critic_context"] = false;
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
     throw std::invalid_argument("config: version " + j["version"].dump() + " (this build reads " +
-                                std::to_string(kRetryConfigVersion) + " and migrates 1 and 2)");
+                                std::to_string(kRetryConfigVersion) + " and migrates 1 to 3)");
   }
   return j;
 }

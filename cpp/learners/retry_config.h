@@ -1,5 +1,5 @@
 // ReTRy's and SAC's settings, declared once (settings.h): the struct, the flags of retry_train,
-// config.json (version 2; version 1 files load through MigrateRetryConfig) and validation.
+// config.json (version 4; versions 1-3 load through MigrateRetryConfig) and validation.
 #pragma once
 
 #include <cstdint>
@@ -44,6 +44,9 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
   X(int64_t, buffer, 1000000, "replay capacity (transitions)", In(1, 1e8))                         \
   X(bool, normalize, true, "fit the observation normaliser on the warm-up data, then fix it", Any()) \
   X(float, norm_min_std, 0.05f, "floor on each fitted observation std", Above(0))                  \
+  X(bool, critic_context, false,                                                                   \
+    "asymmetric critics: they also see the hidden context (one-hot), the actor never does; "      \
+    "training only, the saved student acts on its own observation", Any())                        \
   /* ReTRy. */                                                                                     \
   X(int, teacher_episodes, 200, "initial bank: teacher episodes from the task's initial states", AtLeast(0)) \
   X(int, teacher_rollouts, 300, "per round: teacher rollouts from sampled student states", AtLeast(0)) \
@@ -95,9 +98,9 @@ struct RetryConfig {
   SacConfig sac;  // networks and update settings (config.json: "sac": {...}; flags as they are)
 };
 
-constexpr int kRetryConfigVersion = 3;  // 2: settings declared once, threads out of the config;
+constexpr int kRetryConfigVersion = 4;  // 2: settings declared once, threads out of the config;
                                         // 3: the head start (init_policy, bc_*), critic_hidden,
-                                        // stop_success
+                                        // stop_success; 4: critic_context
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();
@@ -105,7 +108,7 @@ const std::vector<Preset<RetryConfig>>& RetryPresets();
 void ApplyPreset(const std::string& name, RetryConfig* c);
 
 nlohmann::json ToJson(const RetryConfig& c);
-// Versions 1 (no "version" key: written before settings were declared once) and 2 -> the current
+// Versions 1 (no "version" key: written before settings were declared once), 2 and 3 -> the current
 // one (the settings added since, at the values that reproduce those runs).
 nlohmann::json MigrateRetryConfig(nlohmann::json j);
 // Migrates, then reads every setting; throws std::invalid_argument naming what is wrong.

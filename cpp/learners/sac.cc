@@ -100,14 +100,17 @@ void ActTanhGaussian(const Mlp& actor, const float* obs, bool deterministic, flo
   }
 }
 
-SacAgent::SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng)
+SacAgent::SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng, int context_dim)
     : obs_dim_(obs_dim),
       act_dim_(act_dim),
+      context_dim_(context_dim),
       config_(config),
       target_entropy_(config.target_entropy_per_dim * act_dim),
       actor_(Sizes(obs_dim, config.hidden, 2 * act_dim), Activation::kRelu, Activation::kNone, rng),
-      q1_(Sizes(obs_dim + act_dim, CriticHidden(config), 1), Activation::kRelu, Activation::kNone, rng),
-      q2_(Sizes(obs_dim + act_dim, CriticHidden(config), 1), Activation::kRelu, Activation::kNone, rng),
+      q1_(Sizes(obs_dim + context_dim + act_dim, CriticHidden(config), 1), Activation::kRelu,
+          Activation::kNone, rng),
+      q2_(Sizes(obs_dim + context_dim + act_dim, CriticHidden(config), 1), Activation::kRelu,
+          Activation::kNone, rng),
       q1_target_(q1_),
       q2_target_(q2_),
       actor_opt_(actor_, {config.actor_lr}),
@@ -115,6 +118,7 @@ SacAgent::SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng)
       q2_opt_(q2_, {config.critic_lr}),
       log_alpha_(std::log(config.init_alpha)) {
   Validate(config);
+  if (context_dim < 0) throw std::invalid_argument("SacAgent: negative context_dim");
 }
 
 float SacAgent::alpha() const { return std::exp(log_alpha_); }
@@ -134,7 +138,7 @@ int64_t SacAgent::UpdateMultiplyAddsPerSample() const {
     return 2 * forward(net) - int64_t{net.layer(0).in_dim()} * net.layer(0).out_dim();
   };
   const int64_t pa = forward(actor_), pq = forward(q1_);
-  const int64_t action_grad = pq - int64_t{obs_dim_} * q1_.layer(0).out_dim();
+  const int64_t action_grad = pq - int64_t{obs_dim_ + context_dim_} * q1_.layer(0).out_dim();
   const int64_t critic_loss = pa + 4 * pq + 2 * backward(q1_);
   const int64_t actor_loss = pa + 2 * pq + 2 * action_grad + backward(actor_);
   return critic_loss + actor_loss;
@@ -143,6 +147,21 @@ int64_t SacAgent::UpdateMultiplyAddsPerSample() const {
 bool SacAgent::AllFinite() const {
   return ParamsFinite(actor_) && ParamsFinite(q1_) && ParamsFinite(q2_) &&
          ParamsFinite(q1_target_) && ParamsFinite(q2_target_) && std::isfinite(log_alpha_);
+}
+
+void SacAgent::CriticInput(const Eigen::MatrixXf& obs, const TransitionBatch& batch,
+                           const Eigen::MatrixXf& act) {
+  const int d = obs_dim_, k = context_dim_, n = static_cast<int>(obs.cols());
+  q_in_.resize(d + k + act_dim_, n);
+  q_in_.topRows(d) = obs;
+  if (k > 0) {
+    q_in_.middleRows(d, k).setZero();
+    for (int b = 0; b < n; ++b) {
+      const int c = static_cast<int>(batch.context(0, b));
+      if (c >= 0 && c < k) q_in_(d + c, b) = 1.f;
+    }
+  }
+  q_in_.bottomRows(act_dim_) = act;
 }
 
 void SacAgent::SampleFromHead(const Eigen::MatrixXf& head, Rng& rng) {
@@ -173,18 +192,16 @@ void SacAgent::SampleFromHead(const Eigen::MatrixXf& head, Rng& rng) {
 }
 
 double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* st) {
-  const int d = obs_dim_, a = act_dim_, n = batch.size();
+  const int n = batch.size();
   const float inv_n = 1.f / n;
   const float alpha = std::exp(log_alpha_);
-  q_in_.resize(d + a, n);
   target_.resize(1, n);
   dq1_.resize(1, n);
   dq2_.resize(1, n);
 
   // Soft Bellman target: r + gamma^steps (1 - terminal) (min Q'(s', a') - alpha log pi(a'|s')).
   SampleFromHead(actor_.Forward(batch.next_obs), rng);
-  q_in_.topRows(d) = batch.next_obs;
-  q_in_.bottomRows(a) = pi_action_;
+  CriticInput(batch.next_obs, batch, pi_action_);
   const Eigen::MatrixXf& qt1 = q1_target_.Forward(q_in_);
   const Eigen::MatrixXf& qt2 = q2_target_.Forward(q_in_);
   const float gamma = config_.gamma;
@@ -198,8 +215,7 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
   }
 
   // 0.5 x (MSE(Q1) + MSE(Q2)), as SB3.
-  q_in_.topRows(d) = batch.obs;
-  q_in_.bottomRows(a) = batch.act;
+  CriticInput(batch.obs, batch, batch.act);
   double se1 = 0.0, se2 = 0.0, qsum = 0.0;
   {
     const Eigen::MatrixXf& q = q1_.Forward(q_in_);
@@ -227,10 +243,9 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
 }
 
 double SacAgent::ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* st) {
-  const int d = obs_dim_, a = act_dim_, n = batch.size();
+  const int a = act_dim_, n = batch.size();
   const float inv_n = 1.f / n;
   const float alpha = std::exp(log_alpha_);
-  q_in_.resize(d + a, n);
   dq1_.resize(1, n);
   dq2_.resize(1, n);
   dhead_.resize(2 * a, n);
@@ -239,8 +254,7 @@ double SacAgent::ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacSt
   // propagated through the critics.
   const Eigen::MatrixXf& head = actor_.Forward(batch.obs);
   SampleFromHead(head, rng);
-  q_in_.topRows(d) = batch.obs;
-  q_in_.bottomRows(a) = pi_action_;
+  CriticInput(batch.obs, batch, pi_action_);
   double actor_sum = 0.0, logp_sum = 0.0;
   {
     const Eigen::MatrixXf& qa1 = q1_.Forward(q_in_);

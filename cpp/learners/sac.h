@@ -80,7 +80,9 @@ void ActTanhGaussian(const Mlp& actor, const float* obs, bool deterministic, flo
 class SacAgent {
  public:
   // Networks initialised from `rng` in a fixed order: actor, Q1, Q2 (targets copy Q1, Q2).
-  SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng);
+  // context_dim > 0: asymmetric critics, whose input is [obs; one-hot of the batch's context
+  // (context_dim values); action]; the actor sees obs only.
+  SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng, int context_dim = 0);
 
   // One gradient step of the critics, the actor and the temperature on a batch whose
   // observations are already normalised, then the target update. Allocates nothing once the
@@ -108,6 +110,7 @@ class SacAgent {
   Mlp& mutable_actor() { return actor_; }
   Mlp& mutable_q1() { return q1_; }
   const SacConfig& config() const { return config_; }
+  int context_dim() const { return context_dim_; }
   float alpha() const;
   float target_entropy() const { return target_entropy_; }
   int64_t updates() const { return updates_; }
@@ -124,11 +127,14 @@ class SacAgent {
   // An applied update's end: the target critics averaged, the update counted.
   SacStats FinishUpdate(const SacStats& st);
 
+  // Writes the critics' input [obs; one-hot context; action] for a batch into q_in_.
+  void CriticInput(const Eigen::MatrixXf& obs, const TransitionBatch& batch, const Eigen::MatrixXf& act);
+
   // Samples a ~ pi(.|x) for the columns of the actor's output `head` (2A, B), with the noise
   // eps, the squashed action and log pi kept for the backward pass.
   void SampleFromHead(const Eigen::MatrixXf& head, Rng& rng);
 
-  int obs_dim_, act_dim_;
+  int obs_dim_, act_dim_, context_dim_;
   SacConfig config_;
   float target_entropy_;
   Mlp actor_, q1_, q2_, q1_target_, q2_target_;
@@ -145,7 +151,7 @@ class SacAgent {
   Eigen::MatrixXf std_;        // (A, B) exp(log_std)
   Eigen::MatrixXf pi_action_;  // (A, B) tanh(mean + std * eps)
   Eigen::MatrixXf log_prob_;   // (1, B) log pi of the sampled actions
-  Eigen::MatrixXf q_in_;       // (obs + A, B) critic input
+  Eigen::MatrixXf q_in_;       // (obs + context + A, B) critic input
   Eigen::MatrixXf target_;     // (1, B) soft Bellman target
   Eigen::MatrixXf dq1_, dq2_;  // (1, B) d loss / d Q
   Eigen::MatrixXf dhead_;      // (2A, B) d actor loss / d [mean, log_std]

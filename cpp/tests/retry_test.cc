@@ -170,12 +170,14 @@ TEST(RetryTest, BankGrowsFromSuccessfulTeacherRollouts) {
 TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
   // Method "nstep" is ReTRy with 3-step returns, whose open ring entries cross the checkpoint;
   // "by_level" samples the banks by level, whose counts a resumed run rebuilds.
-  for (const std::string method : {"retry", "sac", "nstep", "by_level"}) {
+  // "context": asymmetric critics, whose contexts come back from the checkpoint's buffer.
+  for (const std::string method : {"retry", "sac", "nstep", "by_level", "context"}) {
     const fs::path full = FreshDir("critiq_retry_full_" + method);
     const fs::path cut = FreshDir("critiq_retry_cut_" + method);
     RetryConfig c = CoinConfig(method == "sac" ? "sac" : "retry");
     if (method == "nstep") c.n_step = 3;
     if (method == "by_level") c.bank_sampling = BankSampling::kByLevel;
+    if (method == "context") c.critic_context = true;
     TrainRetry(c, full.string(), Quiet());
     RunOptions stop = Quiet();
     stop.checkpoint_every_s = 0;
@@ -399,6 +401,24 @@ TEST(RetryTest, Version2ConfigReadsWithoutAHeadStart) {
   }
   j["sac"].erase("critic_hidden");
   EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(c));
+}
+
+// A version-3 config.json (before asymmetric critics) reads as a run whose critics see no
+// context; the option changes the run.
+TEST(RetryTest, Version3ConfigReadsWithSymmetricCritics) {
+  RetryConfig c = CoinConfig("retry");
+  nlohmann::json j = ToJson(c);
+  j["version"] = 3;
+  ASSERT_TRUE(j.contains("critic_context"));
+  j.erase("critic_context");
+  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(c));
+  c.steps = 2000;
+  c.rounds = 1;
+  const RetryResult plain = TrainRetry(c, "", Quiet());
+  c.critic_context = true;
+  const RetryResult asym = TrainRetry(c, "", Quiet());
+  EXPECT_NE(plain.student.net.GetParams(), asym.student.net.GetParams());
+  EXPECT_EQ(plain.env_steps, asym.env_steps);
 }
 
 // A run stopped at its first checkpoint and extended to 5 rounds gives the numbers of a run

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <limits>
 #include <set>
 #include <sstream>
@@ -90,6 +91,35 @@ TEST(ReplayBufferTest, SaveLoadRoundTripAndTruncation) {
   EXPECT_THROW(wrong.LoadFrom(again, "x"), std::runtime_error);
 }
 
+// The episode's context travels with each transition, through sampling and a checkpoint; a
+// version-2 buffer file (before the context column) reads as context 0.
+TEST(ReplayBufferTest, ContextIsSampledAndSavedWithItsTransition) {
+  ReplayBuffer buf(1, 1, 8);
+  for (int i = 0; i < 8; ++i) {
+    const float o = static_cast<float>(i), a = 0.f;
+    buf.Add(&o, &a, 0.f, &o, false, 1, i % 3);
+  }
+  std::stringstream ss;
+  buf.SaveTo(ss);
+  ReplayBuffer back(1, 1, 8);
+  back.LoadFrom(ss, "test");
+  Rng rng(5);
+  TransitionBatch b;
+  back.Sample(rng, 100, &b);
+  for (int k = 0; k < b.size(); ++k) EXPECT_EQ(b.context(0, k), static_cast<float>(static_cast<int>(b.obs(0, k)) % 3));
+
+  // Version 2: the same header and columns, without the context column.
+  std::string bytes = ss.str();
+  const uint32_t v2 = 2;
+  std::memcpy(&bytes[8], &v2, sizeof v2);
+  bytes.resize(bytes.size() - 8 * sizeof(float));
+  std::stringstream old(bytes);
+  ReplayBuffer from_v2(1, 1, 8);
+  from_v2.LoadFrom(old, "v2");
+  from_v2.Sample(rng, 100, &b);
+  for (int k = 0; k < b.size(); ++k) EXPECT_EQ(b.context(0, k), 0.f);
+}
+
 // Directional finite differences of a loss along random parameter directions (ReLU kinks make
 // single coordinates noisy; a direction averages over them).
 template <typename Loss>
@@ -146,6 +176,67 @@ TEST(SacTest, CriticGradientMatchesFiniteDifferences) {
     Rng r = fixed;
     return agent.CriticLossAndGrads(b, r, nullptr);
   }, "critic");
+}
+
+// Asymmetric critics: the context's one-hot sits between the observation and the action.
+ReplayBuffer RandomContextBuffer(int n, int contexts, Rng& rng) {
+  ReplayBuffer buf(kObs, kAct, n);
+  for (int i = 0; i < n; ++i) {
+    float o[kObs], o2[kObs], a[kAct];
+    for (float& v : o) v = static_cast<float>(rng.Uniform(-1, 1));
+    for (float& v : o2) v = static_cast<float>(rng.Uniform(-1, 1));
+    for (float& v : a) v = static_cast<float>(rng.Uniform(-0.9, 0.9));
+    buf.Add(o, a, static_cast<float>(rng.Uniform(-1, 1)), o2, rng.Uniform() < 0.2, 1, rng.UniformInt(contexts));
+  }
+  return buf;
+}
+
+TEST(SacTest, AsymmetricGradientsMatchFiniteDifferences) {
+  Rng rng(21);
+  SacAgent agent(kObs, kAct, SmallConfig(), rng, 3);
+  EXPECT_EQ(agent.q1().input_dim(), kObs + 3 + kAct);
+  EXPECT_EQ(agent.actor().input_dim(), kObs);
+  ReplayBuffer buf = RandomContextBuffer(64, 3, rng);
+  TransitionBatch b;
+  buf.Sample(rng, 32, &b);
+  const Rng fixed(22);
+  CheckGradient(agent.mutable_q1(), [&]() {
+    Rng r = fixed;
+    return agent.CriticLossAndGrads(b, r, nullptr);
+  }, "asymmetric critic");
+  CheckGradient(agent.mutable_actor(), [&]() {
+    Rng r = fixed;
+    return agent.ActorLossAndGrads(b, r, nullptr);
+  }, "actor through asymmetric critics");
+}
+
+// The same observation and action pay +1 in context 0 and -1 in context 1: a critic that sees
+// the context fits both, one that does not can only learn their mean (loss near 1).
+TEST(SacTest, AsymmetricCriticTellsHiddenContextsApart) {
+  auto final_loss = [](int context_dim) {
+    Rng rng(23);
+    SacConfig c = SmallConfig();
+    c.critic_lr = 3e-3f;
+    SacAgent agent(kObs, kAct, c, rng, context_dim);
+    ReplayBuffer buf(kObs, kAct, 64);
+    const float o[kObs] = {0.2f, -0.1f, 0.4f}, a[kAct] = {0.3f, -0.3f};
+    for (int i = 0; i < 64; ++i) buf.Add(o, a, i % 2 == 0 ? 1.f : -1.f, o, true, 1, i % 2);
+    TransitionBatch b;
+    UpdateExtras x;
+    x.critics_only = true;
+    double loss = 0.0;
+    for (int k = 0; k < 600; ++k) {
+      buf.Sample(rng, 32, &b);
+      const SacStats st = agent.Update(b, rng, x);
+      EXPECT_FALSE(st.skipped);
+      if (k >= 500) loss += st.critic_loss / 100;
+    }
+    return loss;
+  };
+  const double symmetric = final_loss(0), asymmetric = final_loss(2);
+  std::printf("critic loss over the last 100 updates: %.4f without the context, %.4f with it\n", symmetric, asymmetric);
+  EXPECT_GT(symmetric, 0.7);
+  EXPECT_LT(asymmetric, 0.05);
 }
 
 TEST(SacTest, ActorGradientMatchesFiniteDifferences) {
