@@ -91,13 +91,40 @@ std::vector<int> CriticalSteps(const float* scores, int n, float kappa) {
   return out;
 }
 
+namespace {
+
+bool LeavesData(int t, const ConstMap& episode, const ConstMap& data, float radius) {
+  if (t + 1 >= episode.cols()) return false;
+  const float d2 = (data.colwise() - episode.col(t + 1)).colwise().squaredNorm().minCoeff();
+  return d2 > radius * radius;
+}
+
+}  // namespace
+
 int RolloutStart(const std::vector<int>& critical, const ConstMap& episode, const ConstMap& data, float radius) {
   for (int t : critical) {
-    if (t + 1 >= episode.cols()) continue;
-    const float d2 = (data.colwise() - episode.col(t + 1)).colwise().squaredNorm().minCoeff();
-    if (d2 > radius * radius) return t;
+    if (LeavesData(t, episode, data, radius)) return t;
   }
   return -1;
+}
+
+std::vector<int> RolloutStarts(const std::vector<int>& critical, const ConstMap& episode, const ConstMap& data,
+                               float radius, int max_starts) {
+  if (max_starts <= 1) {
+    const int t = RolloutStart(critical, episode, data, radius);
+    return t < 0 ? std::vector<int>{} : std::vector<int>{t};
+  }
+  std::vector<int> candidates;
+  for (int t : critical) {
+    if (LeavesData(t, episode, data, radius)) candidates.push_back(t);
+  }
+  const int n = static_cast<int>(candidates.size());
+  if (n <= max_starts) return candidates;
+  std::vector<int> out;
+  for (int k = 0; k < max_starts; ++k) {
+    out.push_back(candidates[static_cast<size_t>(static_cast<int64_t>(k) * (n - 1) / (max_starts - 1))]);
+  }
+  return out;
 }
 
 void Discriminator::SaveTo(std::ostream& out) const {

@@ -49,6 +49,10 @@ std::vector<int> CriticalSteps(const float* scores, int n, float kappa);
 // state (a column of `episode`, (d, n)) is farther than `radius` from every column of `data`;
 // -1 when there is none.
 int RolloutStart(const std::vector<int>& critical, const ConstMap& episode, const ConstMap& data, float radius);
+// Up to max_starts such steps, in order: the first and the last of them and others evenly spaced
+// between (by their rank among them); empty when there is none.
+std::vector<int> RolloutStarts(const std::vector<int>& critical, const ConstMap& episode, const ConstMap& data,
+                               float radius, int max_starts);
 
 float Sigmoid(float x);
 // Uniform indices in [0, n) (the minibatch draws every learner here uses).

@@ -2,6 +2,7 @@
 // discriminator and the critical-state test are in discriminator.h, the rollout loop in rollout.h.
 #include "imitation.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -331,8 +332,7 @@ class ImitationRun {
         }
       } else {
         const ConstMap episode(student_states_.data() + first * obs_dim_, obs_dim_, n);
-        const int start = RolloutStart(critical, episode, nobs, c_.support_radius);
-        if (start >= 0) {
+        for (int start : RolloutStarts(critical, episode, nobs, c_.support_radius, c_.query_starts)) {
           env_->Restore(snapshots_[e][start]);
           TeacherRolloutLabelled();
         }
@@ -520,7 +520,8 @@ class ImitationRun {
   // Training episodes draw their seeds from one stream.
   uint64_t NextEpisodeSeed() { return Rng::Stream(c_.seed, 0x7000000 + episode_counter_++).Next(); }
 
-  // The teacher from the env's current state to the episode's end, every step labelled.
+  // The teacher from the env's state to the episode's end, every step labelled with its action
+  // (the executed one perturbed by demo_noise, DART; the label clean).
   void TeacherRolloutLabelled() {
     StudentObs sobs;
     TeacherObs tobs;
@@ -532,6 +533,11 @@ class ImitationRun {
           teacher_->Act(tobs, action);
           data_.Add(sobs.x.data(), action);
           ++queries_;
+          if (c_.demo_noise > 0.f) {
+            for (int i = 0; i < act_dim_; ++i) {
+              action[i] = std::clamp(action[i] + c_.demo_noise * static_cast<float>(rng_.Normal()), -1.f, 1.f);
+            }
+          }
         },
         [&](const Env&, const float*, const StepResult&) { ++env_steps_; });
   }

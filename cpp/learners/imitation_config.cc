@@ -32,10 +32,15 @@ nlohmann::json ToJson(const ImitationConfig& c) {
 
 ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
   nlohmann::json j = in;
-  if (j.is_object() && !j.contains("version")) j["version"] = kImitationConfigVersion;  // 1: same keys
+  if (j.is_object() && !j.contains("version")) j["version"] = 2;  // 1: the keys of 2
+  if (j.is_object() && j["version"] == 2) {
+    j["query_starts"] = 1;  // 2 -> 3: the settings that reproduce those runs
+    j["demo_noise"] = 0.0;
+    j["version"] = kImitationConfigVersion;
+  }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {
     throw std::invalid_argument("config: version " + j["version"].dump() + " (this build reads " +
-                                std::to_string(kImitationConfigVersion) + " and migrates 1)");
+                                std::to_string(kImitationConfigVersion) + " and migrates 1 and 2)");
   }
   return FieldsFromJson(ImitationFields(), j, "config");
 }

@@ -1,5 +1,5 @@
 // BC's, DAgger's and CritiQ's settings, declared once (settings.h): the struct, the flags of
-// critiq_train, config.json (version 2; version 1 had no "version" key) and validation.
+// critiq_train, config.json (version 3; versions 1 and 2 migrate) and validation.
 #pragma once
 
 #include <cstdint>
@@ -39,6 +39,12 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
     "state: label critical states (Algorithm 1); rollout: the teacher's rollout from one (appendix)", Any()) \
   X(float, support_radius, 0.5f,                                                                   \
     "rollout: the next state leaves the data beyond this normalised distance", AtLeast(0))        \
+  X(int, query_starts, 1,                                                                          \
+    "rollout: teacher rollouts per student episode, from the first and the last critical states " \
+    "that leave the data and evenly between (1: the first, the appendix's)", In(1, 64))           \
+  X(float, demo_noise, 0.f,                                                                        \
+    "DART: std of Gaussian noise on the teacher's executed action in demonstrations and queried "  \
+    "rollouts, its label kept clean (0: none)", In(0, 2))                                          \
   /* Student network and training. */                                                              \
   X(std::vector<int>, hidden, (std::vector<int>{256, 256, 256}),                                   \
     "student hidden sizes (the authors' BC network: 3 x 256, tanh out)", In(1, 65536))            \
@@ -61,14 +67,14 @@ struct ImitationConfig {
   CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-constexpr int kImitationConfigVersion = 2;  // 2: settings declared once
+constexpr int kImitationConfigVersion = 3;  // 2: settings declared once; 3: query_starts, demo_noise
 
 const FieldTable<ImitationConfig>& ImitationFields();
 const std::vector<Preset<ImitationConfig>>& ImitationPresets();
 void ApplyPreset(const std::string& name, ImitationConfig* c);
 
 nlohmann::json ToJson(const ImitationConfig& c);
-// Migrates version 1, then reads every setting; throws std::invalid_argument naming what is wrong.
+// Migrates versions 1 and 2, then reads every setting; throws std::invalid_argument naming what is wrong.
 ImitationConfig ImitationConfigFromJson(const nlohmann::json& j);
 // Throws std::invalid_argument naming the bad field.
 void Validate(const ImitationConfig& c);

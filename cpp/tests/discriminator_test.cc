@@ -43,6 +43,16 @@ TEST(DiscriminatorTest, CriticalStepsAndRolloutStart) {
   EXPECT_EQ(RolloutStart({1, 3, 4}, e, dm, 0.5f), 1);
   EXPECT_EQ(RolloutStart({1, 3, 4}, e, dm, 1.5f), 3);
   EXPECT_EQ(RolloutStart({4}, e, dm, 0.1f), -1);
+  // Several starts: the first and the last candidates, then evenly between.
+  Eigen::MatrixXf far(1, 8);
+  far << 0, 5, 6, 7, 8, 9, 10, 11;
+  const ConstMap f(far.data(), 1, 8);
+  const std::vector<int> all = {0, 1, 2, 3, 4, 5, 6, 7};  // 0-6 leave the data; 7 is the last step
+  EXPECT_EQ(RolloutStarts(all, f, dm, 0.5f, 1), (std::vector<int>{0}));
+  EXPECT_EQ(RolloutStarts(all, f, dm, 0.5f, 2), (std::vector<int>{0, 6}));
+  EXPECT_EQ(RolloutStarts(all, f, dm, 0.5f, 3), (std::vector<int>{0, 3, 6}));
+  EXPECT_EQ(RolloutStarts(all, f, dm, 0.5f, 10), (std::vector<int>{0, 1, 2, 3, 4, 5, 6}));
+  EXPECT_TRUE(RolloutStarts({7}, f, dm, 0.5f, 3).empty());
 }
 
 }  // namespace

@@ -80,6 +80,48 @@ TEST(ImitationTest, StateQueryLabelsExactlyTheCriticalStates) {
   EXPECT_EQ(r.teacher_queries, r.rows.back().teacher_queries);
 }
 
+// query_starts: teacher rollouts from several critical states of an episode, the first of them
+// the appendix's one start. Iteration 1 starts from the same BC student either way, so it adds
+// the same rollouts and more.
+TEST(ImitationTest, SeveralRolloutStartsAddToTheFirstOnes) {
+  ImitationConfig c = CoinConfig("critiq");
+  c.iterations = 1;
+  c.val_episodes = 5;
+  c.eval_episodes = 10;
+  const ImitationResult one = TrainImitation(c, "", Quiet());
+  c.query_starts = 3;
+  const ImitationResult three = TrainImitation(c, "", Quiet());
+  ASSERT_EQ(one.rows.size(), 2u);
+  EXPECT_EQ(three.rows[0].dataset_size, one.rows[0].dataset_size);  // BC: the same demonstrations
+  EXPECT_EQ(three.rows[1].critical_states, one.rows[1].critical_states);
+  const int64_t added1 = one.rows[1].teacher_queries - one.rows[0].teacher_queries;
+  const int64_t added3 = three.rows[1].teacher_queries - three.rows[0].teacher_queries;
+  EXPECT_GT(added1, 0);
+  EXPECT_GT(added3, added1);
+}
+
+// DART: noise on the teacher's executed action moves the demonstrations' states; a run stays a
+// function of its config; a version-2 config (before these settings) reads as no noise and one
+// rollout start.
+TEST(ImitationTest, DemoNoiseMovesTheDemonstrationsAndVersion2ReadsWithoutIt) {
+  ImitationConfig c = CoinConfig("bc");
+  c.val_episodes = 5;
+  c.eval_episodes = 10;
+  const ImitationResult clean = TrainImitation(c, "", Quiet());
+  c.demo_noise = 0.5f;
+  const ImitationResult a = TrainImitation(c, "", Quiet());
+  const ImitationResult b = TrainImitation(c, "", Quiet());
+  EXPECT_EQ(a.student.net.GetParams(), b.student.net.GetParams());
+  EXPECT_NE(a.student.net.GetParams(), clean.student.net.GetParams());
+  EXPECT_FALSE(a.student.norm.mean.isApprox(clean.student.norm.mean));  // other states visited
+
+  nlohmann::json j = ToJson(CoinConfig("critiq"));
+  j["version"] = 2;
+  j.erase("query_starts");
+  j.erase("demo_noise");
+  EXPECT_EQ(ToJson(ImitationConfigFromJson(j)), ToJson(CoinConfig("critiq")));
+}
+
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::temp_directory_path() / "critiq_imitation_test";
