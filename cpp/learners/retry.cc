@@ -573,7 +573,7 @@ class RetryRun {
     for (int k = 0; k < c_.init_bc_steps; ++k) {
       SampleBcBatch(rng);
       actor.ZeroGrad();
-      last = s_.agent->AddBcGrads(bc_obs_, bc_act_, 1.f);
+      last = s_.agent->AddBcGrads(bc_obs_, bc_act_, 1.f, c_.bc_pre_tanh);
       if (k == 0) first = last;
       opt.Step(actor);
     }
@@ -608,6 +608,7 @@ class RetryRun {
     x.bc_obs = &bc_obs_;
     x.bc_act = &bc_act_;
     x.bc_weight = static_cast<float>(w);
+    x.bc_pre_tanh = c_.bc_pre_tanh;
     return x;
   }
 

@@ -106,6 +106,7 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
   }
   if (j["version"].is_number_integer() && j["version"].get<int>() == 3) {
     j["critic_context"] = false;
+    j["bc_pre_tanh"] = false;  // version 3's BC term compared actions
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {

@@ -80,10 +80,14 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
     "folder with student_obs.npy and teacher_action.npy (critiq_train's DIR/dataset) for the BC term", \
     Any())                                                                                         \
   X(float, bc_weight, 0.0f,                                                                        \
-    "weight of the BC term, mean (tanh(mean(s)) - a_teacher)^2 on dataset batches, at the first "  \
+    "weight of the BC term (bc-pre-tanh says which) on dataset batches, at the first "            \
     "actor update", AtLeast(0))                                                                    \
   X(int64_t, bc_decay_updates, 0,                                                                  \
     "the BC weight falls linearly to 0 over this many actor updates (0: it stays)", AtLeast(0))   \
+  X(bool, bc_pre_tanh, true,                                                                       \
+    "the BC term (and init-bc-steps' fit) compares the actor's mean with atanh of the teacher's "  \
+    "action (clipped to +-0.995), so its gradient holds saturated actions; else tanh(mean) with "  \
+    "the action", Any().Negation("bc-in-action-space"))                                            \
   /* Evaluation. */                                                                                \
   X(int, val_episodes, 30, "validation episodes per round (picks the best round)", AtLeast(1))    \
   X(double, stop_success, 0.0,                                                                     \
@@ -100,7 +104,7 @@ struct RetryConfig {
 
 constexpr int kRetryConfigVersion = 4;  // 2: settings declared once, threads out of the config;
                                         // 3: the head start (init_policy, bc_*), critic_hidden,
-                                        // stop_success; 4: critic_context
+                                        // stop_success; 4: critic_context, bc_pre_tanh
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();

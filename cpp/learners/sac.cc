@@ -290,7 +290,7 @@ double SacAgent::ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacSt
   return actor_sum / n;
 }
 
-double SacAgent::AddBcGrads(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& act, float bc_weight) {
+double SacAgent::AddBcGrads(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& act, float bc_weight, bool pre_tanh) {
   const int a = act_dim_, n = static_cast<int>(obs.cols());
   if (act.rows() != a || act.cols() != n) throw std::invalid_argument("AddBcGrads: action batch shape");
   const Eigen::MatrixXf& head = actor_.Forward(obs);
@@ -299,10 +299,16 @@ double SacAgent::AddBcGrads(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& a
   double se = 0.0;
   for (int b = 0; b < n; ++b) {
     for (int i = 0; i < a; ++i) {
-      const float y = std::tanh(head(i, b));
-      const float e = y - act(i, b);
-      se += e * e;
-      dbc_(i, b) = scale * e * (1.f - y * y);
+      if (pre_tanh) {
+        const float e = head(i, b) - std::atanh(std::clamp(act(i, b), -kBcMaxAction, kBcMaxAction));
+        se += e * e;
+        dbc_(i, b) = scale * e;
+      } else {
+        const float y = std::tanh(head(i, b));
+        const float e = y - act(i, b);
+        se += e * e;
+        dbc_(i, b) = scale * e * (1.f - y * y);
+      }
     }
   }
   actor_.BackwardParams(dbc_);  // adds to the SAC gradients already there
@@ -325,7 +331,9 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateEx
 
   // 2. Actor, against the updated critics (as SB3), with the behaviour-cloning term if asked.
   st.actor_loss = ActorLossAndGrads(batch, rng, &st);
-  if (extras.bc_weight > 0.f) st.bc_loss = AddBcGrads(*extras.bc_obs, *extras.bc_act, extras.bc_weight);
+  if (extras.bc_weight > 0.f) {
+    st.bc_loss = AddBcGrads(*extras.bc_obs, *extras.bc_act, extras.bc_weight, extras.bc_pre_tanh);
+  }
   if (!std::isfinite(st.actor_loss) || !std::isfinite(st.bc_loss) || !GradsFinite(actor_)) {
     st.skipped = true;
     ++skipped_;

@@ -62,14 +62,19 @@ struct SacStats {
 
 // What an update does beyond the SAC step (retry_train --init-policy, --bc-dataset): train the
 // critics alone (the actor and the temperature held, the targets averaged), and add to the
-// actor's loss bc_weight x the mean over actions and batch of (tanh(mean(s)) - a_teacher)^2 on
-// a batch of teacher-labelled states.
+// actor's loss bc_weight x a BC term on a batch of teacher-labelled states, the mean over
+// actions and batch of (tanh(mean(s)) - a_teacher)^2, or with pre_tanh of
+// (mean(s) - atanh(a_teacher clipped to +-kBcMaxAction))^2, whose gradient does not vanish where
+// the action saturates.
 struct UpdateExtras {
   bool critics_only = false;
   const Eigen::MatrixXf* bc_obs = nullptr;  // (obs, B) normalised; B = the SAC batch's size
   const Eigen::MatrixXf* bc_act = nullptr;  // (A, B) the teacher's actions
   float bc_weight = 0.f;                    // 0: no term (bc_obs and bc_act unused)
+  bool bc_pre_tanh = false;
 };
+
+constexpr float kBcMaxAction = 0.995f;  // teacher actions are clipped to this for atanh (2.99)
 
 // The actor's output (2A) is [mean, log_std]; the action is tanh(mean + std * eps).
 // Writes action_dim actions for one normalised observation. deterministic: tanh(mean).
@@ -94,8 +99,8 @@ class SacAgent {
   double CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* stats);
   double ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* stats);
   // Adds bc_weight x d(BC term)/d(actor parameters) to the actor's gradients; returns the term
-  // before its weight.
-  double AddBcGrads(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& act, float bc_weight);
+  // before its weight (UpdateExtras says which term).
+  double AddBcGrads(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& act, float bc_weight, bool pre_tanh = false);
 
   // Multiply-adds of one Update per batch element, counting the matrix products Update runs:
   // forwards of the actor (next and current observations) and of the critics (two targets, two

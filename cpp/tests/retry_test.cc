@@ -395,23 +395,29 @@ TEST(RetryTest, Version2ConfigReadsWithoutAHeadStart) {
   nlohmann::json j = ToJson(c);
   j["version"] = 2;
   for (const char* k : {"init_policy", "init_log_std", "init_bc_steps", "init_bc_lr", "critic_warmup", "bc_dataset", "bc_weight",
-                        "bc_decay_updates", "stop_success", "stop_rounds"}) {
+                        "bc_decay_updates", "stop_success", "stop_rounds", "critic_context", "bc_pre_tanh"}) {
     ASSERT_TRUE(j.contains(k)) << k;
     j.erase(k);
   }
   j["sac"].erase("critic_hidden");
-  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(c));
+  RetryConfig v2 = c;
+  v2.bc_pre_tanh = false;  // the setting as version 3 had it (the term is off here anyway)
+  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(v2));
 }
 
 // A version-3 config.json (before asymmetric critics) reads as a run whose critics see no
-// context; the option changes the run.
+// context and whose BC term compares actions; the critics' option changes the run.
 TEST(RetryTest, Version3ConfigReadsWithSymmetricCritics) {
   RetryConfig c = CoinConfig("retry");
   nlohmann::json j = ToJson(c);
   j["version"] = 3;
-  ASSERT_TRUE(j.contains("critic_context"));
-  j.erase("critic_context");
-  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(c));
+  for (const char* k : {"critic_context", "bc_pre_tanh"}) {
+    ASSERT_TRUE(j.contains(k)) << k;
+    j.erase(k);
+  }
+  RetryConfig v3 = c;
+  v3.bc_pre_tanh = false;  // version 3's BC term compared actions
+  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(v3));
   c.steps = 2000;
   c.rounds = 1;
   const RetryResult plain = TrainRetry(c, "", Quiet());

@@ -278,6 +278,30 @@ TEST(SacTest, BcGradientMatchesFiniteDifferences) {
     const double sac = agent.ActorLossAndGrads(b, r, nullptr);
     return sac + w * agent.AddBcGrads(obs, act, w);
   }, "actor + bc");
+  act(0, 0) = 1.f;  // a saturated teacher action: atanh of the clipped one
+  act(1, 3) = -1.f;
+  CheckGradient(agent.mutable_actor(), [&]() {
+    agent.mutable_actor().ZeroGrad();
+    return w * agent.AddBcGrads(obs, act, w, true);
+  }, "bc before tanh");
+}
+
+// Where the actor's action saturates, the BC term on actions has almost no gradient; before the
+// tanh it pulls the mean back all the same.
+TEST(SacTest, BcBeforeTanhHoldsSaturatedActions) {
+  Rng rng(17);
+  SacAgent agent(kObs, kAct, SmallConfig(), rng);
+  DenseLayer& out = agent.mutable_actor().layer(agent.actor().num_layers() - 1);
+  out.w.setZero();
+  out.b.head(kAct).setConstant(8.f);  // mean 8: tanh = 1 - 2e-7
+  Eigen::MatrixXf obs = Eigen::MatrixXf::Random(kObs, 16), act = Eigen::MatrixXf::Constant(kAct, 16, 0.9f);
+  auto bias_grad = [&](bool pre_tanh) {
+    agent.mutable_actor().ZeroGrad();
+    agent.AddBcGrads(obs, act, 1.f, pre_tanh);
+    return std::abs(out.db(0));
+  };
+  EXPECT_LT(bias_grad(false), 1e-5);
+  EXPECT_GT(bias_grad(true), 1.0);  // 2 (8 - atanh 0.9) / A
 }
 
 TEST(SacTest, CriticsOnlyUpdateHoldsTheActorAndTemperature) {
