@@ -30,7 +30,7 @@ int main(int argc, char** argv) {
     if (!TakeResume(app, resume, &out, &run)) {
       if (!print_config) RequireRunFlags(app, " (or --resume DIR)");
       const std::optional<ImitationConfig> base = ReadConfigFile<ImitationConfig>(config_file, ImitationConfigFromJson);
-      c = flags.Build(base ? &*base : nullptr);
+      c = Resolve(flags.Build(base ? &*base : nullptr));
       Validate(c);
       if (print_config) return PrintConfig(ToJson(c));
       Validate(run);

@@ -621,7 +621,7 @@ ImitationResult TrainImitation(const ImitationConfig& config, const std::string&
   std::optional<RunFolderLock> lock;
   if (!out_dir.empty() && std::filesystem::is_directory(out_dir)) lock.emplace(out_dir);
   std::string payload;
-  ImitationConfig c = config;
+  ImitationConfig c = Resolve(config);
   if (run.resume) {
     if (out_dir.empty()) throw std::invalid_argument("resume needs a run folder");
     payload = ImitationCheckpointPayload(CheckpointPath(out_dir));

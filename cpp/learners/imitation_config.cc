@@ -45,6 +45,11 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
   return FieldsFromJson(ImitationFields(), j, "config");
 }
 
+ImitationConfig Resolve(ImitationConfig c) {
+  if (c.demo_noise < 0.f) c.demo_noise = c.method == ImitationMethod::kCritiq ? kCritiqDemoNoise : 0.f;
+  return c;
+}
+
 void Validate(const ImitationConfig& c) {
   CheckFields(ImitationFields(), c);
   FindTask(c.task).ResolveOptions(c.options);

@@ -42,9 +42,10 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
   X(int, query_starts, 1,                                                                          \
     "rollout: teacher rollouts per student episode, from the first and the last critical states " \
     "that leave the data and evenly between (1: the first, the appendix's)", In(1, 64))           \
-  X(float, demo_noise, 0.f,                                                                        \
+  X(float, demo_noise, -1.f,                                                                       \
     "DART: std of Gaussian noise on the teacher's executed action in demonstrations and queried "  \
-    "rollouts, its label kept clean (0: none)", In(0, 2))                                          \
+    "rollouts, its label kept clean (-1: the method's recommended, 0.2 for critiq and 0 for bc "   \
+    "and dagger, the paper's baselines)", In(-1, 2))                                               \
   /* Student network and training. */                                                              \
   X(std::vector<int>, hidden, (std::vector<int>{256, 256, 256}),                                   \
     "student hidden sizes (the authors' BC network: 3 x 256, tanh out)", In(1, 65536))            \
@@ -76,6 +77,10 @@ void ApplyPreset(const std::string& name, ImitationConfig* c);
 nlohmann::json ToJson(const ImitationConfig& c);
 // Migrates versions 1 and 2, then reads every setting; throws std::invalid_argument naming what is wrong.
 ImitationConfig ImitationConfigFromJson(const nlohmann::json& j);
+// The recommended demo_noise for CritiQ (docs/experiments/2026-12-16-asymmetric-critic.md).
+constexpr float kCritiqDemoNoise = 0.2f;
+// The settings whose -1 means "the method's recommended" made explicit (what config.json records).
+ImitationConfig Resolve(ImitationConfig c);
 // Throws std::invalid_argument naming the bad field.
 void Validate(const ImitationConfig& c);
 

@@ -42,8 +42,9 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
        }},
       {"head-start", "critiq+retry: the actor from a CritiQ student (256 x 256 x 256, critiq_train's "
                      "default; give --init-policy and --bc-dataset) with a small log std and learning "
-                     "rate, 64 x 64 critics warmed up first, a decaying BC term, a low starting "
-                     "temperature, and an end once validation holds 0.95 for 3 rounds",
+                     "rate, 64 x 64 critics that see the hidden context, warmed up first, a decaying "
+                     "BC term before the tanh, a low starting temperature, and an end once validation "
+                     "holds 0.95 for 3 rounds",
        [](RetryConfig& c) {
          c.sac.hidden = {256, 256, 256};
          c.sac.critic_hidden = {64, 64};
@@ -52,6 +53,8 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
          c.init_log_std = -2.f;
          c.critic_warmup = 20000;
          c.bc_weight = 10.f;
+         c.bc_pre_tanh = true;
+         c.critic_context = true;
          c.bc_decay_updates = 200000;
          c.stop_success = 0.95;
          c.stop_rounds = 3;
@@ -106,7 +109,7 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
   }
   if (j["version"].is_number_integer() && j["version"].get<int>() == 3) {
     j["critic_context"] = false;
-    j["bc_pre_tanh"] = false;  // version 3's BC term compared actions
+    j["bc_pre_tanh"] = false;  // version 3's BC term compared actions (the default)
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {

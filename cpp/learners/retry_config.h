@@ -84,10 +84,10 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
     "actor update", AtLeast(0))                                                                    \
   X(int64_t, bc_decay_updates, 0,                                                                  \
     "the BC weight falls linearly to 0 over this many actor updates (0: it stays)", AtLeast(0))   \
-  X(bool, bc_pre_tanh, true,                                                                       \
+  X(bool, bc_pre_tanh, false,                                                                      \
     "the BC term (and init-bc-steps' fit) compares the actor's mean with atanh of the teacher's "  \
-    "action (clipped to +-0.995), so its gradient holds saturated actions; else tanh(mean) with "  \
-    "the action", Any().Negation("bc-in-action-space"))                                            \
+    "action (clipped to +-0.995), so its gradient holds saturated actions (head-start sets it); "  \
+    "else tanh(mean) with the action", Any().Negation("bc-in-action-space"))                       \
   /* Evaluation. */                                                                                \
   X(int, val_episodes, 30, "validation episodes per round (picks the best round)", AtLeast(1))    \
   X(double, stop_success, 0.0,                                                                     \

@@ -115,11 +115,16 @@ TEST(ImitationTest, DemoNoiseMovesTheDemonstrationsAndVersion2ReadsWithoutIt) {
   EXPECT_NE(a.student.net.GetParams(), clean.student.net.GetParams());
   EXPECT_FALSE(a.student.norm.mean.isApprox(clean.student.norm.mean));  // other states visited
 
-  nlohmann::json j = ToJson(CoinConfig("critiq"));
+  ImitationConfig v2 = CoinConfig("critiq");
+  v2.demo_noise = 0.f;
+  nlohmann::json j = ToJson(v2);
   j["version"] = 2;
   j.erase("query_starts");
   j.erase("demo_noise");
-  EXPECT_EQ(ToJson(ImitationConfigFromJson(j)), ToJson(CoinConfig("critiq")));
+  EXPECT_EQ(ToJson(ImitationConfigFromJson(j)), ToJson(v2));
+  // -1, the default, is the method's recommended noise.
+  EXPECT_EQ(Resolve(CoinConfig("critiq")).demo_noise, kCritiqDemoNoise);
+  EXPECT_EQ(Resolve(CoinConfig("dagger")).demo_noise, 0.f);
 }
 
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {

@@ -400,9 +400,7 @@ TEST(RetryTest, Version2ConfigReadsWithoutAHeadStart) {
     j.erase(k);
   }
   j["sac"].erase("critic_hidden");
-  RetryConfig v2 = c;
-  v2.bc_pre_tanh = false;  // the setting as version 3 had it (the term is off here anyway)
-  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(v2));
+  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(c));
 }
 
 // A version-3 config.json (before asymmetric critics) reads as a run whose critics see no
@@ -415,9 +413,7 @@ TEST(RetryTest, Version3ConfigReadsWithSymmetricCritics) {
     ASSERT_TRUE(j.contains(k)) << k;
     j.erase(k);
   }
-  RetryConfig v3 = c;
-  v3.bc_pre_tanh = false;  // version 3's BC term compared actions
-  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(v3));
+  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(c));  // the defaults: what version 3 ran
   c.steps = 2000;
   c.rounds = 1;
   const RetryResult plain = TrainRetry(c, "", Quiet());
