@@ -21,14 +21,17 @@ namespace {
 
 constexpr int kObs = 3, kAct = 2;
 
-ReplayBuffer RandomBuffer(int n, Rng& rng, double terminal_share = 0.2) {
+// Random transitions; with contexts > 1 each gets a random hidden context (else 0).
+ReplayBuffer RandomBuffer(int n, Rng& rng, double terminal_share = 0.2, int contexts = 1) {
   ReplayBuffer buf(kObs, kAct, n);
   for (int i = 0; i < n; ++i) {
     float o[kObs], o2[kObs], a[kAct];
     for (float& v : o) v = static_cast<float>(rng.Uniform(-1, 1));
     for (float& v : o2) v = static_cast<float>(rng.Uniform(-1, 1));
     for (float& v : a) v = static_cast<float>(rng.Uniform(-0.9, 0.9));
-    buf.Add(o, a, static_cast<float>(rng.Uniform(-1, 1)), o2, rng.Uniform() < terminal_share);
+    const bool terminal = rng.Uniform() < terminal_share;  // drawn first, as GCC evaluated them before
+    const float r = static_cast<float>(rng.Uniform(-1, 1));
+    buf.Add(o, a, r, o2, terminal, 1, contexts > 1 ? rng.UniformInt(contexts) : 0);
   }
   return buf;
 }
@@ -179,24 +182,12 @@ TEST(SacTest, CriticGradientMatchesFiniteDifferences) {
 }
 
 // Asymmetric critics: the context's one-hot sits between the observation and the action.
-ReplayBuffer RandomContextBuffer(int n, int contexts, Rng& rng) {
-  ReplayBuffer buf(kObs, kAct, n);
-  for (int i = 0; i < n; ++i) {
-    float o[kObs], o2[kObs], a[kAct];
-    for (float& v : o) v = static_cast<float>(rng.Uniform(-1, 1));
-    for (float& v : o2) v = static_cast<float>(rng.Uniform(-1, 1));
-    for (float& v : a) v = static_cast<float>(rng.Uniform(-0.9, 0.9));
-    buf.Add(o, a, static_cast<float>(rng.Uniform(-1, 1)), o2, rng.Uniform() < 0.2, 1, rng.UniformInt(contexts));
-  }
-  return buf;
-}
-
 TEST(SacTest, AsymmetricGradientsMatchFiniteDifferences) {
   Rng rng(21);
   SacAgent agent(kObs, kAct, SmallConfig(), rng, 3);
   EXPECT_EQ(agent.q1().input_dim(), kObs + 3 + kAct);
   EXPECT_EQ(agent.actor().input_dim(), kObs);
-  ReplayBuffer buf = RandomContextBuffer(64, 3, rng);
+  ReplayBuffer buf = RandomBuffer(64, rng, 0.2, 3);
   TransitionBatch b;
   buf.Sample(rng, 32, &b);
   const Rng fixed(22);
