@@ -155,6 +155,7 @@ void SacAgent::CriticInput(const Eigen::MatrixXf& obs, const TransitionBatch& ba
   q_in_.resize(d + k + act_dim_, n);
   q_in_.topRows(d) = obs;
   if (k > 0) {
+    if (batch.context.cols() != n) throw std::logic_error("SacAgent: context critics need the batch's contexts");
     q_in_.middleRows(d, k).setZero();
     for (int b = 0; b < n; ++b) {
       const int c = static_cast<int>(batch.context(0, b));
