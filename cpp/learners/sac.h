@@ -115,7 +115,6 @@ class SacAgent {
   Mlp& mutable_actor() { return actor_; }
   Mlp& mutable_q1() { return q1_; }
   const SacConfig& config() const { return config_; }
-  int context_dim() const { return context_dim_; }
   float alpha() const;
   float target_entropy() const { return target_entropy_; }
   int64_t updates() const { return updates_; }

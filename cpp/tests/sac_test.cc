@@ -4,6 +4,7 @@
 // Pendulum-v1 to the stable-baselines3 range within 20,000 steps.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -168,37 +169,33 @@ void CheckGradient(Mlp& net, Loss loss, const char* what) {
   EXPECT_LE(misses, 1) << what;
 }
 
+// Blind critics, and asymmetric ones, whose input has the context's one-hot between the
+// observation and the action: the critics' gradient and the actor's through them.
 TEST(SacTest, CriticGradientMatchesFiniteDifferences) {
-  Rng rng(2);
-  SacAgent agent(kObs, kAct, SmallConfig(), rng);
-  ReplayBuffer buf = RandomBuffer(64, rng);
-  TransitionBatch b;
-  buf.Sample(rng, 32, &b);
-  const Rng fixed(11);
-  CheckGradient(agent.mutable_q1(), [&]() {
-    Rng r = fixed;
-    return agent.CriticLossAndGrads(b, r, nullptr);
-  }, "critic");
-}
-
-// Asymmetric critics: the context's one-hot sits between the observation and the action.
-TEST(SacTest, AsymmetricGradientsMatchFiniteDifferences) {
-  Rng rng(21);
-  SacAgent agent(kObs, kAct, SmallConfig(), rng, 3);
-  EXPECT_EQ(agent.q1().input_dim(), kObs + 3 + kAct);
-  EXPECT_EQ(agent.actor().input_dim(), kObs);
-  ReplayBuffer buf = RandomBuffer(64, rng, 0.2, 3);
-  TransitionBatch b;
-  buf.Sample(rng, 32, &b);
-  const Rng fixed(22);
-  CheckGradient(agent.mutable_q1(), [&]() {
-    Rng r = fixed;
-    return agent.CriticLossAndGrads(b, r, nullptr);
-  }, "asymmetric critic");
-  CheckGradient(agent.mutable_actor(), [&]() {
-    Rng r = fixed;
-    return agent.ActorLossAndGrads(b, r, nullptr);
-  }, "actor through asymmetric critics");
+  struct Case {
+    int context_dim;
+    uint64_t seed, fixed_seed;
+  };
+  for (const Case k : {Case{0, 2, 11}, Case{3, 21, 22}}) {
+    Rng rng(k.seed);
+    SacAgent agent(kObs, kAct, SmallConfig(), rng, k.context_dim);
+    EXPECT_EQ(agent.q1().input_dim(), kObs + k.context_dim + kAct);
+    EXPECT_EQ(agent.actor().input_dim(), kObs);
+    ReplayBuffer buf = RandomBuffer(64, rng, 0.2, std::max(1, k.context_dim));
+    TransitionBatch b;
+    buf.Sample(rng, 32, &b);
+    const Rng fixed(k.fixed_seed);
+    CheckGradient(agent.mutable_q1(), [&]() {
+      Rng r = fixed;
+      return agent.CriticLossAndGrads(b, r, nullptr);
+    }, k.context_dim > 0 ? "asymmetric critic" : "critic");
+    if (k.context_dim > 0) {
+      CheckGradient(agent.mutable_actor(), [&]() {
+        Rng r = fixed;
+        return agent.ActorLossAndGrads(b, r, nullptr);
+      }, "actor through asymmetric critics");
+    }
+  }
 }
 
 // The same observation and action pay +1 in context 0 and -1 in context 1: a critic that sees
