@@ -32,7 +32,7 @@ report = "{tmp}/report.md"
 figures = "{tmp}/figures"
 [flags]
 critiq = "--preset coin-small --eval-episodes 10"
-retry = "--preset coin-small --steps 100000 --rounds 10 --eval-episodes 10"  # rounds to spare after the kill at round 1, on a loaded machine too
+retry = "--preset coin-small --steps 100000 --rounds 10 --eval-episodes 10"  # ROUNDS: rounds to spare after the kill at round 1
 """
 
 
@@ -58,6 +58,31 @@ def processes(needle):
         if needle in cmd and ("retry_train" in cmd or "critiq_train" in cmd):
             out.append((int(pid), ppid))
     return out
+
+
+ROUNDS = 10
+
+
+def rows(folder):
+    """The rounds metrics.csv holds (0 before the file exists)."""
+    try:
+        with open(os.path.join(folder, "metrics.csv")) as f:
+            return max(0, len(f.readlines()) - 1)
+    except OSError:
+        return 0
+
+
+def wait_gone(pid, timeout_s=30):
+    """Until `pid` has exited (a zombie counts as gone: its children are reparented by then)."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                if f.read().rsplit(")", 1)[1].split()[0] in ("Z", "X"):
+                    return
+        except OSError:
+            return
+        time.sleep(0.01)
 
 
 def without_times(folder):
@@ -92,23 +117,34 @@ def test_ray_backend_survives_killed_worker_and_trainer(tmp_path):
                                   "--backend", "ray", "--address", f"127.0.0.1:{port}"],
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         retry_dir, critiq_dir = str(on_ray / "coin__retry__0"), str(on_ray / "coin__critiq__0")
-        killed_worker = killed_trainer = False
+        killed_worker = killed_trainer = late = False
+        seen = []  # what the kills met, for the failure messages
         deadline = time.time() + 300
         while sweep.poll() is None and time.time() < deadline and not (killed_worker and killed_trainer):
             if not killed_trainer:
                 for pid, _ in processes(critiq_dir):  # the trainer itself, as soon as it runs
                     os.kill(pid, signal.SIGKILL)
                     killed_trainer = True
-            if not killed_worker and os.path.exists(os.path.join(retry_dir, "metrics.csv")):
-                # Its first round done: kill the Ray worker running it (the trainer's parent).
-                with open(os.path.join(retry_dir, "metrics.csv")) as f:
-                    if len(f.readlines()) >= 2:
-                        for _, worker in processes(retry_dir):
-                            os.kill(worker, signal.SIGKILL)
-                            killed_worker = True
+            if not killed_worker and not late and rows(retry_dir) >= 1:
+                # Its first round done: kill the Ray worker running it (the trainer's parent). The
+                # trainer is held (SIGSTOP) from before the check that it has rounds left until its
+                # worker is dead, so that a loaded machine cannot let it finish in between; its
+                # SIGTERM (PR_SET_PDEATHSIG) waits for SIGCONT.
+                for trainer, worker in processes(retry_dir):
+                    os.kill(trainer, signal.SIGSTOP)
+                    done = rows(retry_dir)
+                    if done < ROUNDS - 1:
+                        os.kill(worker, signal.SIGKILL)
+                        killed_worker = True
+                        seen.append(f"trainer {trainer} held after round {done} of {ROUNDS}; worker {worker} killed")
+                        wait_gone(worker)
+                    else:
+                        seen.append(f"trainer {trainer} was at round {done} of {ROUNDS} when first seen: too late")
+                        late = True
+                    os.kill(trainer, signal.SIGCONT)
             time.sleep(0.05)
         out, err = sweep.communicate(timeout=600)
-        assert killed_worker and killed_trainer, err
+        assert killed_worker and killed_trainer, "\n".join(seen) + "\n" + err
         assert sweep.returncode == 0, err
     finally:
         # Stops every Ray process of this machine: do not run this test beside a cluster of yours.
@@ -116,7 +152,7 @@ def test_ray_backend_survives_killed_worker_and_trainer(tmp_path):
         shutil.rmtree(ray_tmp, ignore_errors=True)
 
     log = open(os.path.join(retry_dir, "log.txt")).read()
-    assert "--resume" in log, log  # the retried task continued from the dying trainer's checkpoint
+    assert "--resume" in log, "\n".join(seen) + "\n" + log  # the retried task continued from the dying trainer's checkpoint
     assert log.count("$ ") >= 2, log
     for name in ("coin__critiq__0", "coin__retry__0"):
         a, b = without_times(local / name), without_times(on_ray / name)
