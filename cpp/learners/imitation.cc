@@ -57,7 +57,7 @@ double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock:
 // iteration boundary needs to continue bit for bit (Save/Load below), then an end marker.
 constexpr Magic kCkptMagic = {'C', 'R', 'Q', 'I', 'M', 'C', 'K', '\1'};
 constexpr Magic kCkptEnd = {'C', 'R', 'Q', 'I', 'E', 'N', 'D', '\1'};
-constexpr uint32_t kCkptVersion = 1;
+constexpr uint32_t kCkptVersion = 2;  // 2: the weight average
 
 // Thrown inside an iteration when a stop was requested: the run goes back to its last
 // iteration's checkpoint, which is on disk already.
@@ -220,7 +220,7 @@ class ImitationRun {
   // The student from the task's initial states (DAgger: the teacher acts with chance beta).
   void StudentRollouts(ImitationRow* row) {
     const auto t0 = Clock::now();
-    MlpStudentPolicy policy(res_.student);
+    MlpStudentPolicy policy(Acting());
     const bool mix = c_.method == ImitationMethod::kDagger && c_.beta > 0.0;
     const bool keep_snapshots = c_.method == ImitationMethod::kCritiq && c_.query == CritiqQuery::kRollout;
     episodes_.assign(c_.rollouts, {});
@@ -357,7 +357,7 @@ class ImitationRun {
   void FinishRow(ImitationRow& row) {
     const auto te = Clock::now();
     {
-      MlpStudentPolicy policy(res_.student);
+      MlpStudentPolicy policy(Acting());
       EvalOptions eo;
       eo.episodes = c_.val_episodes;
       eo.seed = val_seed_;
@@ -372,7 +372,7 @@ class ImitationRun {
     row.dataset_size = data_.size();
     if (row.val_success >= best_val_) {  // ties go to the later iterate (more data)
       best_val_ = row.val_success;
-      best_params_ = res_.student.net.GetParams();
+      best_params_ = Acting().net.GetParams();
       res_.best_iteration = row.iteration;
     }
     res_.rows.push_back(row);
@@ -441,6 +441,28 @@ class ImitationRun {
     adam_cfg_.lr = c_.lr;
     adam_ = std::make_unique<Adam>(s.net, adam_cfg_);
     disc_.emplace(obs_dim_, act_dim_, c_.disc_hidden, c_.disc_lr, rng);
+    average_ = c_.ema > 0.f ? s.net.GetParams() : std::vector<float>();
+  }
+
+  // The student that acts (rollouts, validation, the saved policy): the weight average when
+  // ema > 0, else the trained weights themselves.
+  const StudentNet& Acting() {
+    if (c_.ema <= 0.f) return res_.student;
+    acting_ = res_.student;
+    acting_.net.SetParams(average_);
+    return acting_;
+  }
+
+  // average += (1 - ema) (weights - average), after every gradient step.
+  void UpdateAverage() {
+    const float w = 1.f - c_.ema;
+    Mlp& net = res_.student.net;
+    float* avg = average_.data();
+    for (int b = 0; b < net.num_param_blocks(); ++b) {
+      const ParamBlock block = net.param_block(b);
+      for (int64_t i = 0; i < block.size; ++i) avg[i] += w * (block.param[i] - avg[i]);
+      avg += block.size;
+    }
   }
 
   void CheckStop() const {
@@ -472,6 +494,7 @@ class ImitationRun {
     adam_->SaveTo(out);
     disc_->SaveTo(out);
     w.PutVec(best_params_);
+    w.PutVec(average_);
     w.Put(best_val_);
     w.Put(static_cast<int32_t>(res_.best_iteration));
     w.PutVec(res_.rows);
@@ -499,11 +522,13 @@ class ImitationRun {
     adam_->LoadFrom(in, source);
     disc_->LoadFrom(in, source);
     r.GetVec(&best_params_, 1ull << 32);
+    r.GetVec(&average_, 1ull << 32);
     best_val_ = r.Get<double>();
     res_.best_iteration = r.Get<int32_t>();
     r.GetVec(&res_.rows, 1 << 20);
     r.ExpectEnd(kCkptEnd);
     if (best_params_.size() != static_cast<size_t>(res_.student.net.NumParams())) r.Fail("best student size");
+    if (average_.size() != (c_.ema > 0.f ? best_params_.size() : 0)) r.Fail("weight average size");
     if (res_.rows.empty() || res_.rows.back().iteration >= iterations() ||
         res_.rows.back().iteration != static_cast<int>(res_.rows.size()) - 1) {
       r.Fail("iteration rows (" + std::to_string(res_.rows.size()) + " for " + std::to_string(iterations()) +
@@ -566,6 +591,7 @@ class ImitationRun {
         s.net.Backward(disc_->ActionGradient(sb_, actions, c_.lambda));
       }
       adam_->Step(s.net);
+      if (c_.ema > 0.f) UpdateAverage();
     }
     const int n = static_cast<int>(std::min<int64_t>(4096, data_.size()));
     SampleIndices(rng_, data_.size(), n, &idx_);
@@ -595,6 +621,8 @@ class ImitationRun {
   Eigen::MatrixXf xb_, yb_, sb_, dpred_;
   std::vector<int> idx_, sidx_;
   std::vector<float> best_params_;
+  std::vector<float> average_;  // ema > 0: the weight average, in Mlp::GetParams() order
+  StudentNet acting_;           // ema > 0: the student with the average's weights
   double best_val_ = -1.0;
   ImitationResult res_;
   MetricsCsv<ImitationRow> csv_;

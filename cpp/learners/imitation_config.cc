@@ -36,17 +36,23 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
   if (j.is_object() && j["version"] == 2) {
     j["query_starts"] = 1;  // 2 -> 3: the settings that reproduce those runs
     j["demo_noise"] = 0.0;
+    j["version"] = 3;
+  }
+  if (j.is_object() && j["version"] == 3) {
+    j["ema"] = 0.0;  // 3 -> 4: the raw weights act, as in those runs
     j["version"] = kImitationConfigVersion;
   }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {
     throw std::invalid_argument("config: version " + j["version"].dump() + " (this build reads " +
-                                std::to_string(kImitationConfigVersion) + " and migrates 1 and 2)");
+                                std::to_string(kImitationConfigVersion) + " and migrates 1 to 3)");
   }
   return FieldsFromJson(ImitationFields(), j, "config");
 }
 
 ImitationConfig Resolve(ImitationConfig c) {
-  if (c.demo_noise < 0.f) c.demo_noise = c.method == ImitationMethod::kCritiq ? kCritiqDemoNoise : 0.f;
+  const bool critiq = c.method == ImitationMethod::kCritiq;
+  if (c.demo_noise < 0.f) c.demo_noise = critiq ? kCritiqDemoNoise : 0.f;
+  if (c.ema < 0.f) c.ema = critiq ? kCritiqEma : 0.f;
   return c;
 }
 

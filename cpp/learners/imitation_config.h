@@ -1,5 +1,5 @@
 // BC's, DAgger's and CritiQ's settings, declared once (settings.h): the struct, the flags of
-// critiq_train, config.json (version 3; versions 1 and 2 migrate) and validation.
+// critiq_train, config.json (version 4; versions 1 to 3 migrate) and validation.
 #pragma once
 
 #include <cstdint>
@@ -39,7 +39,7 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
     "state: label critical states (Algorithm 1); rollout: the teacher's rollout from one (appendix)", Any()) \
   X(float, support_radius, 0.5f,                                                                   \
     "rollout: the next state leaves the data beyond this normalised distance", AtLeast(0))        \
-  X(int, query_starts, 1,                                                                          \
+  X(int, query_starts, 3,                                                                          \
     "rollout: teacher rollouts per student episode, from the first and the last critical states " \
     "that leave the data and evenly between (1: the first, the appendix's)", In(1, 64))           \
   X(float, demo_noise, -1.f,                                                                       \
@@ -55,6 +55,10 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
   X(int, bc_steps, 3000, "gradient steps of the initial BC fit", AtLeast(0))                      \
   X(int, train_steps, 1000, "gradient steps after each iteration's aggregation", AtLeast(0))      \
   X(bool, retrain, false, "re-initialise the student each iteration (else continue)", Any())     \
+  X(float, ema, -1.f,                                                                              \
+    "decay per gradient step of a Polyak average of the student's weights; the average acts in "  \
+    "rollouts and validation and is the saved policy (0: off, the raw weights; -1: the method's "  \
+    "recommended, 0.995 for critiq and 0 for bc and dagger)", In(-1, 0.9999))                     \
   /* Discriminator G(s, a) = P(the pair came from the teacher). */                                 \
   X(std::vector<int>, disc_hidden, (std::vector<int>{64, 64}), "discriminator hidden sizes", In(1, 65536)) \
   X(float, disc_lr, 1e-3f, "discriminator Adam learning rate", Above(0))                          \
@@ -68,17 +72,19 @@ struct ImitationConfig {
   CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-constexpr int kImitationConfigVersion = 3;  // 2: settings declared once; 3: query_starts, demo_noise
+constexpr int kImitationConfigVersion = 4;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema
 
 const FieldTable<ImitationConfig>& ImitationFields();
 const std::vector<Preset<ImitationConfig>>& ImitationPresets();
 void ApplyPreset(const std::string& name, ImitationConfig* c);
 
 nlohmann::json ToJson(const ImitationConfig& c);
-// Migrates versions 1 and 2, then reads every setting; throws std::invalid_argument naming what is wrong.
+// Migrates versions 1 to 3, then reads every setting; throws std::invalid_argument naming what is wrong.
 ImitationConfig ImitationConfigFromJson(const nlohmann::json& j);
 // The recommended demo_noise for CritiQ (docs/experiments/2026-12-16-asymmetric-critic.md).
 constexpr float kCritiqDemoNoise = 0.2f;
+// The recommended ema for CritiQ (docs/experiments/2026-12-16-critiq-weight-average.md).
+constexpr float kCritiqEma = 0.995f;
 // The settings whose -1 means "the method's recommended" made explicit (what config.json records).
 ImitationConfig Resolve(ImitationConfig c);
 // Throws std::invalid_argument naming the bad field.

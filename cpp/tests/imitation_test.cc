@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -55,7 +56,9 @@ TEST_P(ImitationSeeds, DaggerAliasingGrowsCritiqStaysAndWins) {
   EXPECT_LT(3.0 * mean_floor(critiq), mean_floor(dagger));
   EXPECT_GE(critiq.test.success_rate, dagger.test.success_rate + 0.3);
   EXPECT_GE(critiq.test.exploration_level, 3);  // it learned to search all three boxes
-  EXPECT_LT(critiq.teacher_queries * 4, dagger.teacher_queries);
+  // Three teacher rollouts per episode at most (query_starts 3): 1,058-1,758 labels against
+  // DAgger's 6,794-7,179 on seeds 0-2.
+  EXPECT_LT(critiq.teacher_queries * 3, dagger.teacher_queries);
 }
 
 INSTANTIATE_TEST_SUITE_P(ImitationTest, ImitationSeeds, ::testing::Values(0, 1, 2));
@@ -88,6 +91,7 @@ TEST(ImitationTest, SeveralRolloutStartsAddToTheFirstOnes) {
   c.iterations = 1;
   c.val_episodes = 5;
   c.eval_episodes = 10;
+  c.query_starts = 1;
   const ImitationResult one = TrainImitation(c, "", Quiet());
   c.query_starts = 3;
   const ImitationResult three = TrainImitation(c, "", Quiet());
@@ -117,14 +121,53 @@ TEST(ImitationTest, DemoNoiseMovesTheDemonstrationsAndVersion2ReadsWithoutIt) {
 
   ImitationConfig v2 = CoinConfig("critiq");
   v2.demo_noise = 0.f;
+  v2.query_starts = 1;
+  v2.ema = 0.f;
   nlohmann::json j = ToJson(v2);
   j["version"] = 2;
   j.erase("query_starts");
   j.erase("demo_noise");
+  j.erase("ema");
   EXPECT_EQ(ToJson(ImitationConfigFromJson(j)), ToJson(v2));
   // -1, the default, is the method's recommended noise.
   EXPECT_EQ(Resolve(CoinConfig("critiq")).demo_noise, kCritiqDemoNoise);
   EXPECT_EQ(Resolve(CoinConfig("dagger")).demo_noise, 0.f);
+}
+
+// ema: the weight average is what acts and what is saved. A fast average (decay 1e-4) is the
+// trained weights within rounding; a slow one (0.9999 over 300 steps) stays far behind them. A
+// version-3 config (before it) reads as no average; -1 is the method's recommended.
+TEST(ImitationTest, WeightAverageIsTheSavedStudentAndVersion3ReadsWithoutIt) {
+  ImitationConfig c = CoinConfig("bc");
+  c.iterations = 0;
+  c.bc_steps = 300;
+  c.val_episodes = 2;
+  c.eval_episodes = 2;
+  c.ema = 0.f;
+  const std::vector<float> raw = TrainImitation(c, "", Quiet()).student.net.GetParams();
+  c.ema = 1e-4f;
+  const std::vector<float> fast = TrainImitation(c, "", Quiet()).student.net.GetParams();
+  c.ema = 0.9999f;
+  const std::vector<float> slow = TrainImitation(c, "", Quiet()).student.net.GetParams();
+  ASSERT_EQ(raw.size(), fast.size());
+  auto distance = [&](const std::vector<float>& p) {
+    double d = 0.0;
+    for (size_t i = 0; i < raw.size(); ++i) d += (p[i] - raw[i]) * static_cast<double>(p[i] - raw[i]);
+    return std::sqrt(d);
+  };
+  EXPECT_GT(distance(fast), 0.0);
+  EXPECT_LT(distance(fast), 1e-2);
+  EXPECT_GT(distance(slow), 100.0 * distance(fast));
+
+  ImitationConfig v3 = CoinConfig("critiq");
+  v3.ema = 0.f;
+  nlohmann::json j = ToJson(v3);
+  j["version"] = 3;
+  j.erase("ema");
+  EXPECT_EQ(ToJson(ImitationConfigFromJson(j)), ToJson(v3));
+  EXPECT_EQ(Resolve(CoinConfig("critiq")).ema, kCritiqEma);
+  EXPECT_EQ(Resolve(CoinConfig("bc")).ema, 0.f);
+  EXPECT_EQ(Resolve(CoinConfig("dagger")).ema, 0.f);
 }
 
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
