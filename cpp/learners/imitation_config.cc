@@ -53,11 +53,13 @@ ImitationConfig Resolve(ImitationConfig c) {
   const bool critiq = c.method == ImitationMethod::kCritiq;
   if (c.demo_noise < 0.f) c.demo_noise = critiq ? kCritiqDemoNoise : 0.f;
   if (c.ema < 0.f) c.ema = critiq ? kCritiqEma : 0.f;
+  if (c.query_starts < 0) c.query_starts = critiq ? kCritiqQueryStarts : 1;
   return c;
 }
 
 void Validate(const ImitationConfig& c) {
   CheckFields(ImitationFields(), c);
+  if (c.query_starts == 0) throw std::invalid_argument("query_starts: 0 (must be >= 1, or -1 for the recommended)");
   FindTask(c.task).ResolveOptions(c.options);
 }
 

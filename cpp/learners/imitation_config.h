@@ -39,9 +39,10 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
     "state: label critical states (Algorithm 1); rollout: the teacher's rollout from one (appendix)", Any()) \
   X(float, support_radius, 0.5f,                                                                   \
     "rollout: the next state leaves the data beyond this normalised distance", AtLeast(0))        \
-  X(int, query_starts, 3,                                                                          \
+  X(int, query_starts, -1,                                                                         \
     "rollout: teacher rollouts per student episode, from the first and the last critical states " \
-    "that leave the data and evenly between (1: the first, the appendix's)", In(1, 64))           \
+    "that leave the data and evenly between (1: the first, the appendix's; -1: the recommended, " \
+    "3 for critiq, and 1, unused, for bc and dagger)", In(-1, 64))                               \
   X(float, demo_noise, -1.f,                                                                       \
     "DART: std of Gaussian noise on the teacher's executed action in demonstrations and queried "  \
     "rollouts, its label kept clean (-1: the method's recommended, 0.2 for critiq and 0 for bc "   \
@@ -85,6 +86,8 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& j);
 constexpr float kCritiqDemoNoise = 0.2f;
 // The recommended ema for CritiQ (docs/experiments/2026-12-16-critiq-weight-average.md).
 constexpr float kCritiqEma = 0.995f;
+// The recommended query_starts for CritiQ (the same experiment).
+constexpr int kCritiqQueryStarts = 3;
 // The settings whose -1 means "the method's recommended" made explicit (what config.json records).
 ImitationConfig Resolve(ImitationConfig c);
 // Throws std::invalid_argument naming the bad field.

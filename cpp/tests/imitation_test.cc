@@ -168,6 +168,8 @@ TEST(ImitationTest, WeightAverageIsTheSavedStudentAndVersion3ReadsWithoutIt) {
   EXPECT_EQ(Resolve(CoinConfig("critiq")).ema, kCritiqEma);
   EXPECT_EQ(Resolve(CoinConfig("bc")).ema, 0.f);
   EXPECT_EQ(Resolve(CoinConfig("dagger")).ema, 0.f);
+  EXPECT_EQ(Resolve(CoinConfig("critiq")).query_starts, kCritiqQueryStarts);
+  EXPECT_EQ(Resolve(CoinConfig("bc")).query_starts, 1);
 }
 
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
@@ -208,6 +210,14 @@ TEST(ImitationTest, BadConfigIsRefusedByName) {
     FAIL();
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("kappa"), std::string::npos);
+  }
+  c = CoinConfig("critiq");
+  c.query_starts = 0;
+  try {
+    Validate(c);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("query_starts"), std::string::npos);
   }
 }
 
