@@ -57,7 +57,7 @@ double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock:
 // iteration boundary needs to continue bit for bit (Save/Load below), then an end marker.
 constexpr Magic kCkptMagic = {'C', 'R', 'Q', 'I', 'M', 'C', 'K', '\1'};
 constexpr Magic kCkptEnd = {'C', 'R', 'Q', 'I', 'E', 'N', 'D', '\1'};
-constexpr uint32_t kCkptVersion = 2;  // 2: the weight average
+constexpr uint32_t kCkptVersion = kImitationCheckpointVersion;
 
 // Thrown inside an iteration when a stop was requested: the run goes back to its last
 // iteration's checkpoint, which is on disk already.

@@ -264,7 +264,7 @@ TEST_F(StopTest, ImitationCheckpointIsRefusedWhenCorrupt) {
   std::ofstream(dir / "checkpoint.bin", std::ios::binary | std::ios::trunc) << bytes;
   const std::string payload = ImitationCheckpointPayload(CheckpointPath(dir.string()));
   const Magic magic = {'C', 'R', 'Q', 'I', 'M', 'C', 'K', '\1'};
-  WriteFramedFile(CheckpointPath(dir.string()), magic, 1, payload.substr(0, payload.size() - 100));
+  WriteFramedFile(CheckpointPath(dir.string()), magic, kImitationCheckpointVersion, payload.substr(0, payload.size() - 100));
   try {
     TrainImitation(ImitationConfig(), dir.string(), Resume());
     ADD_FAILURE() << "a short payload was read";
