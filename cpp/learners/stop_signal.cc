@@ -15,6 +15,12 @@ void OnSignal(int sig) {
   if (!g_stop.compare_exchange_strong(expected, sig)) _exit(128 + sig);  // the second one
 }
 
+// SIGUSR1: the same request; repeats are ignored (a parent-death signal comes once per thread).
+void OnParentDied(int sig) {
+  int expected = 0;
+  g_stop.compare_exchange_strong(expected, sig);
+}
+
 }  // namespace
 
 void InstallStopHandlers() {
@@ -23,6 +29,8 @@ void InstallStopHandlers() {
   sigemptyset(&sa.sa_mask);
   sigaction(SIGTERM, &sa, nullptr);
   sigaction(SIGINT, &sa, nullptr);
+  sa.sa_handler = OnParentDied;
+  sigaction(SIGUSR1, &sa, nullptr);
 }
 
 bool StopRequested() { return g_stop.load(std::memory_order_relaxed) != 0; }

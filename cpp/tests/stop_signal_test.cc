@@ -240,6 +240,18 @@ TEST_F(StopTest, NewRunRemovesAnEarlierRunsCheckpoint) {
   EXPECT_FALSE(fs::exists(dir / "checkpoint.bin"));
 }
 
+// The parent-death signal (SIGUSR1, set by the Ray backend) comes once per exiting thread of
+// the dying parent: its repeats leave one stop request and the process alive, where a second
+// SIGTERM would end it at once.
+TEST_F(StopTest, RepeatedParentDeathSignalsAskOneStop) {
+  InstallStopHandlers();
+  std::raise(SIGUSR1);
+  std::raise(SIGUSR1);
+  std::raise(SIGUSR1);
+  EXPECT_TRUE(StopRequested());
+  EXPECT_EQ(StopSignal(), SIGUSR1);
+}
+
 TEST_F(StopTest, ImitationCheckpointIsRefusedWhenCorrupt) {
   const fs::path dir = FreshDir("critiq_stop_imit_corrupt");
   RunOptions one = Quiet();

@@ -6,8 +6,10 @@ node (a shared file system). A task decides when it starts what to run (launch_c
 finished folder, resume from a checkpoint, restart one that has none), so a task Ray retries
 after its worker or node died resumes. On a worker:
 
-- the trainer ends with the task, gracefully: it gets SIGTERM when the worker process ends
-  (PR_SET_PDEATHSIG), checkpoints and exits 75. It runs in a session of its own, so that Ray's
+- the trainer ends with the task, gracefully: it gets SIGUSR1 when the worker process ends
+  (PR_SET_PDEATHSIG), checkpoints and exits 75. Not SIGTERM: the kernel sends the parent-death
+  signal again as each of the dying worker's threads exits, and a second SIGTERM ends a trainer
+  at once, without its checkpoint; repeats of SIGUSR1 are ignored (stop_signal.h). It runs in a session of its own, so that Ray's
   clean-up of a dead worker's process group (which kills with SIGKILL) does not cut that short;
 - before it starts, the task waits for the folder's lock (DIR/.lock, which every trainer holds
   while it runs), so a retried task never runs beside its predecessor's trainer;
@@ -26,10 +28,10 @@ RETRIES = 3     # times Ray reruns a task whose worker or node died
 
 
 def _die_with_parent():
-    """In the child, before exec: SIGTERM when the worker that started it ends."""
+    """In the child, before exec: SIGUSR1 (a trainer's stop request) when the worker that started it ends."""
     import ctypes
     PR_SET_PDEATHSIG = 1
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGUSR1)
 
 
 def _wait_for_folder(folder):

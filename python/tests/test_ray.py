@@ -1,6 +1,6 @@
 """--backend ray on a real local Ray cluster (`ray start --head`, not a mock): a small experiment in
 which one run's Ray worker is killed mid-way (Ray retries the task; the trainer, told by
-PR_SET_PDEATHSIG, wrote a checkpoint and the retried task resumes from it) and another run's
+PR_SET_PDEATHSIG with SIGUSR1, wrote a checkpoint and the retried task resumes from it) and another run's
 trainer is killed outright, ends with the numbers of the same experiment on the local backend."""
 import json
 import os
@@ -137,7 +137,7 @@ def test_ray_backend_survives_killed_worker_and_trainer(tmp_path):
                 # Its first round done: kill the Ray worker running it (the trainer's parent). The
                 # trainer is held (SIGSTOP) from before the check that it has rounds left until its
                 # worker is dead, so that a loaded machine cannot let it finish in between; its
-                # SIGTERM (PR_SET_PDEATHSIG) waits for SIGCONT.
+                # SIGUSR1 (PR_SET_PDEATHSIG) waits for SIGCONT.
                 for trainer, worker in processes(retry_dir):
                     os.kill(trainer, signal.SIGSTOP)
                     done = rows(retry_dir)
@@ -169,9 +169,10 @@ def test_ray_backend_survives_killed_worker_and_trainer(tmp_path):
     assert not os.path.exists(os.path.join(retry_dir, "checkpoint.bin"))
     log = open(os.path.join(retry_dir, "log.txt")).read()
     if "--resume" not in log and "stopped by signal" not in log:
-        # Known and open (session 10's note): in a full clean-clone run under load, the trainer
-        # held at round 1 sometimes leaves no checkpoint when its worker is killed, so the retried
-        # task restarts it; alone, the test passes (3 of 3). Reported here, not hidden.
+        # Seen in full clean-clone runs under load while the parent-death signal was SIGTERM: the
+        # kernel re-sent it as each of the worker's threads exited, and the second SIGTERM ended
+        # the trainer without its checkpoint. SIGUSR1's repeats are ignored, so this should not
+        # recur; if it does, it is reported as XFAIL with what each kill met (session 10's note).
         pytest.xfail("the trainer left no checkpoint when its worker died: " + " | ".join(seen))
     assert "--resume" in log, "\n".join(seen) + "\n" + log  # the retried task continued from the dying trainer's checkpoint
     assert log.count("$ ") >= 2, log
