@@ -356,8 +356,9 @@ class ImitationRun {
   // Validation, the best iterate, metrics.csv, progress.json and the log line.
   void FinishRow(ImitationRow& row) {
     const auto te = Clock::now();
+    const StudentNet& acting = Acting();
     {
-      MlpStudentPolicy policy(Acting());
+      MlpStudentPolicy policy(acting);
       EvalOptions eo;
       eo.episodes = c_.val_episodes;
       eo.seed = val_seed_;
@@ -372,7 +373,7 @@ class ImitationRun {
     row.dataset_size = data_.size();
     if (row.val_success >= best_val_) {  // ties go to the later iterate (more data)
       best_val_ = row.val_success;
-      best_params_ = Acting().net.GetParams();
+      best_params_ = acting.net.GetParams();
       res_.best_iteration = row.iteration;
     }
     res_.rows.push_back(row);

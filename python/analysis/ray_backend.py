@@ -9,8 +9,9 @@ after its worker or node died resumes. On a worker:
 - the trainer ends with the task, gracefully: it gets SIGUSR1 when the worker process ends
   (PR_SET_PDEATHSIG), checkpoints and exits 75. Not SIGTERM: the kernel sends the parent-death
   signal again as each of the dying worker's threads exits, and a second SIGTERM ends a trainer
-  at once, without its checkpoint; repeats of SIGUSR1 are ignored (stop_signal.h). It runs in a session of its own, so that Ray's
-  clean-up of a dead worker's process group (which kills with SIGKILL) does not cut that short;
+  at once, without its checkpoint; repeats of SIGUSR1 are ignored (stop_signal.h). It runs in a
+  session of its own, so that Ray's clean-up of a dead worker's process group (which kills with
+  SIGKILL) does not cut that short;
 - before it starts, the task waits for the folder's lock (DIR/.lock, which every trainer holds
   while it runs), so a retried task never runs beside its predecessor's trainer;
 - a trainer stopped by a signal (75) or killed (a negative status) is resumed or restarted in

@@ -168,11 +168,5 @@ def test_ray_backend_survives_killed_worker_and_trainer(tmp_path):
         assert a[2] == b[2], name
     assert not os.path.exists(os.path.join(retry_dir, "checkpoint.bin"))
     log = open(os.path.join(retry_dir, "log.txt")).read()
-    if "--resume" not in log and "stopped by signal" not in log:
-        # Seen in full clean-clone runs under load while the parent-death signal was SIGTERM: the
-        # kernel re-sent it as each of the worker's threads exited, and the second SIGTERM ended
-        # the trainer without its checkpoint. SIGUSR1's repeats are ignored, so this should not
-        # recur; if it does, it is reported as XFAIL with what each kill met (session 10's note).
-        pytest.xfail("the trainer left no checkpoint when its worker died: " + " | ".join(seen))
     assert "--resume" in log, "\n".join(seen) + "\n" + log  # the retried task continued from the dying trainer's checkpoint
     assert log.count("$ ") >= 2, log
