@@ -168,9 +168,8 @@ def main(argv=None):
         os.makedirs(folder, exist_ok=True)
         cmd = command(args.build, task, method, seed, folder, extra, args.imitation_flags,
                       args.rl_flags)
-        log = open(os.path.join(folder, "log.txt"), "a")
-        log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
-        log.flush()
+        import experiment
+        log = experiment.open_log(folder, cmd)
         try:
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
         except OSError as e:

@@ -73,7 +73,12 @@ def test_experiment_runs_skips_refuses_and_overwrites(tmp_path):
     assert (out / "coin__bc__0" / "robust" / "obs_noise_0.05" / "final.json").exists()
     report = (tmp_path / "report.md").read_text()
     assert "| coin | bc | 2 |" in report and "| coin | ceiling | 1 |" in report
-    assert "sha256" in report and "Machine:" in report
+    assert "sha256" in report and "Report made on:" in report
+    # Each run's log.txt names the machine that made its numbers, and the report counts them.
+    here = experiment.machine_line(BUILD)
+    assert (out / "coin__bc__0" / "log.txt").read_text().startswith(experiment.MACHINE_PREFIX + here + "\n$ ")
+    folders = [f for f in os.listdir(out) if (out / f / "final.json").exists()]
+    assert f"- Runs made on: {here} ({len(folders)} runs)\n" in report
 
     # The same file again: every run and evaluation is skipped.
     before = digest(out)
