@@ -381,8 +381,8 @@ EVALUATION_ROWS = ("ceiling", "teacher")
 
 def run_machines(root):
     """{machine line: finished run folders (training runs and the teacher and ceiling evaluations)
-    whose log.txt names it}, and how many finished run folders name none (their log.txt predates the machine line, 2026-12-17). A run resumed on
-    another machine counts under each."""
+    whose log.txt names it}, and how many finished run folders name none (their log.txt predates
+    the machine line, 2026-12-17). A run resumed on another machine counts under each."""
     made, unknown = {}, 0
     for name in sorted(os.listdir(root)) if os.path.isdir(root) else []:
         folder = os.path.join(root, name)
