@@ -582,17 +582,19 @@ TEST_P(RetryCoinSeeds, RetryLearnsToSearchThreeBoxes) {
 TEST_P(RetryCoinSeeds, SamplingByLevelLearnsToSearchFiveBoxes) {
   RetryConfig c = CoinLearning("retry", GetParam());
   c.options = 5;
-  c.steps = 100000;
-  c.rounds = 10;
+  // 100,000 steps were the budget's edge: 0.92 / 0.83 / 1.00 on a Xeon, and 0.51 on seed 0 of an
+  // AMD EPYC (exploration 3, still learning at its last round). 160,000 leaves room.
+  c.steps = 160000;
+  c.rounds = 16;
   c.bank_sampling = BankSampling::kByLevel;
   RunOptions run = Quiet();
   run.threads = 2;  // the numbers do not depend on it
   const RetryResult r = TrainRetry(c, "", run);
   Report("5 boxes", GetParam(), r);
-  // Here: 0.92 / 0.83 / 1.00 on seeds 0, 1, 2, with 33 / 14 / 37 of 100 found at the fourth or
-  // fifth box (seed 1 never reached the fifth: one seed's outcome is not a bar to test).
-  EXPECT_GE(r.test.success_rate, 0.6);
-  EXPECT_GE(r.test.successes_by_tried[4] + r.test.successes_by_tried[5], 7);
+  // On the EPYC: 1.00 on seeds 0, 1, 2, with 49 / 49 / 38 of 100 found at the fourth or fifth box
+  // and validation at 1.00 from rounds 12 / 7 / 9 on.
+  EXPECT_GE(r.test.success_rate, 0.8);
+  EXPECT_GE(r.test.successes_by_tried[4] + r.test.successes_by_tried[5], 20);
 }
 
 INSTANTIATE_TEST_SUITE_P(RetrySlow, RetryCoinSeeds, ::testing::Values(0, 1, 2));
