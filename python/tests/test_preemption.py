@@ -23,10 +23,13 @@ RUNS = {
                     "--eval-episodes", "10"],
     "critiq_train": ["--preset", "coin-small", "--method", "critiq", "--iterations", "16", "--eval-episodes", "10"],
 }
-# Seconds from start to SIGTERM. ReTRy keeps every chunk (its checkpoint is the moment it
-# stopped); imitation goes back to its last iteration (about 1.1 s each here), so it needs
-# longer to get anywhere.
-DELAY = {"retry_train": (0.2, 1.0), "critiq_train": (0.3, 2.5)}
+# From start to SIGTERM: 0.2 s (the stop handlers are in place by then) plus a random share of
+# the uninterrupted run's wall time, so that the ten stops land before the run could end on a
+# faster machine too (in seconds they ended it after six stops on one 2.3 times faster than the
+# one these shares were tuned on). ReTRy keeps every chunk (its checkpoint is the moment it
+# stopped); imitation goes back to its last iteration (a 17th of the run), so it needs longer
+# to get anywhere.
+DELAY = {"retry_train": (0.2, 0.04), "critiq_train": (0.3, 0.12)}
 STOPS = 10
 
 
@@ -55,7 +58,9 @@ def assert_readable(folder):
 @pytest.mark.parametrize("binary", sorted(RUNS))
 def test_sigterm_at_random_moments_then_resume_gives_the_same_numbers(binary, tmp_path):
     full, cut = str(tmp_path / "full"), str(tmp_path / "cut")
+    t0 = time.time()
     subprocess.run(command(binary, full), check=True, capture_output=True, timeout=600)
+    run_s = time.time() - t0
     rng = random.Random(binary)
     stops, resumed, attempts = 0, 0, 0
     while not os.path.exists(os.path.join(cut, "final.json")):
@@ -66,7 +71,8 @@ def test_sigterm_at_random_moments_then_resume_gives_the_same_numbers(binary, tm
         resumed += "--resume" in cmd
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         if stops < STOPS:
-            time.sleep(rng.uniform(*DELAY[binary]))
+            base, share = DELAY[binary]
+            time.sleep(base + rng.uniform(0.1, 1.0) * share * run_s)
             proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=600)
         if proc.returncode == experiment.STOPPED:
@@ -75,7 +81,7 @@ def test_sigterm_at_random_moments_then_resume_gives_the_same_numbers(binary, tm
             assert_readable(cut)
         else:
             assert proc.returncode == 0, err  # it ended before the signal came
-    assert stops == STOPS, f"{binary}: only {stops} stops before it finished"
+    assert stops == STOPS, f"{binary}: only {stops} stops before it finished (the whole run: {run_s:.1f} s)"
     assert resumed >= 3, f"{binary}: {resumed} of {attempts} starts resumed a checkpoint"
     a, b = numbers(cut), numbers(full)
     assert a[0] == b[0]
