@@ -23,12 +23,12 @@ RUNS = {
                     "--eval-episodes", "10"],
     "critiq_train": ["--preset", "coin-small", "--method", "critiq", "--iterations", "16", "--eval-episodes", "10"],
 }
-# From start to SIGTERM: 0.2 or 0.3 s (the stop handlers are in place by then) plus a random share of
-# the uninterrupted run's wall time, so that the ten stops land before the run could end on a
-# faster machine too (in seconds they ended it after six stops on one 2.3 times faster than the
-# one these shares were tuned on). ReTRy keeps every chunk (its checkpoint is the moment it
-# stopped); imitation goes back to its last iteration (a 17th of the run), so it needs longer
-# to get anywhere.
+# From start to SIGTERM: 0.2 or 0.3 s (the stop handlers are in place by then) plus a random
+# share of the uninterrupted run's wall time, so that the ten stops land before the run could
+# end on a faster machine too (in seconds they ended it after six stops on one 2.3 times faster
+# than the one these shares were tuned on). ReTRy keeps every chunk (its checkpoint is the
+# moment it stopped); imitation goes back to its last iteration (a 17th of the run), so it
+# needs longer to get anywhere.
 DELAY = {"retry_train": (0.2, 0.04), "critiq_train": (0.3, 0.12)}
 STOPS = 10
 
