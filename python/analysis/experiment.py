@@ -343,7 +343,7 @@ def open_log(folder, cmd):
     """The run folder's log.txt, opened for appending, with the machine (what made the numbers:
     the same seed rounds differently on another CPU) and the command line written first."""
     log = open(os.path.join(folder, "log.txt"), "a")
-    if os.path.basename(cmd[0]) in ("critiq_train", "retry_train", "evaluate"):  # not a no-op placeholder
+    if is_training(cmd) or os.path.basename(cmd[0]) == "evaluate":  # not run_all's no-op placeholder
         log.write(MACHINE_PREFIX + machine_line(os.path.dirname(cmd[0])) + "\n")
     log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
     log.flush()
