@@ -21,6 +21,7 @@ double UpdateRate(const std::vector<int>& hidden, int batch, double seconds) {
   critiq::Rng rng(1);
   critiq::SacConfig sc;
   sc.hidden = hidden;
+  sc.gamma = 0.99f;
   critiq::SacAgent agent(3, 1, sc, rng);
   critiq::ReplayBuffer buf(3, 1, 4096);
   for (int i = 0; i < 4096; ++i) {
@@ -105,6 +106,7 @@ int main(int argc, char** argv) {
     critiq::Rng rng(0);
     critiq::SacConfig sc;
     sc.hidden = hidden;
+    sc.gamma = 0.99f;
     const double update_flops =
         2.0 * critiq::SacAgent(3, 1, sc, rng).UpdateMultiplyAddsPerSample() * batch;
     std::string net;

@@ -13,6 +13,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static SacAgent agent = [] {
     SacConfig c;
     c.hidden = {8, 8};
+    c.gamma = 0.99f;
     Rng rng(1);
     return SacAgent(5, 2, c, rng);
   }();

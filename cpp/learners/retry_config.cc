@@ -125,6 +125,7 @@ RetryConfig RetryConfigFromJson(const nlohmann::json& j) {
 
 RetryConfig Resolve(RetryConfig c) {
   if (c.steps == 0) c.steps = FindTask(c.task).rl_steps;
+  if (c.sac.gamma == 0) c.sac.gamma = FindTask(c.task).rl_gamma;
   if (c.rounds == 0) c.rounds = static_cast<int>(std::max<int64_t>(1, c.steps / 20000));
   return c;
 }

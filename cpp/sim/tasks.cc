@@ -13,9 +13,10 @@ namespace critiq {
 namespace {
 
 template <typename E, typename T>
-TaskSpec Entry(const char* name, const char* doc, int64_t rl_steps) {
+TaskSpec Entry(const char* name, const char* doc, int64_t rl_steps, float rl_gamma = 0.99f) {
   TaskSpec t;
   t.rl_steps = rl_steps;
+  t.rl_gamma = rl_gamma;
   t.name = name;
   t.doc = doc;
   t.min_options = E::kMinOptions;
@@ -41,8 +42,10 @@ const std::vector<TaskSpec>& Tasks() {
                                          600000),
       Entry<PushBlockSearch, PushTeacher>("push", "Push Block Search: push the block onto the goal spot",
                                            600000),
+      // Discount 0.995: the rooms lie 100-200 steps apart, and at 0.99 a goal two rooms away is
+      // worth less than the step costs on the way (docs/experiments/2026-12-17-nav-discount.md).
       Entry<NavigationSearch, NavTeacher>("nav", "Navigation Search: drive into the room with the item",
-                                            1000000),
+                                            1000000, 0.995f),
       Entry<CoinSearch, CoinTeacher>("coin", "Coin Search: open the box with the coin (no physics)", 150000),
       Entry<Pendulum, PendulumTeacher>("pendulum", "Pendulum-v1: swing up (no hidden options, no success)",
                                      20000),

@@ -21,6 +21,7 @@ struct TaskSpec {
   int min_options = 0, default_options = 0, max_options = 0;  // all 0: no hidden options
   HorizonRule horizons;                                        // steps, by option count
   int64_t rl_steps = 0;     // the recommended RL budget (retry_train --steps 0)
+  float rl_gamma = 0.99f;   // the recommended discount (retry_train --gamma 0)
   bool searches = true;     // has hidden options the student must search (not Pendulum)
   bool has_success = true;  // episodes can succeed (ReTRy's bank needs successful teachers)
   std::function<std::unique_ptr<Env>(const EnvOptions&)> make_env;

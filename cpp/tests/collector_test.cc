@@ -23,6 +23,7 @@ struct LaneSetup {
     ApplyPreset("coin-small", &c);
     c.n_step = n_step;
     c.state_stride = 5;
+    c = Resolve(c);
     Rng init(1);
     auto probe = MakeEnv(c.task, {});
     const int d = probe->student_obs_dim(), na = probe->action_dim();

@@ -36,18 +36,24 @@ using testutil::FreshDir;
 using testutil::ReadAll;
 using testutil::FinalWithoutTimes;
 
-// steps and rounds 0 mean the task's recommended budget, a round per 20,000 steps; config.json
-// records the resolved values.
+// steps and rounds 0 mean the task's recommended budget, a round per 20,000 steps, and gamma 0
+// the task's discount; config.json records the resolved values.
 TEST(RetryTest, RecommendedBudgetsResolvePerTask) {
   RetryConfig c;
   EXPECT_EQ(c.steps, 0);
+  EXPECT_EQ(c.sac.gamma, 0.f);
   EXPECT_EQ(c.bank_sampling, BankSampling::kByLevel);
   c.task = "drawer";
   EXPECT_EQ(Resolve(c).steps, 600000);
   EXPECT_EQ(Resolve(c).rounds, 30);
+  EXPECT_EQ(Resolve(c).sac.gamma, 0.99f);
   c.task = "nav";
   EXPECT_EQ(Resolve(c).steps, 1000000);
   EXPECT_EQ(Resolve(c).rounds, 50);
+  EXPECT_EQ(Resolve(c).sac.gamma, 0.995f);
+  EXPECT_EQ(ToJson(Resolve(c))["sac"]["gamma"], 0.995f);
+  c.sac.gamma = 0.9f;
+  EXPECT_EQ(Resolve(c).sac.gamma, 0.9f);
   c.steps = 5000;
   EXPECT_EQ(Resolve(c).rounds, 1);
   c.rounds = 4;

@@ -41,6 +41,7 @@ SacConfig SmallConfig() {
   SacConfig c;
   c.hidden = {16, 16};
   c.init_alpha = 0.3f;
+  c.gamma = 0.99f;
   return c;
 }
 
@@ -493,6 +494,7 @@ TEST(SacTest, UpdateMultiplyAddsCountEveryProduct) {
   Rng rng(1);
   SacConfig c;
   c.hidden = {64, 64};
+  c.gamma = 0.99f;
   SacAgent agent(3, 1, c, rng);
   EXPECT_EQ(agent.UpdateMultiplyAddsPerSample(), 2 * 4416 + 6 * 4416 + 2 * (2 * 4416 - 4 * 64) +
                                                      (2 * 4416 - 3 * 64) + 2 * (4416 - 3 * 64));
