@@ -79,6 +79,7 @@ def test_experiment_runs_skips_refuses_and_overwrites(tmp_path):
     assert (out / "coin__bc__0" / "log.txt").read_text().startswith(experiment.MACHINE_PREFIX + here + "\n$ ")
     folders = [f for f in os.listdir(out) if (out / f / "final.json").exists()]
     assert f"- Runs made on: {here} ({len(folders)} runs)\n" in report
+    assert "- Every finished run holds the settings the experiment file asks now.\n" in report
 
     # The same file again: every run and evaluation is skipped.
     before = digest(out)
@@ -112,6 +113,13 @@ def test_experiment_runs_skips_refuses_and_overwrites(tmp_path):
     assert "2 runs to do, 2 done" in done.stderr
     assert json.load(open(out / "coin__bc__0" / "config.json"))["bc_steps"] == 60
     assert (out / "coin__retry__0" / "final.json").read_bytes() == retry_final
+
+    # The report names the runs whose settings the file no longer asks for (the first file again).
+    stale = run(write(tmp_path), out, "--report-only")
+    assert stale.returncode == 0, stale.stderr
+    report = (tmp_path / "report.md").read_text()
+    assert "- Runs whose settings differ from what the experiment file asks now" in report
+    assert "coin__bc__0: bc_steps: 60 here, 50 asked" in report and "coin__retry__0:" not in report
 
 
 def test_bad_experiment_files_are_refused_by_name(tmp_path):
