@@ -153,8 +153,13 @@ def config_difference(have, want, prefix=""):
         if isinstance(a, dict) and isinstance(b, dict):
             out += config_difference(a, b, prefix + k + ".")
         elif a != b:
-            out.append(f"{prefix}{k}: {json.dumps(a)} here, {json.dumps(b)} asked")
+            out.append(f"{prefix}{k}: {shown(a)} here, {shown(b)} asked")
     return out
+
+
+def shown(value):
+    """A config value as a message shows it: floats (float32 settings) to 7 significant digits."""
+    return f"{value:.7g}" if isinstance(value, float) else json.dumps(value)
 
 
 def plan_runs(e, build, root, overwrite):

@@ -142,6 +142,9 @@ def test_config_difference_names_nested_keys():
     want = {"steps": 600000, "sac": {"gamma": 0.99, "hidden": [256, 256]}}
     assert experiment.config_difference(have, want) == [
         "sac.hidden: [64, 64] here, [256, 256] asked", "steps: 10 here, 600000 asked"]
+    # float32 settings as config.json holds them read as the flag was given
+    assert experiment.config_difference({"gamma": 0.9900000095367432}, {"gamma": 0.9950000047683716}) == [
+        "gamma: 0.99 here, 0.995 asked"]
 
 
 @needs_build
