@@ -118,7 +118,9 @@ SacAgent::SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng, 
       q2_opt_(q2_, {config.critic_lr}),
       log_alpha_(std::log(config.init_alpha)) {
   Validate(config);
-  if (!(config.gamma > 0)) throw std::invalid_argument("SacAgent: gamma 0 (the task's discount) must be resolved first");
+  if (!(config.gamma > 0)) {
+    throw std::invalid_argument("SacAgent: gamma 0 (the task's discount) must be resolved first");
+  }
   if (context_dim < 0) throw std::invalid_argument("SacAgent: negative context_dim");
 }
 

@@ -29,7 +29,8 @@ namespace critiq {
   X(float, actor_lr, 3e-4f, "Adam learning rate of the actor", Above(0))                          \
   X(float, critic_lr, 3e-4f, "Adam learning rate of the critics", Above(0))                       \
   X(float, alpha_lr, 3e-4f, "Adam learning rate of log(alpha)", Above(0))                         \
-  X(float, gamma, 0.0f, "discount (0: the task's recommended one, nav 0.995, the others 0.99)", In(0, 1)) \
+  X(float, gamma, 0.0f, "discount (0: the task's recommended one, nav 0.995, the others 0.99)",    \
+    In(0, 1))                                                                                     \
   X(float, tau, 0.005f, "Polyak rate of the target critics, every update", InLeftOpen(0, 1))      \
   X(float, init_alpha, 1.0f, "initial entropy temperature (SB3's auto_1.0)", Above(0))            \
   X(float, target_entropy_per_dim, -1.0f, "target entropy = this x dim(A) (SAC's -dim(A))", Any()) \
