@@ -474,8 +474,8 @@ def write_report(e, build, root):
     pics = sorted(p for p in os.listdir(figures) if p.endswith(".png"))
     try:  # runs made with other settings than the file asks now are in the tables as they are
         stale = plan_runs(e, build, root, False)[2]
-        settings = ("- Runs whose settings differ from what the experiment file asks now (in the tables as "
-                    "they are; `--overwrite` reruns them): " + "; ".join(stale) if stale else
+        settings = (("- Runs whose settings differ from what the experiment file asks now (in the tables as "
+                     "they are; `--overwrite` reruns them): " + "; ".join(stale)) if stale else
                     "- Every finished run holds the settings the experiment file asks now.")
     except (ExperimentError, OSError) as err:
         settings = f"- Settings not checked against the experiment file ({err})."
