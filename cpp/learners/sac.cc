@@ -345,9 +345,11 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateEx
   }
   actor_opt_.Step(actor_);
 
-  // 3. Temperature: minimise -log(alpha) (log pi + target entropy), one Adam step (torch's).
+  // 3. Temperature: minimise -log(alpha) (log pi + target entropy), one Adam step (torch's);
+  // a learning rate of 0 holds it fixed.
   const double excess = mean_log_prob_ + target_entropy_;
   st.alpha_loss = -log_alpha_ * excess;
+  if (config_.alpha_lr == 0.f) return FinishUpdate(st);
   const float g = -static_cast<float>(excess);
   const float b1 = 0.9f, b2 = 0.999f, eps = 1e-8f;
   ++alpha_step_;

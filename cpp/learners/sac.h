@@ -28,7 +28,8 @@ namespace critiq {
     "hidden sizes of each critic (empty: the same as hidden)", In(1, 65536))                       \
   X(float, actor_lr, 3e-4f, "Adam learning rate of the actor", Above(0))                          \
   X(float, critic_lr, 3e-4f, "Adam learning rate of the critics", Above(0))                       \
-  X(float, alpha_lr, 3e-4f, "Adam learning rate of log(alpha)", Above(0))                         \
+  X(float, alpha_lr, 3e-4f, "Adam learning rate of log(alpha) (0: alpha stays at init-alpha)",   \
+    AtLeast(0))                                                                                   \
   X(float, gamma, 0.0f, "discount (0: the task's recommended one, nav 0.995, the others 0.99)",    \
     In(0, 1))                                                                                     \
   X(float, tau, 0.005f, "Polyak rate of the target critics, every update", InLeftOpen(0, 1))      \

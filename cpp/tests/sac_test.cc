@@ -436,6 +436,25 @@ TEST(SacTest, TemperatureFollowsTheEntropyTarget) {
   }
 }
 
+TEST(SacTest, TemperatureLearningRateZeroHoldsAlphaFixed) {
+  // The same far-above target that grows alpha above leaves it at init-alpha when its rate is 0.
+  Rng rng(7);
+  SacConfig c = SmallConfig();
+  c.target_entropy_per_dim = 5.0f;
+  c.alpha_lr = 0.f;
+  c.init_alpha = 0.01f;
+  SacAgent agent(kObs, kAct, c, rng);
+  const float before = agent.alpha();
+  ReplayBuffer buf = RandomBuffer(256, rng);
+  TransitionBatch b;
+  for (int i = 0; i < 50; ++i) {
+    buf.Sample(rng, 64, &b);
+    EXPECT_FALSE(agent.Update(b, rng).skipped);
+  }
+  EXPECT_EQ(agent.alpha(), before);
+  EXPECT_NEAR(before, 0.01f, 1e-6f);
+}
+
 TEST(SacTest, CheckpointRoundTripContinuesBitForBit) {
   Rng rng(8);
   SacAgent a(kObs, kAct, SmallConfig(), rng);

@@ -404,6 +404,25 @@ def run_machines(root):
     return made, unknown
 
 
+def train_hours(root):
+    """(hours, runs): the train wall time summed over the finished training runs (a head start's
+    first stage included), as each run's final.json records it; evaluations are not counted."""
+    total, runs = 0.0, 0
+    for name in sorted(os.listdir(root)) if os.path.isdir(root) else []:
+        folder = os.path.join(root, name)
+        seconds = []
+        for sub in ("", "critiq"):
+            try:
+                with open(os.path.join(folder, sub, "final.json")) as f:
+                    seconds.append(float(json.load(f)["train_wall_time_s"]))
+            except (OSError, ValueError, KeyError, TypeError):
+                pass
+        if os.path.exists(os.path.join(folder, "final.json")) and seconds:
+            total += sum(seconds)
+            runs += 1
+    return total / 3600, runs
+
+
 def row_results(e, root, task, method):
     """(seeds asked, test successes of those finished) for one table row."""
     seeds = ["test"] if method in EVALUATION_ROWS else e["seeds"]
@@ -455,6 +474,14 @@ def compact_table(e, root):
     return "\n".join(lines) + "\n"
 
 
+def train_time_line(e, root):
+    hours, runs = train_hours(root)
+    jobs = max(int(e.get("jobs", 1)), 1)
+    return (f"- Training time: {hours:.1f} hours summed over the {runs} finished training runs (train wall "
+            f"time in each final.json, each run beside others on the machines above; evaluations not "
+            f"counted), so about {hours / jobs:.1f} hours at {jobs} runs at a time if they pack evenly.")
+
+
 def write_report(e, build, root):
     import report
     out_md = os.path.join(ROOT, e.get("report", os.path.join("results", e["name"], "report.md")))
@@ -486,6 +513,7 @@ def write_report(e, build, root):
             f"- Report made on: {machine_line(build)}",
             f"- Runs made on: {machines or 'no finished runs'}",
             settings,
+            train_time_line(e, root),
             f"- Test seed {e['test_seed']} (100 test episodes per run unless the file says otherwise); "
             f"seeds {', '.join(map(str, e['seeds']))}; "
             "rows `teacher` (privileged) and `ceiling` (`evaluate --policy searcher:ORDER`, the teacher told only "

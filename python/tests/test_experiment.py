@@ -147,6 +147,22 @@ def test_config_difference_names_nested_keys():
         "gamma: 0.99 here, 0.995 asked"]
 
 
+def test_training_time_sums_finished_runs_and_their_head_starts(tmp_path):
+    def final(folder, **kw):
+        os.makedirs(folder, exist_ok=True)
+        with open(os.path.join(folder, "final.json"), "w") as f:
+            json.dump(kw, f)
+    final(tmp_path / "nav__retry__0", success_rate=1.0, train_wall_time_s=3600.0)
+    final(tmp_path / "nav__critiq+retry__0", success_rate=1.0, train_wall_time_s=1800.0)
+    final(tmp_path / "nav__critiq+retry__0" / "critiq", success_rate=0.9, train_wall_time_s=1800.0)
+    final(tmp_path / "nav__critiq+retry__1" / "critiq", success_rate=0.9, train_wall_time_s=900.0)  # unfinished
+    final(tmp_path / "nav__teacher__test", success_rate=1.0)  # an evaluation: no train time
+    assert experiment.train_hours(str(tmp_path)) == (2.0, 2)
+    assert "2.0 hours summed over the 2 finished training runs" in experiment.train_time_line(
+        {"jobs": 2}, str(tmp_path))
+    assert "about 1.0 hours at 2 runs at a time" in experiment.train_time_line({"jobs": 2}, str(tmp_path))
+
+
 @needs_build
 def test_a_run_folders_config_reruns_it_exactly(tmp_path):
     for binary, args in (("critiq_train", ["--task", "coin", "--method", "critiq", "--preset", "coin-small"]),
