@@ -407,11 +407,13 @@ def run_machines(root):
 def train_hours(root):
     """(hours, runs): the train wall time summed over the finished training runs (a head start's
     first stage included), as each run's final.json records it; evaluations are not counted."""
+    import report
+    stages = ("",) + tuple(sorted(set(report.HEAD_STARTS.values())))
     total, runs = 0.0, 0
     for name in sorted(os.listdir(root)) if os.path.isdir(root) else []:
         folder = os.path.join(root, name)
         seconds = []
-        for sub in ("", "critiq"):
+        for sub in stages:
             try:
                 with open(os.path.join(folder, sub, "final.json")) as f:
                     seconds.append(float(json.load(f)["train_wall_time_s"]))
