@@ -1,0 +1,122 @@
+#!/usr/bin/env python3
+"""Issue 14's scaling table, measured: ReTRy's env steps/s at each thread count and drawer count,
+and CritiQ's wall time per drawer count, each from real runs of the binaries with their defaults.
+
+    python3 python/analysis/scaling.py [--threads 1,2] [--options 3,4,5] [--round-steps 20000]
+        [--no-retry] [--no-critiq] [--build build] [--out DIR]
+
+ReTRy runs `retry_train --task drawer --method retry` for three rounds of round-steps and times
+the second (the first holds the warm-up's 5,000 update-free steps, the last has no teacher
+phase): student env steps per wall second of the whole round (student phase with its updates,
+validation, teacher phase), with the phases' seconds from metrics.csv. The runs at different thread counts must give the same numbers (results never
+depend on the threads); the table says whether they did. CritiQ runs `critiq_train --task drawer
+--method critiq` to its end (one thread) and reports its train wall time and time per phase.
+Run it with nothing else on the machine: its figures are whole-process wall times.
+"""
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+CLOCKS = ("wall_time_s", "time/")  # metrics columns that are clocks, not results
+
+
+def read_rows(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def run(cmd):
+    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed (exit {p.returncode}):\n{p.stdout[-2000:]}")
+
+
+def results_only(rows):
+    return [{k: v for k, v in r.items() if not k.startswith(CLOCKS)} for r in rows]
+
+
+def retry_round(build, options, threads, round_steps, out, seed):
+    folder = os.path.join(out, f"retry_o{options}_t{threads}")
+    run([os.path.join(build, "retry_train"), "--task", "drawer", "--method", "retry", "--seed", str(seed),
+         "--options", str(options), "--steps", str(3 * round_steps), "--rounds", "3", "--threads", str(threads),
+         "--out", folder, "--quiet", "--overwrite"])
+    rows = read_rows(os.path.join(folder, "metrics.csv"))
+    a, b = rows[0], rows[1]
+    wall = float(b["wall_time_s"]) - float(a["wall_time_s"])
+    env = float(b["env_steps"]) - float(a["env_steps"])
+    # updates run on this thread while the lanes collect: a part of the student phase, not a phase
+    phases = {"student": float(b["time/train_s"]), "of it updates": float(b["time/update_s"]),
+              "validation": float(b["time/eval_s"]), "teacher": float(b["time/teacher_s"])}
+    return {"options": options, "threads": threads, "steps_per_s": env / wall, "round_s": wall,
+            "phases": phases, "rows": results_only(rows)}
+
+
+def critiq_run(build, options, out, seed):
+    folder = os.path.join(out, f"critiq_o{options}")
+    run([os.path.join(build, "critiq_train"), "--task", "drawer", "--method", "critiq", "--seed", str(seed),
+         "--options", str(options), "--threads", "1", "--out", folder, "--quiet", "--overwrite"])
+    with open(os.path.join(folder, "final.json")) as f:
+        final = json.load(f)
+    rows = read_rows(os.path.join(folder, "metrics.csv"))
+    phases = {k[len("time/"):-2]: sum(float(r[k]) for r in rows) for k in rows[0] if k.startswith("time/")}
+    return {"options": options, "wall_s": float(final["train_wall_time_s"]), "phases": phases,
+            "success": float(final["success_rate"]), "queries": final.get("teacher_queries")}
+
+
+def seconds(phases):
+    return ", ".join(f"{k} {v:.0f} s" for k, v in phases.items())
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--threads", default="1,2", help="thread counts for ReTRy at the first drawer count")
+    p.add_argument("--options", default="3,4,5", help="drawer counts")
+    p.add_argument("--round-steps", type=int, default=20000, help="ReTRy steps per round (three rounds)")
+    p.add_argument("--no-retry", action="store_true", help="CritiQ only")
+    p.add_argument("--no-critiq", action="store_true", help="ReTRy only")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--build", default=os.path.join(ROOT, "build"))
+    p.add_argument("--out", help="run folders (default: a temporary directory)")
+    args = p.parse_args(argv)
+    try:
+        threads = [int(t) for t in args.threads.split(",")]
+        options = [int(o) for o in args.options.split(",")]
+    except ValueError:
+        p.error("--threads and --options take comma-separated integers")
+    if min(threads) < 1 or args.round_steps < 6000:
+        p.error("--threads must be >= 1 and --round-steps >= 6000 (a first round past the warm-up)")
+    out = args.out or tempfile.mkdtemp(prefix="scaling_")
+    try:
+        first = {}
+        if not args.no_retry:
+            print(f"ReTRy, drawer, {args.round_steps} steps per round, the second of three timed ({out})")
+            print("| drawers | threads | env steps/s | round (s) | phases of the round | same numbers as the first thread count |")
+            print("|---|---|---|---|---|---|")
+        for o in ([] if args.no_retry else options):
+            for t in (threads if o == options[0] else threads[:1]):
+                r = retry_round(args.build, o, t, args.round_steps, out, args.seed)
+                first.setdefault(o, r)
+                same = "-" if r is first[o] else ("yes" if r["rows"] == first[o]["rows"] else "NO")
+                print(f"| {o} | {t} | {r['steps_per_s']:.0f} | {r['round_s']:.1f} | "
+                      f"{seconds(r['phases'])} | {same} |", flush=True)
+        if not args.no_critiq:
+            print("\nCritiQ, drawer, the defaults to the end, one thread")
+            print("| drawers | wall time (min) | phases | test success | teacher queries |")
+            print("|---|---|---|---|---|")
+            for o in options:
+                c = critiq_run(args.build, o, out, args.seed)
+                print(f"| {o} | {c['wall_s'] / 60:.1f} | {seconds(c['phases'])} | "
+                      f"{c['success']:.2f} | {c['queries']} |", flush=True)
+    except (RuntimeError, OSError) as e:
+        sys.stderr.write(f"scaling: {e}\n")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
