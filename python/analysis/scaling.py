@@ -8,8 +8,9 @@ and CritiQ's wall time per drawer count, each from real runs of the binaries wit
 ReTRy runs `retry_train --task drawer --method retry` for three rounds of round-steps and times
 the second (the first holds the warm-up's 5,000 update-free steps, the last has no teacher
 phase): student env steps per wall second of the whole round (student phase with its updates,
-validation, teacher phase), with the phases' seconds from metrics.csv. The runs at different thread counts must give the same numbers (results never
-depend on the threads); the table says whether they did. CritiQ runs `critiq_train --task drawer
+validation, teacher phase), with the phases' seconds from metrics.csv. The runs at different
+thread counts must give the same numbers (results never depend on the threads); the table says
+whether their metrics.csv, clocks left out as compare_runs.py leaves them, are equal. CritiQ runs `critiq_train --task drawer
 --method critiq` to its end (one thread) and reports its train wall time and time per phase.
 Run it with nothing else on the machine: its figures are whole-process wall times.
 """
@@ -20,9 +21,11 @@ import os
 import subprocess
 import sys
 import tempfile
+from pathlib import Path
+
+import compare_runs
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-CLOCKS = ("wall_time_s", "time/")  # metrics columns that are clocks, not results
 
 
 def read_rows(path):
@@ -34,10 +37,6 @@ def run(cmd):
     p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if p.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed (exit {p.returncode}):\n{p.stdout[-2000:]}")
-
-
-def results_only(rows):
-    return [{k: v for k, v in r.items() if not k.startswith(CLOCKS)} for r in rows]
 
 
 def retry_round(build, options, threads, round_steps, out, seed):
@@ -53,7 +52,7 @@ def retry_round(build, options, threads, round_steps, out, seed):
     phases = {"student": float(b["time/train_s"]), "of it updates": float(b["time/update_s"]),
               "validation": float(b["time/eval_s"]), "teacher": float(b["time/teacher_s"])}
     return {"options": options, "threads": threads, "steps_per_s": env / wall, "round_s": wall,
-            "phases": phases, "rows": results_only(rows)}
+            "phases": phases, "rows": compare_runs.metrics(Path(folder) / "metrics.csv")}
 
 
 def critiq_run(build, options, out, seed):
