@@ -376,6 +376,7 @@ class ImitationRun {
       best_params_ = acting.net.GetParams();
       res_.best_iteration = row.iteration;
     }
+    KeepCandidate(row, acting);
     res_.rows.push_back(row);
     live_.AppendRow(RowValues(ImitationColumns(), row));
     UpdateLive(row.train_success > 0.5);
@@ -395,9 +396,41 @@ class ImitationRun {
         row.loss_imitation, row.disc_teacher_mean, row.disc_student_mean, row.wall_time_s);
   }
 
+  // select_top > 0: the candidates on fresh episodes (their own seed, neither validation's nor
+  // the test's); the most successful over validation and these episodes together becomes the
+  // best iterate, ties to the later iterate. The candidates' figures go to final.json.
+  nlohmann::json SelectAmongCandidates() {
+    nlohmann::json out = nlohmann::json::array();
+    if (top_.empty()) return out;
+    const auto t0 = Clock::now();
+    StudentNet s = res_.student;
+    EvalOptions eo;
+    eo.episodes = c_.select_episodes;
+    eo.seed = Rng::Stream(c_.seed, 0x5E1EC7).Next();
+    double best = -1.0;
+    for (const Candidate& cand : top_) {
+      s.net.SetParams(cand.params);
+      MlpStudentPolicy policy(s);
+      const EvalResult e = Evaluate(*eval_env_, policy, eo);
+      const double successes = cand.val_success * c_.val_episodes + e.success_rate * c_.select_episodes;
+      const double rate = successes / (c_.val_episodes + c_.select_episodes);
+      out.push_back({{"iteration", cand.iteration}, {"val_success", cand.val_success},
+                     {"select_success", e.success_rate}, {"success", rate}});
+      if (rate > best || (rate == best && cand.iteration > res_.best_iteration)) {
+        best = rate;
+        best_params_ = cand.params;
+        res_.best_iteration = cand.iteration;
+      }
+    }
+    Log("selection: iteration %d of %zu candidates (%.2f over %d episodes), %.0f s", res_.best_iteration,
+        top_.size(), best, c_.val_episodes + c_.select_episodes, Since(t0));
+    return out;
+  }
+
   // The best iterate on the test episodes; final.json and policy.bin.
   ImitationResult Finish() {
     res_.config = c_;
+    const nlohmann::json selection = SelectAmongCandidates();
     StudentNet& s = res_.student;
     s.net.SetParams(best_params_);
     res_.teacher_queries = queries_;
@@ -411,6 +444,7 @@ class ImitationRun {
       nlohmann::json j = FinalJson(c_.task, NameOf(c_.method), c_.seed, c_.eval_seed, env_->num_options(), res_.test);
       j["method"] = NameOf(c_.method);
       j["best_iteration"] = res_.best_iteration;
+      if (!selection.empty()) j["selection"] = selection;
       j["teacher_queries"] = res_.teacher_queries;
       j["dataset_size"] = res_.dataset_size;
       j["train_env_steps"] = env_steps_;
@@ -430,6 +464,21 @@ class ImitationRun {
   }
 
  private:
+  // select_top's candidates: the best iterates on validation, best first (ties: later first).
+  struct Candidate {
+    int32_t iteration = 0;
+    double val_success = 0.0;
+    std::vector<float> params;
+  };
+
+  void KeepCandidate(const ImitationRow& row, const StudentNet& acting) {
+    if (c_.select_top == 0) return;
+    auto at = std::find_if(top_.begin(), top_.end(),
+                           [&](const Candidate& k) { return row.val_success >= k.val_success; });
+    top_.insert(at, Candidate{row.iteration, row.val_success, acting.net.GetParams()});
+    if (static_cast<int>(top_.size()) > c_.select_top) top_.pop_back();
+  }
+
   // The student and G, in this order from `rng` (a resumed run loads their weights over them).
   void BuildNets(Rng& rng) {
     StudentNet& s = res_.student;
@@ -498,6 +547,12 @@ class ImitationRun {
     w.PutVec(average_);
     w.Put(best_val_);
     w.Put(static_cast<int32_t>(res_.best_iteration));
+    w.Put(static_cast<int32_t>(top_.size()));
+    for (const Candidate& k : top_) {
+      w.Put(k.iteration);
+      w.Put(k.val_success);
+      w.PutVec(k.params);
+    }
     w.PutVec(res_.rows);
     w.PutMagic(kCkptEnd);
     w.Check("the checkpoint");
@@ -526,6 +581,15 @@ class ImitationRun {
     r.GetVec(&average_, 1ull << 32);
     best_val_ = r.Get<double>();
     res_.best_iteration = r.Get<int32_t>();
+    const int32_t candidates = r.Get<int32_t>();
+    if (candidates < 0 || candidates > c_.select_top) r.Fail("candidates (" + std::to_string(candidates) + ")");
+    top_.assign(candidates, Candidate{});
+    for (Candidate& k : top_) {
+      k.iteration = r.Get<int32_t>();
+      k.val_success = r.Get<double>();
+      r.GetVec(&k.params, 1ull << 32);
+      if (k.params.size() != best_params_.size()) r.Fail("candidate size");
+    }
     r.GetVec(&res_.rows, 1 << 20);
     r.ExpectEnd(kCkptEnd);
     if (best_params_.size() != static_cast<size_t>(res_.student.net.NumParams())) r.Fail("best student size");
@@ -625,6 +689,7 @@ class ImitationRun {
   std::vector<float> average_;  // ema > 0: the weight average, in Mlp::GetParams() order
   StudentNet acting_;           // ema > 0: the student with the average's weights
   double best_val_ = -1.0;
+  std::vector<Candidate> top_;
   ImitationResult res_;
   MetricsCsv<ImitationRow> csv_;
   LiveFile live_;  // DIR/live.bin (live_file.h)

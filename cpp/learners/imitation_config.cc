@@ -40,11 +40,16 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
   }
   if (j.is_object() && j["version"] == 3) {
     j["ema"] = 0.0;  // 3 -> 4: the raw weights act, as in those runs
+    j["version"] = 4;
+  }
+  if (j.is_object() && j["version"] == 4) {
+    j["select_top"] = 0;  // 4 -> 5: the best on validation is saved, as in those runs
+    j["select_episodes"] = 100;
     j["version"] = kImitationConfigVersion;
   }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {
     throw std::invalid_argument("config: version " + j["version"].dump() + " (this build reads " +
-                                std::to_string(kImitationConfigVersion) + " and migrates 1 to 3)");
+                                std::to_string(kImitationConfigVersion) + " and migrates 1 to 4)");
   }
   return FieldsFromJson(ImitationFields(), j, "config");
 }

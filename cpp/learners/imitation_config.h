@@ -1,5 +1,5 @@
 // BC's, DAgger's and CritiQ's settings, declared once (settings.h): the struct, the flags of
-// critiq_train, config.json (version 4; versions 1 to 3 migrate) and validation.
+// critiq_train, config.json (version 5; versions 1 to 4 migrate) and validation.
 #pragma once
 
 #include <cstdint>
@@ -66,6 +66,11 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
   X(int, disc_steps, 500, "discriminator gradient steps per iteration", AtLeast(0))               \
   /* Evaluation. */                                                                                \
   X(int, val_episodes, 30, "validation episodes per iteration (picks the best iterate)", AtLeast(1)) \
+  X(int, select_top, 0,                                                                            \
+    "the best iterates on validation, this many, are evaluated again on select_episodes fresh "    \
+    "episodes and the most successful over both is saved (0: off, the best on validation)",       \
+    In(0, 64))                                                                                     \
+  X(int, select_episodes, 100, "select_top: the fresh episodes per candidate", AtLeast(1))        \
   X(int, eval_episodes, 100, "final test episodes", AtLeast(1))                                   \
   X(uint64_t, eval_seed, 12345, "test episodes' seed: the same for every run and method", Any())
 
@@ -73,14 +78,15 @@ struct ImitationConfig {
   CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-constexpr int kImitationConfigVersion = 4;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema
+constexpr int kImitationConfigVersion = 5;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
+                                            // 5: select_top, select_episodes
 
 const FieldTable<ImitationConfig>& ImitationFields();
 const std::vector<Preset<ImitationConfig>>& ImitationPresets();
 void ApplyPreset(const std::string& name, ImitationConfig* c);
 
 nlohmann::json ToJson(const ImitationConfig& c);
-// Migrates versions 1 to 3, then reads every setting; throws std::invalid_argument naming what is wrong.
+// Migrates versions 1 to 4, then reads every setting; throws std::invalid_argument naming what is wrong.
 ImitationConfig ImitationConfigFromJson(const nlohmann::json& j);
 // The recommended demo_noise for CritiQ (docs/experiments/2026-12-16-asymmetric-critic.md).
 constexpr float kCritiqDemoNoise = 0.2f;

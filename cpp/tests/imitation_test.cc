@@ -172,6 +172,60 @@ TEST(ImitationTest, WeightAverageIsTheSavedStudentAndVersion3ReadsWithoutIt) {
   EXPECT_EQ(Resolve(CoinConfig("bc")).query_starts, 1);
 }
 
+// select_top: the training is the same; the saved iterate is the best of the candidates over
+// validation and the fresh episodes together, and final.json lists them.
+TEST(ImitationTest, SelectionRechecksTheBestIteratesOnFreshEpisodes) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / "critiq_imitation_select_test";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  ImitationConfig c = CoinConfig("critiq");
+  c.iterations = 3;
+  c.val_episodes = 6;
+  c.eval_episodes = 10;
+  const ImitationResult plain = TrainImitation(c, "", Quiet());
+  c.select_top = 4;  // every iterate (0 to 3)
+  c.select_episodes = 20;
+  const ImitationResult picked = TrainImitation(c, dir.string(), Quiet());
+  ASSERT_EQ(picked.rows.size(), plain.rows.size());
+  for (size_t i = 0; i < plain.rows.size(); ++i) {
+    EXPECT_EQ(picked.rows[i].val_success, plain.rows[i].val_success) << i;
+    EXPECT_EQ(picked.rows[i].loss_imitation, plain.rows[i].loss_imitation) << i;
+  }
+  std::ifstream in(dir / "final.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  ASSERT_EQ(j["selection"].size(), 4u);
+  double best = -1.0, prev_val = 2.0;
+  int best_iteration = -1;
+  for (const nlohmann::json& k : j["selection"]) {
+    const double val = k["val_success"], fresh = k["select_success"], rate = k["success"];
+    EXPECT_LE(val, prev_val);  // best on validation first
+    prev_val = val;
+    EXPECT_NEAR(rate, (val * 6 + fresh * 20) / 26.0, 1e-12);
+    const int it = k["iteration"];
+    EXPECT_EQ(plain.rows[it].val_success, val);
+    if (rate > best || (rate == best && it > best_iteration)) {
+      best = rate;
+      best_iteration = it;
+    }
+  }
+  EXPECT_EQ(picked.best_iteration, best_iteration);
+  EXPECT_EQ(j["best_iteration"], best_iteration);
+  // One candidate is the best on validation: the plain run's student.
+  c.select_top = 1;
+  const ImitationResult one = TrainImitation(c, "", Quiet());
+  EXPECT_EQ(one.best_iteration, plain.best_iteration);
+  EXPECT_EQ(one.student.net.GetParams(), plain.student.net.GetParams());
+  EXPECT_EQ(one.test.success_rate, plain.test.success_rate);
+  // Version 4 had no selection.
+  nlohmann::json v4 = ToJson(CoinConfig("critiq"));
+  v4["version"] = 4;
+  v4.erase("select_top");
+  v4.erase("select_episodes");
+  EXPECT_EQ(ToJson(ImitationConfigFromJson(v4)), ToJson(CoinConfig("critiq")));
+  fs::remove_all(dir);
+}
+
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::temp_directory_path() / "critiq_imitation_test";

@@ -164,8 +164,9 @@ ImitationConfig CoinImitation(const std::string& method) {
 }
 
 TEST_F(StopTest, ImitationStoppedInsideAnIterationResumesToTheSameNumbers) {
-  for (const std::string method : {"critiq", "dagger"}) {
-    const ImitationConfig c = CoinImitation(method);
+  for (const std::string method : {"critiq", "dagger", "critiq+select"}) {
+    ImitationConfig c = CoinImitation(method == "critiq+select" ? "critiq" : method);
+    if (method == "critiq+select") c.select_top = 2;  // its candidates are in the checkpoint
     const fs::path full = FreshDir("critiq_stop_imit_full_" + method);
     const ImitationResult f = TrainImitation(c, full.string(), Quiet());
     ASSERT_GE(f.rows.size(), 4u);
