@@ -412,9 +412,10 @@ class ImitationRun {
       s.net.SetParams(cand.params);
       MlpStudentPolicy policy(s);
       const EvalResult e = Evaluate(*eval_env_, policy, eo);
-      const double successes = cand.val_success * c_.val_episodes + e.success_rate * c_.select_episodes;
+      const double val = ValSuccess(cand);
+      const double successes = val * c_.val_episodes + e.success_rate * c_.select_episodes;
       const double rate = successes / (c_.val_episodes + c_.select_episodes);
-      out.push_back({{"iteration", cand.iteration}, {"val_success", cand.val_success},
+      out.push_back({{"iteration", cand.iteration}, {"val_success", val},
                      {"select_success", e.success_rate}, {"success", rate}});
       if (rate > best || (rate == best && cand.iteration > res_.best_iteration)) {
         best = rate;
@@ -467,15 +468,16 @@ class ImitationRun {
   // select_top's candidates: the best iterates on validation, best first (ties: later first).
   struct Candidate {
     int32_t iteration = 0;
-    double val_success = 0.0;
     std::vector<float> params;
   };
+  double ValSuccess(const Candidate& k) const { return res_.rows[k.iteration].val_success; }
 
+  // Before `row` joins res_.rows (every earlier iteration's row is there, at its index).
   void KeepCandidate(const ImitationRow& row, const StudentNet& acting) {
     if (c_.select_top == 0) return;
     auto at = std::find_if(top_.begin(), top_.end(),
-                           [&](const Candidate& k) { return row.val_success >= k.val_success; });
-    top_.insert(at, Candidate{row.iteration, row.val_success, acting.net.GetParams()});
+                           [&](const Candidate& k) { return row.val_success >= ValSuccess(k); });
+    top_.insert(at, Candidate{row.iteration, acting.net.GetParams()});
     if (static_cast<int>(top_.size()) > c_.select_top) top_.pop_back();
   }
 
@@ -550,7 +552,6 @@ class ImitationRun {
     w.Put(static_cast<int32_t>(top_.size()));
     for (const Candidate& k : top_) {
       w.Put(k.iteration);
-      w.Put(k.val_success);
       w.PutVec(k.params);
     }
     w.PutVec(res_.rows);
@@ -586,7 +587,6 @@ class ImitationRun {
     top_.assign(candidates, Candidate{});
     for (Candidate& k : top_) {
       k.iteration = r.Get<int32_t>();
-      k.val_success = r.Get<double>();
       r.GetVec(&k.params, 1ull << 32);
       if (k.params.size() != best_params_.size()) r.Fail("candidate size");
     }
@@ -598,6 +598,9 @@ class ImitationRun {
         res_.rows.back().iteration != static_cast<int>(res_.rows.size()) - 1) {
       r.Fail("iteration rows (" + std::to_string(res_.rows.size()) + " for " + std::to_string(iterations()) +
              " iterations)");
+    }
+    for (const Candidate& k : top_) {
+      if (k.iteration < 0 || k.iteration >= static_cast<int>(res_.rows.size())) r.Fail("candidate iteration");
     }
     data_.current_iteration = res_.rows.back().iteration;
   }

@@ -11,6 +11,7 @@
 
 #include "imitation.h"
 #include "student.h"
+#include "test_util.h"
 
 namespace critiq {
 namespace {
@@ -176,9 +177,7 @@ TEST(ImitationTest, WeightAverageIsTheSavedStudentAndVersion3ReadsWithoutIt) {
 // validation and the fresh episodes together, and final.json lists them.
 TEST(ImitationTest, SelectionRechecksTheBestIteratesOnFreshEpisodes) {
   namespace fs = std::filesystem;
-  const fs::path dir = fs::temp_directory_path() / "critiq_imitation_select_test";
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = testutil::FreshDir("critiq_imitation_select_test");
   ImitationConfig c = CoinConfig("critiq");
   c.iterations = 3;
   c.val_episodes = 6;
@@ -228,9 +227,7 @@ TEST(ImitationTest, SelectionRechecksTheBestIteratesOnFreshEpisodes) {
 
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
   namespace fs = std::filesystem;
-  const fs::path dir = fs::temp_directory_path() / "critiq_imitation_test";
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = testutil::FreshDir("critiq_imitation_test");
   ImitationConfig c = CoinConfig("bc");
   c.val_episodes = 10;
   c.eval_episodes = 20;
