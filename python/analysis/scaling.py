@@ -15,7 +15,6 @@ whether their metrics.csv, clocks left out as compare_runs.py leaves them, are e
 Run it with nothing else on the machine: its figures are whole-process wall times.
 """
 import argparse
-import csv
 import json
 import os
 import subprocess
@@ -24,13 +23,9 @@ import tempfile
 from pathlib import Path
 
 import compare_runs
+from report import read_metrics
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def read_rows(path):
-    with open(path) as f:
-        return list(csv.DictReader(f))
 
 
 def run(cmd):
@@ -44,13 +39,12 @@ def retry_round(build, options, threads, round_steps, out, seed):
     run([os.path.join(build, "retry_train"), "--task", "drawer", "--method", "retry", "--seed", str(seed),
          "--options", str(options), "--steps", str(3 * round_steps), "--rounds", "3", "--threads", str(threads),
          "--out", folder, "--quiet", "--overwrite"])
-    rows = read_rows(os.path.join(folder, "metrics.csv"))
-    a, b = rows[0], rows[1]
-    wall = float(b["wall_time_s"]) - float(a["wall_time_s"])
-    env = float(b["env_steps"]) - float(a["env_steps"])
+    m = read_metrics(os.path.join(folder, "metrics.csv"))
+    wall = m["wall_time_s"][1] - m["wall_time_s"][0]
+    env = m["env_steps"][1] - m["env_steps"][0]
     # updates run on this thread while the lanes collect: a part of the student phase, not a phase
-    phases = {"student": float(b["time/train_s"]), "of it updates": float(b["time/update_s"]),
-              "validation": float(b["time/eval_s"]), "teacher": float(b["time/teacher_s"])}
+    phases = {"student": m["time/train_s"][1], "of it updates": m["time/update_s"][1],
+              "validation": m["time/eval_s"][1], "teacher": m["time/teacher_s"][1]}
     return {"options": options, "threads": threads, "steps_per_s": env / wall, "round_s": wall,
             "phases": phases, "rows": compare_runs.metrics(Path(folder) / "metrics.csv")}
 
@@ -61,8 +55,8 @@ def critiq_run(build, options, out, seed):
          "--options", str(options), "--threads", "1", "--out", folder, "--quiet", "--overwrite"])
     with open(os.path.join(folder, "final.json")) as f:
         final = json.load(f)
-    rows = read_rows(os.path.join(folder, "metrics.csv"))
-    phases = {k[len("time/"):-2]: sum(float(r[k]) for r in rows) for k in rows[0] if k.startswith("time/")}
+    m = read_metrics(os.path.join(folder, "metrics.csv"))
+    phases = {k[len("time/"):-2]: float(v.sum()) for k, v in m.items() if k.startswith("time/")}
     return {"options": options, "wall_s": float(final["train_wall_time_s"]), "phases": phases,
             "success": float(final["success_rate"]), "queries": final.get("teacher_queries")}
 
