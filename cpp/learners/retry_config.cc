@@ -16,6 +16,26 @@ const FieldTable<RetryConfig>& RetryFields() {
   return kFields;
 }
 
+namespace {
+
+// The head start (critiq+retry): ReTRy from a CritiQ student, kept near it by a decaying BC term.
+void HeadStart(RetryConfig& c) {
+  c.sac.hidden = {256, 256, 256};
+  c.sac.critic_hidden = {64, 64};
+  c.sac.actor_lr = 3e-5f;
+  c.sac.init_alpha = 0.01f;
+  c.init_log_std = -2.f;
+  c.critic_warmup = 20000;
+  c.bc_weight = 10.f;
+  c.bc_pre_tanh = true;
+  c.critic_context = true;
+  c.bc_decay_updates = 200000;
+  c.stop_success = 0.95;
+  c.stop_rounds = 3;
+}
+
+}  // namespace
+
 const std::vector<Preset<RetryConfig>>& RetryPresets() {
   static const std::vector<Preset<RetryConfig>> kPresets = {
       {"coin-small", "Coin Search on a budget of seconds (the tests' setting)",
@@ -44,20 +64,19 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
                      "default; give --init-policy and --bc-dataset) with a small log std and learning "
                      "rate, 64 x 64 critics that see the hidden context, warmed up first, a decaying "
                      "BC term before the tanh, a low starting temperature, and an end once validation "
-                     "holds 0.95 for 3 rounds",
+                     "holds 0.95 for 3 rounds (nav's head start)",
+       HeadStart},
+      {"head-start-64", "critiq+retry with a 64 x 64 actor fitted first to CritiQ's data (give "
+                        "--bc-dataset, no --init-policy) for 20,000 Adam steps, then head-start's "
+                        "critics, BC term and temperature at the usual actor learning rate 3e-4, "
+                        "300,000 steps and no early end (drawer's and push's head start)",
        [](RetryConfig& c) {
-         c.sac.hidden = {256, 256, 256};
-         c.sac.critic_hidden = {64, 64};
-         c.sac.actor_lr = 3e-5f;
-         c.sac.init_alpha = 0.01f;
-         c.init_log_std = -2.f;
-         c.critic_warmup = 20000;
-         c.bc_weight = 10.f;
-         c.bc_pre_tanh = true;
-         c.critic_context = true;
-         c.bc_decay_updates = 200000;
-         c.stop_success = 0.95;
-         c.stop_rounds = 3;
+         HeadStart(c);
+         c.sac.hidden = {64, 64};
+         c.sac.actor_lr = 3e-4f;
+         c.init_bc_steps = 20000;
+         c.steps = 300000;
+         c.stop_success = 0.0;
        }},
       {"pendulum-sb3", "plain one-step SAC on Pendulum as SB3 and RLtools run it (the speed yardstick)",
        [](RetryConfig& c) {
@@ -124,8 +143,11 @@ RetryConfig RetryConfigFromJson(const nlohmann::json& j) {
 }
 
 RetryConfig Resolve(RetryConfig c) {
-  if (c.steps == 0) c.steps = FindTask(c.task).rl_steps;
-  if (c.sac.gamma == 0) c.sac.gamma = FindTask(c.task).rl_gamma;
+  const TaskSpec& task = FindTask(c.task);
+  const bool retry = c.method == RetryMethod::kRetry;
+  if (c.steps == 0) c.steps = retry && task.retry_steps > 0 ? task.retry_steps : task.rl_steps;
+  if (c.stop_success < 0) c.stop_success = retry ? task.retry_stop_success : 0.0;
+  if (c.sac.gamma == 0) c.sac.gamma = task.rl_gamma;
   if (c.rounds == 0) c.rounds = static_cast<int>(std::max<int64_t>(1, c.steps / 20000));
   return c;
 }

@@ -30,7 +30,8 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
   X(std::string, models_dir, "", "models directory (empty: the default)", Any().Flag("models"))   \
   /* Budget and schedule. */                                                                       \
   X(int64_t, steps, 0,                                                                             \
-    "student env steps, the RL budget, teacher steps not included (0: the task's recommended budget)", \
+    "student env steps, the RL budget, teacher steps not included (0: the task's recommended "     \
+    "budget: 600,000 on drawer and push, 1,000,000 on nav, 2,000,000 for ReTRy on nav)",        \
     AtLeast(0))                                                                                    \
   X(int, rounds, 0,                                                                                \
     "rounds = evaluation periods (validation, metrics row, teacher phase, checkpoint; 0: one per " \
@@ -90,9 +91,10 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
     "else tanh(mean) with the action", Any().Negation("bc-in-action-space"))                       \
   /* Evaluation. */                                                                                \
   X(int, val_episodes, 30, "validation episodes per round (picks the best round)", AtLeast(1))    \
-  X(double, stop_success, 0.0,                                                                     \
+  X(double, stop_success, -1.0,                                                                    \
     "end the run early once validation success has been >= this for stop-rounds rounds in a row " \
-    "(0: never; the test is of the best round as always)", In(0, 1))                              \
+    "(0: never; -1: the task's recommended, for ReTRy on nav 0.95, else never; the test is of "   \
+    "the best round as always)", In(-1, 1))                                                       \
   X(int, stop_rounds, 3, "rounds in a row at stop-success that end the run", AtLeast(1))         \
   X(int, eval_episodes, 100, "final test episodes", AtLeast(1))                                   \
   X(uint64_t, eval_seed, 12345, "test episodes' seed: the same for every run and method", Any())
@@ -117,8 +119,9 @@ nlohmann::json ToJson(const RetryConfig& c);
 nlohmann::json MigrateRetryConfig(nlohmann::json j);
 // Migrates, then reads every setting; throws std::invalid_argument naming what is wrong.
 RetryConfig RetryConfigFromJson(const nlohmann::json& j);
-// The settings whose 0 means "recommended" made explicit (what config.json records): steps from
-// the task's entry (TaskSpec::rl_steps), rounds one per 20,000 steps (at least 1).
+// The settings whose 0 (stop_success: -1) means "recommended" made explicit (what config.json
+// records): steps, gamma and ReTRy's stop rule from the task's entry (TaskSpec::rl_steps,
+// retry_steps, rl_gamma, retry_stop_success), rounds one per 20,000 steps (at least 1).
 RetryConfig Resolve(RetryConfig c);
 // Throws std::invalid_argument naming the bad field (steps and rounds as Resolve makes them).
 void Validate(const RetryConfig& c);

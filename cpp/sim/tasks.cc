@@ -34,6 +34,12 @@ TaskSpec Entry(const char* name, const char* doc, int64_t rl_steps, float rl_gam
   return t;
 }
 
+TaskSpec WithRetryBudget(TaskSpec t, int64_t steps, double stop_success) {
+  t.retry_steps = steps;
+  t.retry_stop_success = stop_success;
+  return t;
+}
+
 }  // namespace
 
 const std::vector<TaskSpec>& Tasks() {
@@ -43,9 +49,12 @@ const std::vector<TaskSpec>& Tasks() {
       Entry<PushBlockSearch, PushTeacher>("push", "Push Block Search: push the block onto the goal spot",
                                            600000),
       // Discount 0.995: the rooms lie 100-200 steps apart, and at 0.99 a goal two rooms away is
-      // worth less than the step costs on the way (docs/experiments/2026-12-17-nav-discount.md).
-      Entry<NavigationSearch, NavTeacher>("nav", "Navigation Search: drive into the room with the item",
-                                            1000000, 0.995f),
+      // worth less than the step costs on the way. ReTRy gets 2,000,000 steps and ends once
+      // validation has held 0.95 for 3 rounds: two seeds first reach 0.95 at 740k-820k steps, one
+      // only after 1.5M (docs/experiments/2026-12-17-nav-discount.md); SAC keeps 1,000,000.
+      WithRetryBudget(Entry<NavigationSearch, NavTeacher>(
+                          "nav", "Navigation Search: drive into the room with the item", 1000000, 0.995f),
+                      2000000, 0.95),
       Entry<CoinSearch, CoinTeacher>("coin", "Coin Search: open the box with the coin (no physics)", 150000),
       Entry<Pendulum, PendulumTeacher>("pendulum", "Pendulum-v1: swing up (no hidden options, no success)",
                                      20000),

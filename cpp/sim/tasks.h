@@ -22,6 +22,10 @@ struct TaskSpec {
   HorizonRule horizons;                                        // steps, by option count
   int64_t rl_steps = 0;     // the recommended RL budget (retry_train --steps 0)
   float rl_gamma = 0.99f;   // the recommended discount (retry_train --gamma 0)
+  // ReTRy's own budget and stop rule where they differ from SAC's (retry_train --method retry
+  // --steps 0 --stop-success -1): 0 steps means rl_steps, a stop at 0 means none.
+  int64_t retry_steps = 0;
+  double retry_stop_success = 0.0;
   bool searches = true;     // has hidden options the student must search (not Pendulum)
   bool has_success = true;  // episodes can succeed (ReTRy's bank needs successful teachers)
   std::function<std::unique_ptr<Env>(const EnvOptions&)> make_env;

@@ -104,8 +104,36 @@ TEST(SettingsTest, PresetsApplyAndUnknownOnesAreNamed) {
     ApplyPreset("papr", &c);
     FAIL();
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("coin-small, head-start, pendulum-sb3"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("coin-small, head-start, head-start-64, pendulum-sb3"), std::string::npos) << e.what();
   }
+}
+
+// ReTRy on nav has its own recommended budget and stop rule; SAC there, and both elsewhere, the
+// task's RL budget and no early end. What a flag sets stays.
+TEST(SettingsTest, RecommendedBudgetsResolvePerTaskAndMethod) {
+  auto resolved = [](const char* task, RetryMethod method) {
+    RetryConfig c;
+    c.task = task;
+    c.method = method;
+    return Resolve(c);
+  };
+  EXPECT_EQ(resolved("nav", RetryMethod::kRetry).steps, 2000000);
+  EXPECT_EQ(resolved("nav", RetryMethod::kRetry).stop_success, 0.95);
+  EXPECT_EQ(resolved("nav", RetryMethod::kSac).steps, 1000000);
+  EXPECT_EQ(resolved("nav", RetryMethod::kSac).stop_success, 0.0);
+  EXPECT_EQ(resolved("drawer", RetryMethod::kRetry).steps, 600000);
+  EXPECT_EQ(resolved("drawer", RetryMethod::kRetry).stop_success, 0.0);
+  EXPECT_EQ(resolved("drawer", RetryMethod::kRetry).rounds, 30);
+  RetryConfig c;
+  c.task = "nav";
+  c.steps = 40000;
+  c.stop_success = 0.0;
+  EXPECT_EQ(Resolve(c).steps, 40000);
+  EXPECT_EQ(Resolve(c).stop_success, 0.0);
+  EXPECT_EQ(Resolve(c).rounds, 2);
+  ApplyPreset("head-start-64", &c);
+  EXPECT_EQ(Resolve(c).stop_success, 0.0);
+  EXPECT_EQ(Resolve(c).steps, 300000);
 }
 
 TEST(SettingsTest, OptionCountsResolveWithoutBuildingATask) {

@@ -38,12 +38,16 @@ IMITATION = ("bc", "dagger", "critiq")
 RL = ("sac", "retry")
 # A head start: the run's CritiQ student (trained first, in the run folder's critiq/ subfolder,
 # with the critiq method's flags) starts ReTRy's actor and feeds its BC term (retry_train
-# --preset head-start --init-policy ... --bc-dataset ...; the method's flags come after).
+# --preset P --bc-dataset ...; the method's flags come after). The experiment's head_start names
+# each task's preset (default head-start); whether that preset's actor starts from the student
+# itself (--init-policy) or is fitted to its dataset:
 HYBRID = ("critiq+retry",)
+HEAD_STARTS = {"head-start": True, "head-start-64": False}
+DEFAULT_HEAD_START = "head-start"
 HEAD_START_STAGE = "critiq"
 THEN = "&&"  # joins the commands of a run with stages: each runs when the one before has finished
 KEYS = {"name", "description", "tasks", "methods", "seeds", "test_seed", "threads", "jobs", "report",
-        "figures", "flags", "task_flags", "ceiling", "robustness", "paper"}
+        "figures", "flags", "task_flags", "head_start", "ceiling", "robustness", "paper"}
 STOPPED = 75  # the trainers' exit status when a signal stopped them at a checkpoint
 RUN_FILES = ("config.json", "metrics.csv", "final.json", "policy.bin", "checkpoint.bin", "progress.json",
              "log.txt")
@@ -75,6 +79,10 @@ def load(path):
     e.setdefault("jobs", os.cpu_count() or 1)
     e.setdefault("flags", {})
     e.setdefault("task_flags", {})
+    e.setdefault("head_start", {})
+    for task, preset in e["head_start"].items():
+        if preset not in HEAD_STARTS:
+            raise ExperimentError(f"{path}: head_start.{task}: unknown preset '{preset}' (expected {', '.join(HEAD_STARTS)})")
     e.setdefault("ceiling", {})
     e.setdefault("robustness", {})
     e.setdefault("paper", {})
@@ -94,8 +102,9 @@ def train_command(build, e, task, method, seed, folder=""):
     flags = shlex.split(e["flags"].get(method, "")) + shlex.split(e["task_flags"].get(task, {}).get(method, ""))
     if method in HYBRID:
         stage = os.path.join(folder, HEAD_START_STAGE)
-        flags = ["--preset", "head-start", "--init-policy", os.path.join(stage, "policy.bin"),
-                 "--bc-dataset", os.path.join(stage, "dataset")] + flags
+        preset = e["head_start"].get(task, DEFAULT_HEAD_START)
+        start = ["--init-policy", os.path.join(stage, "policy.bin")] if HEAD_STARTS[preset] else []
+        flags = ["--preset", preset] + start + ["--bc-dataset", os.path.join(stage, "dataset")] + flags
         method = "retry"
     return [os.path.join(build, binary), "--task", task, "--method", method, "--seed", str(seed),
             "--eval-seed", str(e["test_seed"])] + flags
@@ -171,8 +180,8 @@ def plan_runs(e, build, root, overwrite):
                 name = run_name(task, method, seed)
                 folder = os.path.join(root, name)
                 stages = run_stages(build, e, task, method, seed, folder)
-                diff = []
-                for stage, cmd in stages:
+                diff, first_differing = [], None
+                for i, (stage, cmd) in enumerate(stages):
                     want = expected_config(cmd)  # a bad flag is refused before anything runs
                     config = os.path.join(stage, "config.json")
                     if not os.path.exists(config):
@@ -185,14 +194,16 @@ def plan_runs(e, build, root, overwrite):
                         d = [str(err)]
                     where = os.path.relpath(stage, folder)
                     diff += [x if where == "." else f"{where}/{x}" for x in d]
+                    if d and first_differing is None:
+                        first_differing = i
                 if diff and not overwrite:
                     refused.append(f"{name}: {'; '.join(diff)}")
                     continue
                 if not diff and os.path.exists(os.path.join(folder, "final.json")):
                     skipped += 1
                     continue
-                if diff:  # --overwrite
-                    for stage, _ in stages:
+                if diff:  # --overwrite: from the first stage that differs on (those before it stay)
+                    for stage, _ in stages[first_differing:]:
                         clear_run(stage)
                 # Resumed from its checkpoint or (re)started, as launch_command decides when it runs.
                 run = []

@@ -280,3 +280,29 @@ def test_critiq_then_retry_runs_in_stages_and_resumes_between_them(tmp_path):
     path.write_text(text(300))
     assert run(path, out, "--report-only").returncode == 0
     assert "| coin | critiq+retry | 1/1 |" in (tmp_path / "r.md").read_text()
+
+    # --overwrite replaces the ReTRy stage only: the CritiQ stage it starts from has not changed.
+    path.write_text(text(400))
+    r = run(path, out, "--runs-only", "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert json.load(open(run_dir / "config.json"))["critic_warmup"] == 400
+    assert (stage / "policy.bin").read_bytes() == critiq_policy
+    assert (stage / "log.txt").read_text().count("$ ") == 1
+
+
+def test_head_start_preset_per_task(tmp_path):
+    """head_start names a task's preset: head-start's actor is the CritiQ student, head-start-64's
+    is fitted to its dataset (no --init-policy); an unknown preset is refused by name."""
+    path = tmp_path / "h.toml"
+    path.write_text('name = "h"\ntasks = ["coin", "drawer"]\nmethods = ["critiq+retry"]\nseeds = [0]\n'
+                    'head_start = { drawer = "head-start-64" }\n')
+    e = experiment.load(str(path))
+    coin = experiment.train_command("build", e, "coin", "critiq+retry", 0, "F")
+    drawer = experiment.train_command("build", e, "drawer", "critiq+retry", 0, "F")
+    assert coin[coin.index("--preset") + 1] == "head-start" and "--init-policy" in coin
+    assert drawer[drawer.index("--preset") + 1] == "head-start-64" and "--init-policy" not in drawer
+    assert drawer[drawer.index("--bc-dataset") + 1] == os.path.join("F", "critiq", "dataset")
+    path.write_text('name = "h"\ntasks = ["coin"]\nmethods = ["critiq+retry"]\nseeds = [0]\n'
+                    'head_start = { coin = "head-start-128" }\n')
+    with pytest.raises(experiment.ExperimentError, match="head_start.coin: unknown preset 'head-start-128'"):
+        experiment.load(str(path))
