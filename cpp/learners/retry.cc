@@ -298,8 +298,8 @@ class RetryRun {
     row->val_success = successes / c_.val_episodes;
     row->val_return = returns / c_.val_episodes;
     row->time_eval_s = Since(t0);
-    if (row->val_success > s_.best_success ||
-        (row->val_success == s_.best_success && row->val_return > s_.best_return)) {
+    const bool tie_wins = c_.best_ties == BestTies::kLatest || row->val_return > s_.best_return;
+    if (row->val_success > s_.best_success || (row->val_success == s_.best_success && tie_wins)) {
       s_.best_success = row->val_success;
       s_.best_return = row->val_return;
       s_.best_round = row->round;

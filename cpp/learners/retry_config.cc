@@ -32,6 +32,7 @@ void HeadStart(RetryConfig& c) {
   c.bc_decay_updates = 200000;
   c.stop_success = 0.95;
   c.stop_rounds = 3;
+  c.best_ties = BestTies::kLatest;
 }
 
 }  // namespace
@@ -64,12 +65,12 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
                      "default; give --init-policy and --bc-dataset) with a small log std and learning "
                      "rate, 64 x 64 critics that see the hidden context, warmed up first, a decaying "
                      "BC term before the tanh, a low starting temperature, and an end once validation "
-                     "holds 0.95 for 3 rounds (nav's head start)",
+                     "holds 0.95 for 3 rounds, the test of the latest best round (nav's head start)",
        HeadStart},
       {"head-start-64", "critiq+retry with a 64 x 64 actor fitted first to CritiQ's data (give "
                         "--bc-dataset, no --init-policy) for 20,000 Adam steps, then head-start's "
                         "critics, BC term and temperature at the usual actor learning rate 3e-4, "
-                        "300,000 steps and no early end (drawer's and push's head start)",
+                        "300,000 steps, no early end and ties by return (drawer's and push's head start)",
        [](RetryConfig& c) {
          HeadStart(c);
          c.sac.hidden = {64, 64};
@@ -77,6 +78,7 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
          c.init_bc_steps = 20000;
          c.steps = 300000;
          c.stop_success = 0.0;
+         c.best_ties = BestTies::kReturn;  // as its paper runs were made
        }},
       {"pendulum-sb3", "plain one-step SAC on Pendulum as SB3 and RLtools run it (the speed yardstick)",
        [](RetryConfig& c) {
@@ -129,11 +131,15 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
   if (j["version"].is_number_integer() && j["version"].get<int>() == 3) {
     j["critic_context"] = false;
     j["bc_pre_tanh"] = false;  // version 3's BC term compared actions (the default)
+    j["version"] = 4;
+  }
+  if (j["version"].is_number_integer() && j["version"].get<int>() == 4) {
+    j["best_ties"] = "return";  // version 4 broke ties by validation return
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
     throw std::invalid_argument("config: version " + j["version"].dump() + " (this build reads " +
-                                std::to_string(kRetryConfigVersion) + " and migrates 1 to 3)");
+                                std::to_string(kRetryConfigVersion) + " and migrates 1 to 4)");
   }
   return j;
 }

@@ -18,6 +18,8 @@ enum class BankReplace { kUniform, kReservoir };
 CRITIQ_ENUM_NAMES(BankReplace, {BankReplace::kUniform, "uniform"}, {BankReplace::kReservoir, "reservoir"});
 enum class BankSampling { kUniform, kByLevel };
 CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampling::kByLevel, "by_level"});
+enum class BestTies { kReturn, kLatest };
+CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "latest"});
 
 // type, name, default, doc, range/choices (the struct's members and the flags, in this order).
 #define CRITIQ_RETRY_FIELDS(X)                                                                     \
@@ -91,6 +93,9 @@ CRITIQ_ENUM_NAMES(BankSampling, {BankSampling::kUniform, "uniform"}, {BankSampli
     "else tanh(mean) with the action", Any().Negation("bc-in-action-space"))                       \
   /* Evaluation. */                                                                                \
   X(int, val_episodes, 30, "validation episodes per round (picks the best round)", AtLeast(1))    \
+  X(BestTies, best_ties, BestTies::kReturn,                                                       \
+    "among the rounds at the best validation success, the test takes the one with the highest "    \
+    "validation return (return) or the latest (latest, head-start's: the most RL)", Any())        \
   X(double, stop_success, -1.0,                                                                    \
     "end the run early once validation success has been >= this for stop-rounds rounds in a row " \
     "(0: never; -1: the task's recommended, for ReTRy on nav 0.95, else never; the test is of "   \
@@ -104,9 +109,10 @@ struct RetryConfig {
   SacConfig sac;  // networks and update settings (config.json: "sac": {...}; flags as they are)
 };
 
-constexpr int kRetryConfigVersion = 4;  // 2: settings declared once, threads out of the config;
+constexpr int kRetryConfigVersion = 5;  // 2: settings declared once, threads out of the config;
                                         // 3: the head start (init_policy, bc_*), critic_hidden,
-                                        // stop_success; 4: critic_context, bc_pre_tanh
+                                        // stop_success; 4: critic_context, bc_pre_tanh;
+                                        // 5: best_ties
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();
@@ -114,7 +120,7 @@ const std::vector<Preset<RetryConfig>>& RetryPresets();
 void ApplyPreset(const std::string& name, RetryConfig* c);
 
 nlohmann::json ToJson(const RetryConfig& c);
-// Versions 1 (no "version" key: written before settings were declared once), 2 and 3 -> the current
+// Versions 1 (no "version" key: written before settings were declared once) to 4 -> the current
 // one (the settings added since, at the values that reproduce those runs).
 nlohmann::json MigrateRetryConfig(nlohmann::json j);
 // Migrates, then reads every setting; throws std::invalid_argument naming what is wrong.

@@ -4,8 +4,10 @@
 // to search every box of Coin Search.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "imitation.h"
@@ -395,18 +397,52 @@ TEST(RetryTest, StopSuccessEndsTheRunWhenValidationHoldsTheTarget) {
   EXPECT_EQ(early.env_steps, static_cast<int64_t>(end) * 1000);
 }
 
+// Among the rounds at the best validation success the test takes the one with the highest
+// validation return, or with --best-ties latest the last of them; training is the same either way.
+// A version-4 config.json (before the choice) reads as by return.
+TEST(RetryTest, BestTiesPickAmongTheRoundsAtTheBestValidation) {
+  RetryConfig c = HeadStartConfig();  // validation succeeds after a few rounds (6 episodes: ties)
+  c.steps = 6000;
+  c.rounds = 6;
+  const RetryResult by_return = TrainRetry(c, "", Quiet());
+  c.best_ties = BestTies::kLatest;
+  const RetryResult latest = TrainRetry(c, "", Quiet());
+  ASSERT_EQ(by_return.rows.size(), latest.rows.size());
+  double best = -1.0;
+  for (size_t i = 0; i < latest.rows.size(); ++i) {
+    EXPECT_EQ(latest.rows[i].val_success, by_return.rows[i].val_success);
+    EXPECT_EQ(latest.rows[i].val_return, by_return.rows[i].val_return);
+    best = std::max(best, latest.rows[i].val_success);
+  }
+  int last_at_best = 0, highest_return = 0;
+  double top_return = -std::numeric_limits<double>::infinity();
+  for (const RetryRow& r : latest.rows) {
+    if (r.val_success != best) continue;
+    last_at_best = r.round;
+    if (r.val_return > top_return) top_return = r.val_return, highest_return = r.round;
+  }
+  EXPECT_EQ(latest.best_round, last_at_best);
+  EXPECT_EQ(by_return.best_round, highest_return);
+  nlohmann::json j = ToJson(c);
+  j["version"] = 4;
+  j.erase("best_ties");
+  EXPECT_EQ(RetryConfigFromJson(j).best_ties, BestTies::kReturn);
+}
+
 // A version-2 config.json (before the head start) reads as a run without one.
 TEST(RetryTest, Version2ConfigReadsWithoutAHeadStart) {
   const RetryConfig c = CoinConfig("retry");
   nlohmann::json j = ToJson(c);
   j["version"] = 2;
   for (const char* k : {"init_policy", "init_log_std", "init_bc_steps", "init_bc_lr", "critic_warmup", "bc_dataset", "bc_weight",
-                        "bc_decay_updates", "stop_success", "stop_rounds", "critic_context", "bc_pre_tanh"}) {
+                        "bc_decay_updates", "stop_success", "stop_rounds", "critic_context", "bc_pre_tanh",
+                        "best_ties"}) {
     ASSERT_TRUE(j.contains(k)) << k;
     j.erase(k);
   }
   j["sac"].erase("critic_hidden");
-  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(c));
+  // Resolved: version 2 ran without a stop rule, what the default (-1, the task's) gives on coin.
+  EXPECT_EQ(ToJson(Resolve(RetryConfigFromJson(j))), ToJson(Resolve(c)));
 }
 
 // A version-3 config.json (before asymmetric critics) reads as a run whose critics see no
@@ -415,7 +451,7 @@ TEST(RetryTest, Version3ConfigReadsWithSymmetricCritics) {
   RetryConfig c = CoinConfig("retry");
   nlohmann::json j = ToJson(c);
   j["version"] = 3;
-  for (const char* k : {"critic_context", "bc_pre_tanh"}) {
+  for (const char* k : {"critic_context", "bc_pre_tanh", "best_ties"}) {
     ASSERT_TRUE(j.contains(k)) << k;
     j.erase(k);
   }
