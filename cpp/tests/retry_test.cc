@@ -40,7 +40,7 @@ using testutil::FinalWithoutTimes;
 
 // steps and rounds 0 mean the task's recommended budget, a round per 20,000 steps, and gamma 0
 // the task's discount; config.json records the resolved values.
-TEST(RetryTest, RecommendedBudgetsResolvePerTask) {
+TEST(RetryTest, RecommendedBudgetsResolvePerTaskAndMethod) {
   RetryConfig c;
   EXPECT_EQ(c.steps, 0);
   EXPECT_EQ(c.sac.gamma, 0.f);
@@ -49,18 +49,32 @@ TEST(RetryTest, RecommendedBudgetsResolvePerTask) {
   EXPECT_EQ(Resolve(c).steps, 600000);
   EXPECT_EQ(Resolve(c).rounds, 30);
   EXPECT_EQ(Resolve(c).sac.gamma, 0.99f);
+  EXPECT_EQ(Resolve(c).stop_success, 0.0);  // no early end
+  // ReTRy on nav has its own budget and stop rule; SAC there the task's RL budget, no early end.
   c.task = "nav";
-  EXPECT_EQ(Resolve(c).steps, 1000000);
-  EXPECT_EQ(Resolve(c).rounds, 50);
+  EXPECT_EQ(Resolve(c).steps, 2000000);
+  EXPECT_EQ(Resolve(c).rounds, 100);
+  EXPECT_EQ(Resolve(c).stop_success, 0.95);
   EXPECT_EQ(Resolve(c).sac.gamma, 0.995f);
   EXPECT_EQ(ToJson(Resolve(c))["sac"]["gamma"], 0.995f);
+  RetryConfig sac = c;
+  sac.method = RetryMethod::kSac;
+  EXPECT_EQ(Resolve(sac).steps, 1000000);
+  EXPECT_EQ(Resolve(sac).rounds, 50);
+  EXPECT_EQ(Resolve(sac).stop_success, 0.0);
+  // What a flag or preset sets stays.
   c.sac.gamma = 0.9f;
   EXPECT_EQ(Resolve(c).sac.gamma, 0.9f);
   c.steps = 5000;
+  c.stop_success = 0.0;
   EXPECT_EQ(Resolve(c).rounds, 1);
+  EXPECT_EQ(Resolve(c).stop_success, 0.0);
   c.rounds = 4;
   EXPECT_EQ(Resolve(c).rounds, 4);
   EXPECT_EQ(ToJson(Resolve(c))["steps"], 5000);
+  ApplyPreset("head-start-64", &c);
+  EXPECT_EQ(Resolve(c).steps, 300000);
+  EXPECT_EQ(Resolve(c).stop_success, 0.0);
 }
 
 TEST(RetryTest, ConfigRoundTripsThroughJsonAndValidates) {

@@ -108,34 +108,6 @@ TEST(SettingsTest, PresetsApplyAndUnknownOnesAreNamed) {
   }
 }
 
-// ReTRy on nav has its own recommended budget and stop rule; SAC there, and both elsewhere, the
-// task's RL budget and no early end. What a flag sets stays.
-TEST(SettingsTest, RecommendedBudgetsResolvePerTaskAndMethod) {
-  auto resolved = [](const char* task, RetryMethod method) {
-    RetryConfig c;
-    c.task = task;
-    c.method = method;
-    return Resolve(c);
-  };
-  EXPECT_EQ(resolved("nav", RetryMethod::kRetry).steps, 2000000);
-  EXPECT_EQ(resolved("nav", RetryMethod::kRetry).stop_success, 0.95);
-  EXPECT_EQ(resolved("nav", RetryMethod::kSac).steps, 1000000);
-  EXPECT_EQ(resolved("nav", RetryMethod::kSac).stop_success, 0.0);
-  EXPECT_EQ(resolved("drawer", RetryMethod::kRetry).steps, 600000);
-  EXPECT_EQ(resolved("drawer", RetryMethod::kRetry).stop_success, 0.0);
-  EXPECT_EQ(resolved("drawer", RetryMethod::kRetry).rounds, 30);
-  RetryConfig c;
-  c.task = "nav";
-  c.steps = 40000;
-  c.stop_success = 0.0;
-  EXPECT_EQ(Resolve(c).steps, 40000);
-  EXPECT_EQ(Resolve(c).stop_success, 0.0);
-  EXPECT_EQ(Resolve(c).rounds, 2);
-  ApplyPreset("head-start-64", &c);
-  EXPECT_EQ(Resolve(c).stop_success, 0.0);
-  EXPECT_EQ(Resolve(c).steps, 300000);
-}
-
 TEST(SettingsTest, OptionCountsResolveWithoutBuildingATask) {
   EXPECT_EQ(FindTask("nav").ResolveOptions(0), 4);
   EXPECT_EQ(FindTask("drawer").ResolveOptions(5), 5);
