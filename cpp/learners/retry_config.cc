@@ -32,7 +32,6 @@ void HeadStart(RetryConfig& c) {
   c.bc_decay_updates = 200000;
   c.stop_success = 0.95;
   c.stop_rounds = 3;
-  c.best_ties = BestTies::kLatest;
 }
 
 }  // namespace
@@ -65,12 +64,12 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
                      "default; give --init-policy and --bc-dataset) with a small log std and learning "
                      "rate, 64 x 64 critics that see the hidden context, warmed up first, a decaying "
                      "BC term before the tanh, a low starting temperature, and an end once validation "
-                     "holds 0.95 for 3 rounds, the test of the latest best round (nav's head start)",
+                     "holds 0.95 for 3 rounds (nav's head start)",
        HeadStart},
       {"head-start-64", "critiq+retry with a 64 x 64 actor fitted first to CritiQ's data (give "
                         "--bc-dataset, no --init-policy) for 20,000 Adam steps, then head-start's "
                         "critics, BC term and temperature at the usual actor learning rate 3e-4, "
-                        "300,000 steps, no early end and ties by return (drawer's and push's head start)",
+                        "300,000 steps and no early end (drawer's and push's head start)",
        [](RetryConfig& c) {
          HeadStart(c);
          c.sac.hidden = {64, 64};
@@ -78,7 +77,6 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
          c.init_bc_steps = 20000;
          c.steps = 300000;
          c.stop_success = 0.0;
-         c.best_ties = BestTies::kReturn;  // as its paper runs were made
        }},
       {"pendulum-sb3", "plain one-step SAC on Pendulum as SB3 and RLtools run it (the speed yardstick)",
        [](RetryConfig& c) {

@@ -95,7 +95,7 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
   X(int, val_episodes, 30, "validation episodes per round (picks the best round)", AtLeast(1))    \
   X(BestTies, best_ties, BestTies::kReturn,                                                       \
     "among the rounds at the best validation success, the test takes the one with the highest "    \
-    "validation return (return) or the latest (latest, head-start's: the most RL)", Any())        \
+    "validation return (return) or the latest (latest: the most RL)", Any())                       \
   X(double, stop_success, -1.0,                                                                    \
     "end the run early once validation success has been >= this for stop-rounds rounds in a row " \
     "(0: never; -1: the task's recommended, for ReTRy on nav 0.95, else never; the test is of "   \
