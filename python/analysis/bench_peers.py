@@ -1,0 +1,102 @@
+#!/usr/bin/env python3
+"""Our SAC against RLtools' on the same work, side by side in one run: Pendulum, 64 x 64 actor and
+critics, batch 256, one update per env step, one thread each, the same steps and warm-up.
+
+    python3 python/analysis/bench_peers.py [--steps 20000] [--warmup 1000] [--hidden 64]
+        [--repeats 3] [--build build] [--peer python/analysis/peers/rltools_sac.py]
+
+Each repeat runs `build/bench_sac` and the peer script (peers/rltools_sac.py, RLtools' own
+Python package, C++ with OpenBLAS, gymnasium's Pendulum-v1) one after the other, alternating
+which goes first, with OMP/OpenBLAS held to one thread. It prints one row per repeat with both
+env steps/s (whole training loop, warm-up included, as each reports it) and their ratio, then
+the medians, then one line of JSON. The peer needs `python3 -m pip install rltools gymnasium`
+and Debian's libopenblas-dev; RLtools compiles its C++ on first use of a step count (about 15 s, before its clock starts).
+Run it with nothing else on the machine.
+"""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+PEER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers", "rltools_sac.py")
+ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def last_json(cmd, env=None):
+    """Runs cmd; returns the JSON object on its last line of stdout."""
+    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed (exit {p.returncode}):\n{p.stdout[-2000:]}")
+    lines = [l for l in p.stdout.splitlines() if l.startswith("{")]
+    if not lines:
+        raise RuntimeError(f"{' '.join(cmd)} printed no JSON line:\n{p.stdout[-2000:]}")
+    return json.loads(lines[-1])
+
+
+def ours(build, steps, warmup, hidden):
+    r = last_json([os.path.join(build, "bench_sac"), "--steps", str(steps), "--warmup", str(warmup),
+                   "--hidden", str(hidden), str(hidden), "--seconds", "0.001"])
+    return {"env_steps_per_s": r["env_steps_per_s"], "return": r["final_return"]}
+
+
+def peer(script, steps, hidden):
+    env = dict(os.environ, **ONE_THREAD)
+    r = last_json([sys.executable, script, str(steps), str(hidden)], env=env)
+    return {"env_steps_per_s": r["env_steps_per_s"], "return": r["eval_return"]}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--steps", type=int, default=20000, help="env steps per training run")
+    p.add_argument("--warmup", type=int, default=1000, help="random-action steps before updates (RLtools' N_WARMUP_STEPS)")
+    p.add_argument("--hidden", type=int, default=64, help="width of the two hidden layers of actor and critics")
+    p.add_argument("--repeats", type=int, default=3, help="runs of each, interleaved")
+    p.add_argument("--build", default=os.path.join(ROOT, "build"), help="folder with bench_sac")
+    p.add_argument("--peer", default=PEER, help="the peer script (prints one JSON line)")
+    args = p.parse_args(argv)
+    if args.steps < 2 or args.repeats < 1 or args.hidden < 1 or not 0 <= args.warmup < args.steps:
+        p.error("--steps >= 2, --repeats >= 1, --hidden >= 1 and 0 <= --warmup < --steps")
+    if not os.path.isfile(os.path.join(args.build, "bench_sac")):
+        p.error(f"no bench_sac in {args.build} (scripts/build.sh builds it)")
+    if not os.path.isfile(args.peer):
+        p.error(f"no peer script at {args.peer}")
+    if args.peer == PEER:
+        probe = subprocess.run([sys.executable, "-c", "import rltools, gymnasium"], capture_output=True)
+        if probe.returncode != 0:
+            p.error("RLtools is not installed: python3 -m pip install rltools gymnasium "
+                    "(and apt-get install libopenblas-dev)")
+    try:
+        print(f"SAC on Pendulum, {args.hidden} x {args.hidden}, batch 256, one update per step, "
+              f"{args.steps} steps ({args.warmup} warm-up), one thread each", flush=True)
+        print("| repeat | ours env steps/s | peer env steps/s | ours / peer | ours return | peer return |")
+        print("|---|---|---|---|---|---|")
+        rows = []
+        for k in range(args.repeats):
+            first_ours = k % 2 == 0
+            a = ours(args.build, args.steps, args.warmup, args.hidden) if first_ours else None
+            b = peer(args.peer, args.steps, args.hidden)
+            if a is None:
+                a = ours(args.build, args.steps, args.warmup, args.hidden)
+            ratio = a["env_steps_per_s"] / b["env_steps_per_s"]
+            rows.append((a, b, ratio))
+            print(f"| {k} | {a['env_steps_per_s']:.0f} | {b['env_steps_per_s']:.0f} | {ratio:.2f} | "
+                  f"{a['return']:.1f} | {b['return']:.1f} |", flush=True)
+    except (RuntimeError, OSError) as e:
+        sys.stderr.write(f"bench_peers: {e}\n")
+        return 1
+    med_a = statistics.median(r[0]["env_steps_per_s"] for r in rows)
+    med_b = statistics.median(r[1]["env_steps_per_s"] for r in rows)
+    med_ratio = statistics.median(r[2] for r in rows)
+    print(f"| median | {med_a:.0f} | {med_b:.0f} | {med_ratio:.2f} | | |")
+    print(json.dumps({"bench": "sac_vs_peer", "steps": args.steps, "warmup": args.warmup,
+                      "hidden": args.hidden, "ours_env_steps_per_s": med_a,
+                      "peer_env_steps_per_s": med_b, "ratio": med_ratio,
+                      "repeats": [{"ours": a, "peer": b, "ratio": r} for a, b, r in rows]}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

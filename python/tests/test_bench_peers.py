@@ -1,0 +1,41 @@
+"""bench_peers.py: our bench_sac and a peer script side by side, the ratio of the two rates."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from conftest import BUILD, ROOT
+
+SCRIPT = os.path.join(ROOT, "python", "analysis", "bench_peers.py")
+needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "bench_sac")),
+                                 reason="build/bench_sac not built")
+
+
+@needs_build
+def test_prints_both_rates_and_their_ratio(tmp_path):
+    fake = tmp_path / "peer.py"
+    # A stand-in peer with a known rate that checks it got the steps and width it was asked for.
+    fake.write_text("import json, os, sys\n"
+                    "assert sys.argv[1:] == ['300', '16'], sys.argv\n"
+                    "assert os.environ['OPENBLAS_NUM_THREADS'] == '1'\n"
+                    "print(json.dumps({'env_steps_per_s': 100.0, 'eval_return': -1.5}))\n")
+    r = subprocess.run([sys.executable, SCRIPT, "--steps", "300", "--warmup", "100", "--hidden", "16",
+                        "--repeats", "2", "--peer", str(fake)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.splitlines()[-1])
+    assert len(out["repeats"]) == 2
+    for rep in out["repeats"]:
+        assert rep["peer"]["env_steps_per_s"] == 100.0
+        assert rep["ours"]["env_steps_per_s"] > 0
+        assert rep["ratio"] == pytest.approx(rep["ours"]["env_steps_per_s"] / 100.0)
+    assert "| median |" in r.stdout
+
+
+def test_bad_input_is_one_line_and_nonzero(tmp_path):
+    r = subprocess.run([sys.executable, SCRIPT, "--peer", str(tmp_path / "missing.py"), "--build", BUILD],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0
+    assert "no peer script" in r.stderr or "no bench_sac" in r.stderr
+    r = subprocess.run([sys.executable, SCRIPT, "--warmup", "30000"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--warmup" in r.stderr
