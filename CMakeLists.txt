@@ -44,6 +44,12 @@ option(CRITIQ_FUZZ "build the libFuzzer targets" OFF)
 if(CRITIQ_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
+# Eigen's GEMM takes its packing scratch from the stack up to this size, else from malloc (the
+# default limit is 128 KB). At 256-wide layers and batch 256 each block is 256 KB: from malloc,
+# glibc handed them back to the kernel every step and page faults took about a tenth of a training
+# step (perf, bench_mlp --net 32,256,256,8). Same arithmetic, so the same numbers; threads have
+# 8 MB stacks (std::thread's default), and a GEMM holds at most two such blocks.
+add_compile_definitions(EIGEN_STACK_ALLOCATION_LIMIT=524288)
 # Where the binaries find models/ unless --models or CRITIQ_MODELS_DIR says otherwise.
 add_compile_definitions(CRITIQ_MODELS_DIR="${CMAKE_SOURCE_DIR}/models")
 

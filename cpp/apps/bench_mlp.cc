@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
+#include <sstream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -57,6 +59,28 @@ BenchResult BenchNet(const std::vector<int>& sizes, int batch, double seconds, u
   return {net.Describe(), net.NumParams(), train, infer};
 }
 
+// "32,64,64,8" -> {32, 64, 64, 8}; throws std::invalid_argument on anything else.
+std::vector<int> ParseSizes(const std::string& spec) {
+  std::vector<int> sizes;
+  std::stringstream in(spec);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    size_t used = 0;
+    int v = 0;
+    try {
+      v = std::stoi(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size() || v < 1 || v > (1 << 16)) {
+      throw std::invalid_argument("--net: '" + spec + "' is not a comma-separated list of sizes in [1, 65536]");
+    }
+    sizes.push_back(v);
+  }
+  if (sizes.size() < 2) throw std::invalid_argument("--net: '" + spec + "' needs an input and an output size");
+  return sizes;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -65,13 +89,19 @@ int main(int argc, char** argv) {
   int batch = 256;
   double seconds = 2.0;
   uint64_t seed = 0;
+  std::vector<std::string> net_specs;
   app.add_option("--batch", batch, "training batch size")->check(CLI::Range(1, 1 << 20))->capture_default_str();
   app.add_option("--seconds", seconds, "time per measurement (median of 5 rounds)")
       ->check(CLI::Range(0.001, 3600.0))->capture_default_str();
   app.add_option("--seed", seed, "initialisation and data seed")->capture_default_str();
+  app.add_option("--net", net_specs,
+                 "layer sizes of a net to measure, e.g. 32,64,64,8 (repeatable; default: 32,64,64,8 "
+                 "and 32,256,256,8)");
 
   return critiq::RunMain(app, argc, argv, [&]() {
-    const std::vector<std::vector<int>> nets = {{32, 64, 64, 8}, {32, 256, 256, 8}};
+    std::vector<std::vector<int>> nets = {{32, 64, 64, 8}, {32, 256, 256, 8}};
+    if (!net_specs.empty()) nets.clear();
+    for (const std::string& spec : net_specs) nets.push_back(ParseSizes(spec));
     nlohmann::json results = nlohmann::json::array();
     std::printf("%-22s %8s %6s %14s %9s %14s %8s\n", "net", "params", "batch", "train steps/s",
                 "us/step", "infer calls/s", "us/call");
