@@ -10,8 +10,8 @@ Python package, C++ with OpenBLAS, gymnasium's Pendulum-v1) one after the other,
 which goes first, with OMP/OpenBLAS held to one thread. It prints one row per repeat with both
 env steps/s (whole training loop, warm-up included, as each reports it) and their ratio, then
 the medians, then one line of JSON. The peer needs `python3 -m pip install rltools gymnasium`
-and Debian's libopenblas-dev; RLtools compiles its C++ on first use of a step count (about 15 s, before its clock starts).
-Run it with nothing else on the machine.
+and Debian's libopenblas-dev; RLtools compiles its C++ on first use of a step count (about 15 s,
+before its clock starts). Run it with nothing else on the machine.
 """
 import argparse
 import json
