@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -14,6 +13,7 @@
 #include "mlp.h"
 #include "optim.h"
 #include "rng.h"
+#include "settings.h"
 
 namespace {
 
@@ -59,24 +59,12 @@ BenchResult BenchNet(const std::vector<int>& sizes, int batch, double seconds, u
   return {net.Describe(), net.NumParams(), train, infer};
 }
 
-// "32,64,64,8" -> {32, 64, 64, 8}; throws std::invalid_argument on anything else.
+// "32,64,64,8" -> {32, 64, 64, 8}, read as the trainers read --hidden; throws
+// std::invalid_argument on anything else.
 std::vector<int> ParseSizes(const std::string& spec) {
-  std::vector<int> sizes;
-  std::stringstream in(spec);
-  std::string item;
-  while (std::getline(in, item, ',')) {
-    size_t used = 0;
-    int v = 0;
-    try {
-      v = std::stoi(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != item.size() || v < 1 || v > (1 << 16)) {
-      throw std::invalid_argument("--net: '" + spec + "' is not a comma-separated list of sizes in [1, 65536]");
-    }
-    sizes.push_back(v);
-  }
+  using Sizes = critiq::settings_detail::Codec<std::vector<int>>;
+  const std::vector<int> sizes = Sizes::Parse(spec, "--net");
+  Sizes::Check(sizes, critiq::In(1, 1 << 16), "--net");
   if (sizes.size() < 2) throw std::invalid_argument("--net: '" + spec + "' needs an input and an output size");
   return sizes;
 }

@@ -165,19 +165,6 @@ void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eige
   }
 }
 
-void DenseReluForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eigen::MatrixXf& x,
-                      Eigen::MatrixXf* z, Eigen::MatrixXf* y) {
-  z->noalias() = w * x;
-  y->resize(z->rows(), z->cols());
-  // One pass per column while it is in cache: the same additions and maxima as DenseForward
-  // then ActivationForward, so the same numbers.
-  for (Eigen::Index j = 0; j < z->cols(); ++j) {
-    auto zj = z->col(j);
-    zj += b;
-    y->col(j) = zj.cwiseMax(0.f);
-  }
-}
-
 void DenseBackward(const Eigen::MatrixXf& w, const Eigen::MatrixXf& x, const Eigen::MatrixXf& dy,
                    Eigen::MatrixXf* dw, Eigen::VectorXf* db, Eigen::MatrixXf* dx) {
   dw->noalias() += dy * x.transpose();
@@ -273,12 +260,8 @@ const Eigen::MatrixXf& Mlp::Forward(const Eigen::MatrixXf& x) {
   input_ = x;
   for (int i = 0; i < num_layers(); ++i) {
     DenseLayer& l = layers_[i];
-    if (l.act == Activation::kRelu) {
-      DenseReluForward(l.w, l.b, layer_input(i), &l.z, &l.y);
-    } else {
-      DenseForward(l.w, l.b, layer_input(i), &l.z);
-      ActivationForward(l.act, l.z, &l.y);
-    }
+    DenseForward(l.w, l.b, layer_input(i), &l.z);
+    ActivationForward(l.act, l.z, &l.y);
   }
   return output();
 }

@@ -30,9 +30,6 @@ Activation ParseActivation(const std::string& name);
 // Dense: y = w x + b.  w (out, in), b (out), x (in, batch), y (out, batch).
 void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eigen::MatrixXf& x,
                   Eigen::MatrixXf* y);
-// DenseForward then ActivationForward(kRelu) in one pass: z = w x + b, y = max(z, 0).
-void DenseReluForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eigen::MatrixXf& x,
-                      Eigen::MatrixXf* z, Eigen::MatrixXf* y);
 // Accumulates dw += dy x^T (out, in) and db += dy 1 (out); writes dx = w^T dy (in, batch) unless
 // dx is null.
 void DenseBackward(const Eigen::MatrixXf& w, const Eigen::MatrixXf& x, const Eigen::MatrixXf& dy,

@@ -14,7 +14,6 @@
 #include <sstream>
 #include <string>
 #include <thread>
-#include <tuple>
 #include <vector>
 
 #include "optim.h"
@@ -102,24 +101,6 @@ TEST(DenseTest, GradientsMatchFiniteDifferences) {
   EXPECT_LT(RelError(AsVector(dw.data(), dw.size()), NumericGrad(f, w.data(), w.size())), kMaxRelError);
   EXPECT_LT(RelError(AsVector(db.data(), db.size()), NumericGrad(f, b.data(), b.size())), kMaxRelError);
   EXPECT_LT(RelError(AsVector(dx.data(), dx.size()), NumericGrad(f, x.data(), x.size())), kMaxRelError);
-}
-
-// The fused forward is the two passes it replaces, bit for bit, at odd shapes too.
-TEST(DenseTest, ReluForwardEqualsDenseThenActivation) {
-  Rng rng(3);
-  for (const auto& [out, in, batch] : {std::tuple{4, 3, 5}, {13, 7, 1}, {64, 32, 256}, {1, 9, 3}}) {
-    const MatrixXf w = RandomMatrix(out, in, rng), x = RandomMatrix(in, batch, rng);
-    const VectorXf b = RandomMatrix(out, 1, rng);
-    MatrixXf z0, y0, z1, y1;
-    DenseForward(w, b, x, &z0);
-    ActivationForward(Activation::kRelu, z0, &y0);
-    DenseReluForward(w, b, x, &z1, &y1);
-    ASSERT_EQ(z1.rows(), out);
-    ASSERT_EQ(y1.cols(), batch);
-    EXPECT_EQ(std::memcmp(z0.data(), z1.data(), z0.size() * sizeof(float)), 0);
-    EXPECT_EQ(std::memcmp(y0.data(), y1.data(), y0.size() * sizeof(float)), 0);
-    EXPECT_GT((y1.array() == 0.f).count(), 0);  // some units are cut
-  }
 }
 
 // Activation gradients at points away from relu's kink, so that central differences are valid.

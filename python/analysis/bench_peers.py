@@ -75,10 +75,11 @@ def main(argv=None):
         print("|---|---|---|---|---|---|")
         rows = []
         for k in range(args.repeats):
-            first_ours = k % 2 == 0
-            a = ours(args.build, args.steps, args.warmup, args.hidden) if first_ours else None
-            b = peer(args.peer, args.steps, args.hidden)
-            if a is None:
+            if k % 2 == 0:  # alternate which of the two runs first
+                a = ours(args.build, args.steps, args.warmup, args.hidden)
+                b = peer(args.peer, args.steps, args.hidden)
+            else:
+                b = peer(args.peer, args.steps, args.hidden)
                 a = ours(args.build, args.steps, args.warmup, args.hidden)
             ratio = a["env_steps_per_s"] / b["env_steps_per_s"]
             rows.append((a, b, ratio))
