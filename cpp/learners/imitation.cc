@@ -212,7 +212,7 @@ class ImitationRun {
     res_.student.norm = Normalizer::Fit(data_.Obs(), env_->num_options());
     BuildNets(rng_);
     t0 = Clock::now();
-    row.loss_imitation = TrainStudent(c_.bc_steps, false);
+    row.loss_imitation = TrainStudent(c_.bc_steps, false, false);
     row.time_train_s = Since(t0);
     FinishRow(row);
   }
@@ -348,8 +348,9 @@ class ImitationRun {
       res_.student.net.Init(rng_);
       adam_ = std::make_unique<Adam>(res_.student.net, adam_cfg_);
     }
-    row->loss_imitation =
-        TrainStudent(c_.retrain ? c_.bc_steps : c_.train_steps, c_.method == ImitationMethod::kCritiq);
+    // Welsch's loss from the student already fitted (from random weights every label is far).
+    row->loss_imitation = TrainStudent(c_.retrain ? c_.bc_steps : c_.train_steps,
+                                       c_.method == ImitationMethod::kCritiq, !c_.retrain);
     row->time_train_s += Since(t0);
   }
 
@@ -637,7 +638,7 @@ class ImitationRun {
 
   // MSE on the aggregated data; CritiQ adds -lambda * E_student[G(s, pi(s))]. Returns the loss
   // floor: the MSE over (up to 4096 of) the data after training.
-  double TrainStudent(int steps, bool adversarial) {
+  double TrainStudent(int steps, bool adversarial, bool welsch) {
     StudentNet& s = res_.student;
     const Eigen::MatrixXf norm_obs = s.norm.Apply(data_.Obs());
     const ConstMap nobs(norm_obs.data(), obs_dim_, data_.size());
@@ -649,7 +650,7 @@ class ImitationRun {
       Gather(nobs, idx_, &xb_);
       Gather(acts, idx_, &yb_);
       s.net.ZeroGrad();
-      MseLoss(s.net.Forward(xb_), yb_, &dpred_);
+      StudentLoss(welsch, s.net.Forward(xb_), yb_, &dpred_);
       s.net.BackwardParams(dpred_);
       if (adversarial && c_.lambda > 0.0f && student_states_.cols() > 0) {
         const ConstMap ss(student_states_.data(), obs_dim_, student_states_.cols());
@@ -665,7 +666,15 @@ class ImitationRun {
     SampleIndices(rng_, data_.size(), n, &idx_);
     Gather(nobs, idx_, &xb_);
     Gather(acts, idx_, &yb_);
+    // The mean squared error whatever the training loss: the aliasing error the figures compare.
     return static_cast<double>(MseLoss(s.net.Forward(xb_), yb_, &dpred_));
+  }
+
+  // The imitation loss: mean squared error, or Welsch's where asked and welsch_scale > 0.
+  float StudentLoss(bool welsch, const Eigen::MatrixXf& pred, const Eigen::MatrixXf& target,
+                    Eigen::MatrixXf* dpred) const {
+    return welsch && c_.welsch_scale > 0.f ? WelschLoss(pred, target, c_.welsch_scale, dpred)
+                                           : MseLoss(pred, target, dpred);
   }
 
   const ImitationConfig c_;

@@ -45,11 +45,15 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
   if (j.is_object() && j["version"] == 4) {
     j["select_top"] = 0;  // 4 -> 5: the best on validation is saved, as in those runs
     j["select_episodes"] = 100;
+    j["version"] = 5;
+  }
+  if (j.is_object() && j["version"] == 5) {
+    j["welsch_scale"] = 0.0;  // 5 -> 6: mean squared error, as in those runs
     j["version"] = kImitationConfigVersion;
   }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {
     throw std::invalid_argument("config: version " + j["version"].dump() + " (this build reads " +
-                                std::to_string(kImitationConfigVersion) + " and migrates 1 to 4)");
+                                std::to_string(kImitationConfigVersion) + " and migrates 1 to 5)");
   }
   return FieldsFromJson(ImitationFields(), j, "config");
 }
@@ -58,6 +62,7 @@ ImitationConfig Resolve(ImitationConfig c) {
   const bool critiq = c.method == ImitationMethod::kCritiq;
   if (c.demo_noise < 0.f) c.demo_noise = critiq ? kCritiqDemoNoise : 0.f;
   if (c.ema < 0.f) c.ema = critiq ? kCritiqEma : 0.f;
+  if (c.welsch_scale < 0.f) c.welsch_scale = critiq ? kCritiqWelschScale : 0.f;
   if (c.query_starts < 0) c.query_starts = critiq ? kCritiqQueryStarts : 1;
   return c;
 }

@@ -52,6 +52,11 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
     "student hidden sizes (the authors' BC network: 3 x 256, tanh out)", In(1, 65536))            \
   X(Activation, activation, Activation::kRelu, "student hidden activation", Any())               \
   X(float, lr, 1e-3f, "student Adam learning rate", Above(0))                                     \
+  X(float, welsch_scale, -1.f,                                                                     \
+    "scale s of the student's Welsch loss s^2 (1 - exp(-|a - a_label|^2 / s^2)) per pair: where "   \
+    "the labels of one observation conflict it fits one of them, not their mean; the initial BC "  \
+    "fit stays the mean squared error (0: mean squared error; -1: the method's recommended, 0 for " \
+    "every method)", In(-1, 100))                                                                  \
   X(int, batch, 256, "minibatch size", AtLeast(1))                                                \
   X(int, bc_steps, 3000, "gradient steps of the initial BC fit", AtLeast(0))                      \
   X(int, train_steps, 1000, "gradient steps after each iteration's aggregation", AtLeast(0))      \
@@ -78,15 +83,15 @@ struct ImitationConfig {
   CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-constexpr int kImitationConfigVersion = 5;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
-                                            // 5: select_top, select_episodes
+constexpr int kImitationConfigVersion = 6;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
+                                            // 5: select_top, select_episodes; 6: welsch_scale
 
 const FieldTable<ImitationConfig>& ImitationFields();
 const std::vector<Preset<ImitationConfig>>& ImitationPresets();
 void ApplyPreset(const std::string& name, ImitationConfig* c);
 
 nlohmann::json ToJson(const ImitationConfig& c);
-// Migrates versions 1 to 4, then reads every setting; throws std::invalid_argument naming what is wrong.
+// Migrates versions 1 to 5, then reads every setting; throws std::invalid_argument naming what is wrong.
 ImitationConfig ImitationConfigFromJson(const nlohmann::json& j);
 // The recommended demo_noise for CritiQ (docs/experiments/2026-12-16-asymmetric-critic.md).
 constexpr float kCritiqDemoNoise = 0.2f;
@@ -94,6 +99,8 @@ constexpr float kCritiqDemoNoise = 0.2f;
 constexpr float kCritiqEma = 0.995f;
 // The recommended query_starts for CritiQ (the same experiment).
 constexpr int kCritiqQueryStarts = 3;
+// The recommended welsch_scale for CritiQ (docs/experiments/2026-12-17-critiq-welsch-loss.md).
+constexpr float kCritiqWelschScale = 0.f;
 // The settings whose -1 means "the method's recommended" made explicit (what config.json records).
 ImitationConfig Resolve(ImitationConfig c);
 // Throws std::invalid_argument naming the bad field.

@@ -199,6 +199,22 @@ float MseLoss(const Eigen::MatrixXf& pred, const Eigen::MatrixXf& target, Eigen:
   return loss;
 }
 
+float WelschLoss(const Eigen::MatrixXf& pred, const Eigen::MatrixXf& target, float scale,
+                 Eigen::MatrixXf* dpred) {
+  CheckShape(pred, target, "WelschLoss");
+  const float n = static_cast<float>(pred.size());
+  const float s2 = scale * scale;
+  *dpred = pred - target;  // elementwise, so dpred may be pred itself
+  double loss = 0.0;
+  for (Eigen::Index j = 0; j < dpred->cols(); ++j) {
+    const float x = -dpred->col(j).squaredNorm() / s2;
+    const float w = std::exp(x);
+    loss -= s2 * std::expm1(x);  // s2 (1 - w), without the cancellation at a large scale
+    dpred->col(j) *= 2.f * w / n;
+  }
+  return static_cast<float>(loss / n);
+}
+
 float BceWithLogitsLoss(const Eigen::MatrixXf& logits, const Eigen::MatrixXf& target,
                         Eigen::MatrixXf* dlogits) {
   CheckShape(logits, target, "BceWithLogitsLoss");

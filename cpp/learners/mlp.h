@@ -44,6 +44,13 @@ void ActivationBackward(Activation act, const Eigen::MatrixXf& z, const Eigen::M
 
 // Mean over all elements of (pred - target)^2, as torch.nn.MSELoss().
 float MseLoss(const Eigen::MatrixXf& pred, const Eigen::MatrixXf& target, Eigen::MatrixXf* dpred);
+// Welsch (correntropy) loss per column (sample): scale^2 (1 - exp(-|pred - target|^2 / scale^2)),
+// summed over the columns and divided by pred.size(), so that it tends to MseLoss as scale grows.
+// Its gradient is MseLoss's weighted by exp(-|r|^2 / scale^2) per sample: a label far from the
+// prediction pulls little, so where the labels of one input conflict the fit settles on one
+// of them (a mode) instead of their mean. scale > 0.
+float WelschLoss(const Eigen::MatrixXf& pred, const Eigen::MatrixXf& target, float scale,
+                 Eigen::MatrixXf* dpred);
 // Binary cross-entropy on logits, targets in [0, 1], computed as max(x,0) - x t + log1p(exp(-|x|))
 // so that no logit overflows. Mean over all elements, as torch.nn.BCEWithLogitsLoss(); for a
 // discriminator's (1, batch) logits that is the mean over the batch.

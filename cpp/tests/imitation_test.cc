@@ -124,11 +124,13 @@ TEST(ImitationTest, DemoNoiseMovesTheDemonstrationsAndVersion2ReadsWithoutIt) {
   v2.demo_noise = 0.f;
   v2.query_starts = 1;
   v2.ema = 0.f;
+  v2.welsch_scale = 0.f;
   nlohmann::json j = ToJson(v2);
   j["version"] = 2;
   j.erase("query_starts");
   j.erase("demo_noise");
   j.erase("ema");
+  j.erase("welsch_scale");
   EXPECT_EQ(ToJson(ImitationConfigFromJson(j)), ToJson(v2));
   // -1, the default, is the method's recommended noise.
   EXPECT_EQ(Resolve(CoinConfig("critiq")).demo_noise, kCritiqDemoNoise);
@@ -162,9 +164,11 @@ TEST(ImitationTest, WeightAverageIsTheSavedStudentAndVersion3ReadsWithoutIt) {
 
   ImitationConfig v3 = CoinConfig("critiq");
   v3.ema = 0.f;
+  v3.welsch_scale = 0.f;
   nlohmann::json j = ToJson(v3);
   j["version"] = 3;
   j.erase("ema");
+  j.erase("welsch_scale");
   EXPECT_EQ(ToJson(ImitationConfigFromJson(j)), ToJson(v3));
   EXPECT_EQ(Resolve(CoinConfig("critiq")).ema, kCritiqEma);
   EXPECT_EQ(Resolve(CoinConfig("bc")).ema, 0.f);
@@ -217,12 +221,45 @@ TEST(ImitationTest, SelectionRechecksTheBestIteratesOnFreshEpisodes) {
   EXPECT_EQ(one.student.net.GetParams(), plain.student.net.GetParams());
   EXPECT_EQ(one.test.success_rate, plain.test.success_rate);
   // Version 4 had no selection.
-  nlohmann::json v4 = ToJson(CoinConfig("critiq"));
+  ImitationConfig mse = CoinConfig("critiq");
+  mse.welsch_scale = 0.f;
+  nlohmann::json v4 = ToJson(mse);
   v4["version"] = 4;
   v4.erase("select_top");
   v4.erase("select_episodes");
-  EXPECT_EQ(ToJson(ImitationConfigFromJson(v4)), ToJson(CoinConfig("critiq")));
+  v4.erase("welsch_scale");
+  EXPECT_EQ(ToJson(ImitationConfigFromJson(v4)), ToJson(mse));
   fs::remove_all(dir);
+}
+
+// welsch_scale: the initial fit is the mean squared error's either way (iteration 0 the same),
+// the iterations after it train on Welsch's loss; the reported imitation loss stays the mean
+// squared error. A version-5 config (before it) reads as the mean squared error; -1 is the
+// method's recommended.
+TEST(ImitationTest, WelschLossTrainsTheIterationsAndVersion5ReadsWithoutIt) {
+  ImitationConfig c = CoinConfig("critiq");
+  c.iterations = 1;
+  c.val_episodes = 5;
+  c.eval_episodes = 10;
+  c.welsch_scale = 0.f;
+  const ImitationResult mse = TrainImitation(c, "", Quiet());
+  c.welsch_scale = 0.3f;
+  const ImitationResult welsch = TrainImitation(c, "", Quiet());
+  ASSERT_EQ(welsch.rows.size(), 2u);
+  EXPECT_EQ(welsch.rows[0].loss_imitation, mse.rows[0].loss_imitation);
+  EXPECT_EQ(welsch.rows[0].val_success, mse.rows[0].val_success);
+  EXPECT_EQ(welsch.rows[1].dataset_size, mse.rows[1].dataset_size);  // the same queries
+  EXPECT_NE(welsch.student.net.GetParams(), mse.student.net.GetParams());
+
+  ImitationConfig v5 = CoinConfig("critiq");
+  v5.welsch_scale = 0.f;
+  nlohmann::json j = ToJson(v5);
+  j["version"] = 5;
+  j.erase("welsch_scale");
+  EXPECT_EQ(ToJson(ImitationConfigFromJson(j)), ToJson(v5));
+  EXPECT_EQ(Resolve(CoinConfig("critiq")).welsch_scale, kCritiqWelschScale);
+  EXPECT_EQ(Resolve(CoinConfig("bc")).welsch_scale, 0.f);
+  EXPECT_EQ(Resolve(CoinConfig("dagger")).welsch_scale, 0.f);
 }
 
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {

@@ -183,6 +183,44 @@ TEST(LossTest, MseValueAndGradient) {
   EXPECT_LT(RelError(AsVector(d.data(), d.size()), NumericGrad(f, p.data(), p.size())), kMaxRelError);
 }
 
+TEST(LossTest, WelschValueAndGradient) {
+  MatrixXf pred(2, 2), target = MatrixXf::Zero(2, 2), d;
+  pred << 1.f, 0.f, 0.f, 2.f;  // columns (1, 0) and (0, 2): |r|^2 = 1 and 4
+  const float s = 2.f;
+  EXPECT_FLOAT_EQ(WelschLoss(pred, target, s, &d), s * s * (2.f - std::exp(-0.25f) - std::exp(-1.f)) / 4.f);
+  EXPECT_FLOAT_EQ(d(1, 1), 2.f * 2.f * std::exp(-1.f) / 4.f);
+
+  Rng rng(6);
+  MatrixXf p = RandomMatrix(3, 5, rng), t = RandomMatrix(3, 5, rng);
+  MatrixXf scratch;
+  const auto f = [&]() { return static_cast<double>(WelschLoss(p, t, 0.7f, &scratch)); };
+  WelschLoss(p, t, 0.7f, &d);
+  EXPECT_LT(RelError(AsVector(d.data(), d.size()), NumericGrad(f, p.data(), p.size())), kMaxRelError);
+  // A large scale is the mean squared error.
+  MatrixXf dm;
+  EXPECT_NEAR(WelschLoss(p, t, 1e3f, &d), MseLoss(p, t, &dm), 1e-5);
+  EXPECT_LT((d - dm).cwiseAbs().maxCoeff(), 1e-4);
+}
+
+// One input, conflicting labels (60% at +1, 40% at -1 in both coordinates): descent on the mean
+// squared error settles at their mean, on Welsch's loss at a label (the nearer mode).
+TEST(LossTest, WelschFitsOneOfConflictingLabelsWhereMseFitsTheirMean) {
+  MatrixXf target(2, 10);
+  for (int j = 0; j < 10; ++j) target.col(j).setConstant(j < 6 ? 1.f : -1.f);
+  for (const bool welsch : {false, true}) {
+    MatrixXf pred = MatrixXf::Constant(2, 10, 0.1f), d;
+    for (int step = 0; step < 5000; ++step) {
+      if (welsch) {
+        WelschLoss(pred, target, 0.5f, &d);
+      } else {
+        MseLoss(pred, target, &d);
+      }
+      pred.colwise() -= 0.5f * d.rowwise().sum();  // one shared prediction
+    }
+    EXPECT_NEAR(pred(0, 0), welsch ? 1.f : 0.2f, 1e-3) << (welsch ? "welsch" : "mse");
+  }
+}
+
 TEST(LossTest, BceWithLogitsValueAndGradient) {
   Rng rng(5);
   MatrixXf x = RandomMatrix(1, 9, rng, -3.0, 3.0), t = RandomMatrix(1, 9, rng, 0.0, 1.0), d;
