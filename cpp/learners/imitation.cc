@@ -348,7 +348,8 @@ class ImitationRun {
       res_.student.net.Init(rng_);
       adam_ = std::make_unique<Adam>(res_.student.net, adam_cfg_);
     }
-    // Welsch's loss from the student already fitted (from random weights every label is far).
+    // Welsch's loss only from a student already fitted (from random weights every label is far,
+    // so a re-initialised student, --retrain, fits the squared error).
     row->loss_imitation = TrainStudent(c_.retrain ? c_.bc_steps : c_.train_steps,
                                        c_.method == ImitationMethod::kCritiq, !c_.retrain);
     row->time_train_s += Since(t0);
@@ -636,8 +637,9 @@ class ImitationRun {
         [&](const Env&, const float*, const StepResult&) { ++env_steps_; });
   }
 
-  // MSE on the aggregated data; CritiQ adds -lambda * E_student[G(s, pi(s))]. Returns the loss
-  // floor: the MSE over (up to 4096 of) the data after training.
+  // The imitation loss on the aggregated data (MSE, or Welsch's with `welsch`); CritiQ adds
+  // -lambda * E_student[G(s, pi(s))]. Returns the loss floor: the MSE over (up to 4096 of) the
+  // data after training.
   double TrainStudent(int steps, bool adversarial, bool welsch) {
     StudentNet& s = res_.student;
     const Eigen::MatrixXf norm_obs = s.norm.Apply(data_.Obs());
