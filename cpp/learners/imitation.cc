@@ -212,7 +212,7 @@ class ImitationRun {
     res_.student.norm = Normalizer::Fit(data_.Obs(), env_->num_options());
     BuildNets(rng_);
     t0 = Clock::now();
-    row.loss_imitation = TrainStudent(c_.bc_steps, false, false);
+    row.loss_imitation = TrainStudent(c_.bc_steps, /*adversarial=*/false, /*welsch_scale=*/0.f);
     row.time_train_s = Since(t0);
     FinishRow(row);
   }
@@ -351,7 +351,7 @@ class ImitationRun {
     // Welsch's loss only from a student already fitted (from random weights every label is far,
     // so a re-initialised student, --retrain, fits the squared error).
     row->loss_imitation = TrainStudent(c_.retrain ? c_.bc_steps : c_.train_steps,
-                                       c_.method == ImitationMethod::kCritiq, !c_.retrain);
+                                       c_.method == ImitationMethod::kCritiq, c_.retrain ? 0.f : c_.welsch_scale);
     row->time_train_s += Since(t0);
   }
 
@@ -637,10 +637,10 @@ class ImitationRun {
         [&](const Env&, const float*, const StepResult&) { ++env_steps_; });
   }
 
-  // The imitation loss on the aggregated data (MSE, or Welsch's with `welsch`); CritiQ adds
-  // -lambda * E_student[G(s, pi(s))]. Returns the loss floor: the MSE over (up to 4096 of) the
-  // data after training.
-  double TrainStudent(int steps, bool adversarial, bool welsch) {
+  // The imitation loss on the aggregated data (Welsch's at welsch_scale > 0, else the MSE);
+  // CritiQ adds -lambda * E_student[G(s, pi(s))]. Returns the loss floor: the MSE over (up to
+  // 4096 of) the data after training.
+  double TrainStudent(int steps, bool adversarial, float welsch_scale) {
     StudentNet& s = res_.student;
     const Eigen::MatrixXf norm_obs = s.norm.Apply(data_.Obs());
     const ConstMap nobs(norm_obs.data(), obs_dim_, data_.size());
@@ -652,7 +652,12 @@ class ImitationRun {
       Gather(nobs, idx_, &xb_);
       Gather(acts, idx_, &yb_);
       s.net.ZeroGrad();
-      StudentLoss(welsch, s.net.Forward(xb_), yb_, &dpred_);
+      const Eigen::MatrixXf& pred = s.net.Forward(xb_);
+      if (welsch_scale > 0.f) {
+        WelschLoss(pred, yb_, welsch_scale, &dpred_);
+      } else {
+        MseLoss(pred, yb_, &dpred_);
+      }
       s.net.BackwardParams(dpred_);
       if (adversarial && c_.lambda > 0.0f && student_states_.cols() > 0) {
         const ConstMap ss(student_states_.data(), obs_dim_, student_states_.cols());
@@ -670,13 +675,6 @@ class ImitationRun {
     Gather(acts, idx_, &yb_);
     // The mean squared error whatever the training loss: the aliasing error the figures compare.
     return static_cast<double>(MseLoss(s.net.Forward(xb_), yb_, &dpred_));
-  }
-
-  // The imitation loss: mean squared error, or Welsch's where asked and welsch_scale > 0.
-  float StudentLoss(bool welsch, const Eigen::MatrixXf& pred, const Eigen::MatrixXf& target,
-                    Eigen::MatrixXf* dpred) const {
-    return welsch && c_.welsch_scale > 0.f ? WelschLoss(pred, target, c_.welsch_scale, dpred)
-                                           : MseLoss(pred, target, dpred);
   }
 
   const ImitationConfig c_;

@@ -53,7 +53,8 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
   }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {
     throw std::invalid_argument("config: version " + j["version"].dump() + " (this build reads " +
-                                std::to_string(kImitationConfigVersion) + " and migrates 1 to 5)");
+                                std::to_string(kImitationConfigVersion) + " and migrates 1 to " +
+                                std::to_string(kImitationConfigVersion - 1) + ")");
   }
   return FieldsFromJson(ImitationFields(), j, "config");
 }

@@ -91,7 +91,7 @@ const std::vector<Preset<ImitationConfig>>& ImitationPresets();
 void ApplyPreset(const std::string& name, ImitationConfig* c);
 
 nlohmann::json ToJson(const ImitationConfig& c);
-// Migrates versions 1 to 5, then reads every setting; throws std::invalid_argument naming what is wrong.
+// Migrates every older version, then reads every setting; throws std::invalid_argument naming what is wrong.
 ImitationConfig ImitationConfigFromJson(const nlohmann::json& j);
 // The recommended demo_noise for CritiQ (docs/experiments/2026-12-16-asymmetric-critic.md).
 constexpr float kCritiqDemoNoise = 0.2f;

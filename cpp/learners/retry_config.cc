@@ -137,7 +137,8 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
     throw std::invalid_argument("config: version " + j["version"].dump() + " (this build reads " +
-                                std::to_string(kRetryConfigVersion) + " and migrates 1 to 4)");
+                                std::to_string(kRetryConfigVersion) + " and migrates 1 to " +
+                                std::to_string(kRetryConfigVersion - 1) + ")");
   }
   return j;
 }

@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <vector>
 
 #include "imitation.h"
 #include "student.h"
@@ -21,6 +23,53 @@ ImitationConfig CoinConfig(const std::string& method) {
   ApplyPreset("coin-small", &c);
   c.method = ParseEnum<ImitationMethod>(method, "method");
   return c;
+}
+
+// A short run: `iterations` after the BC fit, 5 validation and 10 test episodes.
+ImitationConfig ShortCoinConfig(const std::string& method, int iterations) {
+  ImitationConfig c = CoinConfig(method);
+  c.iterations = iterations;
+  c.val_episodes = 5;
+  c.eval_episodes = 10;
+  return c;
+}
+
+// CritiQ's coin config as a config.json of an older `version` held it (without the settings
+// added after it), and what it must read as: those settings at the values of the runs it made.
+struct OldConfig {
+  nlohmann::json json;
+  ImitationConfig reads_as;
+};
+OldConfig CoinConfigAsVersion(int version) {
+  ImitationConfig c = CoinConfig("critiq");
+  std::vector<std::string> absent;
+  if (version < 3) {
+    c.query_starts = 1;
+    c.demo_noise = 0.f;
+    absent.insert(absent.end(), {"query_starts", "demo_noise"});
+  }
+  if (version < 4) {
+    c.ema = 0.f;
+    absent.push_back("ema");
+  }
+  if (version < 5) {
+    c.select_top = 0;
+    c.select_episodes = 100;
+    absent.insert(absent.end(), {"select_top", "select_episodes"});
+  }
+  if (version < 6) {
+    c.welsch_scale = 0.f;
+    absent.push_back("welsch_scale");
+  }
+  nlohmann::json j = ToJson(c);
+  j["version"] = version;
+  for (const std::string& k : absent) j.erase(k);
+  return {j, c};
+}
+
+void ExpectReadsAsItsRuns(int version) {
+  const OldConfig old = CoinConfigAsVersion(version);
+  EXPECT_EQ(ToJson(ImitationConfigFromJson(old.json)), ToJson(old.reads_as)) << "version " << version;
 }
 
 RunOptions Quiet() {
@@ -66,11 +115,8 @@ INSTANTIATE_TEST_SUITE_P(ImitationTest, ImitationSeeds, ::testing::Values(0, 1, 
 
 // Algorithm 1's query: one teacher label at each critical state, nothing else.
 TEST(ImitationTest, StateQueryLabelsExactlyTheCriticalStates) {
-  ImitationConfig c = CoinConfig("critiq");
+  ImitationConfig c = ShortCoinConfig("critiq", 3);
   c.query = CritiqQuery::kState;
-  c.iterations = 3;
-  c.val_episodes = 5;
-  c.eval_episodes = 10;
   const ImitationResult r = TrainImitation(c, "", Quiet());
   ASSERT_EQ(r.rows.size(), 4u);
   int64_t critical = 0;
@@ -88,10 +134,7 @@ TEST(ImitationTest, StateQueryLabelsExactlyTheCriticalStates) {
 // the appendix's one start. Iteration 1 starts from the same BC student either way, so it adds
 // the same rollouts and more.
 TEST(ImitationTest, SeveralRolloutStartsAddToTheFirstOnes) {
-  ImitationConfig c = CoinConfig("critiq");
-  c.iterations = 1;
-  c.val_episodes = 5;
-  c.eval_episodes = 10;
+  ImitationConfig c = ShortCoinConfig("critiq", 1);
   c.query_starts = 1;
   const ImitationResult one = TrainImitation(c, "", Quiet());
   c.query_starts = 3;
@@ -120,18 +163,7 @@ TEST(ImitationTest, DemoNoiseMovesTheDemonstrationsAndVersion2ReadsWithoutIt) {
   EXPECT_NE(a.student.net.GetParams(), clean.student.net.GetParams());
   EXPECT_FALSE(a.student.norm.mean.isApprox(clean.student.norm.mean));  // other states visited
 
-  ImitationConfig v2 = CoinConfig("critiq");
-  v2.demo_noise = 0.f;
-  v2.query_starts = 1;
-  v2.ema = 0.f;
-  v2.welsch_scale = 0.f;
-  nlohmann::json j = ToJson(v2);
-  j["version"] = 2;
-  j.erase("query_starts");
-  j.erase("demo_noise");
-  j.erase("ema");
-  j.erase("welsch_scale");
-  EXPECT_EQ(ToJson(ImitationConfigFromJson(j)), ToJson(v2));
+  ExpectReadsAsItsRuns(2);
   // -1, the default, is the method's recommended noise.
   EXPECT_EQ(Resolve(CoinConfig("critiq")).demo_noise, kCritiqDemoNoise);
   EXPECT_EQ(Resolve(CoinConfig("dagger")).demo_noise, 0.f);
@@ -162,14 +194,7 @@ TEST(ImitationTest, WeightAverageIsTheSavedStudentAndVersion3ReadsWithoutIt) {
   EXPECT_LT(distance(fast), 1e-2);
   EXPECT_GT(distance(slow), 100.0 * distance(fast));
 
-  ImitationConfig v3 = CoinConfig("critiq");
-  v3.ema = 0.f;
-  v3.welsch_scale = 0.f;
-  nlohmann::json j = ToJson(v3);
-  j["version"] = 3;
-  j.erase("ema");
-  j.erase("welsch_scale");
-  EXPECT_EQ(ToJson(ImitationConfigFromJson(j)), ToJson(v3));
+  ExpectReadsAsItsRuns(3);
   EXPECT_EQ(Resolve(CoinConfig("critiq")).ema, kCritiqEma);
   EXPECT_EQ(Resolve(CoinConfig("bc")).ema, 0.f);
   EXPECT_EQ(Resolve(CoinConfig("dagger")).ema, 0.f);
@@ -221,14 +246,7 @@ TEST(ImitationTest, SelectionRechecksTheBestIteratesOnFreshEpisodes) {
   EXPECT_EQ(one.student.net.GetParams(), plain.student.net.GetParams());
   EXPECT_EQ(one.test.success_rate, plain.test.success_rate);
   // Version 4 had no selection.
-  ImitationConfig mse = CoinConfig("critiq");
-  mse.welsch_scale = 0.f;
-  nlohmann::json v4 = ToJson(mse);
-  v4["version"] = 4;
-  v4.erase("select_top");
-  v4.erase("select_episodes");
-  v4.erase("welsch_scale");
-  EXPECT_EQ(ToJson(ImitationConfigFromJson(v4)), ToJson(mse));
+  ExpectReadsAsItsRuns(4);
   fs::remove_all(dir);
 }
 
@@ -237,10 +255,7 @@ TEST(ImitationTest, SelectionRechecksTheBestIteratesOnFreshEpisodes) {
 // squared error. A version-5 config (before it) reads as the mean squared error; -1 is the
 // method's recommended.
 TEST(ImitationTest, WelschLossTrainsTheIterationsAndVersion5ReadsWithoutIt) {
-  ImitationConfig c = CoinConfig("critiq");
-  c.iterations = 1;
-  c.val_episodes = 5;
-  c.eval_episodes = 10;
+  ImitationConfig c = ShortCoinConfig("critiq", 1);
   c.welsch_scale = 0.f;
   const ImitationResult mse = TrainImitation(c, "", Quiet());
   c.welsch_scale = 0.3f;
@@ -251,12 +266,7 @@ TEST(ImitationTest, WelschLossTrainsTheIterationsAndVersion5ReadsWithoutIt) {
   EXPECT_EQ(welsch.rows[1].dataset_size, mse.rows[1].dataset_size);  // the same queries
   EXPECT_NE(welsch.student.net.GetParams(), mse.student.net.GetParams());
 
-  ImitationConfig v5 = CoinConfig("critiq");
-  v5.welsch_scale = 0.f;
-  nlohmann::json j = ToJson(v5);
-  j["version"] = 5;
-  j.erase("welsch_scale");
-  EXPECT_EQ(ToJson(ImitationConfigFromJson(j)), ToJson(v5));
+  ExpectReadsAsItsRuns(5);
   EXPECT_EQ(Resolve(CoinConfig("critiq")).welsch_scale, kCritiqWelschScale);
   EXPECT_EQ(Resolve(CoinConfig("bc")).welsch_scale, 0.f);
   EXPECT_EQ(Resolve(CoinConfig("dagger")).welsch_scale, 0.f);
