@@ -64,38 +64,49 @@ constexpr uint32_t kCkptVersion = kImitationCheckpointVersion;
 struct StopNow {};
 
 // Column-major growing store of (student observation, teacher action) pairs.
-// Each pair records the iteration that added it (0: the demonstrations).
+// Each pair records the iteration that added it (0: the demonstrations) and, for a pair of a
+// teacher rollout, the teacher's steps from it to the rollout's end (0 for a single label).
 struct Dataset {
   int obs_dim = 0, act_dim = 0;
   std::vector<float> obs, act;
-  std::vector<int32_t> iteration;
+  std::vector<int32_t> iteration, steps_to_go;
   int32_t current_iteration = 0;
   int64_t size() const { return obs_dim ? static_cast<int64_t>(obs.size()) / obs_dim : 0; }
   void Add(const float* s, const float* a) {
     obs.insert(obs.end(), s, s + obs_dim);
     act.insert(act.end(), a, a + act_dim);
     iteration.push_back(current_iteration);
+    steps_to_go.push_back(0);
   }
-  // DIR/dataset/{student_obs,teacher_action,iteration}.npy (rows = pairs, in the order added).
+  // The pairs from `first` on are one teacher rollout's, in step order, to its end.
+  void EndRollout(int64_t first) {
+    for (int64_t i = first; i < size(); ++i) steps_to_go[i] = static_cast<int32_t>(size() - 1 - i);
+  }
+  // DIR/dataset/{student_obs,teacher_action,iteration,steps_to_go}.npy (rows = pairs, in the
+  // order added).
   void Save(const std::string& dir) const {
     PrepareOutDir(dir, {}, true);
     WriteNpy(dir + "/student_obs.npy", obs.data(), {size(), obs_dim});
     WriteNpy(dir + "/teacher_action.npy", act.data(), {size(), act_dim});
     WriteNpy(dir + "/iteration.npy", iteration.data(), {size()});
+    WriteNpy(dir + "/steps_to_go.npy", steps_to_go.data(), {size()});
   }
   void Put(BinaryWriter& w) const {
     w.PutVec(obs);
     w.PutVec(act);
     w.PutVec(iteration);
+    w.PutVec(steps_to_go);
   }
   void Get(BinaryReader& r) {
     r.GetVec(&obs, 1ull << 34);
     r.GetVec(&act, 1ull << 34);
     r.GetVec(&iteration, 1ull << 32);
+    r.GetVec(&steps_to_go, 1ull << 32);
     if (obs.size() % obs_dim != 0 || act.size() != static_cast<size_t>(size()) * act_dim ||
-        iteration.size() != static_cast<size_t>(size())) {
+        iteration.size() != static_cast<size_t>(size()) || steps_to_go.size() != iteration.size()) {
       r.Fail("dataset shape (" + std::to_string(obs.size()) + " observation, " + std::to_string(act.size()) +
-             " action and " + std::to_string(iteration.size()) + " iteration values)");
+             " action, " + std::to_string(iteration.size()) + " iteration and " +
+             std::to_string(steps_to_go.size()) + " steps-to-go values)");
     }
   }
   ConstMap Obs() const { return {obs.data(), obs_dim, size()}; }
@@ -111,6 +122,16 @@ struct Visit {
 void Gather(const ConstMap& src, const std::vector<int>& idx, Eigen::MatrixXf* out) {
   out->resize(src.rows(), idx.size());
   for (size_t k = 0; k < idx.size(); ++k) out->col(k) = src.col(idx[k]);
+}
+
+// Column k of a per-sample gradient times weight[idx[k]] over the batch's mean weight (a batch
+// whose weights are all 0 is left as it is).
+void WeightColumns(const std::vector<float>& weight, const std::vector<int>& idx, Eigen::MatrixXf* d) {
+  double sum = 0.0;
+  for (int i : idx) sum += weight[i];
+  if (sum <= 0.0) return;
+  const float scale = static_cast<float>(idx.size() / sum);
+  for (size_t k = 0; k < idx.size(); ++k) d->col(k) *= weight[idx[k]] * scale;
 }
 
 class ImitationRun {
@@ -212,7 +233,7 @@ class ImitationRun {
     res_.student.norm = Normalizer::Fit(data_.Obs(), env_->num_options());
     BuildNets(rng_);
     t0 = Clock::now();
-    row.loss_imitation = TrainStudent(c_.bc_steps, /*adversarial=*/false, /*welsch_scale=*/0.f);
+    row.loss_imitation = TrainStudent(c_.bc_steps, /*adversarial=*/false, /*welsch_scale=*/0.f, /*discount=*/1.f);
     row.time_train_s = Since(t0);
     FinishRow(row);
   }
@@ -351,7 +372,8 @@ class ImitationRun {
     // Welsch's loss only from a student already fitted (from random weights every label is far,
     // so a re-initialised student, --retrain, fits the squared error).
     row->loss_imitation = TrainStudent(c_.retrain ? c_.bc_steps : c_.train_steps,
-                                       c_.method == ImitationMethod::kCritiq, c_.retrain ? 0.f : c_.welsch_scale);
+                                       c_.method == ImitationMethod::kCritiq, c_.retrain ? 0.f : c_.welsch_scale,
+                                       c_.label_discount);
     row->time_train_s += Since(t0);
   }
 
@@ -620,6 +642,7 @@ class ImitationRun {
   void TeacherRolloutLabelled() {
     StudentObs sobs;
     TeacherObs tobs;
+    const int64_t first = data_.size();
     Rollout(
         *env_, a_teacher_.data(),
         [&](const Env& env, float* action) {
@@ -635,16 +658,23 @@ class ImitationRun {
           }
         },
         [&](const Env&, const float*, const StepResult&) { ++env_steps_; });
+    data_.EndRollout(first);
   }
 
-  // The imitation loss on the aggregated data (Welsch's at welsch_scale > 0, else the MSE);
+  // The imitation loss on the aggregated data (Welsch's at welsch_scale > 0, else the MSE), each
+  // pair weighted by discount^(its steps to go) over the batch's mean weight when discount < 1;
   // CritiQ adds -lambda * E_student[G(s, pi(s))]. Returns the loss floor: the MSE over (up to
   // 4096 of) the data after training.
-  double TrainStudent(int steps, bool adversarial, float welsch_scale) {
+  double TrainStudent(int steps, bool adversarial, float welsch_scale, float discount) {
     StudentNet& s = res_.student;
     const Eigen::MatrixXf norm_obs = s.norm.Apply(data_.Obs());
     const ConstMap nobs(norm_obs.data(), obs_dim_, data_.size());
     const ConstMap acts = data_.Act();
+    std::vector<float> weight;
+    if (discount < 1.f) {
+      weight.resize(data_.size());
+      for (int64_t i = 0; i < data_.size(); ++i) weight[i] = std::pow(discount, static_cast<float>(data_.steps_to_go[i]));
+    }
     const int batch = static_cast<int>(std::min<int64_t>(c_.batch, data_.size()));
     for (int step = 0; step < steps; ++step) {
       if (step % 64 == 0) CheckStop();
@@ -658,6 +688,7 @@ class ImitationRun {
       } else {
         MseLoss(pred, yb_, &dpred_);
       }
+      if (!weight.empty()) WeightColumns(weight, idx_, &dpred_);
       s.net.BackwardParams(dpred_);
       if (adversarial && c_.lambda > 0.0f && student_states_.cols() > 0) {
         const ConstMap ss(student_states_.data(), obs_dim_, student_states_.cols());

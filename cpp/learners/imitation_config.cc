@@ -49,6 +49,10 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
   }
   if (j.is_object() && j["version"] == 5) {
     j["welsch_scale"] = 0.0;  // 5 -> 6: mean squared error, as in those runs
+    j["version"] = 6;
+  }
+  if (j.is_object() && j["version"] == 6) {
+    j["label_discount"] = 1.0;  // 6 -> 7: every pair weighs the same, as in those runs
     j["version"] = kImitationConfigVersion;
   }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {

@@ -57,6 +57,11 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
     "the labels of one observation conflict it fits one of them, not their mean; the initial BC "  \
     "fit stays the mean squared error (0: mean squared error; -1: the method's recommended, 0 for " \
     "every method)", In(-1, 100))                                                                  \
+  X(float, label_discount, 1.f,                                                                    \
+    "after the initial BC fit, each pair of a teacher rollout (demonstrations, CritiQ's rollout "  \
+    "queries) weighs this^(the teacher's steps from it to the rollout's end): where the labels of " \
+    "one observation conflict, those that end the episode sooner count more (1: every pair the "   \
+    "same)", In(0.5, 1))                                                                            \
   X(int, batch, 256, "minibatch size", AtLeast(1))                                                \
   X(int, bc_steps, 3000, "gradient steps of the initial BC fit", AtLeast(0))                      \
   X(int, train_steps, 1000, "gradient steps after each iteration's aggregation", AtLeast(0))      \
@@ -83,8 +88,9 @@ struct ImitationConfig {
   CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-constexpr int kImitationConfigVersion = 6;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
-                                            // 5: select_top, select_episodes; 6: welsch_scale
+constexpr int kImitationConfigVersion = 7;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
+                                            // 5: select_top, select_episodes; 6: welsch_scale;
+                                            // 7: label_discount
 
 const FieldTable<ImitationConfig>& ImitationFields();
 const std::vector<Preset<ImitationConfig>>& ImitationPresets();

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "imitation.h"
+#include "npy.h"
 #include "student.h"
 #include "test_util.h"
 
@@ -61,6 +62,10 @@ OldConfig CoinConfigAsVersion(int version) {
     c.welsch_scale = 0.f;
     absent.push_back("welsch_scale");
   }
+  if (version < 7) {
+    c.label_discount = 1.f;
+    absent.push_back("label_discount");
+  }
   nlohmann::json j = ToJson(c);
   j["version"] = version;
   for (const std::string& k : absent) j.erase(k);
@@ -70,6 +75,19 @@ OldConfig CoinConfigAsVersion(int version) {
 void ExpectReadsAsItsRuns(int version) {
   const OldConfig old = CoinConfigAsVersion(version);
   EXPECT_EQ(ToJson(ImitationConfigFromJson(old.json)), ToJson(old.reads_as)) << "version " << version;
+}
+
+// A 1-D int32 .npy of n values as the dataset writes it (its header checked).
+std::vector<int32_t> ReadInt32Npy(const std::filesystem::path& path, int64_t n) {
+  std::ifstream in(path, std::ios::binary);
+  const std::string header = NpyHeader("<i4", {n});
+  std::string got(header.size(), '\0');
+  in.read(got.data(), static_cast<std::streamsize>(got.size()));
+  EXPECT_EQ(got, header) << path;
+  std::vector<int32_t> v(n);
+  in.read(reinterpret_cast<char*>(v.data()), static_cast<std::streamsize>(n * sizeof(int32_t)));
+  EXPECT_TRUE(in) << path;
+  return v;
 }
 
 RunOptions Quiet() {
@@ -270,6 +288,39 @@ TEST(ImitationTest, WelschLossTrainsTheIterationsAndVersion5ReadsWithoutIt) {
   EXPECT_EQ(Resolve(CoinConfig("critiq")).welsch_scale, kCritiqWelschScale);
   EXPECT_EQ(Resolve(CoinConfig("bc")).welsch_scale, 0.f);
   EXPECT_EQ(Resolve(CoinConfig("dagger")).welsch_scale, 0.f);
+}
+
+// label_discount: every pair of a teacher rollout records the teacher's steps from it to the
+// rollout's end (dataset/steps_to_go.npy); the iterations after the BC fit weigh the pairs by
+// discount^(steps to go), so iteration 0 is the same and the students after it differ. A
+// version-6 config (before it) reads as every pair the same.
+TEST(ImitationTest, LabelDiscountWeighsThePairsAndVersion6ReadsWithoutIt) {
+  namespace fs = std::filesystem;
+  const fs::path dir = testutil::FreshDir("critiq_label_discount_test");
+  ImitationConfig c = ShortCoinConfig("critiq", 1);
+  const ImitationResult plain = TrainImitation(c, dir.string(), Quiet());
+  c.label_discount = 0.95f;
+  const ImitationResult discounted = TrainImitation(c, "", Quiet());
+  ASSERT_EQ(discounted.rows.size(), 2u);
+  EXPECT_EQ(discounted.rows[0].loss_imitation, plain.rows[0].loss_imitation);
+  EXPECT_EQ(discounted.rows[1].dataset_size, plain.rows[1].dataset_size);  // the same queries
+  EXPECT_NE(discounted.student.net.GetParams(), plain.student.net.GetParams());
+
+  // Each rollout counts down to 0 at its last pair; the demonstrations are c.demos rollouts.
+  const int64_t n = plain.rows[1].dataset_size;
+  const std::vector<int32_t> to_go = ReadInt32Npy(dir / "dataset" / "steps_to_go.npy", n);
+  const std::vector<int32_t> iteration = ReadInt32Npy(dir / "dataset" / "iteration.npy", n);
+  int demo_ends = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    if (i + 1 < n && to_go[i] > 0) {
+      EXPECT_EQ(to_go[i + 1], to_go[i] - 1) << i;
+    }
+    if (to_go[i] == 0 && iteration[i] == 0) ++demo_ends;
+  }
+  EXPECT_EQ(demo_ends, c.demos);
+  EXPECT_GT(*std::max_element(to_go.begin(), to_go.end()), 10);
+  ExpectReadsAsItsRuns(6);
+  fs::remove_all(dir);
 }
 
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
