@@ -8,9 +8,14 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
 endif()
-# AVX2 + FMA roughly doubles the MLP's matrix products; use it where the CPU has it.
+# The widest SIMD this CPU has, for the MLP's matrix products (AVX2 + FMA roughly doubles them
+# against SSE): x86-64-v4 (AVX-512 F/BW/CD/DQ/VL), else v3 (AVX2 + FMA), else v2 (SSE4.2).
+# -DCRITIQ_MARCH=x86-64-v3 (or native, ...) overrides it; the build's flags go in build_flags.txt.
 file(READ /proc/cpuinfo CPUINFO)
-if(CPUINFO MATCHES " avx2 " AND CPUINFO MATCHES " fma ")
+if(CPUINFO MATCHES " avx512f " AND CPUINFO MATCHES " avx512bw " AND CPUINFO MATCHES " avx512cd "
+   AND CPUINFO MATCHES " avx512dq " AND CPUINFO MATCHES " avx512vl ")
+  set(CRITIQ_MARCH x86-64-v4 CACHE STRING "target ISA")
+elseif(CPUINFO MATCHES " avx2 " AND CPUINFO MATCHES " fma ")
   set(CRITIQ_MARCH x86-64-v3 CACHE STRING "target ISA")
 else()
   set(CRITIQ_MARCH x86-64-v2 CACHE STRING "target ISA")
@@ -30,6 +35,11 @@ find_package(CLI11 REQUIRED)
 find_package(GTest REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(CRITIQ_MARCH STREQUAL "x86-64-v4")
+  # GCC 12 flags its own avx512fintrin.h (`__m512 __Y = __Y;`) wherever Eigen inlines it; the
+  # AVX2 and SSE builds (CI's) keep both warnings for our code.
+  add_compile_options(-Wno-uninitialized -Wno-maybe-uninitialized)
+endif()
 # Sanitizer build (scripts/sanitize.sh): e.g. -DCRITIQ_SANITIZE=address,undefined with clang.
 # Every target, tests included, is instrumented; any report aborts the process.
 set(CRITIQ_SANITIZE "" CACHE STRING "sanitizers, e.g. address,undefined (empty: none)")

@@ -35,22 +35,40 @@ double UpdateRate(const std::vector<int>& hidden, int batch, double seconds) {
   return critiq::MedianRate(seconds, [&]() { agent.Update(tb, rng); });
 }
 
-// Flops per second of one core doing nothing but independent multiply-adds on 8-float vectors
-// (one fused instruction each where the build has FMA, as the matrix products use): the ceiling
-// for any of the update's products (median of 5 rounds). Its own timing loop, not MedianRate's:
+// The widest float vector the build's target has, as Eigen's products use it: 16 floats with
+// AVX-512, 8 with AVX, 4 with SSE only.
+#if defined(__AVX512F__)
+constexpr int kLanes = 16;
+constexpr const char* kSimd = "avx512";
+#elif defined(__AVX__)
+constexpr int kLanes = 8;
+#if defined(__FMA__)
+constexpr const char* kSimd = "avx2+fma";
+#else
+constexpr const char* kSimd = "avx";
+#endif
+#else
+constexpr int kLanes = 4;
+constexpr const char* kSimd = "sse";
+#endif
+
+// Flops per second of one core doing nothing but independent multiply-adds on vectors of the
+// build's widest width (one fused instruction each where the build has FMA, as the matrix
+// products use): the ceiling for any of the update's products, on every ISA the build targets
+// (median of 5 rounds). Its own timing loop, not MedianRate's:
 // through a lambda GCC folds the constants into memory operands, one load per multiply-add,
 // and the measured peak drops by 5%.
 double MultiplyAddPeak(double seconds) {
   using Clock = std::chrono::steady_clock;
-  typedef float Vec8 __attribute__((vector_size(32)));
+  typedef float Vec __attribute__((vector_size(4 * kLanes)));
   constexpr int kChains = 10;  // independent accumulators: more than latency x issue width
   constexpr int64_t kInner = 1 << 20;
   std::vector<double> rates;
   float sink = 0.f;
   for (int round = 0; round < 5; ++round) {
-    Vec8 acc[kChains];
-    for (int i = 0; i < kChains; ++i) acc[i] = Vec8{} + static_cast<float>(i);
-    const Vec8 m = Vec8{} + 0.999f, c = Vec8{} + 0.001f;
+    Vec acc[kChains];
+    for (int i = 0; i < kChains; ++i) acc[i] = Vec{} + static_cast<float>(i);
+    const Vec m = Vec{} + 0.999f, c = Vec{} + 0.001f;
     int64_t n = 0;
     const auto t0 = Clock::now();
     double elapsed = 0.0;
@@ -63,7 +81,7 @@ double MultiplyAddPeak(double seconds) {
       elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
     }
     for (int i = 0; i < kChains; ++i) sink += acc[i][0];
-    rates.push_back(n * kChains * 16.0 / elapsed);  // 8 lanes x (multiply + add)
+    rates.push_back(n * kChains * 2.0 * kLanes / elapsed);  // lanes x (multiply + add)
   }
   if (sink == 12345.f) std::printf(" ");  // keeps the chains alive
   std::sort(rates.begin(), rates.end());
@@ -111,13 +129,13 @@ int main(int argc, char** argv) {
         2.0 * critiq::SacAgent(3, 1, sc, rng).UpdateMultiplyAddsPerSample() * batch;
     std::string net;
     for (size_t i = 0; i < hidden.size(); ++i) net += (i ? "x" : "") + std::to_string(hidden[i]);
-    std::printf("%-10s %6s %8s %10s %14s %12s %14s %13s %12s %12s %15s\n", "net", "batch",
+    std::printf("%-10s %6s %8s %10s %14s %12s %14s %13s %12s %9s %12s %15s\n", "net", "batch",
                 "steps", "train s", "env steps/s", "update share", "bare updates/s",
-                "MFLOP/update", "GFLOP/s", "peak GFLOP/s", "ceiling upd/s");
-    std::printf("%-10s %6d %8lld %10.2f %14.0f %11.0f%% %14.0f %13.1f %12.1f %12.1f %15.0f\n",
+                "MFLOP/update", "GFLOP/s", "simd", "peak GFLOP/s", "ceiling upd/s");
+    std::printf("%-10s %6d %8lld %10.2f %14.0f %11.0f%% %14.0f %13.1f %12.1f %9s %12.1f %15.0f\n",
                 net.c_str(), batch, static_cast<long long>(r.env_steps), row.time_train_s,
                 steps_per_s, 100.0 * row.time_update_s / row.time_train_s, update_rate,
-                update_flops / 1e6, update_rate * update_flops / 1e9, peak / 1e9,
+                update_flops / 1e6, update_rate * update_flops / 1e9, kSimd, peak / 1e9,
                 peak / update_flops);
     const nlohmann::json j = {{"bench", "sac_pendulum"}, {"net", net}, {"batch", batch},
                               {"threads", 1}, {"steps", r.env_steps}, {"warmup", c.warmup},
@@ -126,7 +144,7 @@ int main(int argc, char** argv) {
                               {"final_return", r.test.mean_return},
                               {"update_flops", update_flops},
                               {"update_gflops_per_s", update_rate * update_flops / 1e9},
-                              {"peak_gflops_per_s", peak / 1e9},
+                              {"simd", kSimd}, {"peak_gflops_per_s", peak / 1e9},
                               {"ceiling_updates_per_s", peak / update_flops}};
     std::printf("%s\n", j.dump().c_str());
     return 0;

@@ -124,8 +124,8 @@ void CheckAtEnd(std::istream& in, const std::string& source) {
 }  // namespace
 
 // dz = dy where z > 0, else 0. Eigen 3.4 does not vectorise select() and GCC -O2 leaves the
-// plain loop scalar, which made this 10% of a training step: AVX where the build has it (8
-// lanes), then SSE (in every x86-64 target), then scalar for the rest.
+// plain loop scalar, which made this 10% of a training step: AVX-512 (16 lanes) or AVX (8)
+// where the build has it, then SSE (in every x86-64 target), then scalar for the rest.
 void ReluBackward(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::MatrixXf* dz) {
   dz->resize(z.rows(), z.cols());
   const int64_t n = z.size();
@@ -133,6 +133,13 @@ void ReluBackward(const Eigen::MatrixXf& z, const Eigen::MatrixXf& dy, Eigen::Ma
   const float* g = dy.data();
   float* d = dz->data();
   int64_t i = 0;
+#if defined(__AVX512F__)
+  const __m512 zero16 = _mm512_setzero_ps();
+  for (; i + 16 <= n; i += 16) {
+    const __mmask16 positive = _mm512_cmp_ps_mask(_mm512_loadu_ps(zp + i), zero16, _CMP_GT_OQ);
+    _mm512_storeu_ps(d + i, _mm512_maskz_loadu_ps(positive, g + i));
+  }
+#endif
 #if defined(__AVX__)
   const __m256 zero8 = _mm256_setzero_ps();
   for (; i + 8 <= n; i += 8) {
