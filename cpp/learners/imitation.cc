@@ -58,6 +58,9 @@ double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock:
 constexpr Magic kCkptMagic = {'C', 'R', 'Q', 'I', 'M', 'C', 'K', '\1'};
 constexpr Magic kCkptEnd = {'C', 'R', 'Q', 'I', 'E', 'N', 'D', '\1'};
 constexpr uint32_t kCkptVersion = kImitationCheckpointVersion;
+// label_baseline_steps: the most one pair may weigh against a pair of average steps to go
+// (AWR's clip).
+constexpr float kMaxLabelWeight = 20.f;
 
 // Thrown inside an iteration when a stop was requested: the run goes back to its last
 // iteration's checkpoint, which is on disk already.
@@ -661,6 +664,52 @@ class ImitationRun {
     data_.EndRollout(first);
   }
 
+  // Each pair's discount^(its steps to go), or with label_baseline_steps > 0 discount^(its steps
+  // to go - MeanStepsToGo at its observation), at most kMaxLabelWeight.
+  std::vector<float> LabelWeights(const ConstMap& nobs, float discount) {
+    std::vector<float> weight(data_.size());
+    std::vector<float> baseline;
+    if (c_.label_baseline_steps > 0) baseline = MeanStepsToGo(nobs);
+    for (int64_t i = 0; i < data_.size(); ++i) {
+      const float to_go = static_cast<float>(data_.steps_to_go[i]);
+      weight[i] = baseline.empty() ? std::pow(discount, to_go)
+                                   : std::min(kMaxLabelWeight, std::pow(discount, to_go - baseline[i]));
+    }
+    return weight;
+  }
+
+  // The mean steps to go at each pair's observation: a 64 x 64 ReLU net (from fresh weights, its
+  // own generator seeded from the run's) regressed on the data's steps to go for
+  // label_baseline_steps Adam steps, then evaluated on every pair.
+  std::vector<float> MeanStepsToGo(const ConstMap& nobs) {
+    Rng rng(rng_.Next());
+    const int64_t n = data_.size();
+    double total = 0.0;
+    for (int32_t t : data_.steps_to_go) total += t;
+    const float scale = static_cast<float>(std::max(1.0, total / n));  // targets of order 1
+    Mlp net({obs_dim_, 64, 64, 1}, Activation::kRelu, Activation::kNone, rng);
+    Adam adam(net, adam_cfg_);
+    const int batch = static_cast<int>(std::min<int64_t>(c_.batch, n));
+    Eigen::MatrixXf target(1, batch), d;
+    for (int step = 0; step < c_.label_baseline_steps; ++step) {
+      if (step % 64 == 0) CheckStop();
+      SampleIndices(rng, n, batch, &idx_);
+      Gather(nobs, idx_, &xb_);
+      for (int k = 0; k < batch; ++k) target(0, k) = data_.steps_to_go[idx_[k]] / scale;
+      net.ZeroGrad();
+      MseLoss(net.Forward(xb_), target, &d);
+      net.BackwardParams(d);
+      adam.Step(net);
+    }
+    std::vector<float> mean(n);
+    for (int64_t first = 0; first < n; first += 4096) {
+      const int64_t m = std::min<int64_t>(4096, n - first);
+      const Eigen::MatrixXf& pred = net.Forward(nobs.middleCols(first, m));
+      for (int64_t k = 0; k < m; ++k) mean[first + k] = scale * pred(0, k);
+    }
+    return mean;
+  }
+
   // The imitation loss on the aggregated data (Welsch's at welsch_scale > 0, else the MSE), each
   // pair weighted by discount^(its steps to go) over the batch's mean weight when discount < 1;
   // CritiQ adds -lambda * E_student[G(s, pi(s))]. Returns the loss floor: the MSE over (up to
@@ -671,10 +720,7 @@ class ImitationRun {
     const ConstMap nobs(norm_obs.data(), obs_dim_, data_.size());
     const ConstMap acts = data_.Act();
     std::vector<float> weight;
-    if (discount < 1.f) {
-      weight.resize(data_.size());
-      for (int64_t i = 0; i < data_.size(); ++i) weight[i] = std::pow(discount, static_cast<float>(data_.steps_to_go[i]));
-    }
+    if (discount < 1.f) weight = LabelWeights(nobs, discount);
     const int batch = static_cast<int>(std::min<int64_t>(c_.batch, data_.size()));
     for (int step = 0; step < steps; ++step) {
       if (step % 64 == 0) CheckStop();

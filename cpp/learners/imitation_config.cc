@@ -53,6 +53,10 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
   }
   if (j.is_object() && j["version"] == 6) {
     j["label_discount"] = 1.0;  // 6 -> 7: every pair weighs the same, as in those runs
+    j["version"] = 7;
+  }
+  if (j.is_object() && j["version"] == 7) {
+    j["label_baseline_steps"] = 0;  // 7 -> 8: no baseline, as in those runs
     j["version"] = kImitationConfigVersion;
   }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {
@@ -69,12 +73,18 @@ ImitationConfig Resolve(ImitationConfig c) {
   if (c.ema < 0.f) c.ema = critiq ? kCritiqEma : 0.f;
   if (c.welsch_scale < 0.f) c.welsch_scale = critiq ? kCritiqWelschScale : 0.f;
   if (c.query_starts < 0) c.query_starts = critiq ? kCritiqQueryStarts : 1;
+  if (c.label_discount < 0.f) c.label_discount = critiq ? kCritiqLabelDiscount : 1.f;
+  if (c.label_baseline_steps < 0) c.label_baseline_steps = critiq ? kCritiqLabelBaselineSteps : 0;
   return c;
 }
 
 void Validate(const ImitationConfig& c) {
   CheckFields(ImitationFields(), c);
   if (c.query_starts == 0) throw std::invalid_argument("query_starts: 0 (must be >= 1, or -1 for the recommended)");
+  if (c.label_discount != -1.f && c.label_discount < 0.5f) {
+    throw std::invalid_argument("label_discount must be in [0.5, 1] or -1 (the recommended), got " +
+                                settings_detail::ShowNumber(c.label_discount));
+  }
   FindTask(c.task).ResolveOptions(c.options);
 }
 

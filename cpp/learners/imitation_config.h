@@ -57,11 +57,19 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
     "the labels of one observation conflict it fits one of them, not their mean; the initial BC "  \
     "fit stays the mean squared error (0: mean squared error; -1: the method's recommended, 0 for " \
     "every method)", In(-1, 100))                                                                  \
-  X(float, label_discount, 1.f,                                                                    \
+  X(float, label_discount, -1.f,                                                                   \
     "after the initial BC fit, each pair of a teacher rollout (demonstrations, CritiQ's rollout "  \
     "queries) weighs this^(the teacher's steps from it to the rollout's end): where the labels of " \
     "one observation conflict, those that end the episode sooner count more (1: every pair the "   \
-    "same)", In(0.5, 1))                                                                            \
+    "same; else in [0.5, 1); -1: the method's recommended, 0.9 for critiq and 1 for bc and "       \
+    "dagger)", In(-1, 1))                                                                           \
+  X(int, label_baseline_steps, -1,                                                                 \
+    "with label_discount < 1, each pair weighs label_discount^(its steps to go - the mean steps "  \
+    "to go at its observation), at most 20 (advantage-weighted regression), the mean from a "      \
+    "64 x 64 regression net fitted to the data for this many steps each iteration: the weights "   \
+    "then act between the conflicting labels of one observation, not between early and late "      \
+    "observations (0: no baseline, discount^(steps to go); -1: the method's recommended, 1000 "   \
+    "for critiq and 0 for bc and dagger)", In(-1, 1000000))                                        \
   X(int, batch, 256, "minibatch size", AtLeast(1))                                                \
   X(int, bc_steps, 3000, "gradient steps of the initial BC fit", AtLeast(0))                      \
   X(int, train_steps, 1000, "gradient steps after each iteration's aggregation", AtLeast(0))      \
@@ -88,9 +96,9 @@ struct ImitationConfig {
   CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-constexpr int kImitationConfigVersion = 7;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
+constexpr int kImitationConfigVersion = 8;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
                                             // 5: select_top, select_episodes; 6: welsch_scale;
-                                            // 7: label_discount
+                                            // 7: label_discount; 8: label_baseline_steps
 
 const FieldTable<ImitationConfig>& ImitationFields();
 const std::vector<Preset<ImitationConfig>>& ImitationPresets();
@@ -107,6 +115,10 @@ constexpr float kCritiqEma = 0.995f;
 constexpr int kCritiqQueryStarts = 3;
 // The recommended welsch_scale for CritiQ (docs/experiments/2026-12-17-critiq-welsch-loss.md).
 constexpr float kCritiqWelschScale = 0.f;
+// The recommended label_discount and label_baseline_steps for CritiQ
+// (docs/experiments/2026-12-19-critiq-label-baseline.md).
+constexpr float kCritiqLabelDiscount = 0.9f;
+constexpr int kCritiqLabelBaselineSteps = 1000;
 // The settings whose -1 means "the method's recommended" made explicit (what config.json records).
 ImitationConfig Resolve(ImitationConfig c);
 // Throws std::invalid_argument naming the bad field.

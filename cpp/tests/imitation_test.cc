@@ -66,6 +66,10 @@ OldConfig CoinConfigAsVersion(int version) {
     c.label_discount = 1.f;
     absent.push_back("label_discount");
   }
+  if (version < 8) {
+    c.label_baseline_steps = 0;
+    absent.push_back("label_baseline_steps");
+  }
   nlohmann::json j = ToJson(c);
   j["version"] = version;
   for (const std::string& k : absent) j.erase(k);
@@ -298,6 +302,8 @@ TEST(ImitationTest, LabelDiscountWeighsThePairsAndVersion6ReadsWithoutIt) {
   namespace fs = std::filesystem;
   const fs::path dir = testutil::FreshDir("critiq_label_discount_test");
   ImitationConfig c = ShortCoinConfig("critiq", 1);
+  c.label_discount = 1.f;
+  c.label_baseline_steps = 0;
   const ImitationResult plain = TrainImitation(c, dir.string(), Quiet());
   c.label_discount = 0.95f;
   const ImitationResult discounted = TrainImitation(c, "", Quiet());
@@ -321,6 +327,40 @@ TEST(ImitationTest, LabelDiscountWeighsThePairsAndVersion6ReadsWithoutIt) {
   EXPECT_GT(*std::max_element(to_go.begin(), to_go.end()), 10);
   ExpectReadsAsItsRuns(6);
   fs::remove_all(dir);
+}
+
+// The baseline changes only the weights of the iterations (the same queries, another student),
+// is a pure function of the seed, and does nothing without a discount.
+TEST(ImitationTest, LabelBaselineWeighsAgainstTheMeanAtTheObservationAndVersion7ReadsWithoutIt) {
+  ImitationConfig c = ShortCoinConfig("critiq", 1);
+  c.label_discount = 0.95f;
+  c.label_baseline_steps = 0;
+  const ImitationResult discounted = TrainImitation(c, "", Quiet());
+  c.label_baseline_steps = 200;
+  const ImitationResult a = TrainImitation(c, "", Quiet());
+  const ImitationResult b = TrainImitation(c, "", Quiet());
+  ASSERT_EQ(a.rows.size(), 2u);
+  EXPECT_EQ(a.rows[0].loss_imitation, discounted.rows[0].loss_imitation);
+  EXPECT_EQ(a.rows[1].dataset_size, discounted.rows[1].dataset_size);
+  EXPECT_NE(a.student.net.GetParams(), discounted.student.net.GetParams());
+  EXPECT_EQ(a.student.net.GetParams(), b.student.net.GetParams());
+  c.label_discount = 1.f;
+  const ImitationResult undiscounted = TrainImitation(c, "", Quiet());
+  c.label_baseline_steps = 0;
+  EXPECT_EQ(undiscounted.student.net.GetParams(), TrainImitation(c, "", Quiet()).student.net.GetParams());
+  ExpectReadsAsItsRuns(7);
+  // -1, the default, is the method's recommended; a discount under 0.5 is refused by name.
+  EXPECT_EQ(Resolve(CoinConfig("critiq")).label_discount, kCritiqLabelDiscount);
+  EXPECT_EQ(Resolve(CoinConfig("critiq")).label_baseline_steps, kCritiqLabelBaselineSteps);
+  EXPECT_EQ(Resolve(CoinConfig("dagger")).label_discount, 1.f);
+  EXPECT_EQ(Resolve(CoinConfig("dagger")).label_baseline_steps, 0);
+  c.label_discount = 0.3f;
+  try {
+    Validate(c);
+    ADD_FAILURE() << "label_discount 0.3 was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("label_discount must be in [0.5, 1]"), std::string::npos) << e.what();
+  }
 }
 
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {

@@ -47,7 +47,8 @@ DEFAULT_HEAD_START = "head-start"
 HEAD_START_STAGE = "critiq"
 THEN = "&&"  # joins the commands of a run with stages: each runs when the one before has finished
 KEYS = {"name", "description", "tasks", "methods", "seeds", "test_seed", "threads", "jobs", "report",
-        "figures", "flags", "task_flags", "head_start", "ceiling", "robustness", "paper"}
+        "figures", "flags", "task_flags", "head_start", "head_start_critiq_flags", "ceiling", "robustness",
+        "paper"}
 STOPPED = 75  # the trainers' exit status when a signal stopped them at a checkpoint
 RUN_FILES = ("config.json", "metrics.csv", "final.json", "policy.bin", "checkpoint.bin", "progress.json",
              "log.txt")
@@ -80,6 +81,9 @@ def load(path):
     e.setdefault("flags", {})
     e.setdefault("task_flags", {})
     e.setdefault("head_start", {})
+    e.setdefault("head_start_critiq_flags", "")
+    if not isinstance(e["head_start_critiq_flags"], str):
+        raise ExperimentError(f"{path}: head_start_critiq_flags: expected a string of flags")
     for task, preset in e["head_start"].items():
         if preset not in HEAD_STARTS:
             raise ExperimentError(f"{path}: head_start.{task}: unknown preset '{preset}' (expected {', '.join(HEAD_STARTS)})")
@@ -114,7 +118,8 @@ def run_stages(build, e, task, method, seed, folder):
     """[(folder, command without --out)] of one run: its own, or a head start's CritiQ then ReTRy."""
     stages = []
     if method in HYBRID:
-        stages.append((os.path.join(folder, HEAD_START_STAGE), train_command(build, e, task, "critiq", seed)))
+        critiq = train_command(build, e, task, "critiq", seed) + shlex.split(e["head_start_critiq_flags"])
+        stages.append((os.path.join(folder, HEAD_START_STAGE), critiq))
     return stages + [(folder, train_command(build, e, task, method, seed, folder))]
 
 

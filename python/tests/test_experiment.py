@@ -306,3 +306,21 @@ def test_head_start_preset_per_task(tmp_path):
                     'head_start = { coin = "head-start-128" }\n')
     with pytest.raises(experiment.ExperimentError, match="head_start.coin: unknown preset 'head-start-128'"):
         experiment.load(str(path))
+
+
+def test_head_start_critiq_flags_reach_only_the_critiq_stage(tmp_path):
+    """head_start_critiq_flags go after the critiq method's flags in critiq+retry's CritiQ stage,
+    and nowhere else."""
+    path = tmp_path / "h.toml"
+    path.write_text('name = "h"\ntasks = ["coin"]\nmethods = ["critiq", "critiq+retry"]\nseeds = [0]\n'
+                    'head_start_critiq_flags = "--label-discount 1"\n[flags]\ncritiq = "--rollouts 4"\n')
+    e = experiment.load(str(path))
+    (stage, critiq), (_, retry) = experiment.run_stages("build", e, "coin", "critiq+retry", 0, "F")
+    assert stage == os.path.join("F", "critiq")
+    assert critiq[-4:] == ["--rollouts", "4", "--label-discount", "1"]
+    assert "--label-discount" not in retry
+    assert "--label-discount" not in experiment.train_command("build", e, "coin", "critiq", 0)
+    path.write_text('name = "h"\ntasks = ["coin"]\nmethods = ["critiq+retry"]\nseeds = [0]\n'
+                    'head_start_critiq_flags = 1\n')
+    with pytest.raises(experiment.ExperimentError, match="head_start_critiq_flags: expected a string"):
+        experiment.load(str(path))
