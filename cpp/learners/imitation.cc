@@ -711,7 +711,7 @@ class ImitationRun {
   }
 
   // The imitation loss on the aggregated data (Welsch's at welsch_scale > 0, else the MSE), each
-  // pair weighted by discount^(its steps to go) over the batch's mean weight when discount < 1;
+  // pair weighted by LabelWeights over the batch's mean weight when discount < 1;
   // CritiQ adds -lambda * E_student[G(s, pi(s))]. Returns the loss floor: the MSE over (up to
   // 4096 of) the data after training.
   double TrainStudent(int steps, bool adversarial, float welsch_scale, float discount) {

@@ -80,11 +80,6 @@ ImitationConfig Resolve(ImitationConfig c) {
 
 void Validate(const ImitationConfig& c) {
   CheckFields(ImitationFields(), c);
-  if (c.query_starts == 0) throw std::invalid_argument("query_starts: 0 (must be >= 1, or -1 for the recommended)");
-  if (c.label_discount != -1.f && c.label_discount < 0.5f) {
-    throw std::invalid_argument("label_discount must be in [0.5, 1] or -1 (the recommended), got " +
-                                settings_detail::ShowNumber(c.label_discount));
-  }
   FindTask(c.task).ResolveOptions(c.options);
 }
 

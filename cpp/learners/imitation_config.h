@@ -42,7 +42,7 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
   X(int, query_starts, -1,                                                                         \
     "rollout: teacher rollouts per student episode, from the first and the last critical states " \
     "that leave the data and evenly between (1: the first, the appendix's; -1: the recommended, " \
-    "3 for critiq, and 1, unused, for bc and dagger)", In(-1, 64))                               \
+    "3 for critiq, and 1, unused, for bc and dagger)", In(1, 64).OrRecommended())                \
   X(float, demo_noise, -1.f,                                                                       \
     "DART: std of Gaussian noise on the teacher's executed action in demonstrations and queried "  \
     "rollouts, its label kept clean (-1: the method's recommended, 0.2 for critiq and 0 for bc "   \
@@ -61,15 +61,15 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
     "after the initial BC fit, each pair of a teacher rollout (demonstrations, CritiQ's rollout "  \
     "queries) weighs this^(the teacher's steps from it to the rollout's end): where the labels of " \
     "one observation conflict, those that end the episode sooner count more (1: every pair the "   \
-    "same; else in [0.5, 1); -1: the method's recommended, 0.9 for critiq and 1 for bc and "       \
-    "dagger)", In(-1, 1))                                                                           \
+    "same; -1: the method's recommended, 0.9 for critiq and 1 for bc and "                         \
+    "dagger)", In(0.5, 1).OrRecommended())                                                          \
   X(int, label_baseline_steps, -1,                                                                 \
     "with label_discount < 1, each pair weighs label_discount^(its steps to go - the mean steps "  \
     "to go at its observation), at most 20 (advantage-weighted regression), the mean from a "      \
     "64 x 64 regression net fitted to the data for this many steps each iteration: the weights "   \
     "then act between the conflicting labels of one observation, not between early and late "      \
     "observations (0: no baseline, discount^(steps to go); -1: the method's recommended, 1000 "   \
-    "for critiq and 0 for bc and dagger)", In(-1, 1000000))                                        \
+    "for critiq and 0 for bc and dagger)", In(0, 1000000).OrRecommended())                         \
   X(int, batch, 256, "minibatch size", AtLeast(1))                                                \
   X(int, bc_steps, 3000, "gradient steps of the initial BC fit", AtLeast(0))                      \
   X(int, train_steps, 1000, "gradient steps after each iteration's aggregation", AtLeast(0))      \

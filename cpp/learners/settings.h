@@ -35,6 +35,7 @@ struct Spec {
   std::string negation;         // bools: the flag that sets false (default "no-<flag>")
   const std::vector<std::string>& (*choices)() = nullptr;  // strings: one of these
   bool hidden = false;          // test hooks: not in --help
+  bool or_recommended = false;  // -1 too, outside the range: "the method's recommended"
 
   Spec& Flag(std::string f) { flag = std::move(f); return *this; }
   Spec& Negation(std::string f) { negation = std::move(f); return *this; }
@@ -42,6 +43,7 @@ struct Spec {
   Spec& NonEmpty() { nonempty = true; return *this; }
   Spec& Choices(const std::vector<std::string>& (*f)()) { choices = f; return *this; }
   Spec& Hidden() { hidden = true; return *this; }
+  Spec& OrRecommended() { or_recommended = true; return *this; }
 };
 inline Spec Any() { return {}; }
 inline Spec AtLeast(double lo) { Spec s; s.lo = lo; return s; }
@@ -89,10 +91,11 @@ void CheckNumber(T v, const Spec& s, const std::string& name) {
   const double d = static_cast<double>(v);
   bool ok = !std::isnan(d) && (s.lo_open ? d > s.lo : d >= s.lo) && (s.hi_open ? d < s.hi : d <= s.hi);
   if (std::is_floating_point<T>::value && std::isinf(d) && !(s.allow_inf && d > 0)) ok = false;
-  if (ok) return;
+  if (ok || (s.or_recommended && d == -1.0)) return;
   std::string range = RangeText<T>(s);
   if (range.empty()) range = s.allow_inf ? "must be a number (or +inf)" : "must be finite";
   else if (std::is_floating_point<T>::value && !s.allow_inf) range += " and finite";
+  if (s.or_recommended) range += ", or -1 (the method's recommended)";
   throw std::invalid_argument(name + " " + range + ", got " + ShowNumber(v));
 }
 

@@ -78,6 +78,29 @@ TEST(SettingsTest, ParseShowsAndChecksByName) {
   }
 }
 
+// OrRecommended: -1 passes beside the range, nothing else outside it does, and the message says so.
+TEST(SettingsTest, OrRecommendedAcceptsMinusOneBesideTheRange) {
+  const Spec discount = In(0.5, 1).OrRecommended();
+  EXPECT_NO_THROW(settings_detail::CheckNumber(-1.f, discount, "label_discount"));
+  EXPECT_NO_THROW(settings_detail::CheckNumber(0.5f, discount, "label_discount"));
+  try {
+    settings_detail::CheckNumber(-0.5f, discount, "label_discount");
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_STREQ(e.what(), "label_discount must be in [0.5, 1] and finite, or -1 (the method's recommended), got -0.5");
+  }
+  ImitationConfig c;
+  c.query_starts = 0;
+  try {
+    Validate(c);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_STREQ(e.what(), "query_starts must be in 1..64, or -1 (the method's recommended), got 0");
+  }
+  c.query_starts = -1;
+  EXPECT_NO_THROW(Validate(c));
+}
+
 TEST(SettingsTest, EveryFieldRoundTripsThroughJson) {
   RetryConfig r;
   r.method = RetryMethod::kSac;
