@@ -234,7 +234,8 @@ def launch_command(folder, cmd):
     """What to run for a training run's folder now (for a retried task too): None when it has
     finished, --resume when it has a checkpoint, else `cmd` in a cleared folder (a run killed, or
     whose node vanished, before its first checkpoint). A run with stages (THEN) runs its first
-    unfinished stage; the stages after it are cleared, since they start from its results."""
+    unfinished stage; the stages after it are cleared, since they start from its results. A head
+    start's CritiQ stage is copied from the critiq row instead when that has made it (copy_twin)."""
     stages = stages_of(cmd)
     for i, c in enumerate(stages):
         stage = command_folder(c, folder)
@@ -243,11 +244,49 @@ def launch_command(folder, cmd):
         for later in stages[i + 1:]:
             clear_run(command_folder(later, folder))
         os.makedirs(stage, exist_ok=True)
+        if i < len(stages) - 1 and copy_twin(folder, stage, c):
+            continue
         if os.path.exists(os.path.join(stage, "checkpoint.bin")):
             return [c[0], "--resume", stage, "--quiet", "--threads", c[c.index("--threads") + 1]]
         clear_run(stage)
         return c
     return None
+
+
+def twin_of(folder, stage):
+    """The experiment's own critiq row a critiq+retry run's CritiQ stage would repeat:
+    ROOT/TASK__critiq__SEED for ROOT/TASK__critiq+retry__SEED/critiq (else None)."""
+    parts = os.path.basename(os.path.normpath(folder)).split("__")
+    if len(parts) != 3 or parts[1] not in HYBRID or os.path.relpath(stage, folder) != HEAD_START_STAGE:
+        return None
+    return os.path.join(os.path.dirname(os.path.normpath(folder)), run_name(parts[0], "critiq", parts[2]))
+
+
+def copy_twin(folder, stage, cmd):
+    """A head start's CritiQ stage copied from the critiq row of the same task and seed when that
+    row has finished with the config this stage asks (same build, machine and seed: the run it
+    would make, bit for bit); its evaluations stay behind. True when copied."""
+    twin = twin_of(folder, stage)
+    if twin is None or not stage_done(twin, False):
+        return False
+    ask = [a for a in cmd if a != "--quiet"]
+    for flag in ("--out", "--threads"):
+        if flag in ask:
+            k = ask.index(flag)
+            del ask[k:k + 2]
+    try:
+        same = expected_config([cmd[0], "--config", os.path.join(twin, "config.json")]) == expected_config(ask)
+    except ExperimentError:
+        return False
+    if not same:
+        return False
+    clear_run(stage)
+    shutil.rmtree(os.path.join(stage, "dataset"), ignore_errors=True)
+    shutil.copytree(twin, stage, dirs_exist_ok=True, ignore=lambda d, names: [
+        n for n in names if d == twin and n in ("robust", "reeval", ".lock")])
+    with open(os.path.join(stage, "log.txt"), "a") as log:
+        log.write(f"# copied from {os.path.relpath(twin, stage)}: the critiq row, the same config\n")
+    return True
 
 
 def more_stages(folder, cmd):

@@ -290,6 +290,33 @@ def test_critiq_then_retry_runs_in_stages_and_resumes_between_them(tmp_path):
     assert (stage / "log.txt").read_text().count("$ ") == 1
 
 
+@needs_build
+def test_critiq_stage_is_copied_from_the_critiq_row_with_the_same_config(tmp_path):
+    """With the critiq row in the experiment and finished, critiq+retry's CritiQ stage is that
+    row's run copied (the run it would make, bit for bit, without its evaluations); a stage
+    with other flags trains its own."""
+    out = tmp_path / "runs"
+    path = tmp_path / "hybrid.toml"
+    text = HYBRID.format(report=tmp_path / "r.md", figures=tmp_path / "f", warmup=300)
+    path.write_text(text.replace('methods = ["critiq+retry"]', 'methods = ["critiq", "critiq+retry"]'))
+    r = run(path, out, "--runs-only")
+    assert r.returncode == 0, r.stderr
+    row, stage = out / "coin__critiq__0", out / "coin__critiq+retry__0" / "critiq"
+    for f in ("policy.bin", "config.json", "final.json", "dataset/student_obs.npy"):
+        assert (stage / f).read_bytes() == (row / f).read_bytes(), f
+    assert "copied from ../../coin__critiq__0" in (stage / "log.txt").read_text()
+    assert (out / "coin__critiq+retry__0" / "final.json").exists()
+    assert "0 runs to do, 2 done" in run(path, out, "--runs-only").stderr
+
+    # Other flags for the stage: it trains itself, and its run differs from the row's.
+    path.write_text(path.read_text().replace("[flags]", 'head_start_critiq_flags = "--rollouts 3"\n[flags]'))
+    r = run(path, out, "--runs-only", "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert "# copied from" not in (stage / "log.txt").read_text()
+    assert json.load(open(stage / "config.json"))["rollouts"] == 3
+    assert (stage / "policy.bin").read_bytes() != (row / "policy.bin").read_bytes()
+
+
 def test_head_start_preset_per_task(tmp_path):
     """head_start names a task's preset: head-start's actor is the CritiQ student, head-start-64's
     is fitted to its dataset (no --init-policy); an unknown preset is refused by name."""
