@@ -73,6 +73,7 @@ struct Dataset {
   int obs_dim = 0, act_dim = 0;
   std::vector<float> obs, act;
   std::vector<int32_t> iteration, steps_to_go;
+  std::vector<float> label_weight;  // Save's: each pair's weight under the run's weighting, or none
   int32_t current_iteration = 0;
   int64_t size() const { return obs_dim ? static_cast<int64_t>(obs.size()) / obs_dim : 0; }
   void Add(const float* s, const float* a) {
@@ -86,13 +87,14 @@ struct Dataset {
     for (int64_t i = first; i < size(); ++i) steps_to_go[i] = static_cast<int32_t>(size() - 1 - i);
   }
   // DIR/dataset/{student_obs,teacher_action,iteration,steps_to_go}.npy (rows = pairs, in the
-  // order added).
+  // order added), and label_weight.npy when the run weighs its labels.
   void Save(const std::string& dir) const {
     PrepareOutDir(dir, {}, true);
     WriteNpy(dir + "/student_obs.npy", obs.data(), {size(), obs_dim});
     WriteNpy(dir + "/teacher_action.npy", act.data(), {size(), act_dim});
     WriteNpy(dir + "/iteration.npy", iteration.data(), {size()});
     WriteNpy(dir + "/steps_to_go.npy", steps_to_go.data(), {size()});
+    if (!label_weight.empty()) WriteNpy(dir + "/label_weight.npy", label_weight.data(), {size()});
   }
   void Put(BinaryWriter& w) const {
     w.PutVec(obs);
@@ -469,6 +471,13 @@ class ImitationRun {
     test.seed = c_.eval_seed;
     res_.test = Evaluate(*eval_env_, policy, test);
     if (!out_dir_.empty()) {
+      // The weights the run's label weighting gives its whole dataset (a head start's BC term
+      // can draw by them: retry_train --bc-label-weights), from the generator's state after the
+      // last iteration, so a resumed run writes the same ones; nothing random comes after.
+      if (c_.label_discount < 1.f && data_.size() > 0) {
+        const Eigen::MatrixXf norm_obs = s.norm.Apply(data_.Obs());
+        data_.label_weight = LabelWeights(ConstMap(norm_obs.data(), obs_dim_, data_.size()), c_.label_discount);
+      }
       nlohmann::json j = FinalJson(c_.task, NameOf(c_.method), c_.seed, c_.eval_seed, env_->num_options(), res_.test);
       j["method"] = NameOf(c_.method);
       j["best_iteration"] = res_.best_iteration;

@@ -74,13 +74,15 @@ NpyMatrix ReadNpyMatrix(const std::string& path) {
     fail("dtype is not float32 ('<f4')");
   }
   if (!std::regex_search(dict, m, std::regex("'fortran_order'\\s*:\\s*False"))) fail("not C order");
-  if (!std::regex_search(dict, m, std::regex("'shape'\\s*:\\s*\\(\\s*(\\d+)\\s*,\\s*(\\d+)\\s*,?\\s*\\)"))) {
-    fail("not a 2-D array");
+  // Two dimensions, or one: (n,) reads as n x 1.
+  if (!std::regex_search(dict, m, std::regex("'shape'\\s*:\\s*\\(\\s*(\\d+)\\s*,\\s*(\\d+)\\s*,?\\s*\\)")) &&
+      !std::regex_search(dict, m, std::regex("'shape'\\s*:\\s*\\(\\s*(\\d+)\\s*,\\s*\\)()"))) {
+    fail("not a 1-D or 2-D array");
   }
   NpyMatrix out;
   try {
     out.rows = std::stoll(m[1]);
-    out.cols = std::stoll(m[2]);
+    out.cols = m[2].length() ? std::stoll(m[2]) : 1;
   } catch (const std::exception&) {
     fail("shape out of range");
   }

@@ -22,8 +22,8 @@ struct NpyMatrix {
   int64_t rows = 0, cols = 0;
   std::vector<float> data;
 };
-// Reads format 1.0 / 2.0, dtype '<f4', C order, two dimensions; anything else (or a truncated
-// file) is a one-line std::runtime_error naming the file.
+// Reads format 1.0 / 2.0, dtype '<f4', C order, two dimensions (or one: n values read as n x 1);
+// anything else (or a truncated file) is a one-line std::runtime_error naming the file.
 NpyMatrix ReadNpyMatrix(const std::string& path);
 
 // The header alone (tests and readers of the format): magic, version, padded dict.

@@ -547,6 +547,26 @@ class RetryRun {
     // .npy rows are pairs: as column-major (dim, pairs) matrices they are the columns.
     bc_obs_all_ = Eigen::Map<const Eigen::MatrixXf>(obs.data.data(), obs_dim_, obs.rows);
     bc_act_all_ = Eigen::Map<const Eigen::MatrixXf>(act.data.data(), act_dim_, act.rows);
+    if (!c_.bc_label_weights) return;
+    // Pairs drawn in proportion to CritiQ's label weights: their running sums.
+    const std::string path = dir + "/label_weight.npy";
+    if (!std::filesystem::exists(path)) {
+      fail("no label_weight.npy (critiq_train writes it when it weighs its labels, --label-discount < 1), "
+           "which bc_label_weights draws by");
+    }
+    const NpyMatrix w = ReadNpyMatrix(path);
+    if (w.rows != obs.rows || w.cols != 1) {
+      fail("label_weight.npy holds " + std::to_string(w.rows) + "x" + std::to_string(w.cols) + " values for " +
+           std::to_string(obs.rows) + " pairs");
+    }
+    bc_cumulative_.resize(w.rows);
+    double total = 0.0;
+    for (int64_t i = 0; i < w.rows; ++i) {
+      const float x = w.data[i];
+      if (!std::isfinite(x) || x < 0.f) fail("label_weight.npy: weight " + std::to_string(i) + " is " + std::to_string(x));
+      bc_cumulative_[i] = total += x;
+    }
+    if (total <= 0.0) fail("label_weight.npy: every weight is 0");
   }
 
   // The observation normaliser from observations (dim, n), its std floored; then fixed.
@@ -587,7 +607,11 @@ class RetryRun {
     bc_act_.resize(act_dim_, c_.batch);
     const uint64_t n = static_cast<uint64_t>(bc_obs_all_.cols());
     for (int b = 0; b < c_.batch; ++b) {
-      const auto j = static_cast<Eigen::Index>(rng.Next() % n);
+      const auto j = static_cast<Eigen::Index>(
+          bc_cumulative_.empty() ? rng.Next() % n
+                                 : std::min<size_t>(n - 1, std::upper_bound(bc_cumulative_.begin(), bc_cumulative_.end(),
+                                                                            rng.Uniform() * bc_cumulative_.back()) -
+                                                               bc_cumulative_.begin()));
       bc_obs_.col(b) = (bc_obs_all_.col(j) - s_.norm.mean).cwiseProduct(s_.norm.inv_std);
       bc_act_.col(b) = bc_act_all_.col(j);
     }
@@ -763,6 +787,7 @@ class RetryRun {
   Mlp rollout_actor_;  // the lanes' copy of the actor, refreshed per chunk
   TransitionBatch tb_;
   Eigen::MatrixXf bc_obs_all_, bc_act_all_;  // the BC term's pairs, one per column (raw observations)
+  std::vector<double> bc_cumulative_;        // bc_label_weights: the running sums of their weights
   Eigen::MatrixXf bc_obs_, bc_act_;          // an update's BC batch (normalised observations)
   MetricsCsv<RetryRow> csv_;
   LiveFile live_;  // DIR/live.bin (live_file.h)

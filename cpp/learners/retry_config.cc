@@ -69,12 +69,14 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
       {"head-start-64", "critiq+retry with a 64 x 64 actor fitted first to CritiQ's data (give "
                         "--bc-dataset, no --init-policy) for 20,000 Adam steps, then head-start's "
                         "critics, BC term and temperature at the usual actor learning rate 3e-4, "
-                        "300,000 steps and no early end (drawer's and push's head start)",
+                        "300,000 steps and no early end, its BC pairs drawn by CritiQ's label weights (drawer's "
+                        "and push's head start)",
        [](RetryConfig& c) {
          HeadStart(c);
          c.sac.hidden = {64, 64};
          c.sac.actor_lr = 3e-4f;
          c.init_bc_steps = 20000;
+         c.bc_label_weights = true;
          c.steps = 300000;
          c.stop_success = 0.0;
        }},
@@ -133,6 +135,10 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
   }
   if (j["version"].is_number_integer() && j["version"].get<int>() == 4) {
     j["best_ties"] = "return";  // version 4 broke ties by validation return
+    j["version"] = 5;
+  }
+  if (j["version"].is_number_integer() && j["version"].get<int>() == 5) {
+    j["bc_label_weights"] = false;  // version 5's BC term drew its pairs uniformly
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
@@ -168,6 +174,7 @@ void Validate(const RetryConfig& c) {
   }
   if (c.bc_weight > 0 && c.bc_dataset.empty()) fail("bc_weight needs bc_dataset");
   if (c.init_bc_steps > 0 && c.bc_dataset.empty()) fail("init_bc_steps needs bc_dataset");
+  if (c.bc_label_weights && c.bc_dataset.empty()) fail("bc_label_weights needs bc_dataset");
   const RetryConfig r = Resolve(c);
   if (r.rounds > r.steps) fail("rounds must be in 1..steps, got " + std::to_string(r.rounds));
 }

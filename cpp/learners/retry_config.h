@@ -91,6 +91,10 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
     "the BC term (and init-bc-steps' fit) compares the actor's mean with atanh of the teacher's "  \
     "action (clipped to +-0.995), so its gradient holds saturated actions (head-start sets it); "  \
     "else tanh(mean) with the action", Any().Negation("bc-in-action-space"))                       \
+  X(bool, bc_label_weights, false,                                                                 \
+    "the BC term (and init-bc-steps' fit) draws bc-dataset's pairs in proportion to its "          \
+    "label_weight.npy (the weights critiq_train's label weighting gave them; head-start-64 sets "  \
+    "it), else uniformly", Any().Negation("bc-uniform-pairs"))                                     \
   /* Evaluation. */                                                                                \
   X(int, val_episodes, 30, "validation episodes per round (picks the best round)", AtLeast(1))    \
   X(BestTies, best_ties, BestTies::kReturn,                                                       \
@@ -109,10 +113,10 @@ struct RetryConfig {
   SacConfig sac;  // networks and update settings (config.json: "sac": {...}; flags as they are)
 };
 
-constexpr int kRetryConfigVersion = 5;  // 2: settings declared once, threads out of the config;
+constexpr int kRetryConfigVersion = 6;  // 2: settings declared once, threads out of the config;
                                         // 3: the head start (init_policy, bc_*), critic_hidden,
                                         // stop_success; 4: critic_context, bc_pre_tanh;
-                                        // 5: best_ties
+                                        // 5: best_ties; 6: bc_label_weights
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();

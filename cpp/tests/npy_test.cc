@@ -1,5 +1,6 @@
 // .npy files: what WriteNpy writes, numpy reads (the header), and ReadNpyMatrix reads back
-// exactly; anything but a 2-D float32 C-order array, or a truncated one, is refused by name.
+// exactly (a 1-D array as n x 1); anything but a 1-D or 2-D float32 C-order array, or a truncated
+// one, is refused by name.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -33,6 +34,11 @@ TEST(NpyTest, MatrixRoundTripsExactly) {
   EXPECT_EQ(m.rows, 4);
   EXPECT_EQ(m.cols, 3);
   EXPECT_EQ(m.data, x);
+  WriteNpy((dir / "v.npy").string(), x.data(), {12});  // one dimension: a column
+  const NpyMatrix v = ReadNpyMatrix((dir / "v.npy").string());
+  EXPECT_EQ(v.rows, 12);
+  EXPECT_EQ(v.cols, 1);
+  EXPECT_EQ(v.data, x);
   // numpy's own spelling of the header (no trailing comma, other spacing) reads the same.
   std::string dict = "{'descr':'<f4','fortran_order':False,'shape':(4,3)}";
   dict.append(118 - dict.size(), ' ');
@@ -57,7 +63,7 @@ TEST(NpyTest, AnythingElseIsRefusedNamingTheFile) {
       {"missing", "", "no such file"},
       {"not_npy", "hello world, not numpy", "not a .npy file"},
       {"double", NpyHeader("<f8", {2, 3}) + std::string(reinterpret_cast<const char*>(d), sizeof(d)), "float32"},
-      {"one_d", NpyHeader("<f4", {6}) + std::string(reinterpret_cast<const char*>(f), sizeof(f)), "2-D"},
+      {"three_d", NpyHeader("<f4", {1, 2, 3}) + std::string(reinterpret_cast<const char*>(f), sizeof(f)), "2-D"},
       {"truncated_data", ok.substr(0, ok.size() - 3), "truncated data"},
       {"extra_data", ok + "xyzw", "does not match the shape"},
       {"truncated_header", ok.substr(0, 40), "truncated header"},

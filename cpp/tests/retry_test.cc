@@ -321,6 +321,58 @@ TEST(RetryTest, HeadStartFitsAnActorOfAnySizeToTheDataset) {
   EXPECT_NE(r.student.norm.inv_std, Normalizer::Identity(static_cast<int>(obs.cols)).inv_std);  // fitted on the data
 }
 
+// --bc-label-weights: the fit (and the BC term) draw the pairs by dataset/label_weight.npy. On a
+// dataset whose labels say A everywhere but at one pair, which says B and carries all the
+// weight, the weighted fit acts B there and the uniform one A; a dataset without the weights
+// is refused by name.
+TEST(RetryTest, HeadStartDrawsTheDatasetsPairsByTheirLabelWeights) {
+  const fs::path dir = FreshDir("critiq_bc_label_weights");
+  const NpyMatrix obs = ReadNpyMatrix((CoinStudent() / "dataset" / "student_obs.npy").string());
+  const NpyMatrix act = ReadNpyMatrix((CoinStudent() / "dataset" / "teacher_action.npy").string());
+  const int64_t n = obs.rows, k = n / 2;
+  std::vector<float> labels(act.data.size(), 0.5f), weight(n, 0.f);
+  for (int64_t j = 0; j < act.cols; ++j) labels[k * act.cols + j] = -0.5f;
+  weight[k] = 1.f;
+  WriteNpy((dir / "student_obs.npy").string(), obs.data.data(), {n, obs.cols});
+  WriteNpy((dir / "teacher_action.npy").string(), labels.data(), {n, act.cols});
+  RetryConfig c = CoinConfig("retry");
+  c.sac.hidden = {32, 32};
+  c.bc_dataset = dir.string();
+  c.init_bc_steps = 500;
+  c.critic_warmup = 1000000;  // the actor never moves after the fit
+  c.steps = 600;
+  c.rounds = 1;
+  c.bc_label_weights = true;
+  try {
+    TrainRetry(c, "", Quiet());
+    ADD_FAILURE() << "a dataset without label_weight.npy was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("no label_weight.npy"), std::string::npos) << e.what();
+  }
+  WriteNpy((dir / "label_weight.npy").string(), weight.data(), {n});
+  auto action_at_k = [&](bool weighted) {
+    c.bc_label_weights = weighted;
+    const RetryResult r = TrainRetry(c, "", Quiet());
+    MlpStudentPolicy policy(r.student);
+    StudentObs o;
+    o.x = Eigen::Map<const Eigen::VectorXf>(obs.data.data() + k * obs.cols, obs.cols);
+    std::vector<float> a(act.cols);
+    Rng rng(1);
+    policy.ActStudent(o, rng, a.data());
+    return a;
+  };
+  for (float x : action_at_k(true)) EXPECT_LT(x, -0.3f);
+  for (float x : action_at_k(false)) EXPECT_GT(x, 0.3f);
+  fs::remove_all(dir);
+  // A version-5 config.json (before the choice) reads as uniform draws.
+  nlohmann::json j = ToJson(c);
+  j["version"] = 5;
+  j.erase("bc_label_weights");
+  EXPECT_FALSE(RetryConfigFromJson(j).bc_label_weights);
+  ApplyPreset("head-start-64", &c);
+  EXPECT_TRUE(c.bc_label_weights);
+}
+
 TEST(RetryTest, HeadStartRefusesAPolicyOrDatasetThatDoesNotFit) {
   auto refused = [](RetryConfig c, const std::string& needle) {
     try {
@@ -440,6 +492,7 @@ TEST(RetryTest, BestTiesPickAmongTheRoundsAtTheBestValidation) {
   nlohmann::json j = ToJson(c);
   j["version"] = 4;
   j.erase("best_ties");
+  j.erase("bc_label_weights");
   EXPECT_EQ(RetryConfigFromJson(j).best_ties, BestTies::kReturn);
 }
 
@@ -450,7 +503,7 @@ TEST(RetryTest, Version2ConfigReadsWithoutAHeadStart) {
   j["version"] = 2;
   for (const char* k : {"init_policy", "init_log_std", "init_bc_steps", "init_bc_lr", "critic_warmup", "bc_dataset", "bc_weight",
                         "bc_decay_updates", "stop_success", "stop_rounds", "critic_context", "bc_pre_tanh",
-                        "best_ties"}) {
+                        "best_ties", "bc_label_weights"}) {
     ASSERT_TRUE(j.contains(k)) << k;
     j.erase(k);
   }
@@ -465,7 +518,7 @@ TEST(RetryTest, Version3ConfigReadsWithSymmetricCritics) {
   RetryConfig c = CoinConfig("retry");
   nlohmann::json j = ToJson(c);
   j["version"] = 3;
-  for (const char* k : {"critic_context", "bc_pre_tanh", "best_ties"}) {
+  for (const char* k : {"critic_context", "bc_pre_tanh", "best_ties", "bc_label_weights"}) {
     ASSERT_TRUE(j.contains(k)) << k;
     j.erase(k);
   }

@@ -184,7 +184,9 @@ TEST_F(StopTest, ImitationStoppedInsideAnIterationResumesToTheSameNumbers) {
     EXPECT_FALSE(r.stopped);
     EXPECT_EQ(r.config.method, c.method);
     ExpectSameRun(cut, full, method);
-    for (const char* f : {"student_obs.npy", "teacher_action.npy", "iteration.npy", "steps_to_go.npy"}) {
+    // CritiQ's weighs its labels (label_weight.npy; DAgger's does not).
+    EXPECT_EQ(fs::exists(full / "dataset" / "label_weight.npy"), method != "dagger") << method;
+    for (const char* f : {"student_obs.npy", "teacher_action.npy", "iteration.npy", "steps_to_go.npy", "label_weight.npy"}) {
       EXPECT_EQ(ReadAll(cut / "dataset" / f), ReadAll(full / "dataset" / f)) << method << " " << f;
     }
     // At an iteration boundary (the hook), then resumed.
