@@ -28,6 +28,7 @@ void HeadStart(RetryConfig& c) {
   c.critic_warmup = 20000;
   c.bc_weight = 10.f;
   c.bc_pre_tanh = true;
+  c.bc_label_weights = true;
   c.critic_context = true;
   c.bc_decay_updates = 200000;
   c.stop_success = 0.95;
@@ -63,20 +64,19 @@ const std::vector<Preset<RetryConfig>>& RetryPresets() {
       {"head-start", "critiq+retry: the actor from a CritiQ student (256 x 256 x 256, critiq_train's "
                      "default; give --init-policy and --bc-dataset) with a small log std and learning "
                      "rate, 64 x 64 critics that see the hidden context, warmed up first, a decaying "
-                     "BC term before the tanh, a low starting temperature, and an end once validation "
-                     "holds 0.95 for 3 rounds (nav's head start)",
+                     "BC term before the tanh on pairs drawn by CritiQ's label weights, a low "
+                     "starting temperature, and an end once validation holds 0.95 for 3 rounds "
+                     "(nav's head start)",
        HeadStart},
       {"head-start-64", "critiq+retry with a 64 x 64 actor fitted first to CritiQ's data (give "
                         "--bc-dataset, no --init-policy) for 20,000 Adam steps, then head-start's "
                         "critics, BC term and temperature at the usual actor learning rate 3e-4, "
-                        "300,000 steps and no early end, its BC pairs drawn by CritiQ's label weights (drawer's "
-                        "and push's head start)",
+                        "300,000 steps and no early end (drawer's and push's head start)",
        [](RetryConfig& c) {
          HeadStart(c);
          c.sac.hidden = {64, 64};
          c.sac.actor_lr = 3e-4f;
          c.init_bc_steps = 20000;
-         c.bc_label_weights = true;
          c.steps = 300000;
          c.stop_success = 0.0;
        }},

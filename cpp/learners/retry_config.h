@@ -93,8 +93,8 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
     "else tanh(mean) with the action", Any().Negation("bc-in-action-space"))                       \
   X(bool, bc_label_weights, false,                                                                 \
     "the BC term (and init-bc-steps' fit) draws bc-dataset's pairs in proportion to its "          \
-    "label_weight.npy (the weights critiq_train's label weighting gave them; head-start-64 sets "  \
-    "it), else uniformly", Any().Negation("bc-uniform-pairs"))                                     \
+    "label_weight.npy (the weights critiq_train's label weighting gave them; the head-start "    \
+    "presets set it), else uniformly", Any().Negation("bc-uniform-pairs"))                                     \
   /* Evaluation. */                                                                                \
   X(int, val_episodes, 30, "validation episodes per round (picks the best round)", AtLeast(1))    \
   X(BestTies, best_ties, BestTies::kReturn,                                                       \
