@@ -551,8 +551,8 @@ class RetryRun {
     // Pairs drawn in proportion to CritiQ's label weights: their running sums.
     const std::string path = dir + "/label_weight.npy";
     if (!std::filesystem::exists(path)) {
-      fail("no label_weight.npy (critiq_train writes it when it weighs its labels, --label-discount < 1), "
-           "which bc_label_weights draws by");
+      fail("no label_weight.npy, which bc_label_weights draws by (critiq_train writes it when it weighs its "
+           "labels, --label-discount < 1; --bc-uniform-pairs draws the pairs uniformly)");
     }
     const NpyMatrix w = ReadNpyMatrix(path);
     if (w.rows != obs.rows || w.cols != 1) {

@@ -267,6 +267,10 @@ def figures(runs, summary, out):
                              "training time (min)", "validation success", 1 / 60))
     written.append(curve_fig("learning_curves_steps.png", "env_steps", "eval/val_success",
                              "env steps", "validation success"))
+    if "critiq+retry" in methods:  # the head start against its two parts, CritiQ's time included
+        written.append(curve_fig("head_start_curves_time.png", "wall_time_s", "eval/val_success",
+                                 "training time (min)", "validation success", 1 / 60,
+                                 only={"critiq", "retry", "critiq+retry"}))
     written.append(curve_fig("teacher_queries.png", "iteration", "teacher_queries", "iteration",
                              "teacher queries (cumulative)", only={"dagger", "critiq"}))
     written.append(curve_fig("dataset_size.png", "iteration", "dataset_size", "iteration",

@@ -280,6 +280,7 @@ def test_critiq_then_retry_runs_in_stages_and_resumes_between_them(tmp_path):
     path.write_text(text(300))
     assert run(path, out, "--report-only").returncode == 0
     assert "| coin | critiq+retry | 1/1 |" in (tmp_path / "r.md").read_text()
+    assert (tmp_path / "f" / "head_start_curves_time.png").stat().st_size > 1000  # with its two parts
 
     # --overwrite replaces the ReTRy stage only: the CritiQ stage it starts from has not changed.
     path.write_text(text(400))

@@ -48,6 +48,7 @@ def test_table_values_and_figures(tmp_path):
               "learning_curves_steps.png", "teacher_queries.png", "dataset_size.png",
               "aliasing_error.png", "success_by_needed.png"):
         assert (out / f).stat().st_size > 1000, f
+    assert not (out / "head_start_curves_time.png").exists()  # only with a critiq+retry row
 
 
 def test_first_reach():
