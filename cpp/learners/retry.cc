@@ -601,17 +601,21 @@ class RetryRun {
         static_cast<long long>(bc_obs_all_.cols()), c_.init_bc_steps, first, last);
   }
 
+  // One BC pair's index: uniform, or with bc_label_weights in proportion to its weight.
+  Eigen::Index DrawBcPair(Rng& rng) const {
+    const uint64_t n = static_cast<uint64_t>(bc_obs_all_.cols());
+    if (bc_cumulative_.empty()) return static_cast<Eigen::Index>(rng.Next() % n);
+    const double u = rng.Uniform() * bc_cumulative_.back();
+    const auto at = std::upper_bound(bc_cumulative_.begin(), bc_cumulative_.end(), u) - bc_cumulative_.begin();
+    return std::min<Eigen::Index>(static_cast<Eigen::Index>(n) - 1, at);
+  }
+
   // A batch of the BC term's pairs (observations normalised) into bc_obs_, bc_act_.
   void SampleBcBatch(Rng& rng) {
     bc_obs_.resize(obs_dim_, c_.batch);
     bc_act_.resize(act_dim_, c_.batch);
-    const uint64_t n = static_cast<uint64_t>(bc_obs_all_.cols());
     for (int b = 0; b < c_.batch; ++b) {
-      const auto j = static_cast<Eigen::Index>(
-          bc_cumulative_.empty() ? rng.Next() % n
-                                 : std::min<size_t>(n - 1, std::upper_bound(bc_cumulative_.begin(), bc_cumulative_.end(),
-                                                                            rng.Uniform() * bc_cumulative_.back()) -
-                                                               bc_cumulative_.begin()));
+      const Eigen::Index j = DrawBcPair(rng);
       bc_obs_.col(b) = (bc_obs_all_.col(j) - s_.norm.mean).cwiseProduct(s_.norm.inv_std);
       bc_act_.col(b) = bc_act_all_.col(j);
     }

@@ -269,13 +269,8 @@ def copy_twin(folder, stage, cmd):
     twin = twin_of(folder, stage)
     if twin is None or not stage_done(twin, False):
         return False
-    ask = [a for a in cmd if a != "--quiet"]
-    for flag in ("--out", "--threads"):
-        if flag in ask:
-            k = ask.index(flag)
-            del ask[k:k + 2]
-    try:
-        same = expected_config([cmd[0], "--config", os.path.join(twin, "config.json")]) == expected_config(ask)
+    try:  # --print-config ignores the stage's --out, --quiet and --threads (not settings)
+        same = expected_config([cmd[0], "--config", os.path.join(twin, "config.json")]) == expected_config(cmd)
     except ExperimentError:
         return False
     if not same:
