@@ -124,6 +124,9 @@ inline void AddRunFlags(CLI::App& app, RunOptions* run, bool* quiet, bool extend
       ->capture_default_str();
   app.add_flag("--keep-checkpoint", run->keep_checkpoint, "keep checkpoint.bin after the run completes");
   if (extend) {
+    app.add_flag("--save-rounds", run->save_rounds,
+                 "also write every round's actor, as validated, to rounds/round_NNN.bin (a student policy file "
+                 "for evaluate; the results do not change)");
     app.add_option("--extend-rounds", run->extend_rounds,
                    "with --resume: run to this many rounds of the same size (the numbers of a run started with that budget)")
         ->check(CLI::Range(1, 1 << 20));
@@ -142,7 +145,7 @@ inline void AddRunFlags(CLI::App& app, RunOptions* run, bool* quiet, bool extend
 inline bool TakeResume(const CLI::App& app, const std::string& resume, std::string* out, RunOptions* run) {
   if (resume.empty()) return false;
   const std::set<std::string> allowed = {"--resume", "--extend-rounds", "--threads", "--quiet", "--checkpoint-every-s",
-                                         "--keep-checkpoint", "--stop-after-checkpoints", "--help"};
+                                         "--keep-checkpoint", "--save-rounds", "--stop-after-checkpoints", "--help"};
   for (const CLI::Option* o : app.get_options()) {
     if (o->count() > 0 && allowed.count(o->get_name()) == 0) {
       throw std::runtime_error(o->get_name() + " cannot be combined with --resume (the run's settings come from its checkpoint)");

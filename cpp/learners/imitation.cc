@@ -810,6 +810,7 @@ ImitationConfig ImitationConfigFromPayload(const std::string& payload, const std
 ImitationResult TrainImitation(const ImitationConfig& config, const std::string& out_dir, const RunOptions& run) {
   Validate(run);
   if (run.extend_rounds > 0) throw std::invalid_argument("extend_rounds is ReTRy's (imitation runs have iterations)");
+  if (run.save_rounds) throw std::invalid_argument("save_rounds is ReTRy's (imitation runs have iterations)");
   std::optional<RunFolderLock> lock;
   if (!out_dir.empty() && std::filesystem::is_directory(out_dir)) lock.emplace(out_dir);
   std::string payload;

@@ -298,6 +298,12 @@ class RetryRun {
     row->val_success = successes / c_.val_episodes;
     row->val_return = returns / c_.val_episodes;
     row->time_eval_s = Since(t0);
+    if (run_.save_rounds && !out_dir_.empty()) {
+      char name[32];
+      std::snprintf(name, sizeof name, "/round_%03d.bin", row->round);
+      std::filesystem::create_directories(out_dir_ + "/rounds");
+      SaveStudent(out_dir_ + "/rounds" + name, current);
+    }
     const bool tie_wins = c_.best_ties == BestTies::kLatest || row->val_return > s_.best_return;
     if (row->val_success > s_.best_success || (row->val_success == s_.best_success && tie_wins)) {
       s_.best_success = row->val_success;

@@ -23,6 +23,8 @@ struct RunOptions {
                                     // the last (0: every round; < 0: never). Imitation: after
                                     // every iteration (< 0: never)
   bool keep_checkpoint = false;     // keep checkpoint.bin after the run completes
+  bool save_rounds = false;         // ReTRy: every round's actor as rounds/round_NNN.bin (a
+                                    // student policy.bin, for evaluations across training)
   bool resume = false;              // continue from out_dir/checkpoint.bin (its config wins)
   int extend_rounds = 0;            // with resume: run to this many rounds of the checkpoint's
                                     // size instead (0: its own). The same numbers as a run

@@ -642,6 +642,33 @@ TEST(RetryTest, RunFolderHasTheEvaluateFieldsAndALoadablePolicy) {
   fs::remove_all(dir);
 }
 
+// --save-rounds writes each round's actor as validated, the best one as policy.bin, and changes
+// nothing else; imitation runs refuse it.
+TEST(RetryTest, SaveRoundsWritesEveryRoundsActorAndChangesNothingElse) {
+  const fs::path plain = FreshDir("critiq_retry_rounds_plain"), saved = FreshDir("critiq_retry_rounds_saved");
+  const RetryConfig c = CoinConfig("retry");
+  TrainRetry(c, plain.string(), Quiet());
+  RunOptions run = Quiet();
+  run.save_rounds = true;
+  const RetryResult r = TrainRetry(c, saved.string(), run);
+  EXPECT_FALSE(fs::exists(plain / "rounds"));
+  for (int k = 1; k <= c.rounds; ++k) {
+    const fs::path f = saved / "rounds" / ("round_00" + std::to_string(k) + ".bin");
+    ASSERT_TRUE(fs::exists(f)) << f;
+    EXPECT_EQ(LoadStudent(f.string()).task, "coin");
+  }
+  EXPECT_FALSE(fs::exists(saved / "rounds" / ("round_00" + std::to_string(c.rounds + 1) + ".bin")));
+  EXPECT_EQ(ReadAll(saved / "rounds" / ("round_00" + std::to_string(r.best_round) + ".bin")),
+            ReadAll(saved / "policy.bin"));
+  EXPECT_EQ(ReadAll(saved / "policy.bin"), ReadAll(plain / "policy.bin"));
+  EXPECT_EQ(FinalWithoutTimes(saved), FinalWithoutTimes(plain));
+  fs::remove_all(plain);
+  fs::remove_all(saved);
+  ImitationConfig ic;
+  ic.task = "coin";
+  EXPECT_THROW(TrainImitation(ic, "", run), std::invalid_argument);
+}
+
 // Coin Search with three boxes: the student must learn to try the boxes in turn.
 RetryConfig CoinLearning(const std::string& method, uint64_t seed) {
   RetryConfig c;
