@@ -5,13 +5,21 @@ into RUN/robust/<label>/final.json, a few processes at a time.
 
     python3 python/analysis/robustness.py runs/sweep [--jobs N] [--episodes 100] [--reeval]
                                           [--reeval-only]
+    python3 python/analysis/robustness.py --rounds RUN [RUN ...] [--jobs N] [--episodes 50]
 
 The test episodes are the run's own (its final.json's eval_seed). With --reeval it also evaluates
 each policy unchanged into RUN/reeval/final.json, for the fields a run's own final.json predates
 (success by options tried, say). An evaluation whose final.json exists is skipped; a failed one is
 reported with its error and does not stop the others. report.py turns the results into a table.
+
+With --rounds the arguments are ReTRy run folders made with `retry_train --save-rounds`: every
+RUN/rounds/round_NNN.bin is evaluated unchanged and under its task's perturbations, into
+RUN/rounds_robust/round_NNN/<label>/final.json, and RUN/rounds_robust.csv gets a row per round
+(its validation success from metrics.csv, then each evaluation's success): robustness across
+training, beside what the run's pick of a round could see.
 """
 import argparse
+import csv
 import json
 import os
 import subprocess
@@ -62,9 +70,61 @@ def jobs_for(sweep, episodes, build, reeval=False, perturb=True):
     return todo
 
 
+def round_policies(run):
+    """(round, path) of RUN/rounds/round_NNN.bin, in round order."""
+    folder = os.path.join(run, "rounds")
+    names = [n for n in os.listdir(folder) if n.startswith("round_") and n.endswith(".bin")]
+    return sorted((int(n[len("round_"):-len(".bin")]), os.path.join(folder, n)) for n in names)
+
+
+def run_task_and_seed(run):
+    """The task and test seed of a run folder, from its config.json."""
+    with open(os.path.join(run, "config.json")) as f:
+        config = json.load(f)
+    return config["task"], int(config.get("eval_seed", 12345))
+
+
+def round_jobs(run, episodes, build):
+    task, eval_seed = run_task_and_seed(run)
+    todo = []
+    for k, policy in round_policies(run):
+        for spec in [None] + PERTURBATIONS.get(task, []):
+            out = os.path.join(run, "rounds_robust", f"round_{k:03d}", label(spec) if spec else "unchanged")
+            if os.path.exists(os.path.join(out, "final.json")):
+                continue
+            cmd = [os.path.join(build, "evaluate"), "--policy", policy, "--episodes", str(episodes),
+                   "--seed", str(eval_seed), "--out", out, "--overwrite"]
+            todo.append((f"{os.path.basename(run)} round {k} {spec or 'unchanged'}",
+                         cmd + ([] if spec is None else ["--perturb", spec])))
+    return todo
+
+
+def write_rounds_csv(run):
+    """RUN/rounds_robust.csv: round, val_success, then the success of each evaluation done."""
+    task, _ = run_task_and_seed(run)
+    labels = ["unchanged"] + [label(s) for s in PERTURBATIONS.get(task, [])]
+    val = {}
+    with open(os.path.join(run, "metrics.csv")) as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        val[int(r["round"])] = r["eval/val_success"]
+    lines = [",".join(["round", "val_success"] + labels)]
+    for k, _ in round_policies(run):
+        cells = [str(k), val.get(k, "")]
+        for lab in labels:
+            path = os.path.join(run, "rounds_robust", f"round_{k:03d}", lab, "final.json")
+            cells.append(f"{json.load(open(path))['success_rate']:.2f}" if os.path.exists(path) else "")
+        lines.append(",".join(cells))
+    with open(os.path.join(run, "rounds_robust.csv"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("sweep", help="folder of <task>__<method>__<seed> run folders")
+    p.add_argument("sweep", nargs="+",
+                   help="folder of <task>__<method>__<seed> run folders (with --rounds: run folders)")
+    p.add_argument("--rounds", action="store_true",
+                   help="evaluate every round's actor of runs made with retry_train --save-rounds")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="evaluations at a time")
     p.add_argument("--episodes", type=int, default=100, help="test episodes per evaluation")
     p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
@@ -73,12 +133,22 @@ def main(argv=None):
     p.add_argument("--reeval-only", action="store_true",
                    help="only the unchanged evaluation (--reeval without the perturbations)")
     args = p.parse_args(argv)
-    if not os.path.isdir(args.sweep):
-        p.error(f"no such sweep folder '{args.sweep}'")
     if args.jobs < 1 or args.episodes < 1:
         p.error("--jobs and --episodes must be >= 1")
-    todo = jobs_for(args.sweep, args.episodes, args.build, args.reeval or args.reeval_only,
-                    perturb=not args.reeval_only)
+    if args.rounds:
+        todo = []
+        for run in args.sweep:
+            if not os.path.isdir(os.path.join(run, "rounds")):
+                p.error(f"'{run}' has no rounds/ folder (train it with retry_train --save-rounds)")
+            todo += round_jobs(run, args.episodes, args.build)
+    else:
+        if len(args.sweep) != 1:
+            p.error("one sweep folder (several run folders only with --rounds)")
+        args.sweep = args.sweep[0]
+        if not os.path.isdir(args.sweep):
+            p.error(f"no such sweep folder '{args.sweep}'")
+        todo = jobs_for(args.sweep, args.episodes, args.build, args.reeval or args.reeval_only,
+                        perturb=not args.reeval_only)
     started, done, failed = time.time(), [0], []
     total = len(todo)
 
@@ -99,6 +169,9 @@ def main(argv=None):
                          f"{(time.time() - started) / 60:.1f} min\n")
 
     run_parallel(todo, args.jobs, start, finish)
+    if args.rounds:
+        for run in args.sweep:
+            write_rounds_csv(run)
     print(f"robustness: {total - len(failed)}/{total} evaluations done, {len(failed)} failed, "
           f"{(time.time() - started) / 60:.1f} min")
     return 1 if failed else 0

@@ -49,3 +49,29 @@ def test_evaluates_each_perturbation_then_skips(tmp_path):
     assert reeval["success_rate"] == own["success_rate"]
     assert reeval["mean_return"] == pytest.approx(own["mean_return"])
     assert len(reeval["successes_by_tried"]) == len(reeval["explored_histogram"])
+
+
+@needs_build
+def test_rounds_evaluates_every_saved_round(tmp_path):
+    run = tmp_path / "coin_retry"
+    train = [os.path.join(BUILD, "retry_train"), "--preset", "coin-small", "--method", "retry",
+             "--save-rounds", "--out", str(run), "--quiet"]
+    subprocess.run(train, check=True, capture_output=True, timeout=120)
+    cmd = [sys.executable, SCRIPT, "--rounds", str(run), "--episodes", "4", "--jobs", "2"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rows = open(run / "rounds_robust.csv").read().splitlines()
+    labels = ["unchanged"] + [robustness.label(s) for s in robustness.PERTURBATIONS["coin"]]
+    assert rows[0] == ",".join(["round", "val_success"] + labels)
+    config = json.load(open(run / "config.json"))
+    assert [int(x.split(",")[0]) for x in rows[1:]] == list(range(1, config["rounds"] + 1))
+    best = json.load(open(run / "final.json"))["best_round"]
+    unchanged = json.load(open(run / "rounds_robust" / f"round_{best:03d}" / "unchanged" / "final.json"))
+    assert unchanged["episodes"] == 4 and unchanged["seed"] == config["eval_seed"]
+    assert all(c != "" for c in rows[best].split(","))
+    # Done evaluations are skipped; a folder without rounds/ is refused by name.
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert "0/0 evaluations done" in again.stdout
+    bad = subprocess.run([sys.executable, SCRIPT, "--rounds", str(tmp_path)], capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode != 0 and "has no rounds/ folder" in bad.stderr
