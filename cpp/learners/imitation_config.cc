@@ -68,13 +68,18 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
 }
 
 ImitationConfig Resolve(ImitationConfig c) {
+  // Only -1 means "the recommended": any other value outside a field's range stays, for
+  // Validate to refuse by name.
   const bool critiq = c.method == ImitationMethod::kCritiq;
-  if (c.demo_noise < 0.f) c.demo_noise = critiq ? kCritiqDemoNoise : 0.f;
-  if (c.ema < 0.f) c.ema = critiq ? kCritiqEma : 0.f;
-  if (c.welsch_scale < 0.f) c.welsch_scale = critiq ? kCritiqWelschScale : 0.f;
-  if (c.query_starts < 0) c.query_starts = critiq ? kCritiqQueryStarts : 1;
-  if (c.label_discount < 0.f) c.label_discount = critiq ? kCritiqLabelDiscount : 1.f;
-  if (c.label_baseline_steps < 0) c.label_baseline_steps = critiq ? kCritiqLabelBaselineSteps : 0;
+  auto recommend = [](auto& field, auto value) {
+    if (field == -1) field = value;
+  };
+  recommend(c.demo_noise, critiq ? kCritiqDemoNoise : 0.f);
+  recommend(c.ema, critiq ? kCritiqEma : 0.f);
+  recommend(c.welsch_scale, critiq ? kCritiqWelschScale : 0.f);
+  recommend(c.query_starts, critiq ? kCritiqQueryStarts : 1);
+  recommend(c.label_discount, critiq ? kCritiqLabelDiscount : 1.f);
+  recommend(c.label_baseline_steps, critiq ? kCritiqLabelBaselineSteps : 0);
   return c;
 }
 

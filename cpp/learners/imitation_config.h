@@ -42,11 +42,11 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
   X(int, query_starts, -1,                                                                         \
     "rollout: teacher rollouts per student episode, from the first and the last critical states " \
     "that leave the data and evenly between (1: the first, the appendix's; -1: the recommended, " \
-    "3 for critiq, and 1, unused, for bc and dagger)", In(1, 64).OrRecommended())                \
+    "3 for critiq, and 1, unused, for bc and dagger)", In(1, 64).OrRecommended())                  \
   X(float, demo_noise, -1.f,                                                                       \
     "DART: std of Gaussian noise on the teacher's executed action in demonstrations and queried "  \
     "rollouts, its label kept clean (-1: the method's recommended, 0.2 for critiq and 0 for bc "   \
-    "and dagger, the paper's baselines)", In(-1, 2))                                               \
+    "and dagger, the paper's baselines)", In(0, 2).OrRecommended())                                \
   /* Student network and training. */                                                              \
   X(std::vector<int>, hidden, (std::vector<int>{256, 256, 256}),                                   \
     "student hidden sizes (the authors' BC network: 3 x 256, tanh out)", In(1, 65536))            \
@@ -56,13 +56,13 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
     "scale s of the student's Welsch loss s^2 (1 - exp(-|a - a_label|^2 / s^2)) per pair: where "   \
     "the labels of one observation conflict it fits one of them, not their mean; the initial BC "  \
     "fit stays the mean squared error (0: mean squared error; -1: the method's recommended, 0 for " \
-    "every method)", In(-1, 100))                                                                  \
+    "every method)", In(0, 100).OrRecommended())                                                   \
   X(float, label_discount, -1.f,                                                                   \
     "after the initial BC fit, each pair of a teacher rollout (demonstrations, CritiQ's rollout "  \
     "queries) weighs this^(the teacher's steps from it to the rollout's end): where the labels of " \
     "one observation conflict, those that end the episode sooner count more (1: every pair the "   \
     "same; -1: the method's recommended, 0.9 for critiq and 1 for bc and "                         \
-    "dagger)", In(0.5, 1).OrRecommended())                                                          \
+    "dagger)", In(0.5, 1).OrRecommended())                                                         \
   X(int, label_baseline_steps, -1,                                                                 \
     "with label_discount < 1, each pair weighs label_discount^(its steps to go - the mean steps "  \
     "to go at its observation), at most 20 (advantage-weighted regression), the mean from a "      \
@@ -77,7 +77,7 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
   X(float, ema, -1.f,                                                                              \
     "decay per gradient step of a Polyak average of the student's weights; the average acts in "  \
     "rollouts and validation and is the saved policy (0: off, the raw weights; -1: the method's "  \
-    "recommended, 0.995 for critiq and 0 for bc and dagger)", In(-1, 0.9999))                     \
+    "recommended, 0.995 for critiq and 0 for bc and dagger)", In(0, 0.9999).OrRecommended())       \
   /* Discriminator G(s, a) = P(the pair came from the teacher). */                                 \
   X(std::vector<int>, disc_hidden, (std::vector<int>{64, 64}), "discriminator hidden sizes", In(1, 65536)) \
   X(float, disc_lr, 1e-3f, "discriminator Adam learning rate", Above(0))                          \

@@ -157,7 +157,7 @@ RetryConfig Resolve(RetryConfig c) {
   const TaskSpec& task = FindTask(c.task);
   const bool retry = c.method == RetryMethod::kRetry;
   if (c.steps == 0) c.steps = retry && task.retry_steps > 0 ? task.retry_steps : task.rl_steps;
-  if (c.stop_success < 0) c.stop_success = retry ? task.retry_stop_success : 0.0;
+  if (c.stop_success == -1) c.stop_success = retry ? task.retry_stop_success : 0.0;
   if (c.sac.gamma == 0) c.sac.gamma = task.rl_gamma;
   if (c.rounds == 0) c.rounds = static_cast<int>(std::max<int64_t>(1, c.steps / 20000));
   return c;

@@ -99,6 +99,25 @@ TEST(SettingsTest, OrRecommendedAcceptsMinusOneBesideTheRange) {
   }
   c.query_starts = -1;
   EXPECT_NO_THROW(Validate(c));
+  // Every "-1: the recommended" field refuses other negatives, before and after Resolve, instead
+  // of reading them as -1.
+  for (float ImitationConfig::*f : {&ImitationConfig::demo_noise, &ImitationConfig::ema, &ImitationConfig::welsch_scale,
+                                    &ImitationConfig::label_discount}) {
+    ImitationConfig m;
+    m.*f = -0.5f;
+    EXPECT_THROW(Validate(m), std::invalid_argument);
+    EXPECT_THROW(Validate(Resolve(m)), std::invalid_argument);
+    m.*f = -1.f;
+    EXPECT_NO_THROW(Validate(m));
+    EXPECT_NO_THROW(Validate(Resolve(m)));
+  }
+  RetryConfig r;
+  r.task = "drawer";
+  r.stop_success = -0.5;
+  EXPECT_THROW(Validate(r), std::invalid_argument);
+  EXPECT_THROW(Validate(Resolve(r)), std::invalid_argument);
+  r.stop_success = -1.0;
+  EXPECT_NO_THROW(Validate(Resolve(r)));
 }
 
 TEST(SettingsTest, EveryFieldRoundTripsThroughJson) {
