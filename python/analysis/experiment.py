@@ -289,6 +289,16 @@ def more_stages(folder, cmd):
     return len(stages_of(cmd)) > 1 and not os.path.exists(os.path.join(folder, "final.json"))
 
 
+def evaluation_record(args, folder):
+    """An evaluation's arguments as its command.json keeps them: a --policy file as a path from the
+    evaluation's folder, so a clone of the results elsewhere still matches its records."""
+    out = list(args)
+    for i in range(len(out) - 1):
+        if out[i] == "--policy" and os.path.isfile(out[i + 1]):
+            out[i + 1] = os.path.relpath(out[i + 1], folder)
+    return out
+
+
 def evaluation_jobs(e, build, root):
     """The teacher's and the realizable ceiling's rows, and the robustness evaluations."""
     jobs = []
@@ -318,7 +328,7 @@ def evaluation_jobs(e, build, root):
         record = os.path.join(folder, "command.json")
         if os.path.exists(final) and os.path.exists(record):
             with open(record) as f:
-                if json.load(f) == args:
+                if json.load(f) in (evaluation_record(args, folder), args):  # args: an older record
                     continue
         todo.append((label, folder, args))
     return [(label, folder, [os.path.join(build, "evaluate")] + args + ["--out", folder, "--overwrite", "--quiet"])
@@ -340,7 +350,7 @@ def run_all(todo, jobs, what, backend="local", address=None):
             sys.stderr.write(f"{what}: {name} failed:\n{tail}\n")
         elif not is_training(cmd):
             with open(os.path.join(folder, "command.json"), "w") as f:
-                json.dump(cmd[1:cmd.index("--out")], f)
+                json.dump(evaluation_record(cmd[1:cmd.index("--out")], folder), f)
         sys.stderr.write(f"{what}: {done[0]}/{len(todo)} done, {len(failed)} failed, "
                          f"{(time.time() - started) / 60:.1f} min ({name})\n")
 

@@ -3,6 +3,7 @@ is done; a changed setting is refused naming it, with nothing overwritten; --ove
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -87,6 +88,17 @@ def test_experiment_runs_skips_refuses_and_overwrites(tmp_path):
     assert again.returncode == 0, again.stderr
     assert "0 runs to do, 4 done" in again.stderr
     assert digest(out) == before
+    record = json.load(open(out / "coin__bc__0" / "robust" / "obs_noise_0.05" / "command.json"))
+    assert record[record.index("--policy") + 1] == os.path.join("..", "..", "policy.bin")
+
+    # A copy of the results at another path (a clone elsewhere): nothing to redo either.
+    moved = tmp_path / "moved"
+    shutil.copytree(out, moved)
+    elsewhere = run(path, moved)
+    assert elsewhere.returncode == 0, elsewhere.stderr
+    assert "0 runs to do, 4 done" in elsewhere.stderr and "evaluations:" not in elsewhere.stderr
+    assert digest(moved) == before
+    shutil.rmtree(moved)
 
     # A changed setting: refused, naming the run and the setting, nothing touched.
     changed = write(tmp_path, bc_steps=60)
