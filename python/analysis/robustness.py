@@ -6,6 +6,7 @@ into RUN/robust/<label>/final.json, a few processes at a time.
     python3 python/analysis/robustness.py runs/sweep [--jobs N] [--episodes 100] [--reeval]
                                           [--reeval-only]
     python3 python/analysis/robustness.py --rounds RUN [RUN ...] [--jobs N] [--episodes 50]
+                                          [--plot FILE.png]
 
 The test episodes are the run's own (its final.json's eval_seed). With --reeval it also evaluates
 each policy unchanged into RUN/reeval/final.json, for the fields a run's own final.json predates
@@ -119,6 +120,34 @@ def write_rounds_csv(run):
         f.write("\n".join(lines) + "\n")
 
 
+def plot_rounds(runs, path):
+    """One panel per run: validation and each evaluation's success per round (rounds_robust.csv)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 3.2), squeeze=False, sharey=True)
+    for ax, run in zip(axes[0], runs):
+        with open(os.path.join(run, "rounds_robust.csv")) as f:
+            rows = list(csv.DictReader(f))
+        rounds = [int(r["round"]) for r in rows]
+        for col in rows[0].keys() if rows else []:
+            if col == "round":
+                continue
+            xs = [k for k, r in zip(rounds, rows) if r[col] != ""]
+            ys = [float(r[col]) for r in rows if r[col] != ""]
+            ax.plot(xs, ys, marker=".", label="validation" if col == "val_success" else col,
+                    linestyle="--" if col == "val_success" else "-")
+        ax.set_title(os.path.basename(os.path.normpath(run)), fontsize=9)
+        ax.set_xlabel("round")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    axes[0][0].set_ylabel("success")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("sweep", nargs="+",
@@ -127,6 +156,8 @@ def main(argv=None):
                    help="evaluate every round's actor of runs made with retry_train --save-rounds")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="evaluations at a time")
     p.add_argument("--episodes", type=int, default=100, help="test episodes per evaluation")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="with --rounds: draw each run's rounds_robust.csv (a panel per run)")
     p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
     p.add_argument("--reeval", action="store_true",
                    help="also evaluate each policy unchanged, into RUN/reeval")
@@ -172,6 +203,8 @@ def main(argv=None):
     if args.rounds:
         for run in args.sweep:
             write_rounds_csv(run)
+        if args.plot:
+            plot_rounds(args.sweep, args.plot)
     print(f"robustness: {total - len(failed)}/{total} evaluations done, {len(failed)} failed, "
           f"{(time.time() - started) / 60:.1f} min")
     return 1 if failed else 0

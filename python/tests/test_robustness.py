@@ -70,8 +70,10 @@ def test_rounds_evaluates_every_saved_round(tmp_path):
     assert unchanged["episodes"] == 4 and unchanged["seed"] == config["eval_seed"]
     assert all(c != "" for c in rows[best].split(","))
     # Done evaluations are skipped; a folder without rounds/ is refused by name.
-    again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    again = subprocess.run(cmd + ["--plot", str(tmp_path / "rounds.png")], capture_output=True, text=True,
+                           timeout=120)
     assert "0/0 evaluations done" in again.stdout
+    assert (tmp_path / "rounds.png").read_bytes()[:4] == b"\x89PNG"
     bad = subprocess.run([sys.executable, SCRIPT, "--rounds", str(tmp_path)], capture_output=True,
                          text=True, timeout=60)
     assert bad.returncode != 0 and "has no rounds/ folder" in bad.stderr
