@@ -21,6 +21,7 @@ void StartEpisode(Lane& l, const CollectContext& cx) {
   l.in_episode = true;
   l.ep_return = 0.0;
   l.ep_length = 0;
+  l.burst_left = 0;
 }
 
 }  // namespace
@@ -58,7 +59,12 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
       env.Save(&l.visited[l.n_visited++]);
     }
     float* a = l.ring.Open(l.sobs.x.data());
-    if (cx.random) {
+    // A burst draws from the lane's stream only when burst_prob > 0, so runs without bursts keep
+    // their numbers.
+    const bool burst = !cx.random && (l.burst_left > 0 || (cx.c->burst_prob > 0 && l.rng.Uniform() < cx.c->burst_prob));
+    if (burst && l.burst_left == 0) l.burst_left = cx.c->burst_steps;
+    if (cx.random || burst) {
+      if (burst) --l.burst_left;
       for (int i = 0; i < na; ++i) a[i] = static_cast<float>(l.rng.Uniform(-1.0, 1.0));
     } else {
       cx.norm->Apply(l.sobs.x.data(), l.x.data());

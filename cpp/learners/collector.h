@@ -33,6 +33,7 @@ struct Lane {
   int start_tried = 0;
   double ep_return = 0.0;
   int ep_length = 0;
+  int burst_left = 0;  // uniform random actions still to take in this episode (burst_prob)
   // This chunk's output: n transitions (column-major; n-step ones when n_step > 1) with their
   // episode's hidden context, the states offered to D_student, the episodes that ended.
   int n = 0;

@@ -11,7 +11,8 @@ namespace {
 
 constexpr Magic kCkptMagic = {'C', 'R', 'Q', 'C', 'K', 'P', 'T', '\1'};
 constexpr Magic kCkptEnd = {'C', 'R', 'Q', 'E', 'N', 'D', '\0', '\1'};
-constexpr uint32_t kCkptVersion = 3;  // 2: n-step rings, bank_replace; 3: the round in progress
+constexpr uint32_t kCkptVersion = 4;  // 2: n-step rings, bank_replace; 3: the round in progress;
+                                      // 4: the lanes' random bursts in progress
 
 void PutSnapshot(BinaryWriter& w, const EnvSnapshot& s) {
   w.PutVec(s.sim);
@@ -87,6 +88,9 @@ void WriteCheckpoint(const std::string& path, const RetryConfig& c, const RunSta
     w.Put(s.round.pending);
     w.Put(s.round.skipped_before);
   }
+  std::vector<int32_t> bursts;
+  for (const Lane& l : s.lanes) bursts.push_back(l.burst_left);
+  w.PutVec(bursts);
   w.PutMagic(kCkptEnd);
   w.Check("the checkpoint");
   WriteFramedFile(path, kCkptMagic, kCkptVersion, out.str());
@@ -98,6 +102,10 @@ std::string ReadCheckpointPayload(const std::string& path) {
     // A version-2 payload is a version-3 one stopped at a round boundary: insert its "no round
     // in progress" byte before the end marker.
     f.payload.insert(f.payload.size() - sizeof(Magic), 1, '\0');
+  }
+  if (f.version <= 3 && f.payload.size() >= sizeof(Magic)) {
+    // Versions 2 and 3 had no random bursts: an empty burst list (a uint64 0) before the end.
+    f.payload.insert(f.payload.size() - sizeof(Magic), sizeof(uint64_t), '\0');
   }
   return std::move(f.payload);
 }
@@ -157,6 +165,10 @@ void LoadState(const std::string& payload, const std::string& source, RunState* 
              std::to_string(s->rounds_done) + " done, " + std::to_string(s->round.remaining) + " steps left)");
     }
   }
+  std::vector<int32_t> bursts;
+  r.GetVec(&bursts, 1 << 20);
+  if (!bursts.empty() && bursts.size() != s->lanes.size()) r.Fail("burst count");
+  for (size_t i = 0; i < s->lanes.size(); ++i) s->lanes[i].burst_left = bursts.empty() ? 0 : bursts[i];
   r.ExpectEnd(kCkptEnd);
   if (s->best_params.size() != static_cast<size_t>(s->agent->actor().NumParams())) r.Fail("best actor size");
 }

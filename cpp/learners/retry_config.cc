@@ -139,6 +139,11 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
   }
   if (j["version"].is_number_integer() && j["version"].get<int>() == 5) {
     j["bc_label_weights"] = false;  // version 5's BC term drew its pairs uniformly
+    j["version"] = 6;
+  }
+  if (j["version"].is_number_integer() && j["version"].get<int>() == 6) {
+    j["burst_prob"] = 0.0;  // version 6 had no random bursts
+    j["burst_steps"] = 10;
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {

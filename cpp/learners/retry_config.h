@@ -65,6 +65,11 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
   X(int, state_stride, 1, "every k-th state of an episode is offered to the banks", AtLeast(1))   \
   X(double, reset_share, 0.5, "share of student episodes from the task's initial states", In(0, 1)) \
   X(bool, zero_velocities, true, "bank resets zero the velocities (as the authors did)", Any())   \
+  X(double, burst_prob, 0.0,                                                                       \
+    "per student step the actor would act: the chance that a burst of burst-steps uniform random " \
+    "actions starts instead (off-course states the policy's own episodes rarely reach; 0: none)", \
+    In(0, 1))                                                                                      \
+  X(int, burst_steps, 10, "actions per random burst (it ends early with its episode)", In(1, 10000)) \
   /* A head start (method critiq+retry): the actor from a student, then a BC term. */            \
   X(std::string, init_policy, "",                                                                  \
     "policy.bin of a student (critiq_train's or retry_train's) the actor starts from: its action " \
@@ -113,10 +118,10 @@ struct RetryConfig {
   SacConfig sac;  // networks and update settings (config.json: "sac": {...}; flags as they are)
 };
 
-constexpr int kRetryConfigVersion = 6;  // 2: settings declared once, threads out of the config;
+constexpr int kRetryConfigVersion = 7;  // 2: settings declared once, threads out of the config;
                                         // 3: the head start (init_policy, bc_*), critic_hidden,
                                         // stop_success; 4: critic_context, bc_pre_tanh;
-                                        // 5: best_ties; 6: bc_label_weights
+                                        // 5: best_ties; 6: bc_label_weights; 7: burst_*
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();

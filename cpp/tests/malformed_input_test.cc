@@ -190,10 +190,10 @@ std::vector<Case> Cases() {
          j.erase("lanes");
          LoadRetryJson(j);
        }},
-      {"config.json (retry)", "a future version", "version 7",
+      {"config.json (retry)", "a future version", "version 99",
        [=] {
          nlohmann::json j = f.retry_config;
-         j["version"] = 7;
+         j["version"] = 99;
          LoadRetryJson(j);
        }},
       {"config.json (retry)", "zero lanes", "lanes must be in 1..256",

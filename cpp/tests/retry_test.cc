@@ -126,8 +126,8 @@ TEST(RetryTest, ConfigRoundTripsThroughJsonAndValidates) {
   j["sac"]["gamma"] = "high";
   refused(j, "sac.gamma");
   j = ToJson(c);
-  j["version"] = 7;
-  refused(j, "version 7");
+  j["version"] = 99;
+  refused(j, "version 99");
   auto bad = [](auto edit, const std::string& needle) {
     RetryConfig b = CoinConfig("retry");
     edit(b);
@@ -193,13 +193,15 @@ TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
   // Method "nstep" is ReTRy with 3-step returns, whose open ring entries cross the checkpoint;
   // "by_level" samples the banks by level, whose counts a resumed run rebuilds.
   // "context": asymmetric critics, whose contexts come back from the checkpoint's buffer.
-  for (const std::string method : {"retry", "sac", "nstep", "by_level", "context"}) {
+  // "bursts": random bursts, which a checkpoint may cut in the middle (7 steps, 3 lanes).
+  for (const std::string method : {"retry", "sac", "nstep", "by_level", "context", "bursts"}) {
     const fs::path full = FreshDir("critiq_retry_full_" + method);
     const fs::path cut = FreshDir("critiq_retry_cut_" + method);
     RetryConfig c = CoinConfig(method == "sac" ? "sac" : "retry");
     if (method == "nstep") c.n_step = 3;
     if (method == "by_level") c.bank_sampling = BankSampling::kByLevel;
     if (method == "context") c.critic_context = true;
+    if (method == "bursts") c.burst_prob = 0.2, c.burst_steps = 7;
     TrainRetry(c, full.string(), Quiet());
     RunOptions stop = Quiet();
     stop.checkpoint_every_s = 0;
@@ -494,6 +496,24 @@ TEST(RetryTest, BestTiesPickAmongTheRoundsAtTheBestValidation) {
   j.erase("best_ties");
   j.erase("bc_label_weights");
   EXPECT_EQ(RetryConfigFromJson(j).best_ties, BestTies::kReturn);
+}
+
+// Random bursts take uniform actions in the student's episodes: the run changes, and a config
+// from before them (version 6) reads as a run without any.
+TEST(RetryTest, RandomBurstsChangeTheRunAndVersion6ReadsWithout) {
+  RetryConfig c = CoinConfig("retry");
+  const RetryResult plain = TrainRetry(c, "", Quiet());
+  c.burst_prob = 0.05;
+  const RetryResult bursts = TrainRetry(c, "", Quiet());
+  ASSERT_EQ(plain.rows.size(), bursts.rows.size());
+  EXPECT_NE(plain.rows.back().train_return, bursts.rows.back().train_return);
+  nlohmann::json j = ToJson(c);
+  j["version"] = 6;
+  j.erase("burst_prob");
+  j.erase("burst_steps");
+  const RetryConfig old = RetryConfigFromJson(j);
+  EXPECT_EQ(old.burst_prob, 0.0);
+  EXPECT_EQ(ToJson(old), ToJson(CoinConfig("retry")));
 }
 
 // A version-2 config.json (before the head start) reads as a run without one.

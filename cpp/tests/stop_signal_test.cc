@@ -134,7 +134,7 @@ TEST_F(StopTest, RetryStoppedThreeTimesResumesToTheSameNumbers) {
 
 // A version-2 checkpoint (before the round in progress was kept) is one stopped at a round
 // boundary: it still resumes.
-TEST_F(StopTest, RetryVersionTwoCheckpointStillResumes) {
+TEST_F(StopTest, RetryVersionTwoAndThreeCheckpointsStillResume) {
   const RetryConfig c = CoinRetry("retry");
   const fs::path full = FreshDir("critiq_stop_v2_full");
   TrainRetry(c, full.string(), Quiet());
@@ -143,14 +143,27 @@ TEST_F(StopTest, RetryVersionTwoCheckpointStillResumes) {
   stop.checkpoint_every_s = 0;
   stop.stop_after_checkpoints = 1;
   ASSERT_TRUE(TrainRetry(c, cut.string(), stop).stopped);
-  // Rewrite it as version 2 wrote it: no "round in progress" byte before the end marker.
-  std::string payload = ReadCheckpointPayload(CheckpointPath(cut.string()));
-  ASSERT_EQ(payload[payload.size() - 9], '\0');
-  payload.erase(payload.size() - 9, 1);
+  const std::string saved = ReadAll(CheckpointPath(cut.string()));
   const Magic magic = {'C', 'R', 'Q', 'C', 'K', 'P', 'T', '\1'};
-  WriteFramedFile(CheckpointPath(cut.string()), magic, 2, payload);
-  TrainRetry(RetryConfig(), cut.string(), Resume());
-  ExpectSameRun(cut, full, "version 2");
+  for (const uint32_t version : {2u, 3u}) {
+    // Rewrite it as that version wrote it. Before the end marker version 4 holds the lanes'
+    // bursts (a uint64 count, an int32 each: all 0 without bursts), which version 3 lacked;
+    // version 2 also lacked the "round in progress" byte before them.
+    WriteFileAtomic(CheckpointPath(cut.string()), saved);
+    std::string payload = ReadCheckpointPayload(CheckpointPath(cut.string()));
+    const size_t bursts = sizeof(uint64_t) + sizeof(int32_t) * c.lanes;
+    std::string none(bursts, '\0');  // the count c.lanes (little-endian), then zeros
+    none[0] = static_cast<char>(c.lanes);
+    ASSERT_EQ(payload.substr(payload.size() - 8 - bursts, bursts), none);
+    payload.erase(payload.size() - 8 - bursts, bursts);
+    if (version == 2) {
+      ASSERT_EQ(payload[payload.size() - 9], '\0');
+      payload.erase(payload.size() - 9, 1);
+    }
+    WriteFramedFile(CheckpointPath(cut.string()), magic, version, payload);
+    TrainRetry(RetryConfig(), cut.string(), Resume());
+    ExpectSameRun(cut, full, version == 2 ? "version 2" : "version 3");
+  }
 }
 
 ImitationConfig CoinImitation(const std::string& method) {
