@@ -59,12 +59,17 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
       env.Save(&l.visited[l.n_visited++]);
     }
     float* a = l.ring.Open(l.sobs.x.data());
-    // A burst draws from the lane's stream only when burst_prob > 0, so runs without bursts keep
-    // their numbers.
-    const bool burst = !cx.random && (l.burst_left > 0 || (cx.c->burst_prob > 0 && l.rng.Uniform() < cx.c->burst_prob));
-    if (burst && l.burst_left == 0) l.burst_left = cx.c->burst_steps;
-    if (cx.random || burst) {
-      if (burst) --l.burst_left;
+    // A burst's chance is drawn from the lane's stream only when burst_prob > 0, so runs without
+    // bursts keep their numbers.
+    bool random = cx.random;
+    if (!random && l.burst_left == 0 && cx.c->burst_prob > 0 && l.rng.Uniform() < cx.c->burst_prob) {
+      l.burst_left = cx.c->burst_steps;
+    }
+    if (!random && l.burst_left > 0) {
+      --l.burst_left;
+      random = true;
+    }
+    if (random) {
       for (int i = 0; i < na; ++i) a[i] = static_cast<float>(l.rng.Uniform(-1.0, 1.0));
     } else {
       cx.norm->Apply(l.sobs.x.data(), l.x.data());

@@ -45,6 +45,15 @@ def label(spec):
     return spec.replace("=", "_").replace(",", "+")
 
 
+def evaluation(build, policy, episodes, seed, out, spec):
+    """The evaluate command of one policy into `out` (unchanged when spec is None), or None when
+    out/final.json exists already."""
+    if os.path.exists(os.path.join(out, "final.json")):
+        return None
+    return [os.path.join(build, "evaluate"), "--policy", policy, "--episodes", str(episodes),
+            "--seed", str(seed), "--out", out, "--overwrite"] + ([] if spec is None else ["--perturb", spec])
+
+
 def jobs_for(sweep, episodes, build, reeval=False, perturb=True):
     todo = []
     for name in sorted(os.listdir(sweep)):
@@ -61,13 +70,9 @@ def jobs_for(sweep, episodes, build, reeval=False, perturb=True):
         specs = ([None] if reeval else []) + (PERTURBATIONS.get(parts[0], []) if perturb else [])
         for spec in specs:
             sub = "reeval" if spec is None else os.path.join("robust", label(spec))
-            out = os.path.join(folder, sub)
-            if os.path.exists(os.path.join(out, "final.json")):
-                continue
-            cmd = [os.path.join(build, "evaluate"), "--policy", policy,
-                   "--episodes", str(episodes), "--seed", str(eval_seed), "--out", out,
-                   "--overwrite"] + ([] if spec is None else ["--perturb", spec])
-            todo.append((f"{name} {spec or 'unchanged'}", cmd))
+            cmd = evaluation(build, policy, episodes, eval_seed, os.path.join(folder, sub), spec)
+            if cmd:
+                todo.append((f"{name} {spec or 'unchanged'}", cmd))
     return todo
 
 
@@ -85,35 +90,33 @@ def run_task_and_seed(run):
     return config["task"], int(config.get("eval_seed", 12345))
 
 
+def round_evaluation_dir(run, k, spec):
+    """Where round k's evaluation under spec (None: unchanged) goes."""
+    return os.path.join(run, "rounds_robust", f"round_{k:03d}", label(spec) if spec else "unchanged")
+
+
 def round_jobs(run, episodes, build):
     task, eval_seed = run_task_and_seed(run)
     todo = []
     for k, policy in round_policies(run):
         for spec in [None] + PERTURBATIONS.get(task, []):
-            out = os.path.join(run, "rounds_robust", f"round_{k:03d}", label(spec) if spec else "unchanged")
-            if os.path.exists(os.path.join(out, "final.json")):
-                continue
-            cmd = [os.path.join(build, "evaluate"), "--policy", policy, "--episodes", str(episodes),
-                   "--seed", str(eval_seed), "--out", out, "--overwrite"]
-            todo.append((f"{os.path.basename(run)} round {k} {spec or 'unchanged'}",
-                         cmd + ([] if spec is None else ["--perturb", spec])))
+            cmd = evaluation(build, policy, episodes, eval_seed, round_evaluation_dir(run, k, spec), spec)
+            if cmd:
+                todo.append((f"{os.path.basename(run)} round {k} {spec or 'unchanged'}", cmd))
     return todo
 
 
 def write_rounds_csv(run):
     """RUN/rounds_robust.csv: round, val_success, then the success of each evaluation done."""
     task, _ = run_task_and_seed(run)
-    labels = ["unchanged"] + [label(s) for s in PERTURBATIONS.get(task, [])]
-    val = {}
+    specs = [None] + PERTURBATIONS.get(task, [])
     with open(os.path.join(run, "metrics.csv")) as f:
-        rows = list(csv.DictReader(f))
-    for r in rows:
-        val[int(r["round"])] = r["eval/val_success"]
-    lines = [",".join(["round", "val_success"] + labels)]
+        val = {int(r["round"]): r["eval/val_success"] for r in csv.DictReader(f)}
+    lines = [",".join(["round", "val_success"] + [label(s) if s else "unchanged" for s in specs])]
     for k, _ in round_policies(run):
         cells = [str(k), val.get(k, "")]
-        for lab in labels:
-            path = os.path.join(run, "rounds_robust", f"round_{k:03d}", lab, "final.json")
+        for spec in specs:
+            path = os.path.join(round_evaluation_dir(run, k, spec), "final.json")
             cells.append(f"{json.load(open(path))['success_rate']:.2f}" if os.path.exists(path) else "")
         lines.append(",".join(cells))
     with open(os.path.join(run, "rounds_robust.csv"), "w") as f:
