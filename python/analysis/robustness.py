@@ -6,7 +6,7 @@ into RUN/robust/<label>/final.json, a few processes at a time.
     python3 python/analysis/robustness.py runs/sweep [--jobs N] [--episodes 100] [--reeval]
                                           [--reeval-only]
     python3 python/analysis/robustness.py --rounds RUN [RUN ...] [--jobs N] [--episodes 50]
-                                          [--plot FILE.png]
+                                          [--plot FILE.png] [--after-val 0.95]
 
 The test episodes are the run's own (its final.json's eval_seed). With --reeval it also evaluates
 each policy unchanged into RUN/reeval/final.json, for the fields a run's own final.json predates
@@ -17,7 +17,10 @@ With --rounds the arguments are ReTRy run folders made with `retry_train --save-
 RUN/rounds/round_NNN.bin is evaluated unchanged and under its task's perturbations, into
 RUN/rounds_robust/round_NNN/<label>/final.json, and RUN/rounds_robust.csv gets a row per round
 (its validation success from metrics.csv, then each evaluation's success): robustness across
-training, beside what the run's pick of a round could see.
+training, beside what the run's pick of a round could see. It then summarises each run over its
+late rounds, from the first whose validation success reaches --after-val to the last saved: each
+evaluation's mean and min, and the picked round's (final.json's best_round), into
+RUN/rounds_summary.json and a table on stdout whose last line averages the runs' means.
 """
 import argparse
 import csv
@@ -123,6 +126,61 @@ def write_rounds_csv(run):
         f.write("\n".join(lines) + "\n")
 
 
+def rounds_summary(run, after_val):
+    """Robustness over a run's late rounds (rounds_robust.csv): from the first round whose
+    validation success reaches after_val to the last saved, each evaluation's mean and min
+    success, and the picked round's. first_round is None when no round reaches after_val, and
+    picked_round when the run has no final.json yet."""
+    with open(os.path.join(run, "rounds_robust.csv")) as f:
+        rows = list(csv.DictReader(f))
+    cols = [c for c in (rows[0].keys() if rows else []) if c not in ("round", "val_success")]
+    final = os.path.join(run, "final.json")  # absent while a run is unfinished
+    picked = int(json.load(open(final))["best_round"]) if os.path.exists(final) else None
+    late = [r for r in rows if r["val_success"] != ""]
+    first = next((int(r["round"]) for r in late if float(r["val_success"]) >= after_val), None)
+    late = [r for r in late if first is not None and int(r["round"]) >= first]
+    summary = {"run": run, "after_val": after_val, "first_round": first, "rounds": len(late),
+               "picked_round": picked, "mean": {}, "min": {}, "picked": {}}
+    for col in cols:
+        xs = [float(r[col]) for r in late if r[col] != ""]
+        if xs:
+            summary["mean"][col] = sum(xs) / len(xs)
+            summary["min"][col] = min(xs)
+        at_pick = [float(r[col]) for r in rows if int(r["round"]) == picked and r[col] != ""]
+        if at_pick:
+            summary["picked"][col] = at_pick[0]
+    with open(os.path.join(run, "rounds_summary.json"), "w") as f:
+        json.dump(summary, f, indent=1)
+    return summary
+
+
+def summary_table(summaries):
+    """Markdown: a row per run (late rounds' mean (min) per evaluation, then the picked round's),
+    and a last row averaging the means of the runs that reached the bar."""
+    cols = []
+    for s in summaries:
+        cols += [c for c in s["mean"] if c not in cols]
+    lines = ["| run | first round >= %.2f | late rounds | " % summaries[0]["after_val"]
+             + " | ".join(f"{c}: mean (min) | picked" for c in cols) + " |",
+             "|---" * (3 + 2 * len(cols)) + "|"]
+    for s in summaries:
+        cells = [os.path.basename(os.path.normpath(s["run"])),
+                 "never" if s["first_round"] is None else str(s["first_round"]), str(s["rounds"])]
+        for c in cols:
+            cells.append(f"{s['mean'][c]:.2f} ({s['min'][c]:.2f})" if c in s["mean"] else "")
+            cells.append(f"{s['picked'][c]:.2f} (round {s['picked_round']})" if c in s["picked"] else "")
+        lines.append("| " + " | ".join(cells) + " |")
+    reached = [s for s in summaries if s["first_round"] is not None]
+    cells = [f"mean of {len(reached)} runs", "", ""]
+    for c in cols:
+        means = [s["mean"][c] for s in reached if c in s["mean"]]
+        picks = [s["picked"][c] for s in summaries if c in s["picked"]]
+        cells.append(f"{sum(means) / len(means):.2f}" if means else "")
+        cells.append(f"{sum(picks) / len(picks):.2f}" if picks else "")
+    lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def plot_rounds(runs, path):
     """One panel per run: validation and each evaluation's success per round (rounds_robust.csv)."""
     import matplotlib
@@ -161,6 +219,9 @@ def main(argv=None):
     p.add_argument("--episodes", type=int, default=100, help="test episodes per evaluation")
     p.add_argument("--plot", metavar="FILE.png",
                    help="with --rounds: draw each run's rounds_robust.csv (a panel per run)")
+    p.add_argument("--after-val", type=float, default=0.95, metavar="V",
+                   help="with --rounds: summarise the rounds from the first whose validation "
+                        "success reaches V (default 0.95)")
     p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
     p.add_argument("--reeval", action="store_true",
                    help="also evaluate each policy unchanged, into RUN/reeval")
@@ -169,6 +230,8 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.jobs < 1 or args.episodes < 1:
         p.error("--jobs and --episodes must be >= 1")
+    if not 0 <= args.after_val <= 1:
+        p.error("--after-val must be in [0, 1]")
     if args.rounds:
         todo = []
         for run in args.sweep:
@@ -206,6 +269,7 @@ def main(argv=None):
     if args.rounds:
         for run in args.sweep:
             write_rounds_csv(run)
+        print(summary_table([rounds_summary(run, args.after_val) for run in args.sweep]))
         if args.plot:
             plot_rounds(args.sweep, args.plot)
     print(f"robustness: {total - len(failed)}/{total} evaluations done, {len(failed)} failed, "

@@ -70,10 +70,30 @@ def test_rounds_evaluates_every_saved_round(tmp_path):
     assert unchanged["episodes"] == 4 and unchanged["seed"] == config["eval_seed"]
     assert all(c != "" for c in rows[best].split(","))
     # Done evaluations are skipped; a folder without rounds/ is refused by name.
-    again = subprocess.run(cmd + ["--plot", str(tmp_path / "rounds.png")], capture_output=True, text=True,
-                           timeout=120)
+    again = subprocess.run(cmd + ["--plot", str(tmp_path / "rounds.png"), "--after-val", "0"],
+                           capture_output=True, text=True, timeout=120)
     assert "0/0 evaluations done" in again.stdout
+    # The summary over the rounds from the first to reach --after-val (0: all of them).
+    summary = json.load(open(run / "rounds_summary.json"))
+    unchanged_col = [float(x.split(",")[2]) for x in rows[1:]]
+    assert summary["first_round"] == 1 and summary["rounds"] == config["rounds"]
+    assert summary["mean"]["unchanged"] == pytest.approx(sum(unchanged_col) / len(unchanged_col))
+    assert summary["min"]["unchanged"] == min(unchanged_col)
+    assert summary["picked_round"] == best and summary["picked"]["unchanged"] == unchanged_col[best - 1]
+    assert f"| {run.name} | 1 | {config['rounds']} |" in again.stdout
+    # A bar no round reaches summarises nothing.
+    never = subprocess.run(cmd + ["--after-val", "1"], capture_output=True, text=True, timeout=120)
+    val = [float(x.split(",")[1]) for x in rows[1:]]
+    summary = json.load(open(run / "rounds_summary.json"))
+    if max(val) < 1:
+        assert summary["first_round"] is None and summary["rounds"] == 0 and summary["mean"] == {}
+    else:
+        assert summary["first_round"] == 1 + val.index(1.0)
+    assert never.returncode == 0
     assert (tmp_path / "rounds.png").read_bytes()[:4] == b"\x89PNG"
     bad = subprocess.run([sys.executable, SCRIPT, "--rounds", str(tmp_path)], capture_output=True,
                          text=True, timeout=60)
     assert bad.returncode != 0 and "has no rounds/ folder" in bad.stderr
+    bad = subprocess.run([sys.executable, SCRIPT, "--rounds", str(run), "--after-val", "2"], capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode != 0 and "--after-val must be in [0, 1]" in bad.stderr
