@@ -6,7 +6,7 @@ into RUN/robust/<label>/final.json, a few processes at a time.
     python3 python/analysis/robustness.py runs/sweep [--jobs N] [--episodes 100] [--reeval]
                                           [--reeval-only]
     python3 python/analysis/robustness.py --rounds RUN [RUN ...] [--jobs N] [--episodes 50]
-                                          [--plot FILE.png] [--after-val 0.95]
+                                          [--plot FILE.png] [--after-val 0.95] [--from-round K]
 
 The test episodes are the run's own (its final.json's eval_seed). With --reeval it also evaluates
 each policy unchanged into RUN/reeval/final.json, for the fields a run's own final.json predates
@@ -18,7 +18,8 @@ RUN/rounds/round_NNN.bin is evaluated unchanged and under its task's perturbatio
 RUN/rounds_robust/round_NNN/<label>/final.json, and RUN/rounds_robust.csv gets a row per round
 (its validation success from metrics.csv, then each evaluation's success): robustness across
 training, beside what the run's pick of a round could see. It then summarises each run over its
-late rounds, from the first whose validation success reaches --after-val to the last saved: each
+late rounds, from the first whose validation success reaches --after-val (and is at least round
+--from-round) to the last saved: each
 evaluation's mean and min, and the picked round's (final.json's best_round), into
 RUN/rounds_summary.json and a table on stdout whose last line averages the runs' means.
 """
@@ -126,9 +127,9 @@ def write_rounds_csv(run):
         f.write("\n".join(lines) + "\n")
 
 
-def rounds_summary(run, after_val):
-    """Robustness over a run's late rounds (rounds_robust.csv): from the first round whose
-    validation success reaches after_val to the last saved, each evaluation's mean and min
+def rounds_summary(run, after_val, from_round=1):
+    """Robustness over a run's late rounds (rounds_robust.csv): from the first round from
+    from_round on whose validation success reaches after_val to the last saved, each evaluation's mean and min
     success, and the picked round's. first_round is None when no round reaches after_val, and
     picked_round when the run has no final.json yet."""
     with open(os.path.join(run, "rounds_robust.csv")) as f:
@@ -136,10 +137,10 @@ def rounds_summary(run, after_val):
     cols = [c for c in (rows[0].keys() if rows else []) if c not in ("round", "val_success")]
     final = os.path.join(run, "final.json")  # absent while a run is unfinished
     picked = int(json.load(open(final))["best_round"]) if os.path.exists(final) else None
-    late = [r for r in rows if r["val_success"] != ""]
+    late = [r for r in rows if r["val_success"] != "" and int(r["round"]) >= from_round]
     first = next((int(r["round"]) for r in late if float(r["val_success"]) >= after_val), None)
     late = [r for r in late if first is not None and int(r["round"]) >= first]
-    summary = {"run": run, "after_val": after_val, "first_round": first, "rounds": len(late),
+    summary = {"run": run, "after_val": after_val, "from_round": from_round, "first_round": first, "rounds": len(late),
                "picked_round": picked, "mean": {}, "min": {}, "picked": {}}
     for col in cols:
         xs = [float(r[col]) for r in late if r[col] != ""]
@@ -222,6 +223,8 @@ def main(argv=None):
     p.add_argument("--after-val", type=float, default=0.95, metavar="V",
                    help="with --rounds: summarise the rounds from the first whose validation "
                         "success reaches V (default 0.95)")
+    p.add_argument("--from-round", type=int, default=1, metavar="K",
+                   help="with --rounds: and from round K on at the earliest (default 1)")
     p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
     p.add_argument("--reeval", action="store_true",
                    help="also evaluate each policy unchanged, into RUN/reeval")
@@ -232,6 +235,8 @@ def main(argv=None):
         p.error("--jobs and --episodes must be >= 1")
     if not 0 <= args.after_val <= 1:
         p.error("--after-val must be in [0, 1]")
+    if args.from_round < 1:
+        p.error("--from-round must be >= 1")
     if args.rounds:
         todo = []
         for run in args.sweep:
@@ -269,7 +274,7 @@ def main(argv=None):
     if args.rounds:
         for run in args.sweep:
             write_rounds_csv(run)
-        print(summary_table([rounds_summary(run, args.after_val) for run in args.sweep]))
+        print(summary_table([rounds_summary(run, args.after_val, args.from_round) for run in args.sweep]))
         if args.plot:
             plot_rounds(args.sweep, args.plot)
     print(f"robustness: {total - len(failed)}/{total} evaluations done, {len(failed)} failed, "

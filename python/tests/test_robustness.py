@@ -90,6 +90,13 @@ def test_rounds_evaluates_every_saved_round(tmp_path):
     else:
         assert summary["first_round"] == 1 + val.index(1.0)
     assert never.returncode == 0
+    # --from-round K starts the window at round K at the earliest.
+    last = config["rounds"]
+    tail = subprocess.run(cmd + ["--after-val", "0", "--from-round", str(last)], capture_output=True, text=True,
+                          timeout=120)
+    summary = json.load(open(run / "rounds_summary.json"))
+    assert tail.returncode == 0 and summary["first_round"] == last and summary["rounds"] == 1
+    assert summary["mean"]["unchanged"] == unchanged_col[-1]
     assert (tmp_path / "rounds.png").read_bytes()[:4] == b"\x89PNG"
     bad = subprocess.run([sys.executable, SCRIPT, "--rounds", str(tmp_path)], capture_output=True,
                          text=True, timeout=60)
