@@ -19,9 +19,9 @@ RUN/rounds_robust/round_NNN/<label>/final.json, and RUN/rounds_robust.csv gets a
 (its validation success from metrics.csv, then each evaluation's success): robustness across
 training, beside what the run's pick of a round could see. It then summarises each run over its
 late rounds, from the first whose validation success reaches --after-val (and is at least round
---from-round) to the last saved: each
-evaluation's mean and min, and the picked round's (final.json's best_round), into
-RUN/rounds_summary.json and a table on stdout whose last line averages the runs' means.
+--from-round) to the last saved: each evaluation's mean and min, and the picked round's
+(final.json's best_round), into RUN/rounds_summary.json and a table on stdout whose last line
+averages the runs' means.
 """
 import argparse
 import csv
@@ -128,20 +128,23 @@ def write_rounds_csv(run):
 
 
 def rounds_summary(run, after_val, from_round=1):
-    """Robustness over a run's late rounds (rounds_robust.csv): from the first round from
-    from_round on whose validation success reaches after_val to the last saved, each evaluation's mean and min
-    success, and the picked round's. first_round is None when no round reaches after_val, and
-    picked_round when the run has no final.json yet."""
+    """Robustness over a run's late rounds (rounds_robust.csv): from the first round (from
+    from_round on) whose validation success reaches after_val to the last saved, each
+    evaluation's mean and min success, and the picked round's. first_round is None when no round
+    reaches after_val, and picked_round when the run has no final.json yet."""
     with open(os.path.join(run, "rounds_robust.csv")) as f:
         rows = list(csv.DictReader(f))
     cols = [c for c in (rows[0].keys() if rows else []) if c not in ("round", "val_success")]
     final = os.path.join(run, "final.json")  # absent while a run is unfinished
-    picked = int(json.load(open(final))["best_round"]) if os.path.exists(final) else None
+    picked = None
+    if os.path.exists(final):
+        with open(final) as f:
+            picked = int(json.load(f)["best_round"])
     late = [r for r in rows if r["val_success"] != "" and int(r["round"]) >= from_round]
     first = next((int(r["round"]) for r in late if float(r["val_success"]) >= after_val), None)
     late = [r for r in late if first is not None and int(r["round"]) >= first]
-    summary = {"run": run, "after_val": after_val, "from_round": from_round, "first_round": first, "rounds": len(late),
-               "picked_round": picked, "mean": {}, "min": {}, "picked": {}}
+    summary = {"run": run, "after_val": after_val, "from_round": from_round, "first_round": first,
+               "rounds": len(late), "picked_round": picked, "mean": {}, "min": {}, "picked": {}}
     for col in cols:
         xs = [float(r[col]) for r in late if r[col] != ""]
         if xs:
