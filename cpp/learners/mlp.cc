@@ -12,6 +12,7 @@
 #include <stdexcept>
 
 #include "binary_io.h"
+#include "dense_kernels.h"
 #include "run_io.h"
 
 #if defined(__SSE2__)
@@ -161,8 +162,70 @@ const char* ActivationName(Activation act) { return NameOf(act); }
 
 Activation ParseActivation(const std::string& name) { return ParseEnum<Activation>(name, "activation"); }
 
+namespace {
+
+// The kernels pay off from 16 output rows (one vector); narrower products stay with Eigen.
+bool UseKernels(Eigen::Index rows) { return dense::kFastDense && rows >= 16; }
+
+// y (out, batch) = w x + b, and relu_out = max(y, 0) unless null, in one kernel pass.
+void KernelDenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eigen::MatrixXf& x,
+                        Eigen::MatrixXf* y, Eigen::MatrixXf* relu_out) {
+  y->resize(w.rows(), x.cols());
+  dense::Product p;
+  p.m = static_cast<int>(w.rows());
+  p.n = static_cast<int>(x.cols());
+  p.k = static_cast<int>(w.cols());
+  p.a = w.data();
+  p.lda = w.rows();
+  p.b = x.data();
+  p.b_row = 1;
+  p.b_col = x.rows();
+  p.c = y->data();
+  p.ldc = y->rows();
+  p.bias = b.data();
+  if (relu_out) {
+    relu_out->resize(y->rows(), y->cols());
+    p.relu_out = relu_out->data();
+  }
+  dense::Multiply(p);
+}
+
+}  // namespace
+
+void TransposeTimes(const Eigen::MatrixXf& w, const Eigen::MatrixXf& dy, Eigen::MatrixXf* out,
+                    const Eigen::MatrixXf* relu_mask) {
+  if (!UseKernels(w.cols())) {
+    out->noalias() = w.transpose() * dy;
+    if (relu_mask) ReluBackward(*relu_mask, *out, out);
+    return;
+  }
+  // w^T, column-major, in a per-thread buffer that only grows (no allocation once warm).
+  thread_local std::vector<float> wt;
+  const Eigen::Index in = w.cols(), o = w.rows();
+  if (static_cast<Eigen::Index>(wt.size()) < in * o) wt.resize(in * o);
+  Eigen::Map<Eigen::MatrixXf>(wt.data(), in, o) = w.transpose();
+  out->resize(in, dy.cols());
+  dense::Product p;
+  p.m = static_cast<int>(in);
+  p.n = static_cast<int>(dy.cols());
+  p.k = static_cast<int>(o);
+  p.a = wt.data();
+  p.lda = in;
+  p.b = dy.data();
+  p.b_row = 1;
+  p.b_col = dy.rows();
+  p.c = out->data();
+  p.ldc = in;
+  if (relu_mask) p.relu_mask = relu_mask->data();
+  dense::Multiply(p);
+}
+
 void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eigen::MatrixXf& x,
                   Eigen::MatrixXf* y) {
+  if (UseKernels(w.rows())) {
+    KernelDenseForward(w, b, x, y, nullptr);
+    return;
+  }
   y->noalias() = w * x;
   // Column by column: Eigen 3.4 leaves colwise() += b scalar, which was 11% of a SAC update.
   if (y->rows() == 1) {
@@ -174,9 +237,25 @@ void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eige
 
 void DenseBackward(const Eigen::MatrixXf& w, const Eigen::MatrixXf& x, const Eigen::MatrixXf& dy,
                    Eigen::MatrixXf* dw, Eigen::VectorXf* db, Eigen::MatrixXf* dx) {
-  dw->noalias() += dy * x.transpose();
+  if (UseKernels(dy.rows())) {
+    dense::Product p;  // dw += dy x^T: B = x^T, element (batch j, input c) at x[j * in + c]
+    p.m = static_cast<int>(dy.rows());
+    p.n = static_cast<int>(x.rows());
+    p.k = static_cast<int>(dy.cols());
+    p.a = dy.data();
+    p.lda = dy.rows();
+    p.b = x.data();
+    p.b_row = x.rows();
+    p.b_col = 1;
+    p.c = dw->data();
+    p.ldc = dw->rows();
+    p.accumulate = true;
+    dense::Multiply(p);
+  } else {
+    dw->noalias() += dy * x.transpose();
+  }
   *db += dy.rowwise().sum();
-  if (dx) dx->noalias() = w.transpose() * dy;
+  if (dx) TransposeTimes(w, dy, dx);
 }
 
 void ActivationForward(Activation act, const Eigen::MatrixXf& z, Eigen::MatrixXf* y) {
@@ -283,6 +362,10 @@ const Eigen::MatrixXf& Mlp::Forward(const Eigen::MatrixXf& x) {
   input_ = x;
   for (int i = 0; i < num_layers(); ++i) {
     DenseLayer& l = layers_[i];
+    if (l.act == Activation::kRelu && UseKernels(l.w.rows())) {
+      KernelDenseForward(l.w, l.b, layer_input(i), &l.z, &l.y);  // z and y in one pass
+      continue;
+    }
     DenseForward(l.w, l.b, layer_input(i), &l.z);
     ActivationForward(l.act, l.z, &l.y);
   }
@@ -304,14 +387,25 @@ void Mlp::BackwardImpl(const Eigen::MatrixXf& dy, bool input_grad) {
                                 std::to_string(layers_.empty() ? 0 : output().cols()));
   }
   const Eigen::MatrixXf* g = &dy;  // d loss / d (output of the current layer)
+  bool masked = false;             // g is already d loss / d z of the current layer
   for (int i = num_layers() - 1; i >= 0; --i) {
     DenseLayer& l = layers_[i];
-    if (l.act != Activation::kNone) {
+    if (l.act != Activation::kNone && !masked) {
       ActivationBackward(l.act, l.z, l.y, *g, &l.dz);
       g = &l.dz;
     }
+    if (i > 0 && layers_[i - 1].act == Activation::kRelu && UseKernels(l.w.cols())) {
+      // The kernels apply the layer below's ReLU mask as they store its d loss / d y, straight
+      // into its dz (l.dx is not formed).
+      DenseBackward(l.w, layer_input(i), *g, &l.dw, &l.db, nullptr);
+      TransposeTimes(l.w, *g, &layers_[i - 1].dz, &layers_[i - 1].z);
+      g = &layers_[i - 1].dz;
+      masked = true;
+      continue;
+    }
     DenseBackward(l.w, layer_input(i), *g, &l.dw, &l.db, i > 0 || input_grad ? &l.dx : nullptr);
     g = &l.dx;
+    masked = false;
   }
 }
 

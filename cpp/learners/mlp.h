@@ -34,6 +34,10 @@ void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eige
 // dx is null.
 void DenseBackward(const Eigen::MatrixXf& w, const Eigen::MatrixXf& x, const Eigen::MatrixXf& dy,
                    Eigen::MatrixXf* dw, Eigen::VectorXf* db, Eigen::MatrixXf* dx);
+// out = w^T dy (in, batch), the input gradient of a dense layer; with relu_mask (in, batch), the
+// elements where relu_mask <= 0 are 0 (ReLU's backward through the layer below, whose z it is).
+void TransposeTimes(const Eigen::MatrixXf& w, const Eigen::MatrixXf& dy, Eigen::MatrixXf* out,
+                    const Eigen::MatrixXf* relu_mask = nullptr);
 // Elementwise y = act(z); z and y have the same shape.
 void ActivationForward(Activation act, const Eigen::MatrixXf& z, Eigen::MatrixXf* y);
 // dz = dy * act'(z), using the forward caches z and y = act(z) (tanh' = 1 - y^2, relu' = [z > 0]).

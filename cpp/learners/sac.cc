@@ -11,6 +11,16 @@
 
 #include "binary_io.h"
 
+#if defined(__AVX512F__)
+#include <immintrin.h>
+// glibc's vector math library (libmvec, linked in AVX-512 builds): 16 floats a call.
+extern "C" {
+__m512 _ZGVeN16v_expf(__m512);
+__m512 _ZGVeN16v_tanhf(__m512);
+__m512 _ZGVeN16v_log1pf(__m512);
+}
+#endif
+
 namespace critiq {
 namespace {
 
@@ -19,7 +29,7 @@ constexpr uint32_t kVersion = 1;
 constexpr float kHalfLog2Pi = 0.918938533f;
 constexpr float kLog2 = 0.693147181f;
 
-float Softplus(float x) { return x > 20.f ? x : std::log1p(std::exp(x)); }
+[[maybe_unused]] float Softplus(float x) { return x > 20.f ? x : std::log1p(std::exp(x)); }
 
 std::vector<int> Sizes(int in, const std::vector<int>& hidden, int out) {
   std::vector<int> s = {in};
@@ -35,7 +45,10 @@ const std::vector<int>& CriticHidden(const SacConfig& c) {
 bool GradsFinite(Mlp& net) {
   for (int i = 0; i < net.num_param_blocks(); ++i) {
     const ParamBlock b = net.param_block(i);
-    if (!Eigen::Map<const Eigen::ArrayXf>(b.grad, b.size).allFinite()) return false;
+    // g - g is 0 for a finite g and NaN for an infinite or NaN one, and a sum with a NaN in it
+    // is NaN: a vectorised test (Eigen's allFinite() is not), the same answer.
+    const Eigen::Map<const Eigen::ArrayXf> g(b.grad, b.size);
+    if (!((g - g).sum() == 0.f)) return false;
   }
   return true;
 }
@@ -54,20 +67,24 @@ void CriticActionGradient(const Mlp& q, const Eigen::MatrixXf& dq, int act_dim, 
                           Eigen::MatrixXf* s1, Eigen::MatrixXf* da) {
   const Eigen::MatrixXf* grad = &dq;  // d Q / d (output of layer i)
   auto spare = [&]() { return grad == s0 ? s1 : s0; };
-  for (int i = q.num_layers() - 1; i >= 0; --i) {
+  const int last = q.num_layers() - 1;
+  for (int i = last; i >= 0; --i) {
     const DenseLayer& l = q.layer(i);
-    if (l.act == Activation::kRelu) {
+    if (l.act != Activation::kRelu && l.act != Activation::kNone) {
+      throw std::logic_error("CriticActionGradient: ReLU hidden layers only");
+    }
+    if (i == last && l.act == Activation::kRelu) {
       Eigen::MatrixXf* m = spare();
       ReluBackward(l.z, *grad, m);
       grad = m;
-    } else if (l.act != Activation::kNone) {
-      throw std::logic_error("CriticActionGradient: ReLU hidden layers only");
     }
     if (i == 0) {
       da->noalias() = l.w.rightCols(act_dim).transpose() * *grad;
     } else {
+      // d Q / d (output of layer i - 1), through its ReLU: d Q / d z of layer i - 1.
+      const DenseLayer& below = q.layer(i - 1);
       Eigen::MatrixXf* out = spare();
-      out->noalias() = l.w.transpose() * *grad;
+      TransposeTimes(l.w, *grad, out, below.act == Activation::kRelu ? &below.z : nullptr);
       grad = out;
     }
   }
@@ -176,6 +193,42 @@ void SacAgent::SampleFromHead(const Eigen::MatrixXf& head, Rng& rng) {
   pi_action_.resize(a, batch);
   log_prob_.resize(1, batch);
   const float lo = config_.log_std_min, hi = config_.log_std_max;
+#if defined(__AVX512F__)
+  // The noise in the scalar loop's order, then the transcendentals 16 at a time (libmvec; its
+  // last bits differ from the scalar functions', so this build's numbers are its own).
+  lp_terms_.resize(a, batch);
+  for (int b = 0; b < batch; ++b) {
+    for (int i = 0; i < a; ++i) {
+      eps_(i, b) = static_cast<float>(rng.Normal());
+      pi_action_(i, b) = head(i, b);  // the mean, until the vector pass below
+      log_std_(i, b) = std::clamp(head(a + i, b), lo, hi);
+    }
+  }
+  const int64_t total = int64_t{a} * batch;
+  const __m512 half = _mm512_set1_ps(-0.5f), two = _mm512_set1_ps(2.f), m2 = _mm512_set1_ps(-2.f);
+  const __m512 c0 = _mm512_set1_ps(kHalfLog2Pi), log2 = _mm512_set1_ps(kLog2), big = _mm512_set1_ps(20.f);
+  for (int64_t t = 0; t < total; t += 16) {
+    const __mmask16 mk = total - t >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << (total - t)) - 1);
+    const __m512 e = _mm512_maskz_loadu_ps(mk, eps_.data() + t);
+    const __m512 ls = _mm512_maskz_loadu_ps(mk, log_std_.data() + t);
+    const __m512 s = _ZGVeN16v_expf(ls);
+    const __m512 u = _mm512_fmadd_ps(s, e, _mm512_maskz_loadu_ps(mk, pi_action_.data() + t));
+    _mm512_mask_storeu_ps(std_.data() + t, mk, s);
+    _mm512_mask_storeu_ps(pi_action_.data() + t, mk, _ZGVeN16v_tanhf(u));
+    // softplus(-2u) = -2u above 20, else log1p(exp(-2u)); the terms as in the scalar loop below.
+    const __m512 x = _mm512_mul_ps(m2, u);
+    const __m512 sp = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(x, big, _CMP_GT_OQ),
+                                           _ZGVeN16v_log1pf(_ZGVeN16v_expf(_mm512_min_ps(x, big))), x);
+    const __m512 squash = _mm512_mul_ps(two, _mm512_sub_ps(_mm512_sub_ps(log2, u), sp));
+    const __m512 term = _mm512_sub_ps(_mm512_sub_ps(_mm512_sub_ps(_mm512_mul_ps(half, _mm512_mul_ps(e, e)), ls), c0), squash);
+    _mm512_mask_storeu_ps(lp_terms_.data() + t, mk, term);
+  }
+  for (int b = 0; b < batch; ++b) {
+    float lp = 0.f;
+    for (int i = 0; i < a; ++i) lp += lp_terms_(i, b);
+    log_prob_(0, b) = lp;
+  }
+#else
   for (int b = 0; b < batch; ++b) {
     float lp = 0.f;
     for (int i = 0; i < a; ++i) {
@@ -193,6 +246,7 @@ void SacAgent::SampleFromHead(const Eigen::MatrixXf& head, Rng& rng) {
     }
     log_prob_(0, b) = lp;
   }
+#endif
 }
 
 double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* st) {

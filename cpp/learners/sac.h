@@ -157,6 +157,7 @@ class SacAgent {
   Eigen::MatrixXf std_;        // (A, B) exp(log_std)
   Eigen::MatrixXf pi_action_;  // (A, B) tanh(mean + std * eps)
   Eigen::MatrixXf log_prob_;   // (1, B) log pi of the sampled actions
+  Eigen::MatrixXf lp_terms_;   // (A, B) log pi's term per action (AVX-512 builds)
   Eigen::MatrixXf q_in_;       // (obs + context + A, B) critic input
   Eigen::MatrixXf target_;     // (1, B) soft Bellman target
   Eigen::MatrixXf dq1_, dq2_;  // (1, B) d loss / d Q

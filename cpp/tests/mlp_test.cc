@@ -16,6 +16,7 @@
 #include <thread>
 #include <vector>
 
+#include "dense_kernels.h"
 #include "optim.h"
 #include "rng.h"
 
@@ -288,6 +289,83 @@ TEST(MlpTest, ThinOutputsAndBackwardParamsMatchThePlainProducts) {
     net.BackwardParams(dy);
     EXPECT_EQ(net.GetGrads(), g) << out;
   }
+}
+
+// The AVX-512 kernels (dense_kernels.h) against plain loops in double, on shapes that cut every
+// tile edge (rows 1-130 across the 16-row vectors and 64-row blocks, columns across the 6-column
+// tiles), every init and epilogue, both layouts of B, and a C with spare rows that must stay as
+// they were. On builds without AVX-512 Multiply is the plain loops themselves.
+TEST(DenseKernelsTest, MatchThePlainLoopsOnEveryShape) {
+  Rng rng(41);
+  int cases = 0;
+  for (int m : {1, 5, 16, 17, 31, 33, 48, 64, 65, 100, 130}) {
+    for (int n : {1, 5, 6, 7, 13}) {
+      for (int k : {0, 1, 3, 64, 70}) {
+        for (int mode = 0; mode < 4; ++mode) {  // bias + relu_out, accumulate, zero, relu_mask
+          const bool transposed_b = (m + n + k + mode) % 2 == 1;
+          const int ldc = m + 3;
+          const MatrixXf a = RandomMatrix(m, k, rng);
+          const MatrixXf b = transposed_b ? RandomMatrix(n, k, rng) : RandomMatrix(k, n, rng);
+          const MatrixXf bias = RandomMatrix(m, 1, rng);
+          const MatrixXf mask = RandomMatrix(ldc, n, rng);
+          MatrixXf c = RandomMatrix(ldc, n, rng), relu = RandomMatrix(ldc, n, rng);
+          const MatrixXf c0 = c, relu0 = relu;
+          dense::Product p;
+          p.m = m, p.n = n, p.k = k;
+          p.a = a.data(), p.lda = m;
+          p.b = b.data();
+          p.b_row = transposed_b ? n : 1;
+          p.b_col = transposed_b ? 1 : k;
+          p.c = c.data(), p.ldc = ldc;
+          if (mode == 0) p.bias = bias.data(), p.relu_out = relu.data();
+          if (mode == 1) p.accumulate = true;
+          if (mode == 3) p.relu_mask = mask.data();
+          dense::Multiply(p);
+          const Eigen::MatrixXd bk = transposed_b ? Eigen::MatrixXd(b.cast<double>().transpose()) : Eigen::MatrixXd(b.cast<double>());
+          Eigen::MatrixXd expect = a.cast<double>() * bk;
+          if (mode == 0) expect.colwise() += bias.col(0).cast<double>();
+          if (mode == 1) expect += c0.topRows(m).cast<double>();
+          if (mode == 3) expect = (mask.topRows(m).array() > 0.f).cast<double>() * expect.array();
+          const double tol = 1e-5 * (k + 2);
+          ASSERT_LT((c.topRows(m).cast<double>() - expect).cwiseAbs().maxCoeff(), tol)
+              << m << "x" << n << "x" << k << " mode " << mode;
+          EXPECT_EQ(c.bottomRows(3), c0.bottomRows(3)) << m << "x" << n << "x" << k;
+          if (mode == 0) {
+            EXPECT_EQ(relu.topRows(m), c.topRows(m).cwiseMax(0.f)) << m << "x" << n << "x" << k;
+            EXPECT_EQ(relu.bottomRows(3), relu0.bottomRows(3));
+          } else {
+            EXPECT_EQ(relu, relu0);
+          }
+          ++cases;
+        }
+      }
+    }
+  }
+  EXPECT_EQ(cases, 11 * 5 * 5 * 4);
+}
+
+// Whichever products the build uses (the kernels, with ReLU's mask fused into the layer above's
+// input gradient, or Eigen's), the network's forward pass and gradients are the plain products'.
+TEST(MlpTest, ForwardAndGradientsMatchThePlainProductsAtOddWidths) {
+  Rng rng(43);
+  Mlp net({5, 70, 33, 2}, Activation::kRelu, Activation::kNone, rng);
+  const MatrixXf x = RandomMatrix(5, 13, rng), dy = RandomMatrix(2, 13, rng);
+  const MatrixXf& y = net.Forward(x);
+  const DenseLayer &l0 = net.layer(0), &l1 = net.layer(1), &l2 = net.layer(2);
+  const MatrixXf z0 = (l0.w * x).colwise() + l0.b, h0 = z0.cwiseMax(0.f);
+  const MatrixXf z1 = (l1.w * h0).colwise() + l1.b, h1 = z1.cwiseMax(0.f);
+  const MatrixXf out = (l2.w * h1).colwise() + l2.b;
+  EXPECT_LT((y - out).cwiseAbs().maxCoeff(), 1e-5f);
+  EXPECT_LT((l0.y - h0).cwiseAbs().maxCoeff(), 1e-5f);
+  net.ZeroGrad();
+  const MatrixXf dx = net.Backward(dy);
+  const MatrixXf d1 = ((l2.w.transpose() * dy).array() * (z1.array() > 0.f).cast<float>()).matrix();
+  const MatrixXf d0 = ((l1.w.transpose() * d1).array() * (z0.array() > 0.f).cast<float>()).matrix();
+  EXPECT_LT((l2.dw - dy * h1.transpose()).cwiseAbs().maxCoeff(), 1e-4f);
+  EXPECT_LT((l1.dw - d1 * h0.transpose()).cwiseAbs().maxCoeff(), 1e-4f);
+  EXPECT_LT((l0.dw - d0 * x.transpose()).cwiseAbs().maxCoeff(), 1e-4f);
+  EXPECT_LT((l1.db - d1.rowwise().sum()).cwiseAbs().maxCoeff(), 1e-4f);
+  EXPECT_LT((dx - l0.w.transpose() * d0).cwiseAbs().maxCoeff(), 1e-4f);
 }
 
 TEST(MlpTest, ShapeErrorsThrow) {
