@@ -19,7 +19,7 @@ import live
 pytestmark = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")), reason="build/ not built")
 
 RUNS = {
-    "retry_train": ["--preset", "coin-small", "--method", "retry", "--steps", "150000", "--rounds", "5",
+    "retry_train": ["--preset", "coin-small", "--method", "retry", "--steps", "300000", "--rounds", "5",
                     "--eval-episodes", "10"],
     "critiq_train": ["--preset", "coin-small", "--method", "critiq", "--iterations", "16", "--eval-episodes", "10"],
 }
@@ -28,7 +28,9 @@ RUNS = {
 # end on a faster machine too (in seconds they ended it after six stops on one 2.3 times faster
 # than the one these shares were tuned on). ReTRy keeps every chunk (its checkpoint is the
 # moment it stopped); imitation goes back to its last iteration (a 17th of the run), so it
-# needs longer to get anywhere.
+# needs longer to get anywhere. The 0.2 s are fixed, so a fast build makes them a larger share of
+# the run: retry_train's 150,000 steps took 2.6 s with the AVX-512 kernels and ended after nine
+# stops, hence 300,000.
 DELAY = {"retry_train": (0.2, 0.04), "critiq_train": (0.3, 0.12)}
 STOPS = 10
 
