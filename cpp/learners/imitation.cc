@@ -843,10 +843,11 @@ ImitationResult TrainImitation(const ImitationConfig& config, const std::string&
       r.FinishRow(row);
       if (r.CheckpointPhase(it)) return r.Stopped();
     }
+    // The final test checks for a stop too: one there resumes from the last iteration's checkpoint.
+    return r.Finish();
   } catch (const StopNow&) {
     return r.Stopped();
   }
-  return r.Finish();
 }
 
 }  // namespace critiq

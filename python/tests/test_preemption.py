@@ -21,7 +21,7 @@ pytestmark = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_tr
 RUNS = {
     "retry_train": ["--preset", "coin-small", "--method", "retry", "--steps", "300000", "--rounds", "5",
                     "--eval-episodes", "10"],
-    "critiq_train": ["--preset", "coin-small", "--method", "critiq", "--iterations", "16", "--eval-episodes", "10"],
+    "critiq_train": ["--preset", "coin-small", "--method", "critiq", "--iterations", "32", "--eval-episodes", "10"],
 }
 # From start to SIGTERM: 0.2 or 0.3 s (the stop handlers are in place by then) plus a random
 # share of the uninterrupted run's wall time, so that the ten stops land before the run could
