@@ -100,9 +100,7 @@ void MultiplyAvx512(const Product& p) {
 
 #endif
 
-}  // namespace
-
-void MultiplyReference(const Product& p) {
+[[maybe_unused]] void MultiplyPlain(const Product& p) {
   for (int j = 0; j < p.n; ++j) {
     for (int i = 0; i < p.m; ++i) {
       float s = p.bias ? p.bias[i] : p.accumulate ? p.c[j * p.ldc + i] : 0.f;
@@ -115,12 +113,14 @@ void MultiplyReference(const Product& p) {
   }
 }
 
+}  // namespace
+
 void Multiply(const Product& p) {
   if (p.m <= 0 || p.n <= 0) return;
 #if defined(__AVX512F__)
   MultiplyAvx512(p);
 #else
-  MultiplyReference(p);
+  MultiplyPlain(p);
 #endif
 }
 

@@ -36,9 +36,8 @@ struct Product {
   const float* relu_mask = nullptr;
 };
 
-// Any shape (m, n, k >= 0). AVX-512 kernels where the build has them, else MultiplyReference.
+// Any shape (m, n, k >= 0). AVX-512 kernels where the build has them, else plain loops (k in
+// order from init; Mlp does not call it on those builds).
 void Multiply(const Product& p);
-// The same product in plain loops (k in order from init), for tests on every build.
-void MultiplyReference(const Product& p);
 
 }  // namespace critiq::dense

@@ -167,21 +167,29 @@ namespace {
 // The kernels pay off from 16 output rows (one vector); narrower products stay with Eigen.
 bool UseKernels(Eigen::Index rows) { return dense::kFastDense && rows >= 16; }
 
+// C (m, n) = A (m, k) B with B's element (kk, j) at b[kk * b_row + j * b_col]; A and C are
+// dense column-major matrices of m rows (every product of a layer is one).
+dense::Product ProductOf(int64_t m, int64_t n, int64_t k, const float* a, const float* b, int64_t b_row,
+                         int64_t b_col, float* c) {
+  dense::Product p;
+  p.m = static_cast<int>(m);
+  p.n = static_cast<int>(n);
+  p.k = static_cast<int>(k);
+  p.a = a;
+  p.lda = m;
+  p.b = b;
+  p.b_row = b_row;
+  p.b_col = b_col;
+  p.c = c;
+  p.ldc = m;
+  return p;
+}
+
 // y (out, batch) = w x + b, and relu_out = max(y, 0) unless null, in one kernel pass.
 void KernelDenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eigen::MatrixXf& x,
                         Eigen::MatrixXf* y, Eigen::MatrixXf* relu_out) {
   y->resize(w.rows(), x.cols());
-  dense::Product p;
-  p.m = static_cast<int>(w.rows());
-  p.n = static_cast<int>(x.cols());
-  p.k = static_cast<int>(w.cols());
-  p.a = w.data();
-  p.lda = w.rows();
-  p.b = x.data();
-  p.b_row = 1;
-  p.b_col = x.rows();
-  p.c = y->data();
-  p.ldc = y->rows();
+  dense::Product p = ProductOf(w.rows(), x.cols(), w.cols(), w.data(), x.data(), 1, x.rows(), y->data());
   p.bias = b.data();
   if (relu_out) {
     relu_out->resize(y->rows(), y->cols());
@@ -205,17 +213,7 @@ void TransposeTimes(const Eigen::MatrixXf& w, const Eigen::MatrixXf& dy, Eigen::
   if (static_cast<Eigen::Index>(wt.size()) < in * o) wt.resize(in * o);
   Eigen::Map<Eigen::MatrixXf>(wt.data(), in, o) = w.transpose();
   out->resize(in, dy.cols());
-  dense::Product p;
-  p.m = static_cast<int>(in);
-  p.n = static_cast<int>(dy.cols());
-  p.k = static_cast<int>(o);
-  p.a = wt.data();
-  p.lda = in;
-  p.b = dy.data();
-  p.b_row = 1;
-  p.b_col = dy.rows();
-  p.c = out->data();
-  p.ldc = in;
+  dense::Product p = ProductOf(in, dy.cols(), o, wt.data(), dy.data(), 1, dy.rows(), out->data());
   if (relu_mask) p.relu_mask = relu_mask->data();
   dense::Multiply(p);
 }
@@ -238,17 +236,8 @@ void DenseForward(const Eigen::MatrixXf& w, const Eigen::VectorXf& b, const Eige
 void DenseBackward(const Eigen::MatrixXf& w, const Eigen::MatrixXf& x, const Eigen::MatrixXf& dy,
                    Eigen::MatrixXf* dw, Eigen::VectorXf* db, Eigen::MatrixXf* dx) {
   if (UseKernels(dy.rows())) {
-    dense::Product p;  // dw += dy x^T: B = x^T, element (batch j, input c) at x[j * in + c]
-    p.m = static_cast<int>(dy.rows());
-    p.n = static_cast<int>(x.rows());
-    p.k = static_cast<int>(dy.cols());
-    p.a = dy.data();
-    p.lda = dy.rows();
-    p.b = x.data();
-    p.b_row = x.rows();
-    p.b_col = 1;
-    p.c = dw->data();
-    p.ldc = dw->rows();
+    // dw += dy x^T: B = x^T, whose element (batch j, input c) is x[j * in + c].
+    dense::Product p = ProductOf(dy.rows(), x.rows(), dy.cols(), dy.data(), x.data(), x.rows(), 1, dw->data());
     p.accumulate = true;
     dense::Multiply(p);
   } else {
