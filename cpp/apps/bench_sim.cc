@@ -47,34 +47,54 @@ int main(int argc, char** argv) {
     std::vector<float> action(env->action_dim());
     TeacherObs tobs;
     StudentObs sobs;
-    double best_env = 1e30, best_raw = 1e30;
+    double best_env = 1e30, best_ungated = 1e30, best_raw = 1e30;
+    bool same = true;
+    int64_t gated_steps = 0, substeps = 0;  // over the gated runs
     for (int rep = 0; rep < repeats; ++rep) {
-      Rng rng(1);
-      reset_at.clear();
-      starts.clear();
-      uint64_t episode = 0;
-      auto t0 = std::chrono::steady_clock::now();
-      env->Reset(episode++);
-      reset_at.push_back(0);
-      starts.emplace_back();
-      env->Save(&starts.back());
-      for (int i = 0; i < steps; ++i) {
-        for (float& a : action) a = static_cast<float>(rng.Uniform(-1.0, 1.0));
-        const StepResult r = env->Step(action.data());
-        env->TeacherObservation(&tobs);
-        env->StudentObservation(&sobs);
-        std::copy(env->data()->ctrl, env->data()->ctrl + nu, ctrl.begin() + size_t(i) * nu);
-        if (r.done() && i + 1 < steps) {
-          env->Reset(episode++);
-          reset_at.push_back(i + 1);
-          starts.emplace_back();
-          env->Save(&starts.back());
+      // The env twice, with the contact gate (the default) and without; the same actions and
+      // episodes, so the same states bit for bit, and the gated run records the controls.
+      EnvSnapshot end_gated;
+      for (const bool gate : {true, false}) {
+        env->set_contact_gate(gate);
+        Rng rng(1);
+        reset_at.clear();
+        starts.clear();
+        uint64_t episode = 0;
+        const int64_t gated0 = env->gated_substeps(), substeps0 = env->substeps();
+        auto t0 = std::chrono::steady_clock::now();
+        env->Reset(episode++);
+        reset_at.push_back(0);
+        starts.emplace_back();
+        env->Save(&starts.back());
+        for (int i = 0; i < steps; ++i) {
+          for (float& a : action) a = static_cast<float>(rng.Uniform(-1.0, 1.0));
+          const StepResult r = env->Step(action.data());
+          env->TeacherObservation(&tobs);
+          env->StudentObservation(&sobs);
+          std::copy(env->data()->ctrl, env->data()->ctrl + nu, ctrl.begin() + size_t(i) * nu);
+          if (r.done() && i + 1 < steps) {
+            env->Reset(episode++);
+            reset_at.push_back(i + 1);
+            starts.emplace_back();
+            env->Save(&starts.back());
+          }
+        }
+        double& best = gate ? best_env : best_ungated;
+        best = std::min(best, Seconds(t0));
+        if (gate) {
+          gated_steps += env->gated_substeps() - gated0;
+          substeps += env->substeps() - substeps0;
+          env->Save(&end_gated);
+        } else {
+          EnvSnapshot end;
+          env->Save(&end);
+          same = same && end.sim == end_gated.sim;
         }
       }
-      best_env = std::min(best_env, Seconds(t0));
+      env->set_contact_gate(true);
 
       UniqueMjData raw(mj_makeData(m));
-      t0 = std::chrono::steady_clock::now();
+      const auto t0 = std::chrono::steady_clock::now();
       size_t next = 0;
       for (int i = 0; i < steps; ++i) {
         if (next < reset_at.size() && reset_at[next] == i) {
@@ -115,6 +135,10 @@ int main(int argc, char** argv) {
     j["env_steps_per_s"] = steps / best_env;
     j["env_physics_steps_per_s"] = physics / best_env;
     j["raw_mj_steps_per_s"] = physics / best_raw;
+    j["ungated_env_steps_per_s"] = steps / best_ungated;
+    j["contact_gate_speedup"] = best_ungated / best_env;
+    j["gated_share"] = static_cast<double>(gated_steps) / static_cast<double>(substeps);
+    j["gated_equals_ungated"] = same;
     j["overhead"] = 1.0 - best_raw / best_env;
     j["live_update_ns"] = live_s * 1e9;
     j["live_share_of_100_env_steps"] = live_share;
@@ -122,6 +146,9 @@ int main(int argc, char** argv) {
                 "%.0f steps/s; overhead %.3f\n",
                 task.c_str(), steps, fs, best_env, steps / best_env, physics / best_raw,
                 1.0 - best_raw / best_env);
+    std::printf("contact gate: %.2fx the env steps/s without it (%.0f); %.0f%% of the physics steps "
+                "skipped collision detection; the same states with and without: %s\n",
+                best_ungated / best_env, steps / best_ungated, 100.0 * gated_steps / substeps, same ? "yes" : "NO");
     std::printf("live.bin: %.0f ns per counter update, %.2g of the 100 env steps between two updates\n",
                 live_s * 1e9, live_share);
     std::printf("%s\n", j.dump().c_str());

@@ -109,12 +109,62 @@ MujocoEnv::MujocoEnv(UniqueMjModel model, int num_options, int frame_skip, int h
       data_(mj_makeData(model_.get())),
       frame_skip_(frame_skip) {
   if (!data_) throw std::runtime_error("mj_makeData failed");
+  const mjModel* m = model_.get();
+  // mj_kinematics, which the gate runs before each physics step, normalises free and ball
+  // joints' quaternions in qpos in place (MuJoCo 2.2), which would change the numbers: models
+  // with them (nq > nv) or with mocap bodies are never gated.
+  gate_never_ = m->npair > 0 || m->opt.collision == mjCOL_PAIR || m->nq != m->nv || m->nmocap > 0;
+  for (int g1 = 0; g1 < m->ngeom; ++g1) {
+    for (int g2 = g1 + 1; g2 < m->ngeom; ++g2) {
+      if (m->body_weldid[m->geom_bodyid[g1]] == m->body_weldid[m->geom_bodyid[g2]]) continue;
+      if (!(m->geom_contype[g1] & m->geom_conaffinity[g2]) && !(m->geom_contype[g2] & m->geom_conaffinity[g1])) continue;
+      gate_pairs_.emplace_back(g1, g2);
+      if (m->geom_rbound[g1] <= 0 && m->geom_rbound[g2] <= 0) gate_never_ = true;
+    }
+  }
+  set_contact_gate(true);
+}
+
+bool MujocoEnv::MayTouch() const {
+  constexpr mjtNum kSlack = 1e-3;  // metres, beyond the margins: rounding never decides a skip
+  const mjModel* m = model_.get();
+  const mjData* d = data_.get();
+  const mjtNum o_margin = (m->opt.enableflags & mjENBL_OVERRIDE) ? std::abs(m->opt.o_margin) : 0.0;
+  // How far geom g's centre lies outside geom b: above a plane's surface, outside a box (0
+  // inside); -1 for other types (no bound beyond the spheres).
+  auto outside = [&](int b, int g) -> mjtNum {
+    const mjtNum* mat = d->geom_xmat + 9 * b;
+    mjtNum dif[3];
+    mju_sub3(dif, d->geom_xpos + 3 * g, d->geom_xpos + 3 * b);
+    if (m->geom_type[b] == mjGEOM_PLANE) return dif[0] * mat[2] + dif[1] * mat[5] + dif[2] * mat[8];
+    if (m->geom_type[b] != mjGEOM_BOX) return -1.0;
+    mjtNum sq = 0.0;
+    for (int j = 0; j < 3; ++j) {  // the box frame's axis j is column j of geom_xmat
+      const mjtNum local = dif[0] * mat[j] + dif[1] * mat[3 + j] + dif[2] * mat[6 + j];
+      const mjtNum out = std::abs(local) - m->geom_size[3 * b + j];
+      if (out > 0) sq += out * out;
+    }
+    return std::sqrt(sq);
+  };
+  for (const auto& [g1, g2] : gate_pairs_) {
+    const mjtNum r1 = m->geom_rbound[g1], r2 = m->geom_rbound[g2];
+    const mjtNum reach = m->geom_margin[g1] + m->geom_margin[g2] + o_margin + kSlack;
+    // Each test is a lower bound on the gap between the two geoms' surfaces; one above the
+    // reach is enough to rule the pair out.
+    if (r1 > 0 && r2 > 0 && mju_dist3(d->geom_xpos + 3 * g1, d->geom_xpos + 3 * g2) > r1 + r2 + reach) continue;
+    if (r2 > 0 && outside(g1, g2) > r2 + reach) continue;
+    if (r1 > 0 && outside(g2, g1) > r1 + reach) continue;
+    return true;
+  }
+  return false;
 }
 
 void MujocoEnv::ResetSim(Rng& rng) {
   mj_resetData(model_.get(), data_.get());
   ResetState(rng);
   mj_kinematics(model_.get(), data_.get());
+  kinematics_current_ = true;
+  gate_wait_ = gate_backoff_ = 0;
 }
 
 bool MujocoEnv::CheckDiverged() const {
@@ -137,9 +187,32 @@ bool MujocoEnv::Simulate(bool* collision) {
   mjData* d = data_.get();
   *collision = false;
   bool ok = true;
+  mjModel* mm = model_.get();
+  const int flags = mm->opt.disableflags;
+  const bool gate = contact_gate_ && !(flags & (mjDSBL_CONTACT | mjDSBL_CONSTRAINT));
   for (int k = 0; k < frame_skip_; ++k) {
     BeforeSubstep();
+    ++substeps_;
+    if (gate && gate_wait_ > 0) {
+      --gate_wait_;
+    } else if (gate) {
+      // The geoms where this step's collision detection will see them (mj_step leaves them at
+      // the state before its integration).
+      if (!kinematics_current_) mj_kinematics(m, d);
+      if (MayTouch()) {
+        // Geoms in reach tend to stay there (a block on its table): test again only after
+        // 1, 2, 4, ... 64 steps, so such a task pays little for the test.
+        gate_wait_ = gate_backoff_;
+        gate_backoff_ = std::min(2 * gate_backoff_ + 1, 63);
+      } else {
+        gate_backoff_ = 0;
+        mm->opt.disableflags = flags | mjDSBL_CONTACT;
+        ++gated_substeps_;
+      }
+    }
     mj_step(m, d);
+    kinematics_current_ = false;
+    mm->opt.disableflags = flags;
     // MuJoCo resets the data itself on bad qacc; the warning counter is how we find out.
     if (CheckDiverged()) {
       ok = false;
@@ -150,6 +223,7 @@ bool MujocoEnv::Simulate(bool* collision) {
   // Positions for the observations (mj_step leaves xpos at the pre-step state). mj_kinematics
   // does not touch qacc_warmstart, so restored snapshots replay bit for bit.
   mj_kinematics(m, d);
+  kinematics_current_ = true;
   return ok;
 }
 
@@ -191,6 +265,8 @@ bool MujocoEnv::LoadSimState(const mjModel* m, const std::vector<double>& in, mj
 bool MujocoEnv::RestoreSim(const std::vector<double>& in) {
   if (!LoadSimState(model_.get(), in, data_.get())) return false;
   mj_kinematics(model_.get(), data_.get());
+  kinematics_current_ = true;
+  gate_wait_ = gate_backoff_ = 0;
   return true;
 }
 

@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "mujoco_util.h"
@@ -130,11 +131,25 @@ class MujocoEnv : public Env {
   const mjModel* model() const { return model_.get(); }
   const mjData* data() const { return data_.get(); }
   // For robustness tests that change the dynamics (perturbation.h) before an evaluation.
-  mjModel* mutable_model() { return model_.get(); }
+  mjModel* mutable_model() {
+    kinematics_current_ = false;
+    return model_.get();
+  }
   void ZeroVelocities() override;
   // Writes a snapshot's simulator arrays into any mjData of this model (benchmarks replay raw
   // mj_step from them). Returns false on a size mismatch.
   static bool LoadSimState(const mjModel* m, const std::vector<double>& sim, mjData* d);
+  // The contact gate (on by default): a physics step in which no geom pair that may collide
+  // has overlapping bounding spheres (margins and a millimetre of slack added; a plane against
+  // the other geom's sphere) runs with MuJoCo's collision detection disabled. MuJoCo would find
+  // no contact there either, so the numbers are the same bit for bit; what goes is the
+  // broadphase, most of an mj_step on navigation. Off: every step runs mj_collision. Models
+  // with free or ball joints (push's block) are never gated (env.cc says why).
+  void set_contact_gate(bool on) { contact_gate_ = on && !gate_pairs_.empty() && !gate_never_; }
+  bool contact_gate() const { return contact_gate_; }
+  // Physics steps run so far, and how many of them the gate let skip collision detection.
+  int64_t substeps() const { return substeps_; }
+  int64_t gated_substeps() const { return gated_substeps_; }
 
  protected:
   MujocoEnv(UniqueMjModel model, int num_options, int frame_skip, int horizon);
@@ -152,6 +167,17 @@ class MujocoEnv : public Env {
   void SaveSim(std::vector<double>* out) const final;
   bool RestoreSim(const std::vector<double>& in) final;
   bool CheckDiverged() const;
+  bool MayTouch() const;  // the gate's test, on the current geom_xpos/geom_xmat
+
+  // Geom pairs MuJoCo may test: different weld bodies, contype/conaffinity compatible.
+  std::vector<std::pair<int, int>> gate_pairs_;
+  // Explicit <pair>s, a pair of planes, quaternions in qpos or mocap bodies: never gated.
+  bool gate_never_ = false;
+  bool contact_gate_ = false;
+  // geom_xpos/geom_xmat are those of the current qpos (after a reset, a restore or Simulate).
+  bool kinematics_current_ = false;
+  int gate_wait_ = 0, gate_backoff_ = 0;  // steps before the next test, and the next wait
+  int64_t substeps_ = 0, gated_substeps_ = 0;
 };
 
 // A task's horizons at an option count n. The evaluation horizon grows by per_option steps for

@@ -158,6 +158,63 @@ TEST_P(EnvContract, OptionCountBuildsTheScene) {
 INSTANTIATE_TEST_SUITE_P(AllTasks, EnvContract, ::testing::ValuesIn(SearchTaskNames()),
                          [](const auto& info) { return info.param; });
 
+// The contact gate (env.h) skips collision detection only where MuJoCo would find no contact:
+// the teacher's episodes (contacts with the handles and the block), random ones, and full ahead
+// from the start (into nav's west wall), gated and ungated side by side, agree on every state
+// bit for bit. On drawer and nav most physics steps
+// are gated and some are not (so both branches run); push, whose block has a quaternion in
+// qpos, is never gated.
+TEST(ContactGate, SameStatesBitForBitWithAndWithout) {
+  for (const std::string task : {"drawer", "push", "nav"}) {
+    auto gated = MakeEnv(task, {});
+    auto plain = MakeEnv(task, {});
+    auto* g = dynamic_cast<MujocoEnv*>(gated.get());
+    auto* p = dynamic_cast<MujocoEnv*>(plain.get());
+    ASSERT_TRUE(g && p);
+    p->set_contact_gate(false);
+    ASSERT_FALSE(p->contact_gate());
+    EXPECT_EQ(g->contact_gate(), task != "push") << task;
+    auto teacher = MakeTeacher(task, gated->num_options());
+    TeacherObs t;
+    Rng rng(7);
+    std::vector<float> a(gated->action_dim());
+    int contact_steps = 0;
+    for (int episode = 0; episode < 6; ++episode) {
+      gated->Reset(100 + episode);
+      plain->Reset(100 + episode);
+      while (!gated->done()) {
+        gated->TeacherObservation(&t);
+        if (episode % 3 == 0) {
+          teacher->Act(t, a.data());
+        } else if (episode % 3 == 1) {
+          for (float& v : a) v = static_cast<float>(rng.Uniform(-1.0, 1.0));
+        } else {
+          std::fill(a.begin(), a.end(), 0.0f);
+          a[0] = 1.0f;
+        }
+        const StepResult x = gated->Step(a.data());
+        const StepResult y = plain->Step(a.data());
+        EnvSnapshot sx, sy;
+        gated->Save(&sx);
+        plain->Save(&sy);
+        ASSERT_EQ(sx.sim, sy.sim) << task << " episode " << episode << " step " << gated->steps();
+        ASSERT_EQ(x.reward, y.reward);
+        ASSERT_EQ(x.done(), y.done());
+        contact_steps += p->data()->ncon > 0 ? 1 : 0;
+      }
+    }
+    EXPECT_GT(contact_steps, 0) << task;
+    EXPECT_EQ(p->gated_substeps(), 0);
+    const double share = static_cast<double>(g->gated_substeps()) / static_cast<double>(g->substeps());
+    if (task == "push") {
+      EXPECT_EQ(share, 0.0);
+    } else {
+      EXPECT_GT(share, 0.5) << task;
+      EXPECT_LT(share, 1.0) << task;
+    }
+  }
+}
+
 TEST(EnvErrors, UnknownTask) {
   try {
     MakeEnv("kitchen", {});
