@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -152,6 +153,7 @@ int main(int argc, char** argv) {
     std::printf("live.bin: %.0f ns per counter update, %.2g of the 100 env steps between two updates\n",
                 live_s * 1e9, live_share);
     std::printf("%s\n", j.dump().c_str());
+    if (!same) throw std::runtime_error("the contact gate changed the states: env.h's promise is broken");
     return 0;
   });
 }
