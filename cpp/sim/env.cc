@@ -163,7 +163,6 @@ void MujocoEnv::ResetSim(Rng& rng) {
   mj_resetData(model_.get(), data_.get());
   ResetState(rng);
   mj_kinematics(model_.get(), data_.get());
-  kinematics_current_ = true;
   gate_wait_ = gate_backoff_ = 0;
 }
 
@@ -183,12 +182,11 @@ bool MujocoEnv::CheckDiverged() const {
 }
 
 bool MujocoEnv::Simulate(bool* collision) {
-  const mjModel* m = model_.get();
+  mjModel* m = model_.get();
   mjData* d = data_.get();
   *collision = false;
   bool ok = true;
-  mjModel* mm = model_.get();
-  const int flags = mm->opt.disableflags;
+  const int flags = m->opt.disableflags;
   const bool gate = contact_gate_ && !(flags & (mjDSBL_CONTACT | mjDSBL_CONSTRAINT));
   for (int k = 0; k < frame_skip_; ++k) {
     BeforeSubstep();
@@ -197,8 +195,8 @@ bool MujocoEnv::Simulate(bool* collision) {
       --gate_wait_;
     } else if (gate) {
       // The geoms where this step's collision detection will see them (mj_step leaves them at
-      // the state before its integration).
-      if (!kinematics_current_) mj_kinematics(m, d);
+      // the state before its integration; a task may have moved a joint since).
+      mj_kinematics(m, d);
       if (MayTouch()) {
         // Geoms in reach tend to stay there (a block on its table): test again only after
         // 1, 2, 4, ... 64 steps, so such a task pays little for the test.
@@ -206,13 +204,12 @@ bool MujocoEnv::Simulate(bool* collision) {
         gate_backoff_ = std::min(2 * gate_backoff_ + 1, 63);
       } else {
         gate_backoff_ = 0;
-        mm->opt.disableflags = flags | mjDSBL_CONTACT;
+        m->opt.disableflags = flags | mjDSBL_CONTACT;
         ++gated_substeps_;
       }
     }
     mj_step(m, d);
-    kinematics_current_ = false;
-    mm->opt.disableflags = flags;
+    m->opt.disableflags = flags;
     // MuJoCo resets the data itself on bad qacc; the warning counter is how we find out.
     if (CheckDiverged()) {
       ok = false;
@@ -223,7 +220,6 @@ bool MujocoEnv::Simulate(bool* collision) {
   // Positions for the observations (mj_step leaves xpos at the pre-step state). mj_kinematics
   // does not touch qacc_warmstart, so restored snapshots replay bit for bit.
   mj_kinematics(m, d);
-  kinematics_current_ = true;
   return ok;
 }
 
@@ -265,7 +261,6 @@ bool MujocoEnv::LoadSimState(const mjModel* m, const std::vector<double>& in, mj
 bool MujocoEnv::RestoreSim(const std::vector<double>& in) {
   if (!LoadSimState(model_.get(), in, data_.get())) return false;
   mj_kinematics(model_.get(), data_.get());
-  kinematics_current_ = true;
   gate_wait_ = gate_backoff_ = 0;
   return true;
 }

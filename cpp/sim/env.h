@@ -131,10 +131,7 @@ class MujocoEnv : public Env {
   const mjModel* model() const { return model_.get(); }
   const mjData* data() const { return data_.get(); }
   // For robustness tests that change the dynamics (perturbation.h) before an evaluation.
-  mjModel* mutable_model() {
-    kinematics_current_ = false;
-    return model_.get();
-  }
+  mjModel* mutable_model() { return model_.get(); }
   void ZeroVelocities() override;
   // Writes a snapshot's simulator arrays into any mjData of this model (benchmarks replay raw
   // mj_step from them). Returns false on a size mismatch.
@@ -174,8 +171,6 @@ class MujocoEnv : public Env {
   // Explicit <pair>s, a pair of planes, quaternions in qpos or mocap bodies: never gated.
   bool gate_never_ = false;
   bool contact_gate_ = false;
-  // geom_xpos/geom_xmat are those of the current qpos (after a reset, a restore or Simulate).
-  bool kinematics_current_ = false;
   int gate_wait_ = 0, gate_backoff_ = 0;  // steps before the next test, and the next wait
   int64_t substeps_ = 0, gated_substeps_ = 0;
 };
