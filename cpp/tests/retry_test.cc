@@ -49,8 +49,13 @@ TEST(RetryTest, RecommendedBudgetsResolvePerTaskAndMethod) {
   EXPECT_EQ(Resolve(c).steps, 600000);
   EXPECT_EQ(Resolve(c).rounds, 30);
   EXPECT_EQ(Resolve(c).sac.gamma, 0.99f);
-  EXPECT_EQ(Resolve(c).stop_success, 0.0);  // no early end
-  // ReTRy on nav has its own budget and stop rule; SAC there the task's RL budget, no early end.
+  EXPECT_EQ(Resolve(c).stop_success, 0.95);  // an end once validation holds 0.95 for 3 rounds
+  EXPECT_EQ(Resolve(c).stop_rounds, 3);
+  RetryConfig drawer_sac = c;
+  drawer_sac.method = RetryMethod::kSac;
+  EXPECT_EQ(Resolve(drawer_sac).steps, 600000);
+  EXPECT_EQ(Resolve(drawer_sac).stop_success, 0.0);  // SAC: no early end
+  // ReTRy on nav has its own budget; SAC there the task's RL budget, no early end.
   c.task = "nav";
   EXPECT_EQ(Resolve(c).steps, 2000000);
   EXPECT_EQ(Resolve(c).rounds, 100);
