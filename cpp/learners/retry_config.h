@@ -108,7 +108,7 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
   X(double, stop_success, -1.0,                                                                    \
     "end the run early once validation success has been >= this for stop-rounds rounds in a row " \
     "(0: never; -1: the task's recommended, for ReTRy on drawer, push and nav 0.95, else never; " \
-    "the test is of the best round as always)", In(0, 1).OrRecommended())                                         \
+    "the test is of the best round as always)", In(0, 1).OrRecommended())                         \
   X(int, stop_rounds, 3, "rounds in a row at stop-success that end the run", AtLeast(1))         \
   X(int, eval_episodes, 100, "final test episodes", AtLeast(1))                                   \
   X(uint64_t, eval_seed, 12345, "test episodes' seed: the same for every run and method", Any())

@@ -138,9 +138,9 @@ class MujocoEnv : public Env {
   static bool LoadSimState(const mjModel* m, const std::vector<double>& sim, mjData* d);
   // The contact gate (on by default): a physics step in which no geom pair that may collide
   // is within reach (bounding spheres, or one geom's sphere against the other's box or plane;
-  // margins and a millimetre of slack added) runs with MuJoCo's collision detection disabled. MuJoCo would find
-  // no contact there either, so the numbers are the same bit for bit; what goes is the
-  // broadphase, most of an mj_step on navigation. Off: every step runs mj_collision. Models
+  // margins and a millimetre of slack added) runs with MuJoCo's collision detection disabled.
+  // MuJoCo would find no contact there either, so the numbers are the same bit for bit; what
+  // goes is the broadphase, most of an mj_step on navigation. Off: every step runs mj_collision. Models
   // with free or ball joints (push's block) are never gated (env.cc says why).
   void set_contact_gate(bool on) { contact_gate_ = on && !gate_pairs_.empty() && !gate_never_; }
   bool contact_gate() const { return contact_gate_; }

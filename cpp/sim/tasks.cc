@@ -2,6 +2,7 @@
 #include "tasks.h"
 
 #include <stdexcept>
+#include <utility>
 
 #include "coin_search.h"
 #include "drawer_search.h"
@@ -34,10 +35,16 @@ TaskSpec Entry(const char* name, const char* doc, int64_t rl_steps, float rl_gam
   return t;
 }
 
-TaskSpec WithRetryBudget(TaskSpec t, int64_t steps, double stop_success) {
-  t.retry_steps = steps;
+// ReTRy's stop rule; its budget stays the task's RL budget.
+TaskSpec WithRetryStop(TaskSpec t, double stop_success) {
   t.retry_stop_success = stop_success;
   return t;
+}
+
+// ReTRy's own budget and stop rule.
+TaskSpec WithRetryBudget(TaskSpec t, int64_t steps, double stop_success) {
+  t.retry_steps = steps;
+  return WithRetryStop(std::move(t), stop_success);
 }
 
 }  // namespace
@@ -46,12 +53,12 @@ const std::vector<TaskSpec>& Tasks() {
   static const std::vector<TaskSpec> kTasks = {
       // ReTRy on drawer and push ends once validation has held 0.95 for 3 rounds (by round 14-21
       // of the 30 on 3 seeds each, docs/speed.md); SAC runs the whole 600,000.
-      WithRetryBudget(Entry<DrawerSearch, DrawerTeacher>(
-                          "drawer", "Drawer Search: open the drawer that holds the object", 600000),
-                      600000, 0.95),
-      WithRetryBudget(Entry<PushBlockSearch, PushTeacher>(
-                          "push", "Push Block Search: push the block onto the goal spot", 600000),
-                      600000, 0.95),
+      WithRetryStop(Entry<DrawerSearch, DrawerTeacher>(
+                        "drawer", "Drawer Search: open the drawer that holds the object", 600000),
+                    0.95),
+      WithRetryStop(Entry<PushBlockSearch, PushTeacher>(
+                        "push", "Push Block Search: push the block onto the goal spot", 600000),
+                    0.95),
       // Discount 0.995: the rooms lie 100-200 steps apart, and at 0.99 a goal two rooms away is
       // worth less than the step costs on the way. ReTRy gets 2,000,000 steps and ends once
       // validation has held 0.95 for 3 rounds: two seeds first reach 0.95 at 740k-820k steps, one
