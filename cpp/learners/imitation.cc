@@ -19,6 +19,7 @@
 #include "optim.h"
 #include "rollout.h"
 #include "run_io.h"
+#include "state_bank.h"
 #include "stop_signal.h"
 #include "tasks.h"
 
@@ -75,6 +76,11 @@ struct Dataset {
   std::vector<int32_t> iteration, steps_to_go;
   std::vector<float> label_weight;  // Save's: each pair's weight under the run's weighting, or none
   int32_t current_iteration = 0;
+  // save_states: the simulator state at each pair of a successful teacher rollout, and that pair.
+  bool keep_states = false;
+  int num_options = 0;
+  std::vector<EnvSnapshot> states;
+  std::vector<int64_t> state_pair;
   int64_t size() const { return obs_dim ? static_cast<int64_t>(obs.size()) / obs_dim : 0; }
   void Add(const float* s, const float* a) {
     obs.insert(obs.end(), s, s + obs_dim);
@@ -86,6 +92,13 @@ struct Dataset {
   void EndRollout(int64_t first) {
     for (int64_t i = first; i < size(); ++i) steps_to_go[i] = static_cast<int32_t>(size() - 1 - i);
   }
+  // The states of the pairs from `first` on, one per pair.
+  void AddStates(int64_t first, std::vector<EnvSnapshot>* s) {
+    for (size_t k = 0; k < s->size(); ++k) {
+      states.push_back(std::move((*s)[k]));
+      state_pair.push_back(first + static_cast<int64_t>(k));
+    }
+  }
   // DIR/dataset/{student_obs,teacher_action,iteration,steps_to_go}.npy (rows = pairs, in the
   // order added), and label_weight.npy when the run weighs its labels.
   void Save(const std::string& dir) const {
@@ -95,12 +108,36 @@ struct Dataset {
     WriteNpy(dir + "/iteration.npy", iteration.data(), {size()});
     WriteNpy(dir + "/steps_to_go.npy", steps_to_go.data(), {size()});
     if (!label_weight.empty()) WriteNpy(dir + "/label_weight.npy", label_weight.data(), {size()});
+    if (keep_states) SaveStates(dir);
+  }
+  // DIR/state_{pair,context,tried,sim}.npy, a row per state: its pair's row in the files above,
+  // the hidden context, the memory flags and the simulator arrays (EnvSnapshot::sim, float64).
+  void SaveStates(const std::string& dir) const {
+    const auto n = static_cast<int64_t>(states.size());
+    const int64_t sim_dim = n ? static_cast<int64_t>(states[0].sim.size()) : 0;
+    std::vector<int32_t> context(n);
+    std::vector<uint8_t> tried(n * num_options);
+    std::vector<double> sim(n * sim_dim);
+    for (int64_t i = 0; i < n; ++i) {
+      const EnvSnapshot& s = states[i];
+      context[i] = s.context;
+      std::copy(s.tried.begin(), s.tried.end(), tried.begin() + i * num_options);
+      std::copy(s.sim.begin(), s.sim.end(), sim.begin() + i * sim_dim);
+    }
+    WriteNpy(dir + "/state_pair.npy", state_pair.data(), {n});
+    WriteNpy(dir + "/state_context.npy", context.data(), {n});
+    WriteNpy(dir + "/state_tried.npy", tried.data(), {n, static_cast<int64_t>(num_options)});
+    WriteNpy(dir + "/state_sim.npy", sim.data(), {n, sim_dim});
   }
   void Put(BinaryWriter& w) const {
     w.PutVec(obs);
     w.PutVec(act);
     w.PutVec(iteration);
     w.PutVec(steps_to_go);
+    if (!keep_states) return;
+    w.Put(static_cast<uint64_t>(states.size()));
+    for (const EnvSnapshot& st : states) PutSnapshot(w, st);
+    w.PutVec(state_pair);
   }
   void Get(BinaryReader& r) {
     r.GetVec(&obs, 1ull << 34);
@@ -113,6 +150,13 @@ struct Dataset {
              " action, " + std::to_string(iteration.size()) + " iteration and " +
              std::to_string(steps_to_go.size()) + " steps-to-go values)");
     }
+    if (!keep_states) return;
+    const auto n = r.Get<uint64_t>();
+    if (n > static_cast<uint64_t>(size())) r.Fail("saved states (" + std::to_string(n) + " for " + std::to_string(size()) + " pairs)");
+    states.resize(n);
+    for (EnvSnapshot& st : states) GetSnapshot(r, &st);
+    r.GetVec(&state_pair, 1ull << 32);
+    if (state_pair.size() != states.size()) r.Fail("saved states' pairs");
   }
   ConstMap Obs() const { return {obs.data(), obs_dim, size()}; }
   ConstMap Act() const { return {act.data(), act_dim, size()}; }
@@ -155,6 +199,8 @@ class ImitationRun {
     data_ = Dataset{};
     data_.obs_dim = obs_dim_;
     data_.act_dim = act_dim_;
+    data_.keep_states = c.save_states;
+    data_.num_options = env_->num_options();
     a_.resize(act_dim_);
     a_teacher_.resize(act_dim_);
     val_seed_ = Rng::Stream(c.seed, 0x5EED).Next();
@@ -655,11 +701,16 @@ class ImitationRun {
     StudentObs sobs;
     TeacherObs tobs;
     const int64_t first = data_.size();
-    Rollout(
+    std::vector<EnvSnapshot> states;  // save_states: one per pair
+    const StepResult end = Rollout(
         *env_, a_teacher_.data(),
         [&](const Env& env, float* action) {
           env.StudentObservation(&sobs);
           env.TeacherObservation(&tobs);
+          if (data_.keep_states) {
+            states.emplace_back();
+            env.Save(&states.back());
+          }
           teacher_->Act(tobs, action);
           data_.Add(sobs.x.data(), action);
           ++queries_;
@@ -671,6 +722,7 @@ class ImitationRun {
         },
         [&](const Env&, const float*, const StepResult&) { ++env_steps_; });
     data_.EndRollout(first);
+    if (data_.keep_states && end.success) data_.AddStates(first, &states);
   }
 
   // Each pair's discount^(its steps to go), or with label_baseline_steps > 0 discount^(its steps

@@ -57,6 +57,10 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
   }
   if (j.is_object() && j["version"] == 7) {
     j["label_baseline_steps"] = 0;  // 7 -> 8: no baseline, as in those runs
+    j["version"] = 8;
+  }
+  if (j.is_object() && j["version"] == 8) {
+    j["save_states"] = false;  // 8 -> 9: no simulator states written
     j["version"] = kImitationConfigVersion;
   }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {

@@ -74,6 +74,10 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
   X(int, bc_steps, 3000, "gradient steps of the initial BC fit", AtLeast(0))                      \
   X(int, train_steps, 1000, "gradient steps after each iteration's aggregation", AtLeast(0))      \
   X(bool, retrain, false, "re-initialise the student each iteration (else continue)", Any())     \
+  X(bool, save_states, false,                                                                     \
+    "also write dataset/state_*.npy: the simulator state at every pair of a successful teacher "   \
+    "rollout (demonstrations, rollout queries), for retry_train --bank-dataset; the numbers do "  \
+    "not change", Any())                                                                           \
   X(float, ema, -1.f,                                                                              \
     "decay per gradient step of a Polyak average of the student's weights; the average acts in "  \
     "rollouts and validation and is the saved policy (0: off, the raw weights; -1: the method's "  \
@@ -96,9 +100,10 @@ struct ImitationConfig {
   CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-constexpr int kImitationConfigVersion = 8;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
+constexpr int kImitationConfigVersion = 9;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
                                             // 5: select_top, select_episodes; 6: welsch_scale;
-                                            // 7: label_discount; 8: label_baseline_steps
+                                            // 7: label_discount; 8: label_baseline_steps;
+                                            // 9: save_states
 
 const FieldTable<ImitationConfig>& ImitationFields();
 const std::vector<Preset<ImitationConfig>>& ImitationPresets();

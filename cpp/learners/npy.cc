@@ -16,6 +16,15 @@ template <> const char* NpyDtype<int32_t>() { return "<i4"; }
 template <> const char* NpyDtype<int64_t>() { return "<i8"; }
 template <> const char* NpyDtype<uint8_t>() { return "|u1"; }
 
+namespace {
+template <typename T> const char* TypeName();
+template <> const char* TypeName<float>() { return "float32"; }
+template <> const char* TypeName<double>() { return "float64"; }
+template <> const char* TypeName<int32_t>() { return "int32"; }
+template <> const char* TypeName<int64_t>() { return "int64"; }
+template <> const char* TypeName<uint8_t>() { return "uint8"; }
+}  // namespace
+
 std::string NpyHeader(const char* dtype, const std::vector<int64_t>& shape) {
   std::string dims;
   for (size_t i = 0; i < shape.size(); ++i) dims += (i ? ", " : "") + std::to_string(shape[i]);
@@ -45,7 +54,8 @@ void WriteNpy(const std::string& path, const T* data, const std::vector<int64_t>
   WriteFileAtomic(path, bytes);
 }
 
-NpyMatrix ReadNpyMatrix(const std::string& path) {
+template <typename T>
+NpyArray<T> ReadNpy(const std::string& path) {
   auto fail = [&](const std::string& what) -> void {
     throw std::runtime_error("cannot read '" + path + "': " + what);
   };
@@ -70,8 +80,8 @@ NpyMatrix ReadNpyMatrix(const std::string& path) {
   if (b.size() < start + len) fail("truncated header");
   const std::string dict = b.substr(start, len);
   std::smatch m;
-  if (!std::regex_search(dict, m, std::regex("'descr'\\s*:\\s*'([^']*)'")) || m[1] != "<f4") {
-    fail("dtype is not float32 ('<f4')");
+  if (!std::regex_search(dict, m, std::regex("'descr'\\s*:\\s*'([^']*)'")) || m[1] != NpyDtype<T>()) {
+    fail(std::string("dtype is not ") + TypeName<T>() + " ('" + NpyDtype<T>() + "')");
   }
   if (!std::regex_search(dict, m, std::regex("'fortran_order'\\s*:\\s*False"))) fail("not C order");
   // Two dimensions, or one: (n,) reads as n x 1.
@@ -79,7 +89,7 @@ NpyMatrix ReadNpyMatrix(const std::string& path) {
       !std::regex_search(dict, m, std::regex("'shape'\\s*:\\s*\\(\\s*(\\d+)\\s*,\\s*\\)()"))) {
     fail("not a 1-D or 2-D array");
   }
-  NpyMatrix out;
+  NpyArray<T> out;
   try {
     out.rows = std::stoll(m[1]);
     out.cols = m[2].length() ? std::stoll(m[2]) : 1;
@@ -87,14 +97,14 @@ NpyMatrix ReadNpyMatrix(const std::string& path) {
     fail("shape out of range");
   }
   const size_t data_start = start + len;
-  const size_t avail = (b.size() - data_start) / sizeof(float);
+  const size_t avail = (b.size() - data_start) / sizeof(T);
   if (out.cols > 0 && static_cast<uint64_t>(out.rows) > avail / static_cast<uint64_t>(out.cols)) {
     fail("truncated data");
   }
   const size_t n = static_cast<size_t>(out.rows) * static_cast<size_t>(out.cols);
-  if (b.size() - data_start != n * sizeof(float)) fail("data size does not match the shape");
+  if (b.size() - data_start != n * sizeof(T)) fail("data size does not match the shape");
   out.data.resize(n);
-  if (n > 0) std::memcpy(out.data.data(), b.data() + data_start, n * sizeof(float));
+  if (n > 0) std::memcpy(out.data.data(), b.data() + data_start, n * sizeof(T));
   return out;
 }
 
@@ -103,5 +113,10 @@ template void WriteNpy<double>(const std::string&, const double*, const std::vec
 template void WriteNpy<int32_t>(const std::string&, const int32_t*, const std::vector<int64_t>&);
 template void WriteNpy<int64_t>(const std::string&, const int64_t*, const std::vector<int64_t>&);
 template void WriteNpy<uint8_t>(const std::string&, const uint8_t*, const std::vector<int64_t>&);
+template NpyArray<float> ReadNpy<float>(const std::string&);
+template NpyArray<double> ReadNpy<double>(const std::string&);
+template NpyArray<int32_t> ReadNpy<int32_t>(const std::string&);
+template NpyArray<int64_t> ReadNpy<int64_t>(const std::string&);
+template NpyArray<uint8_t> ReadNpy<uint8_t>(const std::string&);
 
 }  // namespace critiq

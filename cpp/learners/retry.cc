@@ -187,18 +187,66 @@ class RetryRun {
       csv_ = MetricsCsv<RetryRow>(out_dir_ + "/metrics.csv", &RetryColumns());
       OpenLive();
     }
-    if (!retry_ || c_.teacher_episodes == 0) return;
-    const auto t0 = Clock::now();
-    std::vector<TeacherRollout> ro(c_.teacher_episodes);
-    pool_.Run(c_.teacher_episodes, [&](int i, int slot) {
-      Env& e = *slot_env_[slot];
-      e.Reset(Rng::Stream(c_.seed, 0x7EAC0000ull + i).Next());
-      RunTeacher(e, *teacher_, c_.state_stride, &ro[i]);
-    });
-    const int ok = AddSuccessfulRollouts(ro);
+    if (!retry_) return;
+    if (c_.teacher_episodes > 0) {
+      const auto t0 = Clock::now();
+      std::vector<TeacherRollout> ro(c_.teacher_episodes);
+      pool_.Run(c_.teacher_episodes, [&](int i, int slot) {
+        Env& e = *slot_env_[slot];
+        e.Reset(Rng::Stream(c_.seed, 0x7EAC0000ull + i).Next());
+        RunTeacher(e, *teacher_, c_.state_stride, &ro[i]);
+      });
+      const int ok = AddSuccessfulRollouts(ro);
+      Log("initial bank: %lld states from %d/%d successful teacher episodes (%.1f s)",
+          static_cast<long long>(s_.bank.items.size()), ok, c_.teacher_episodes, Since(t0));
+    }
+    if (!c_.bank_dataset.empty()) {
+      const std::vector<EnvSnapshot> states = LoadBankDataset(c_.bank_dataset);
+      for (const EnvSnapshot& st : states) s_.bank.Offer(st, s_.bank_rng);
+      Log("initial bank: %zu states offered from %s, %lld held (by level %s)", states.size(),
+          c_.bank_dataset.c_str(), static_cast<long long>(s_.bank.items.size()), s_.bank.LevelShares().c_str());
+    }
     last_checkpoint_ = Clock::now();
-    Log("initial bank: %lld states from %d/%d successful teacher episodes (%.1f s)",
-        static_cast<long long>(s_.bank.items.size()), ok, c_.teacher_episodes, Since(t0));
+  }
+
+  // bank_dataset's states (critiq_train --save-states: DIR/state_{context,tried,sim}.npy), each
+  // checked against this task: its simulator arrays' size, its flags, its context.
+  std::vector<EnvSnapshot> LoadBankDataset(const std::string& dir) const {
+    auto fail = [&](const std::string& what) { throw std::invalid_argument("bank_dataset '" + dir + "': " + what); };
+    if (!std::filesystem::exists(dir + "/state_sim.npy")) {
+      fail("no state_sim.npy (critiq_train writes the states with --save-states)");
+    }
+    const NpyArray<int32_t> context = ReadNpy<int32_t>(dir + "/state_context.npy");
+    const NpyArray<uint8_t> tried = ReadNpy<uint8_t>(dir + "/state_tried.npy");
+    const NpyArray<double> sim = ReadNpy<double>(dir + "/state_sim.npy");
+    EnvSnapshot probe;
+    slot_env_[0]->Save(&probe);
+    const auto sim_dim = static_cast<int64_t>(probe.sim.size());
+    if (sim.rows == 0) fail("no states");
+    if (sim.cols != sim_dim || tried.cols != num_options_ || context.cols != 1 || tried.rows != sim.rows ||
+        context.rows != sim.rows) {
+      fail(std::to_string(sim.rows) + "x" + std::to_string(sim.cols) + " simulator arrays, " +
+           std::to_string(tried.rows) + "x" + std::to_string(tried.cols) + " flags and " +
+           std::to_string(context.rows) + " contexts; this task's states have " + std::to_string(sim_dim) +
+           " simulator values and " + std::to_string(num_options_) + " flags");
+    }
+    std::vector<EnvSnapshot> out(sim.rows);
+    for (int64_t i = 0; i < sim.rows; ++i) {
+      EnvSnapshot& st = out[i];
+      st.sim.assign(sim.data.begin() + i * sim_dim, sim.data.begin() + (i + 1) * sim_dim);
+      st.tried.assign(tried.data.begin() + i * num_options_, tried.data.begin() + (i + 1) * num_options_);
+      st.context = context.data[i];
+      for (uint8_t t : st.tried) {
+        if (t > 1) fail("state " + std::to_string(i) + ": a flag of " + std::to_string(t));
+      }
+      if (st.context < 0 || st.context >= std::max(1, num_options_)) {
+        fail("state " + std::to_string(i) + ": context " + std::to_string(st.context));
+      }
+      for (double x : st.sim) {
+        if (!std::isfinite(x)) fail("state " + std::to_string(i) + ": a non-finite simulator value");
+      }
+    }
+    return out;
   }
 
   // A resumed run: its state from the checkpoint, metrics.csv rewritten with its rows.

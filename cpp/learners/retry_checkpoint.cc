@@ -14,20 +14,6 @@ constexpr Magic kCkptEnd = {'C', 'R', 'Q', 'E', 'N', 'D', '\0', '\1'};
 constexpr uint32_t kCkptVersion = 4;  // 2: n-step rings, bank_replace; 3: the round in progress;
                                       // 4: the lanes' random bursts in progress
 
-void PutSnapshot(BinaryWriter& w, const EnvSnapshot& s) {
-  w.PutVec(s.sim);
-  w.PutVec(s.tried);
-  w.Put(static_cast<int32_t>(s.context));
-  w.Put(static_cast<int32_t>(s.steps));
-  w.Put(static_cast<uint8_t>(s.done));
-}
-void GetSnapshot(BinaryReader& r, EnvSnapshot* s) {
-  r.GetVec(&s->sim, 1 << 20);
-  r.GetVec(&s->tried, 1 << 10);
-  s->context = r.Get<int32_t>();
-  s->steps = r.Get<int32_t>();
-  s->done = r.Get<uint8_t>() != 0;
-}
 void PutBank(BinaryWriter& w, const StateBank& b) {
   w.Put(b.offered);
   w.Put(static_cast<uint64_t>(b.items.size()));

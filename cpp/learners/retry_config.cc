@@ -144,6 +144,10 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
   if (j["version"].is_number_integer() && j["version"].get<int>() == 6) {
     j["burst_prob"] = 0.0;  // version 6 had no random bursts
     j["burst_steps"] = 10;
+    j["version"] = 7;
+  }
+  if (j["version"].is_number_integer() && j["version"].get<int>() == 7) {
+    j["bank_dataset"] = "";  // version 7's bank began with the teacher episodes alone
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
@@ -180,6 +184,7 @@ void Validate(const RetryConfig& c) {
   if (c.bc_weight > 0 && c.bc_dataset.empty()) fail("bc_weight needs bc_dataset");
   if (c.init_bc_steps > 0 && c.bc_dataset.empty()) fail("init_bc_steps needs bc_dataset");
   if (c.bc_label_weights && c.bc_dataset.empty()) fail("bc_label_weights needs bc_dataset");
+  if (!c.bank_dataset.empty() && c.method != RetryMethod::kRetry) fail("bank_dataset needs method retry (SAC has no bank)");
   const RetryConfig r = Resolve(c);
   if (r.rounds > r.steps) fail("rounds must be in 1..steps, got " + std::to_string(r.rounds));
 }

@@ -1,5 +1,5 @@
 // ReTRy's and SAC's settings, declared once (settings.h): the struct, the flags of retry_train,
-// config.json (version 4; versions 1-3 load through MigrateRetryConfig) and validation.
+// config.json (version 8; versions 1-7 load through MigrateRetryConfig) and validation.
 #pragma once
 
 #include <cstdint>
@@ -64,6 +64,10 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
   X(int64_t, student_states, 50000, "D_student capacity (then uniform replacement)", In(1, 1e7))  \
   X(int, state_stride, 1, "every k-th state of an episode is offered to the banks", AtLeast(1))   \
   X(double, reset_share, 0.5, "share of student episodes from the task's initial states", In(0, 1)) \
+  X(std::string, bank_dataset, "",                                                                \
+    "critiq_train's DIR/dataset written with --save-states: its states (teacher rollouts from "   \
+    "CritiQ's demonstrations and critical states) join the initial bank after the teacher "       \
+    "episodes, in file order (retry only)", Any())                                                 \
   X(bool, zero_velocities, true, "bank resets zero the velocities (as the authors did)", Any())   \
   X(double, burst_prob, 0.0,                                                                       \
     "per student step the actor would act: the chance that a burst of burst-steps uniform random " \
@@ -118,10 +122,11 @@ struct RetryConfig {
   SacConfig sac;  // networks and update settings (config.json: "sac": {...}; flags as they are)
 };
 
-constexpr int kRetryConfigVersion = 7;  // 2: settings declared once, threads out of the config;
+constexpr int kRetryConfigVersion = 8;  // 2: settings declared once, threads out of the config;
                                         // 3: the head start (init_policy, bc_*), critic_hidden,
                                         // stop_success; 4: critic_context, bc_pre_tanh;
-                                        // 5: best_ties; 6: bc_label_weights; 7: burst_*
+                                        // 5: best_ties; 6: bc_label_weights; 7: burst_*;
+                                        // 8: bank_dataset
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();
@@ -129,7 +134,7 @@ const std::vector<Preset<RetryConfig>>& RetryPresets();
 void ApplyPreset(const std::string& name, RetryConfig* c);
 
 nlohmann::json ToJson(const RetryConfig& c);
-// Versions 1 (no "version" key: written before settings were declared once) to 4 -> the current
+// Versions 1 (no "version" key: written before settings were declared once) to 7 -> the current
 // one (the settings added since, at the values that reproduce those runs).
 nlohmann::json MigrateRetryConfig(nlohmann::json j);
 // Migrates, then reads every setting; throws std::invalid_argument naming what is wrong.

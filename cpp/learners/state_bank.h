@@ -12,10 +12,27 @@
 #include <string>
 #include <vector>
 
+#include "binary_io.h"
 #include "env.h"
 #include "rng.h"
 
 namespace critiq {
+
+// A snapshot in the checkpoints (ReTRy's banks and lanes, critiq_train's saved states).
+inline void PutSnapshot(BinaryWriter& w, const EnvSnapshot& s) {
+  w.PutVec(s.sim);
+  w.PutVec(s.tried);
+  w.Put(static_cast<int32_t>(s.context));
+  w.Put(static_cast<int32_t>(s.steps));
+  w.Put(static_cast<uint8_t>(s.done));
+}
+inline void GetSnapshot(BinaryReader& r, EnvSnapshot* s) {
+  r.GetVec(&s->sim, 1 << 20);
+  r.GetVec(&s->tried, 1 << 10);
+  s->context = r.Get<int32_t>();
+  s->steps = r.Get<int32_t>();
+  s->done = r.Get<uint8_t>() != 0;
+}
 
 inline int TriedLevel(const EnvSnapshot& s) {
   int n = 0;

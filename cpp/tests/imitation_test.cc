@@ -14,6 +14,7 @@
 #include "imitation.h"
 #include "npy.h"
 #include "student.h"
+#include "tasks.h"
 #include "test_util.h"
 
 namespace critiq {
@@ -69,6 +70,10 @@ OldConfig CoinConfigAsVersion(int version) {
   if (version < 8) {
     c.label_baseline_steps = 0;
     absent.push_back("label_baseline_steps");
+  }
+  if (version < 9) {
+    c.save_states = false;
+    absent.push_back("save_states");
   }
   nlohmann::json j = ToJson(c);
   j["version"] = version;
@@ -361,6 +366,70 @@ TEST(ImitationTest, LabelBaselineWeighsAgainstTheMeanAtTheObservationAndVersion7
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("label_discount must be in [0.5, 1]"), std::string::npos) << e.what();
   }
+}
+
+// --save-states: dataset/state_*.npy hold the simulator state at every pair of a successful
+// teacher rollout, each of which, restored, gives its pair's student observation exactly; the
+// run's numbers and its other files are the same, a resumed run writes the same states, and a
+// version-8 config reads without them.
+TEST(ImitationTest, SaveStatesWritesTheRolloutPairsStatesAndChangesNothingElse) {
+  namespace fs = std::filesystem;
+  using testutil::ReadAll;
+  const fs::path plain = testutil::FreshDir("critiq_states_plain");
+  const fs::path with = testutil::FreshDir("critiq_states_with");
+  const fs::path cut = testutil::FreshDir("critiq_states_cut");
+  ImitationConfig c = ShortCoinConfig("critiq", 2);
+  TrainImitation(c, plain.string(), Quiet());
+  c.save_states = true;
+  TrainImitation(c, with.string(), Quiet());
+  EXPECT_EQ(ReadAll(plain / "policy.bin"), ReadAll(with / "policy.bin"));
+  EXPECT_EQ(testutil::FinalWithoutTimes(plain), testutil::FinalWithoutTimes(with));
+  for (const char* f : {"student_obs.npy", "teacher_action.npy", "iteration.npy", "steps_to_go.npy"}) {
+    EXPECT_EQ(ReadAll(plain / "dataset" / f), ReadAll(with / "dataset" / f)) << f;
+  }
+  EXPECT_FALSE(fs::exists(plain / "dataset" / "state_sim.npy"));
+
+  const fs::path d = with / "dataset";
+  const NpyMatrix obs = ReadNpyMatrix((d / "student_obs.npy").string());
+  const NpyArray<int64_t> pair = ReadNpy<int64_t>((d / "state_pair.npy").string());
+  const NpyArray<int32_t> context = ReadNpy<int32_t>((d / "state_context.npy").string());
+  const NpyArray<uint8_t> tried = ReadNpy<uint8_t>((d / "state_tried.npy").string());
+  const NpyArray<double> sim = ReadNpy<double>((d / "state_sim.npy").string());
+  ASSERT_GT(pair.rows, 100);  // 5 demonstrations and the rollout queries of 2 iterations
+  ASSERT_LE(pair.rows, obs.rows);
+  ASSERT_EQ(context.rows, pair.rows);
+  ASSERT_EQ(tried.rows, pair.rows);
+  ASSERT_EQ(sim.rows, pair.rows);
+  EnvOptions eo;
+  eo.options = c.options;
+  const std::unique_ptr<Env> env = MakeEnv(c.task, eo);
+  ASSERT_EQ(tried.cols, env->num_options());
+  StudentObs so;
+  for (int64_t i = 0; i < pair.rows; ++i) {
+    if (i > 0) {
+      ASSERT_GT(pair.data[i], pair.data[i - 1]);
+    }
+    EnvSnapshot st;
+    st.sim.assign(sim.data.begin() + i * sim.cols, sim.data.begin() + (i + 1) * sim.cols);
+    st.tried.assign(tried.data.begin() + i * tried.cols, tried.data.begin() + (i + 1) * tried.cols);
+    st.context = context.data[i];
+    env->Restore(st);
+    env->StudentObservation(&so);
+    ASSERT_EQ(so.x.size(), obs.cols);
+    for (int64_t j = 0; j < obs.cols; ++j) ASSERT_EQ(so.x[j], obs.data[pair.data[i] * obs.cols + j]) << i << ", " << j;
+  }
+
+  RunOptions stop = Quiet();
+  stop.stop_after_checkpoints = 1;  // after the BC fit: the demonstrations' states in the checkpoint
+  EXPECT_TRUE(TrainImitation(c, cut.string(), stop).stopped);
+  RunOptions resume = Quiet();
+  resume.resume = true;
+  TrainImitation(ImitationConfig(), cut.string(), resume);
+  for (const char* f : {"state_pair.npy", "state_context.npy", "state_tried.npy", "state_sim.npy"}) {
+    EXPECT_EQ(ReadAll(cut / "dataset" / f), ReadAll(d / f)) << f;
+  }
+  ExpectReadsAsItsRuns(8);
+  for (const fs::path& p : {plain, with, cut}) fs::remove_all(p);
 }
 
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {

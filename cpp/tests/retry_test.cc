@@ -521,6 +521,56 @@ TEST(RetryTest, RandomBurstsChangeTheRunAndVersion6ReadsWithout) {
   EXPECT_EQ(ToJson(old), ToJson(CoinConfig("retry")));
 }
 
+// --bank-dataset: critiq_train's saved states (--save-states) join the initial bank after the
+// teacher episodes and change the run; a dataset without states or of another option count, and
+// SAC, are refused by name; a version-7 config reads without.
+TEST(RetryTest, BankDatasetSeedsTheInitialBankAndVersion7ReadsWithout) {
+  const fs::path student = FreshDir("critiq_bank_dataset_student");
+  ImitationConfig ic;
+  ApplyPreset("coin-small", &ic);
+  ic.iterations = 1;
+  ic.save_states = true;
+  TrainImitation(ic, student.string(), Quiet());
+  const std::string dataset = (student / "dataset").string();
+  const int64_t n = ReadNpy<double>(dataset + "/state_sim.npy").rows;
+  ASSERT_GT(n, 50);
+  RetryConfig c = CoinConfig("retry");
+  c.bank_size = 100000;  // every state held
+  c.teacher_rollouts = 0;  // the bank is the initial one throughout
+  const RetryResult plain = TrainRetry(c, "", Quiet());
+  c.bank_dataset = dataset;
+  const RetryResult seeded = TrainRetry(c, "", Quiet());
+  ASSERT_EQ(seeded.rows.size(), plain.rows.size());
+  EXPECT_GT(plain.rows[0].bank_size, 100);
+  EXPECT_EQ(seeded.rows[0].bank_size, plain.rows[0].bank_size + n);
+  EXPECT_EQ(seeded.rows.back().bank_size, seeded.rows[0].bank_size);
+  EXPECT_NE(seeded.student.net.GetParams(), plain.student.net.GetParams());
+
+  auto refused = [](RetryConfig r, const std::string& needle) {
+    try {
+      TrainRetry(r, "", Quiet());
+      ADD_FAILURE() << "accepted; wanted " << needle;
+    } catch (const std::exception& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  RetryConfig r = c;
+  r.bank_dataset = (student / "nowhere").string();
+  refused(r, "no state_sim.npy (critiq_train writes the states with --save-states)");
+  r = c;
+  r.options = 4;
+  refused(r, "this task's states have");
+  r = c;
+  r.method = RetryMethod::kSac;
+  refused(r, "bank_dataset needs method retry");
+
+  nlohmann::json j = ToJson(CoinConfig("retry"));
+  j["version"] = 7;
+  j.erase("bank_dataset");
+  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(CoinConfig("retry")));
+  fs::remove_all(student);
+}
+
 // A version-2 config.json (before the head start) reads as a run without one.
 TEST(RetryTest, Version2ConfigReadsWithoutAHeadStart) {
   const RetryConfig c = CoinConfig("retry");
