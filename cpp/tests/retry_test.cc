@@ -380,33 +380,35 @@ TEST(RetryTest, HeadStartDrawsTheDatasetsPairsByTheirLabelWeights) {
   EXPECT_TRUE(c.bc_label_weights);
 }
 
+// The run is refused with an error that contains `needle`.
+void ExpectRefused(const RetryConfig& c, const std::string& needle) {
+  try {
+    TrainRetry(c, "", Quiet());
+    ADD_FAILURE() << "accepted; wanted " << needle;
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  }
+}
+
 TEST(RetryTest, HeadStartRefusesAPolicyOrDatasetThatDoesNotFit) {
-  auto refused = [](RetryConfig c, const std::string& needle) {
-    try {
-      TrainRetry(c, "", Quiet());
-      ADD_FAILURE() << "accepted; wanted " << needle;
-    } catch (const std::exception& e) {
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-    }
-  };
   RetryConfig c = HeadStartConfig();
   c.sac.hidden = {32, 32};
-  refused(c, "run with --hidden 64,64");
+  ExpectRefused(c, "run with --hidden 64,64");
   c = HeadStartConfig();
   c.options = 4;
-  refused(c, "trained with 3 options, this run has 4");
+  ExpectRefused(c, "trained with 3 options, this run has 4");
   c = HeadStartConfig();
   c.init_policy = "/nonexistent/policy.bin";
-  refused(c, "/nonexistent/policy.bin");
+  ExpectRefused(c, "/nonexistent/policy.bin");
   c = HeadStartConfig();
   c.bc_dataset = "/nonexistent";
-  refused(c, "/nonexistent/student_obs.npy");
+  ExpectRefused(c, "/nonexistent/student_obs.npy");
   const fs::path bad = FreshDir("critiq_head_start_bad_dataset");
   const float x[6] = {0, 1, 2, 3, 4, 5};
   WriteNpy(bad / "student_obs.npy", x, {2, 3});
   WriteNpy(bad / "teacher_action.npy", x, {2, 3});
   c.bc_dataset = bad.string();
-  refused(c, "observations and 2x3 actions");
+  ExpectRefused(c, "observations and 2x3 actions");
   c = HeadStartConfig();
   c.bc_dataset = "";
   EXPECT_THROW(Validate(c), std::invalid_argument);  // bc_weight without a dataset
@@ -546,23 +548,15 @@ TEST(RetryTest, BankDatasetSeedsTheInitialBankAndVersion7ReadsWithout) {
   EXPECT_EQ(seeded.rows.back().bank_size, seeded.rows[0].bank_size);
   EXPECT_NE(seeded.student.net.GetParams(), plain.student.net.GetParams());
 
-  auto refused = [](RetryConfig r, const std::string& needle) {
-    try {
-      TrainRetry(r, "", Quiet());
-      ADD_FAILURE() << "accepted; wanted " << needle;
-    } catch (const std::exception& e) {
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-    }
-  };
   RetryConfig r = c;
   r.bank_dataset = (student / "nowhere").string();
-  refused(r, "no state_sim.npy (critiq_train writes the states with --save-states)");
+  ExpectRefused(r, "no state_sim.npy (critiq_train writes the states with --save-states)");
   r = c;
   r.options = 4;
-  refused(r, "this task's states have");
+  ExpectRefused(r, "this task's states have");
   r = c;
   r.method = RetryMethod::kSac;
-  refused(r, "bank_dataset needs method retry");
+  ExpectRefused(r, "bank_dataset needs method retry");
 
   nlohmann::json j = ToJson(CoinConfig("retry"));
   j["version"] = 7;
