@@ -161,6 +161,9 @@ class RetryRun {
     if (!c.init_policy.empty() && !run.resume) InitActor(c.init_policy);
     if (!c.bc_dataset.empty()) LoadBcDataset(c.bc_dataset);
     if (c.init_bc_steps > 0 && !run.resume) FitActorToDataset();
+    // A new run's bank states, read and checked before anything is written (a resumed run's
+    // bank is in its checkpoint).
+    if (!c.bank_dataset.empty() && !run.resume) bank_states_ = LoadBankDataset(c.bank_dataset);
     val_seed_ = Rng::Stream(c.seed, 0x5EED).Next();
     s_.best_params = s_.agent->actor().GetParams();
     rollout_actor_ = WeightsOnly(s_.agent->actor());
@@ -200,11 +203,11 @@ class RetryRun {
       Log("initial bank: %lld states from %d/%d successful teacher episodes (%.1f s)",
           static_cast<long long>(s_.bank.items.size()), ok, c_.teacher_episodes, Since(t0));
     }
-    if (!c_.bank_dataset.empty()) {
-      const std::vector<EnvSnapshot> states = LoadBankDataset(c_.bank_dataset);
-      for (const EnvSnapshot& st : states) s_.bank.Offer(st, s_.bank_rng);
-      Log("initial bank: %zu states offered from %s, %lld held (by level %s)", states.size(),
+    if (!bank_states_.empty()) {
+      for (const EnvSnapshot& st : bank_states_) s_.bank.Offer(st, s_.bank_rng);
+      Log("initial bank: %zu states offered from %s, %lld held (by level %s)", bank_states_.size(),
           c_.bank_dataset.c_str(), static_cast<long long>(s_.bank.items.size()), s_.bank.LevelShares().c_str());
+      bank_states_ = {};
     }
     last_checkpoint_ = Clock::now();
   }
@@ -846,6 +849,7 @@ class RetryRun {
   TransitionBatch tb_;
   Eigen::MatrixXf bc_obs_all_, bc_act_all_;  // the BC term's pairs, one per column (raw observations)
   std::vector<double> bc_cumulative_;        // bc_label_weights: the running sums of their weights
+  std::vector<EnvSnapshot> bank_states_;     // bank_dataset's states, until Start offers them
   Eigen::MatrixXf bc_obs_, bc_act_;          // an update's BC batch (normalised observations)
   MetricsCsv<RetryRow> csv_;
   LiveFile live_;  // DIR/live.bin (live_file.h)

@@ -524,8 +524,9 @@ TEST(RetryTest, RandomBurstsChangeTheRunAndVersion6ReadsWithout) {
 }
 
 // --bank-dataset: critiq_train's saved states (--save-states) join the initial bank after the
-// teacher episodes and change the run; a dataset without states or of another option count, and
-// SAC, are refused by name; a version-7 config reads without.
+// teacher episodes and change the run; a dataset without states (before the run folder gets a
+// file) or of another option count, and SAC, are refused by name; a version-7 config reads
+// without.
 TEST(RetryTest, BankDatasetSeedsTheInitialBankAndVersion7ReadsWithout) {
   const fs::path student = FreshDir("critiq_bank_dataset_student");
   ImitationConfig ic;
@@ -551,6 +552,10 @@ TEST(RetryTest, BankDatasetSeedsTheInitialBankAndVersion7ReadsWithout) {
   RetryConfig r = c;
   r.bank_dataset = (student / "nowhere").string();
   ExpectRefused(r, "no state_sim.npy (critiq_train writes the states with --save-states)");
+  const fs::path out = FreshDir("critiq_bank_dataset_refused");
+  EXPECT_THROW(TrainRetry(r, out.string(), Quiet()), std::invalid_argument);
+  EXPECT_FALSE(fs::exists(out / "config.json"));  // refused before the folder gets anything
+  fs::remove_all(out);
   r = c;
   r.options = 4;
   ExpectRefused(r, "this task's states have");
