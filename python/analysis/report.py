@@ -240,18 +240,21 @@ def figures(runs, summary, out):
     fig.tight_layout()
     written.append(save(fig, out, "success.png"))
 
-    def curve_fig(name, xkey, ykey, xlabel, ylabel, xscale=1.0, only=None):
+    def curve_fig(name, xkey, ykey, xlabel, ylabel, xscale=1.0, only=None, top=None):
+        # `top`: that method is drawn last, dashed, over the others (whose curves it may share).
+        order = sorted(enumerate(methods), key=lambda km: km[1] == top)
         fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.2), squeeze=False)
         for ax, t in zip(axes[0], tasks):
-            for k, m in enumerate(methods):
+            for k, m in order:
                 if only and m not in only:
                     continue
+                style = {"linestyle": "--", "linewidth": 2.0, "zorder": 3} if m == top else {}
                 for n, r in enumerate(x for x in runs if x["task"] == t and x["method"] == m):
                     d = r["metrics"]
                     if d is None or xkey not in d or ykey not in d:
                         continue
                     ax.plot(d[xkey] * xscale, d[ykey], color=f"C{k}", alpha=0.8,
-                            label=m if n == 0 else None, marker=".")
+                            label=m if n == 0 else None, marker=".", **style)
             ax.set_title(t)
             ax.set_xlabel(xlabel)
             ax.set_ylabel(ylabel)
@@ -270,7 +273,7 @@ def figures(runs, summary, out):
     if "critiq+retry" in methods:  # the head start against its two parts, CritiQ's time included
         written.append(curve_fig("head_start_curves_time.png", "wall_time_s", "eval/val_success",
                                  "training time (min)", "validation success", 1 / 60,
-                                 only={"critiq", "retry", "critiq+retry"}))
+                                 only={"critiq", "retry", "critiq+retry"}, top="critiq"))
     written.append(curve_fig("teacher_queries.png", "iteration", "teacher_queries", "iteration",
                              "teacher queries (cumulative)", only={"dagger", "critiq"}))
     written.append(curve_fig("dataset_size.png", "iteration", "dataset_size", "iteration",
