@@ -81,9 +81,12 @@ def load(path):
     e.setdefault("flags", {})
     e.setdefault("task_flags", {})
     e.setdefault("head_start", {})
+    # Flags for critiq+retry's CritiQ stage only: one string for every task, or a table by task.
     e.setdefault("head_start_critiq_flags", "")
-    if not isinstance(e["head_start_critiq_flags"], str):
-        raise ExperimentError(f"{path}: head_start_critiq_flags: expected a string of flags")
+    hs = e["head_start_critiq_flags"]
+    if not (isinstance(hs, str) or (isinstance(hs, dict) and all(isinstance(v, str) for v in hs.values()))):
+        raise ExperimentError(f"{path}: head_start_critiq_flags: expected a string of flags, or a table of "
+                              "them by task")
     for task, preset in e["head_start"].items():
         if preset not in HEAD_STARTS:
             raise ExperimentError(f"{path}: head_start.{task}: unknown preset '{preset}' (expected {', '.join(HEAD_STARTS)})")
@@ -118,7 +121,8 @@ def run_stages(build, e, task, method, seed, folder):
     """[(folder, command without --out)] of one run: its own, or a head start's CritiQ then ReTRy."""
     stages = []
     if method in HYBRID:
-        critiq = train_command(build, e, task, "critiq", seed) + shlex.split(e["head_start_critiq_flags"])
+        hs = e["head_start_critiq_flags"]
+        critiq = train_command(build, e, task, "critiq", seed) + shlex.split(hs.get(task, "") if isinstance(hs, dict) else hs)
         stages.append((os.path.join(folder, HEAD_START_STAGE), critiq))
     return stages + [(folder, train_command(build, e, task, method, seed, folder))]
 

@@ -349,8 +349,8 @@ def test_head_start_preset_per_task(tmp_path):
 
 
 def test_head_start_critiq_flags_reach_only_the_critiq_stage(tmp_path):
-    """head_start_critiq_flags go after the critiq method's flags in critiq+retry's CritiQ stage,
-    and nowhere else."""
+    """head_start_critiq_flags (a string, or a table by task) go after the critiq method's flags
+    in critiq+retry's CritiQ stage, and nowhere else."""
     path = tmp_path / "h.toml"
     path.write_text('name = "h"\ntasks = ["coin"]\nmethods = ["critiq", "critiq+retry"]\nseeds = [0]\n'
                     'head_start_critiq_flags = "--label-discount 1"\n[flags]\ncritiq = "--rollouts 4"\n')
@@ -360,7 +360,15 @@ def test_head_start_critiq_flags_reach_only_the_critiq_stage(tmp_path):
     assert critiq[-4:] == ["--rollouts", "4", "--label-discount", "1"]
     assert "--label-discount" not in retry
     assert "--label-discount" not in experiment.train_command("build", e, "coin", "critiq", 0)
-    path.write_text('name = "h"\ntasks = ["coin"]\nmethods = ["critiq+retry"]\nseeds = [0]\n'
-                    'head_start_critiq_flags = 1\n')
-    with pytest.raises(experiment.ExperimentError, match="head_start_critiq_flags: expected a string"):
-        experiment.load(str(path))
+    # A table by task: only that task's stage gets them.
+    path.write_text('name = "h"\ntasks = ["coin", "drawer"]\nmethods = ["critiq+retry"]\nseeds = [0]\n'
+                    'head_start_critiq_flags = { drawer = "--demo-noise 0.6" }\n')
+    e = experiment.load(str(path))
+    (_, drawer), _ = experiment.run_stages("build", e, "drawer", "critiq+retry", 0, "F")
+    (_, coin), _ = experiment.run_stages("build", e, "coin", "critiq+retry", 0, "F")
+    assert drawer[-2:] == ["--demo-noise", "0.6"] and "--demo-noise" not in coin
+    for bad in ("1", "{ drawer = 1 }"):
+        path.write_text('name = "h"\ntasks = ["coin"]\nmethods = ["critiq+retry"]\nseeds = [0]\n'
+                        f'head_start_critiq_flags = {bad}\n')
+        with pytest.raises(experiment.ExperimentError, match="head_start_critiq_flags: expected a string"):
+            experiment.load(str(path))
