@@ -140,8 +140,9 @@ class MujocoEnv : public Env {
   // is within reach (bounding spheres, or one geom's sphere against the other's box or plane;
   // margins and a millimetre of slack added) runs with MuJoCo's collision detection disabled.
   // MuJoCo would find no contact there either, so the numbers are the same bit for bit; what
-  // goes is the broadphase, most of an mj_step on navigation. Off: every step runs mj_collision. Models
-  // with free or ball joints (push's block) are never gated (env.cc says why).
+  // goes is the broadphase, most of an mj_step on navigation. Off: every step runs
+  // mj_collision. Models with free or ball joints (push's block) are never gated (env.cc says
+  // why).
   void set_contact_gate(bool on) { contact_gate_ = on && !gate_pairs_.empty() && !gate_never_; }
   bool contact_gate() const { return contact_gate_; }
   // Physics steps run so far, and how many of them the gate let skip collision detection.
