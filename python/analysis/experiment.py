@@ -87,6 +87,7 @@ def load(path):
     if not (isinstance(hs, str) or (isinstance(hs, dict) and all(isinstance(v, str) for v in hs.values()))):
         raise ExperimentError(f"{path}: head_start_critiq_flags: expected a string of flags, or a table of "
                               "them by task")
+    _check_names(path, e)
     for task, preset in e["head_start"].items():
         if preset not in HEAD_STARTS:
             raise ExperimentError(f"{path}: head_start.{task}: unknown preset '{preset}' (expected {', '.join(HEAD_STARTS)})")
@@ -96,6 +97,28 @@ def load(path):
     e["hash"] = hashlib.sha256(text).hexdigest()[:16]
     e["path"] = path
     return e
+
+
+def _check_names(path, e):
+    """Refuses a table key that names no task of the experiment (or no method), which would
+    otherwise give its flags to nothing without a word."""
+    methods = IMITATION + RL + HYBRID
+    def check(where, table, known, what):
+        if not isinstance(table, dict):
+            raise ExperimentError(f"{path}: {where}: expected a table")
+        for k in table:
+            if k not in known:
+                raise ExperimentError(f"{path}: {where}.{k}: not {what} (expected {', '.join(known)})")
+    tasks = list(e["tasks"])
+    check("flags", e["flags"], methods, "a method")
+    check("task_flags", e["task_flags"], tasks, "one of the experiment's tasks")
+    for task, table in e["task_flags"].items():
+        check(f"task_flags.{task}", table, methods, "a method")
+    check("head_start", e["head_start"], tasks, "one of the experiment's tasks")
+    if isinstance(e["head_start_critiq_flags"], dict):
+        check("head_start_critiq_flags", e["head_start_critiq_flags"], tasks, "one of the experiment's tasks")
+    check("ceiling.order", e.get("ceiling", {}).get("order", {}), tasks, "one of the experiment's tasks")
+    check("robustness.perturb", e.get("robustness", {}).get("perturb", {}), tasks, "one of the experiment's tasks")
 
 
 def run_name(task, method, seed):

@@ -145,6 +145,22 @@ def test_bad_experiment_files_are_refused_by_name(tmp_path):
     bad.write_text('name = "x"\ntasks = [\n')
     with pytest.raises(experiment.ExperimentError, match="bad.toml"):
         experiment.load(str(bad))
+    # A table key that names no task of the file, or no method, would give its flags to nothing.
+    head = 'name = "x"\ntasks = ["coin"]\nmethods = ["bc", "critiq+retry"]\nseeds = [0]\n'
+    for table, match in (('[task_flags]\nnav = { bc = "--demos 3" }', "task_flags.nav: not one of the experiment"),
+                         ('[task_flags]\ncoin = { bcc = "--demos 3" }', "task_flags.coin.bcc: not a method"),
+                         ('[flags]\ncritiq_retry = "--steps 5"', "flags.critiq_retry: not a method"),
+                         ('task_flags = "--steps 5"', "task_flags: expected a table"),
+                         ('head_start = { cion = "head-start-64" }', "head_start.cion: not one of"),
+                         ('head_start_critiq_flags = { nav = "--demo-noise 0.6" }', "critiq_flags.nav: not one"),
+                         ('[robustness]\nperturb = { drawer = ["obs_noise=0.1"] }', "perturb.drawer: not one of"),
+                         ('[ceiling]\norder = { push = "2,1,0" }', "ceiling.order.push: not one of")):
+        bad.write_text(head + table + "\n")
+        with pytest.raises(experiment.ExperimentError, match=match):
+            experiment.load(str(bad))
+    # A method of the engine that the file does not run is still a method (its flags lie idle).
+    bad.write_text(head + '[flags]\nsac = "--steps 5"\n')
+    assert experiment.load(str(bad))["flags"]["sac"] == "--steps 5"
     assert experiment.load(os.path.join(ROOT, "experiments", "paper.toml"))["name"] == "paper"
     assert experiment.load(os.path.join(ROOT, "experiments", "smoke.toml"))["name"] == "smoke"
 
