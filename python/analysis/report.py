@@ -125,16 +125,29 @@ def load_runs(sweep, warn):
             tried = tried or reeval.get("successes_by_tried")
         except (OSError, ValueError, KeyError):
             pass
-        if method in HEAD_STARTS and metrics is not None:
-            metrics = with_head_start(folder, metrics, name, warn)
+        wall = final.get("train_wall_time_s")
+        if method in HEAD_STARTS:
+            if metrics is not None:
+                metrics = with_head_start(folder, metrics, name, warn)
+            wall = add_stage_time(folder, method, wall)
         runs.append({"name": name, "task": task, "method": method, "seed": seed,
                      "final": final, "metrics": metrics, "needed": needed, "tried": tried,
-                     "robust": read_robust(folder, name, warn)})
+                     "robust": read_robust(folder, name, warn), "train_wall_s": wall})
     return runs
 
 
 HEAD_STARTS = {"critiq+retry": "critiq"}  # method: the subfolder of the stage that starts it
 CURVE_KEYS = ("wall_time_s", "env_steps", "eval/val_success", "eval/val_exploration_level")
+
+
+def add_stage_time(folder, method, wall):
+    """A head-started run's train wall time with its first stage's added (None when either is
+    missing), so that its cost counts the whole method."""
+    try:
+        with open(os.path.join(folder, HEAD_STARTS[method], "final.json")) as f:
+            return float(wall) + float(json.load(f)["train_wall_time_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def with_head_start(folder, metrics, name, warn):
@@ -180,7 +193,7 @@ def table(runs):
     tasks = sorted({r["task"] for r in runs})
     methods = ordered({r["method"] for r in runs})
     lines = ["| task | method | seeds | success (mean ± 95% CI) | per seed | exploration level | "
-             "teacher queries | train wall time (min) | last iterate, validation success | "
+             "teacher queries | train wall time (min, stages included) | last iterate, validation success | "
              "successes that tried every option (per seed) | validation >= 0.95 first at |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     summary = {}
@@ -195,7 +208,7 @@ def table(runs):
             expl = [r["final"].get("exploration_level", 0) for r in rs]
             queries = [r["final"].get("teacher_queries") for r in rs]
             q = "-" if any(x is None for x in queries) else f"{np.mean(queries):.0f}"
-            wall = [r["final"].get("train_wall_time_s") for r in rs]
+            wall = [r["train_wall_s"] for r in rs]
             w = "-" if any(x is None for x in wall) else f"{np.mean(wall) / 60:.1f}"
             per = ", ".join(f"{s:.2f}" for s in succ)
             # The returned policy is the best iterate on validation; the last one shows drift.

@@ -51,6 +51,21 @@ def test_table_values_and_figures(tmp_path):
     assert not (out / "head_start_curves_time.png").exists()  # only with a critiq+retry row
 
 
+def test_a_head_starts_train_time_counts_its_first_stage(tmp_path):
+    """critiq+retry's train wall time is its ReTRy stage's plus its CritiQ stage's (120 s each
+    here: 4.0 min); without the stage's final.json it shows none rather than half of it."""
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    for seed in range(2):
+        make_run(make_run(sweep, f"nav__critiq+retry__{seed}", 1.0), "critiq", 0.9)
+    make_run(sweep, "push__critiq+retry__0", 1.0)
+    runs = report.load_runs(str(sweep), lambda message: None)
+    md, _ = report.table(runs)
+    row = lambda t: next(l for l in md.splitlines() if l.startswith(f"| {t} | critiq+retry |"))
+    assert row("nav").split(" | ")[7] == "4.0"
+    assert row("push").split(" | ")[7] == "-"
+
+
 def test_first_reach():
     m = {"eval/val_success": report.np.array([0.5, 0.96, 1.0]),
          "env_steps": report.np.array([1000.0, 460000.0, 480000.0]),
