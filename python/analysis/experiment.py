@@ -109,6 +109,9 @@ def _check_names(path, e):
         for k in table:
             if k not in known:
                 raise ExperimentError(f"{path}: {where}.{k}: not {what} (expected {', '.join(known)})")
+    for key in ("ceiling", "robustness", "paper"):
+        if not isinstance(e.get(key, {}), dict):
+            raise ExperimentError(f"{path}: {key}: expected a table")
     tasks = list(e["tasks"])
     check("flags", e["flags"], methods, "a method")
     check("task_flags", e["task_flags"], tasks, "one of the experiment's tasks")

@@ -151,6 +151,7 @@ def test_bad_experiment_files_are_refused_by_name(tmp_path):
                          ('[task_flags]\ncoin = { bcc = "--demos 3" }', "task_flags.coin.bcc: not a method"),
                          ('[flags]\ncritiq_retry = "--steps 5"', "flags.critiq_retry: not a method"),
                          ('task_flags = "--steps 5"', "task_flags: expected a table"),
+                         ('robustness = 50', "robustness: expected a table"),
                          ('head_start = { cion = "head-start-64" }', "head_start.cion: not one of"),
                          ('head_start_critiq_flags = { nav = "--demo-noise 0.6" }', "critiq_flags.nav: not one"),
                          ('[robustness]\nperturb = { drawer = ["obs_noise=0.1"] }', "perturb.drawer: not one of"),
