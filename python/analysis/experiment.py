@@ -494,9 +494,19 @@ def run_machines(root):
     return made, unknown
 
 
+def _copied(stage):
+    """Whether a head start's stage folder is a copy of the critiq row (copy_twin's log line)."""
+    try:
+        with open(os.path.join(stage, "log.txt")) as f:
+            return any(line.startswith("# copied from ") for line in f)
+    except OSError:
+        return False
+
+
 def train_hours(root):
     """(hours, runs): the train wall time summed over the finished training runs (a head start's
-    first stage included), as each run's final.json records it; evaluations are not counted."""
+    first stage included unless it was copied from the critiq row, which counts it already), as
+    each run's final.json records it; evaluations are not counted."""
     import report
     stages = ("",) + tuple(sorted(set(report.HEAD_STARTS.values())))
     total, runs = 0.0, 0
@@ -504,6 +514,8 @@ def train_hours(root):
         folder = os.path.join(root, name)
         seconds = []
         for sub in stages:
+            if sub and _copied(os.path.join(folder, sub)):
+                continue
             try:
                 with open(os.path.join(folder, sub, "final.json")) as f:
                     seconds.append(float(json.load(f)["train_wall_time_s"]))
