@@ -45,6 +45,7 @@ HYBRID = ("critiq+retry",)
 HEAD_STARTS = {"head-start": True, "head-start-64": False}
 DEFAULT_HEAD_START = "head-start"
 HEAD_START_STAGE = "critiq"
+COPIED = "# copied from "  # the log.txt line of a head start's stage that copy_twin copied
 THEN = "&&"  # joins the commands of a run with stages: each runs when the one before has finished
 KEYS = {"name", "description", "tasks", "methods", "seeds", "test_seed", "threads", "jobs", "report",
         "figures", "flags", "task_flags", "head_start", "head_start_critiq_flags", "ceiling", "robustness",
@@ -310,7 +311,7 @@ def copy_twin(folder, stage, cmd):
     shutil.copytree(twin, stage, dirs_exist_ok=True, ignore=lambda d, names: [
         n for n in names if d == twin and n in ("robust", "reeval", ".lock")])
     with open(os.path.join(stage, "log.txt"), "a") as log:
-        log.write(f"# copied from {os.path.relpath(twin, stage)}: the critiq row, the same config\n")
+        log.write(f"{COPIED}{os.path.relpath(twin, stage)}: the critiq row, the same config\n")
     return True
 
 
@@ -498,7 +499,7 @@ def _copied(stage):
     """Whether a head start's stage folder is a copy of the critiq row (copy_twin's log line)."""
     try:
         with open(os.path.join(stage, "log.txt")) as f:
-            return any(line.startswith("# copied from ") for line in f)
+            return any(line.startswith(COPIED) for line in f)
     except OSError:
         return False
 

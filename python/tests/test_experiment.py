@@ -187,17 +187,15 @@ def test_training_time_sums_finished_runs_and_their_head_starts(tmp_path):
     final(tmp_path / "nav__critiq+retry__1" / "critiq", success_rate=0.9, train_wall_time_s=900.0)  # unfinished
     final(tmp_path / "nav__teacher__test", success_rate=1.0)  # an evaluation: no train time
     assert experiment.train_hours(str(tmp_path)) == (2.0, 2)
+    assert "2.0 hours summed over the 2 finished training runs" in experiment.train_time_line(
+        {"jobs": 2}, str(tmp_path))
+    assert "about 1.0 hours at 2 runs at a time" in experiment.train_time_line({"jobs": 2}, str(tmp_path))
     # A stage copied from the critiq row counts once, as that row.
     final(tmp_path / "nav__critiq__2", success_rate=0.9, train_wall_time_s=1800.0)
     final(tmp_path / "nav__critiq+retry__2", success_rate=1.0, train_wall_time_s=1800.0)
     final(tmp_path / "nav__critiq+retry__2" / "critiq", success_rate=0.9, train_wall_time_s=1800.0)
     (tmp_path / "nav__critiq+retry__2" / "critiq" / "log.txt").write_text("# copied from ../../nav__critiq__2: x\n")
     assert experiment.train_hours(str(tmp_path)) == (3.0, 4)
-    os.remove(tmp_path / "nav__critiq__2" / "final.json")
-    os.remove(tmp_path / "nav__critiq+retry__2" / "final.json")
-    assert "2.0 hours summed over the 2 finished training runs" in experiment.train_time_line(
-        {"jobs": 2}, str(tmp_path))
-    assert "about 1.0 hours at 2 runs at a time" in experiment.train_time_line({"jobs": 2}, str(tmp_path))
 
 
 @needs_build
