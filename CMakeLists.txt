@@ -60,12 +60,25 @@ endif()
 # step (perf, bench_mlp --net 32,256,256,8). Same arithmetic, so the same numbers; threads have
 # 8 MB stacks (std::thread's default), and a GEMM holds at most two such blocks.
 add_compile_definitions(EIGEN_STACK_ALLOCATION_LIMIT=524288)
-# Where the binaries find models/ unless --models or CRITIQ_MODELS_DIR says otherwise.
-add_compile_definitions(CRITIQ_MODELS_DIR="${CMAKE_SOURCE_DIR}/models")
+# Where the binaries find models/ unless --models or CRITIQ_MODELS_DIR says otherwise: an
+# installed binary PREFIX/bin/x looks in PREFIX/<CRITIQ_INSTALLED_MODELS_DIR>, a built one in the
+# source tree.
+include(GNUInstallDirs)
+set(CRITIQ_INSTALLED_MODELS_DIR ${CMAKE_INSTALL_DATADIR}/critiq_retry/models)
+add_compile_definitions(CRITIQ_MODELS_DIR="${CMAKE_SOURCE_DIR}/models"
+                        CRITIQ_INSTALLED_MODELS_DIR="${CRITIQ_INSTALLED_MODELS_DIR}")
 
 add_subdirectory(cpp/sim)
 add_subdirectory(cpp/learners)
 add_subdirectory(cpp/apps)
+
+# cmake --install build --prefix P: the binaries in P/bin, the models beside them in
+# P/share/critiq_retry/models, the build's flags, the licence and citation. The libraries are
+# static, so the tree needs only the system's shared libraries (MuJoCo, OSMesa, libpng).
+install(TARGETS evaluate critiq_train retry_train bench_sim bench_mlp bench_sac RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY models/ DESTINATION ${CRITIQ_INSTALLED_MODELS_DIR} FILES_MATCHING PATTERN "*.xml")
+install(FILES ${CMAKE_BINARY_DIR}/build_flags.txt DESTINATION ${CMAKE_INSTALL_DATADIR}/critiq_retry)
+install(FILES LICENSE CITATION.cff README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
 
 enable_testing()
 add_subdirectory(cpp/tests)

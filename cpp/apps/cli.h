@@ -8,16 +8,47 @@
 #include <deque>
 #include <exception>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <set>
 #include <string>
+#include <vector>
 
 #include "run_io.h"
 #include "settings.h"
 
 namespace critiq {
 
+// --help as users read it: each option's names without CLI11's "{false}" on a negated flag.
+class HelpFormatter : public CLI::Formatter {
+ public:
+  HelpFormatter() { column_width(34); }
+  std::string make_option_name(const CLI::Option* opt, bool positional) const override {
+    if (positional) return CLI::Formatter::make_option_name(opt, positional);
+    std::string names;
+    for (const std::string& n : opt->get_snames()) names += (names.empty() ? "-" : ",-") + n;
+    for (const std::string& n : opt->get_lnames()) names += (names.empty() ? "--" : ",--") + n;
+    return names;
+  }
+  // " INT", " FLOAT", " {a,b}" (IsMember's choices), " TEXT": no validator text, no "...".
+  std::string make_option_opts(const CLI::Option* opt) const override {
+    if (opt->get_type_size() == 0) return "";
+    const std::string full = opt->get_type_name();
+    std::string type = full.substr(0, full.find(':'));
+    for (size_t at = full.find(':'); at != std::string::npos; at = full.find(':', at + 1)) {
+      if (full.compare(at + 1, 1, "{") == 0) type = full.substr(at + 1, full.find('}', at) - at);
+    }
+    if (type == "UINT") type = "INT";
+    return type.empty() ? "" : " " + type;
+  }
+  std::string make_option_desc(const CLI::Option* opt) const override {
+    const std::string d = opt->get_default_str();
+    return opt->get_description() + (d.empty() ? "" : " (default " + d + ")");
+  }
+};
+
 inline int RunMain(CLI::App& app, int argc, char** argv, const std::function<int()>& body) {
+  app.formatter(std::make_shared<HelpFormatter>());
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -39,23 +70,30 @@ inline int RunMain(CLI::App& app, int argc, char** argv, const std::function<int
 template <typename C>
 class ConfigFlags {
  public:
-  ConfigFlags(CLI::App& app, const FieldTable<C>& fields, const std::vector<Preset<C>>& presets)
+  // `required`: the fields a new run must be given (RequireRunFlags), shown without a default.
+  ConfigFlags(CLI::App& app, const FieldTable<C>& fields, const std::vector<Preset<C>>& presets,
+              const std::set<std::string>& required = {"task", "method"})
       : fields_(fields), presets_(presets) {
     const C defaults;
     for (const Field<C>& f : fields) {
       std::string help = f.doc;
-      if (!f.choices.empty()) help += " {" + f.choices + "}";
-      help += " (default " + f.show(defaults) + ")";
+      if (required.count(f.name)) {
+        help += " (required, unless --preset or --config gives it)";
+      } else if (f.is_bool) {
+        help += std::string(" (default ") + (f.show(defaults) == "on" ? f.flag() : f.negation()) + ")";
+      } else if (const std::string shown = f.show(defaults); shown != "\"\"") {
+        help += " (default " + shown + ")";
+      }
       Slot& slot = slots_.emplace_back();  // deque: stable addresses for CLI11
       slot.option = f.is_bool ? app.add_flag(f.flag() + ",!" + f.negation(), slot.on, help)
-                              : app.add_option(f.flag(), slot.text, help);
+                              : app.add_option(f.flag(), slot.text, help)->type_name(f.type_name);
       if (f.spec.hidden) slot.option->group("");
     }
     std::string names;
     for (const auto& p : presets) names += std::string(names.empty() ? "" : "; ") + p.name + ": " + p.doc;
     app.add_option("--preset", presets_given_,
                    "named settings applied before the other flags, several in the order given (" + names + ")")
-        ->delimiter(',');
+        ->delimiter(',')->type_name("NAME,...");
   }
 
   // The defaults, or `base` (a --config file's settings), then the preset, then the flags given.
@@ -104,13 +142,18 @@ inline int PrintConfig(const nlohmann::json& j) {
   return 0;
 }
 
-// A new run needs --out, and --task and --method unless a --preset or --config names them.
+// A new run needs --out, and --task and --method unless a --preset or --config names them;
+// every missing one is named at once.
 inline void RequireRunFlags(const CLI::App& app, const std::string& alternative) {
+  const bool given_elsewhere = app.count("--preset") > 0 || app.count("--config") > 0;
+  std::vector<std::string> missing;
   for (const char* f : {"--task", "--method", "--out"}) {
-    if (app.count(f) == 0 && (std::string(f) == "--out" || (app.count("--preset") == 0 && app.count("--config") == 0))) {
-      throw std::runtime_error(std::string(f) + " is required" + alternative);
-    }
+    if (app.count(f) == 0 && (std::string(f) == "--out" || !given_elsewhere)) missing.push_back(f);
   }
+  if (missing.empty()) return;
+  std::string names = missing[0];
+  for (size_t i = 1; i < missing.size(); ++i) names += (i + 1 == missing.size() ? " and " : ", ") + missing[i];
+  throw std::runtime_error(names + (missing.size() == 1 ? " is" : " are") + " required" + alternative);
 }
 
 // The execution flags: --threads, --quiet, the checkpoint's, and with `extend` --extend-rounds.

@@ -24,7 +24,7 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber)->capture_default_str();
   app.add_option("--random-start-steps", job.random_start_steps, "uniform random actions before the policy acts")
       ->check(CLI::NonNegativeNumber)->capture_default_str();
-  app.add_option("--models", job.models, "models directory (default: $CRITIQ_MODELS_DIR or the source tree's)");
+  app.add_option("--models", job.models, "models directory (default: $CRITIQ_MODELS_DIR, else an installed tree's share/critiq_retry/models, else the source tree's)");
   app.add_option("--trace", job.trace,
                  "every step of the first episodes: DIR gets .npy arrays (both views before the action, action, "
                  "reward, flags, context, episode, step; np.load(..., mmap_mode='r')), FILE.csv a CSV");

@@ -17,11 +17,11 @@ int main(int argc, char** argv) {
   RunOptions run;
   std::string out, resume;
   bool overwrite = false, quiet = false, print_config = false;
-  app.add_option("--out", out, "run folder");
-  app.add_option("--resume", resume, "continue the run in this folder from its checkpoint (its settings are used)");
+  app.add_option("--out", out, "run folder (required for a new run)")->type_name("DIR");
+  app.add_option("--resume", resume, "continue the run in this folder from its checkpoint (its settings are used)")->type_name("DIR");
   app.add_flag("--overwrite", overwrite, "replace a previous run's files in --out");
   std::string config_file;
-  app.add_option("--config", config_file, "start from this config.json (e.g. a run folder's: reruns it); flags given override it");
+  app.add_option("--config", config_file, "start from this config.json (e.g. a run folder's: reruns it); flags given override it")->type_name("FILE");
   app.add_flag("--print-config", print_config, "print the config.json this run would write, and exit (no run, no --out needed)");
   AddRunFlags(app, &run, &quiet, /*extend=*/true);
 

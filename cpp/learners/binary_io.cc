@@ -6,6 +6,7 @@
 
 #include <cerrno>
 #include <filesystem>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -31,26 +32,31 @@ void WriteFramedFile(const std::string& path, const Magic& magic, uint32_t versi
   std::memcpy(&header[8], &version, 4);
   std::memcpy(&header[12], &size, 8);
   std::memcpy(&header[20], &hash, 8);
+  WriteFileAtomic(path, {header, payload});
+}
+
+void WriteFileAtomic(const std::string& path, std::initializer_list<std::string_view> parts) {
   const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  if (fd < 0) throw std::runtime_error("cannot write '" + tmp + "'");
-  auto write_all = [&](const std::string& s) {
+  // Every failure removes the temporary file, so a full disk keeps nothing of the failed write.
+  auto fail = [&](const char* what, int err, int fd) {
+    if (fd >= 0) ::close(fd);
+    ::unlink(tmp.c_str());
+    throw std::runtime_error(std::string("cannot ") + what + " '" + path + "': " + std::strerror(err));
+  };
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw std::runtime_error("cannot write '" + path + "': " + std::strerror(errno));
+  for (const std::string_view s : parts) {
     size_t done = 0;
     while (done < s.size()) {
       const ssize_t k = ::write(fd, s.data() + done, s.size() - done);
-      if (k <= 0) {
-        ::close(fd);
-        throw std::runtime_error("cannot write '" + tmp + "': " + std::strerror(errno));
-      }
+      if (k < 0 && errno == EINTR) continue;
+      if (k <= 0) fail("write", k < 0 ? errno : ENOSPC, fd);
       done += static_cast<size_t>(k);
     }
-  };
-  write_all(header);
-  write_all(payload);
-  if (::fsync(fd) != 0 || ::close(fd) != 0) throw std::runtime_error("cannot flush '" + tmp + "'");
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) throw std::runtime_error("cannot rename '" + tmp + "' to '" + path + "': " + ec.message());
+  }
+  if (::fsync(fd) != 0) fail("flush", errno, fd);
+  if (::close(fd) != 0) fail("flush", errno, -1);
+  if (::rename(tmp.c_str(), path.c_str()) != 0) fail("rename a new", errno, -1);
 }
 
 std::string ReadFramedFile(const std::string& path, const Magic& magic, uint32_t version,

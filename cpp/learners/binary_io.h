@@ -6,11 +6,13 @@
 
 #include <cstdint>
 #include <cstring>
+#include <initializer_list>
 #include <limits>
 #include <istream>
 #include <ostream>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <vector>
 
@@ -139,9 +141,14 @@ class BinaryReader {
 
 uint64_t Fnv1a(const char* p, size_t n);
 
+// Replaces `path` with the parts written one after another: to path.tmp.PID, flushed to disk,
+// renamed over it, so a kill at any moment leaves the previous file or the new one. A failure
+// (a full disk, say) removes the temporary file and throws, naming `path` and the reason.
+void WriteFileAtomic(const std::string& path, std::initializer_list<std::string_view> parts);
+inline void WriteFileAtomic(const std::string& path, std::string_view text) { WriteFileAtomic(path, {text}); }
+
 // A framed file: magic, uint32 version, uint64 payload bytes, uint64 FNV-1a of the payload, the
-// payload. Written to a temporary file, flushed to disk and renamed over `path`: a kill at any
-// moment leaves the previous file or the new one, never a mix.
+// payload, written by WriteFileAtomic.
 void WriteFramedFile(const std::string& path, const Magic& magic, uint32_t version,
                      const std::string& payload);
 // Reads and checks a whole framed file; returns its payload. Errors name `what` ("checkpoint")

@@ -29,15 +29,19 @@ LiveFile::LiveFile(const std::string& path, const std::vector<std::string>& colu
   if (columns.empty() || columns.size() > kMaxColumns) throw std::invalid_argument("live file: 1..120 columns");
   size_ = kHeaderBytes + capacity * columns.size() * sizeof(double);
   const std::string tmp = path + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_RDWR | O_CREAT | O_TRUNC, 0644);
-  if (fd < 0) throw std::runtime_error("cannot create '" + tmp + "': " + std::strerror(errno));
-  if (::ftruncate(fd, static_cast<off_t>(size_)) != 0) {
-    ::close(fd);
-    throw std::runtime_error("cannot size '" + tmp + "': " + std::strerror(errno));
-  }
+  // Failures remove the temporary file. The pages are allocated up front: on a full disk a
+  // mapped file that only looks its size would fault (SIGBUS) at its first row instead.
+  auto fail = [&](const char* what, int err, int fd) {
+    if (fd >= 0) ::close(fd);
+    ::unlink(tmp.c_str());
+    throw std::runtime_error(std::string("cannot ") + what + " '" + path + "': " + std::strerror(err));
+  };
+  const int fd = ::open(tmp.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw std::runtime_error("cannot create '" + path + "': " + std::strerror(errno));
+  if (const int err = ::posix_fallocate(fd, 0, static_cast<off_t>(size_)); err != 0) fail("allocate", err, fd);
   void* p = ::mmap(nullptr, size_, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+  if (p == MAP_FAILED) fail("map", errno, fd);
   ::close(fd);
-  if (p == MAP_FAILED) throw std::runtime_error("cannot map '" + tmp + "': " + std::strerror(errno));
   base_ = static_cast<unsigned char*>(p);
   std::memcpy(base_, kMagic, 8);
   *At<uint32_t>(base_, 8) = kVersion;
@@ -51,8 +55,10 @@ LiveFile::LiveFile(const std::string& path, const std::vector<std::string>& colu
   }
   // Readers find the whole header or no file: the rename comes after it is written.
   if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int err = errno;
     Close();
-    throw std::runtime_error("cannot rename '" + tmp + "': " + std::strerror(errno));
+    ::unlink(tmp.c_str());
+    throw std::runtime_error("cannot rename a new '" + path + "': " + std::strerror(err));
   }
 }
 

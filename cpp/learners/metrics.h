@@ -3,8 +3,10 @@
 // drift apart.
 #pragma once
 
+#include <cerrno>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
@@ -74,20 +76,26 @@ template <typename Row>
 class MetricsCsv {
  public:
   MetricsCsv() = default;
-  MetricsCsv(const std::string& path, const std::vector<Column<Row>>* cols) : cols_(cols) {
+  MetricsCsv(const std::string& path, const std::vector<Column<Row>>* cols) : path_(path), cols_(cols) {
     out_.open(path, std::ios::trunc);
-    if (!out_) throw std::runtime_error("cannot write '" + path + "'");
+    if (!out_) Fail();
     out_ << CsvHeader(*cols_);
     out_.flush();
+    if (!out_) Fail();
   }
   bool is_open() const { return out_.is_open(); }
   void Write(const Row& r) {
     if (!out_.is_open()) return;
     out_ << CsvRow(*cols_, r);
     out_.flush();
+    if (!out_) Fail();  // a full disk, say: the rows so far stay readable
   }
 
  private:
+  [[noreturn]] void Fail() const {
+    throw std::runtime_error("cannot write '" + path_ + "': " + std::strerror(errno ? errno : EIO));
+  }
+  std::string path_;
   const std::vector<Column<Row>>* cols_ = nullptr;
   std::ofstream out_;
 };

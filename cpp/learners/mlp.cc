@@ -13,7 +13,6 @@
 
 #include "binary_io.h"
 #include "dense_kernels.h"
-#include "run_io.h"
 
 #if defined(__SSE2__)
 #include <immintrin.h>

@@ -6,7 +6,7 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "run_io.h"
+#include "binary_io.h"
 
 namespace critiq {
 

@@ -91,12 +91,6 @@ bool AllFinite(const float* p, size_t n) {
   return true;
 }
 
-// Updates owed once `steps` env steps have been collected.
-int64_t UpdatesDue(const RetryConfig& c, int64_t steps) {
-  if (steps <= c.warmup) return 0;
-  return static_cast<int64_t>(std::floor(static_cast<double>(steps - c.warmup) * c.updates_per_step));
-}
-
 // The config a run uses: the given one, or on resume its checkpoint's (extended when asked).
 RetryConfig RunConfig(const RetryConfig& given, const std::string& out_dir, const RunOptions& run,
                       std::string* payload) {

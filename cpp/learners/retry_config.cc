@@ -2,6 +2,7 @@
 #include "retry_config.h"
 
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 namespace critiq {
@@ -172,6 +173,11 @@ RetryConfig Resolve(RetryConfig c) {
   return c;
 }
 
+int64_t UpdatesDue(const RetryConfig& c, int64_t steps) {
+  if (steps <= c.warmup) return 0;
+  return static_cast<int64_t>(std::floor(static_cast<double>(steps - c.warmup) * c.updates_per_step));
+}
+
 void Validate(const RetryConfig& c) {
   CheckFields(RetryFields(), c);
   Validate(c.sac);
@@ -187,6 +193,11 @@ void Validate(const RetryConfig& c) {
   if (!c.bank_dataset.empty() && c.method != RetryMethod::kRetry) fail("bank_dataset needs method retry (SAC has no bank)");
   const RetryConfig r = Resolve(c);
   if (r.rounds > r.steps) fail("rounds must be in 1..steps, got " + std::to_string(r.rounds));
+  if (UpdatesDue(r, r.steps) == 0) {
+    fail("a budget of " + std::to_string(r.steps) + " steps makes no update (the first " + std::to_string(r.warmup) +
+         " act at random, then " + settings_detail::ShowNumber(r.updates_per_step) +
+         " per step): raise --steps or lower --warmup");
+  }
 }
 
 }  // namespace critiq

@@ -29,7 +29,8 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
   X(uint64_t, seed, 0, "training seed (networks, episodes, banks)", Any())                        \
   X(int, options, 0, "number of options (0: the task's default)", In(0, 64))                      \
   X(int, horizon, 0, "training episode horizon (0: the task's training horizon)", AtLeast(0))     \
-  X(std::string, models_dir, "", "models directory (empty: the default)", Any().Flag("models"))   \
+  X(std::string, models_dir, "", "models directory (empty: $CRITIQ_MODELS_DIR, else beside the binary, else the source tree's)", \
+    Any().Flag("models"))                                                                         \
   /* Budget and schedule. */                                                                       \
   X(int64_t, steps, 0,                                                                             \
     "student env steps, the RL budget, teacher steps not included (0: the task's recommended "     \
@@ -143,6 +144,8 @@ RetryConfig RetryConfigFromJson(const nlohmann::json& j);
 // records): steps, gamma and ReTRy's stop rule from the task's entry (TaskSpec::rl_steps,
 // retry_steps, rl_gamma, retry_stop_success), rounds one per 20,000 steps (at least 1).
 RetryConfig Resolve(RetryConfig c);
+// The updates owed once `steps` student env steps have been collected (none in the warm-up).
+int64_t UpdatesDue(const RetryConfig& c, int64_t steps);
 // Throws std::invalid_argument naming the bad field (steps and rounds as Resolve makes them).
 void Validate(const RetryConfig& c);
 

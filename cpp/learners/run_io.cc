@@ -17,22 +17,8 @@
 
 namespace critiq {
 
-void WriteFileAtomic(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw std::runtime_error("cannot write '" + tmp + "'");
-    out << text;
-    out.flush();
-    if (!out) throw std::runtime_error("cannot write '" + tmp + "'");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) throw std::runtime_error("cannot rename '" + tmp + "' to '" + path + "': " + ec.message());
-}
-
 void WriteJsonAtomic(const std::string& path, const nlohmann::json& j) {
-  WriteFileAtomic(path, j.dump(2) + "\n");
+  WriteFileAtomic(path, {j.dump(2), "\n"});
 }
 
 void Validate(const RunOptions& run) {

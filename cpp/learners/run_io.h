@@ -46,8 +46,7 @@ void LogLine(const std::string& task, const char* method, uint64_t seed, const c
   std::fprintf(stderr, "\n");
 }
 
-// Writes `text` to `path` through a temporary file and a rename. Throws on failure.
-void WriteFileAtomic(const std::string& path, const std::string& text);
+// `j` as indented JSON, through WriteFileAtomic (binary_io.h).
 void WriteJsonAtomic(const std::string& path, const nlohmann::json& j);
 
 // The fields of final.json every binary writes: what ran and its test evaluation. Training runs

@@ -6,9 +6,11 @@
 // whose strings live in their EnumNames table only.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <functional>
 #include <limits>
 #include <nlohmann/json.hpp>
@@ -79,9 +81,23 @@ std::string RangeText(const Spec& s) {
   return std::string("must be ") + (s.hi_open ? "< " : "<= ") + Num(s.hi);
 }
 
+// The shortest text that reads back to the same value in T (0.3f shows as 0.3, not as the
+// 0.3000000119 of its double), in plain notation below 10^7 (floats) or 10^10 (doubles).
+template <typename T>
+std::string ShortestFloat(T v) {
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  const bool is_float = std::is_same<T, float>::value;
+  char buf[40];
+  for (int digits = is_float ? 7 : 10; digits <= 17; ++digits) {
+    std::snprintf(buf, sizeof(buf), "%.*g", digits, static_cast<double>(v));
+    if (static_cast<T>(is_float ? std::strtof(buf, nullptr) : std::strtod(buf, nullptr)) == v) break;
+  }
+  return buf;
+}
+
 template <typename T>
 std::string ShowNumber(T v) {
-  if (std::is_floating_point<T>::value) return Num(static_cast<double>(v));
+  if constexpr (std::is_floating_point<T>::value) return ShortestFloat(v);
   return std::is_unsigned<T>::value ? std::to_string(static_cast<uint64_t>(v))
                                     : std::to_string(static_cast<long long>(v));
 }
@@ -135,6 +151,7 @@ struct Codec<T, std::enable_if_t<std::is_arithmetic<T>::value && !std::is_same<T
     }
   }
   static std::string Show(T v) { return ShowNumber(v); }
+  static std::string TypeName() { return std::is_integral<T>::value ? "INT" : "FLOAT"; }
   static nlohmann::json ToJson(T v) {
     if (std::is_floating_point<T>::value && std::isinf(static_cast<double>(v))) return nullptr;
     return v;
@@ -156,6 +173,7 @@ struct Codec<bool> {
     throw std::invalid_argument(flag + ": '" + text + "' is not true or false");
   }
   static std::string Show(bool v) { return v ? "on" : "off"; }
+  static std::string TypeName() { return ""; }
   static nlohmann::json ToJson(bool v) { return v; }
   static bool FromJson(const nlohmann::json& j, const std::string&) {
     if (!j.is_boolean()) throw std::invalid_argument("not true or false");
@@ -168,6 +186,7 @@ template <>
 struct Codec<std::string> {
   static std::string Parse(const std::string& text, const std::string&) { return text; }
   static std::string Show(const std::string& v) { return v.empty() ? "\"\"" : v; }
+  static std::string TypeName() { return "TEXT"; }
   static nlohmann::json ToJson(const std::string& v) { return v; }
   static std::string FromJson(const nlohmann::json& j, const std::string&) {
     if (!j.is_string()) throw std::invalid_argument("not a string");
@@ -188,6 +207,11 @@ template <typename E>
 struct Codec<E, std::enable_if_t<IsNamedEnum<E>::value>> {
   static E Parse(const std::string& text, const std::string& what) { return ParseEnum<E>(text, what); }
   static std::string Show(E v) { return NameOf(v); }
+  static std::string TypeName() {
+    std::string names = EnumChoices<E>();
+    names.erase(std::remove(names.begin(), names.end(), ' '), names.end());
+    return "{" + names + "}";
+  }
   static nlohmann::json ToJson(E v) { return NameOf(v); }
   static E FromJson(const nlohmann::json& j, const std::string& what) {
     if (!j.is_string()) throw std::invalid_argument("not a string");
@@ -210,6 +234,7 @@ struct Codec<std::vector<T>> {
     }
     return v;
   }
+  static std::string TypeName() { return Codec<T>::TypeName() + ",..."; }
   static std::string Show(const std::vector<T>& v) {
     std::string s;
     for (const T& x : v) s += (s.empty() ? "" : ",") + Codec<T>::Show(x);
@@ -242,7 +267,8 @@ struct Field {
   std::string doc;
   Spec spec;
   bool is_bool = false;
-  std::string choices;  // enums: "a, b"
+  std::string choices;    // enums: "a, b"
+  std::string type_name;  // what --help shows for its value: INT, FLOAT, TEXT, {a,b}, INT,...
   std::function<void(C&, const std::string& text, const std::string& flag)> parse;
   std::function<void(C&, bool)> set_bool;
   std::function<std::string(const C&)> show;
@@ -270,6 +296,12 @@ Field<C> MakeField(const char* name, T C::*member, const char* doc, Spec spec) {
   f.spec = std::move(spec);
   f.is_bool = std::is_same<T, bool>::value;
   if constexpr (settings_detail::IsNamedEnum<T>::value) f.choices = EnumChoices<T>();
+  f.type_name = Codec::TypeName();
+  if (f.spec.choices) {
+    std::string names;
+    for (const std::string& c : f.spec.choices()) names += (names.empty() ? "" : ",") + c;
+    f.type_name = "{" + names + "}";
+  }
   const std::string n = name;
   f.parse = [member, n](C& c, const std::string& text, const std::string& flag) {
     // Enums name the setting ("unknown method 'x'"), numbers the flag ("--steps: 'x' is not").
@@ -302,6 +334,7 @@ FieldTable<C> Nest(const char* group, S C::*sub, const FieldTable<S>& fields) {
     f.spec = g.spec;
     f.is_bool = g.is_bool;
     f.choices = g.choices;
+    f.type_name = g.type_name;
     f.parse = [g, sub](C& c, const std::string& t, const std::string& flag) { g.parse(c.*sub, t, flag); };
     f.set_bool = [g, sub](C& c, bool v) { g.set_bool(c.*sub, v); };
     f.show = [g, sub](const C& c) { return g.show(c.*sub); };

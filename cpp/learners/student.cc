@@ -7,7 +7,6 @@
 #include <stdexcept>
 
 #include "binary_io.h"
-#include "run_io.h"
 
 namespace critiq {
 namespace {

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <mutex>
 #include <regex>
@@ -73,6 +74,13 @@ void InstallMujocoHandlers() {
 std::string DefaultModelsDir() {
   const char* env = std::getenv("CRITIQ_MODELS_DIR");
   if (env && *env) return env;
+  // An installed binary (cmake --install): PREFIX/bin/x finds PREFIX/share/critiq_retry/models.
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    const std::filesystem::path installed = exe.parent_path().parent_path() / CRITIQ_INSTALLED_MODELS_DIR;
+    if (std::filesystem::is_regular_file(installed / "stretch.xml", ec)) return installed.string();
+  }
   return CRITIQ_MODELS_DIR;
 }
 

@@ -23,7 +23,8 @@ struct DataDeleter {
 using UniqueMjModel = std::unique_ptr<mjModel, ModelDeleter>;
 using UniqueMjData = std::unique_ptr<mjData, DataDeleter>;
 
-// The models/ directory: $CRITIQ_MODELS_DIR if set, else the source tree's models/.
+// The models/ directory: $CRITIQ_MODELS_DIR if set, else an installed binary's
+// PREFIX/share/critiq_retry/models (beside PREFIX/bin), else the source tree's models/.
 std::string DefaultModelsDir();
 
 // Reads `dir/file`, replaces each "<!-- @KEY@ -->" marker by substitutions[KEY], and compiles it

@@ -30,8 +30,12 @@ critiq_test(rollout_test)
 critiq_test(collector_test)
 critiq_test(evaluate_job_test)
 target_link_libraries(evaluate_job_test PRIVATE critiq_evaluate)
-target_compile_definitions(cli_test PRIVATE CRITIQ_BUILD_DIR="${CMAKE_BINARY_DIR}")
-add_dependencies(cli_test evaluate critiq_train bench_sim retry_train)
+# A checkpoint on a full file system (a small tmpfs: needs root, else skipped).
+critiq_test(full_disk_test)
+foreach(name cli_test full_disk_test)
+  target_compile_definitions(${name} PRIVATE CRITIQ_BUILD_DIR="${CMAKE_BINARY_DIR}")
+  add_dependencies(${name} evaluate critiq_train bench_sim retry_train)
+endforeach()
 
 # Pendulum, the replay buffer and SAC, ReTRy's banks and loop; the learning checks are labelled slow.
 critiq_test(pendulum_test)
@@ -56,3 +60,7 @@ critiq_test(perturbation_test)
 critiq_test(malformed_input_test)
 # Preemption: stop requests (SIGTERM, SIGINT) and --resume to the same numbers, both learners.
 critiq_test(stop_signal_test)
+
+# cmake --install: the installed tree runs with the source tree hidden (needs root, else skipped).
+add_test(NAME install_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR})
+set_tests_properties(install_test PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77)

@@ -112,11 +112,55 @@ TEST(CliTest, NothingOverwrittenWithoutOverwrite) {
 }
 
 TEST(CliTest, HelpExitsZero) {
-  for (const char* bin : {"evaluate", "bench_sim", "critiq_train", "retry_train"}) {
+  for (const char* bin : {"evaluate", "bench_sim", "bench_mlp", "bench_sac", "critiq_train", "retry_train"}) {
     const CmdResult r = Exec(std::string(bin) + " --help");
     EXPECT_EQ(r.status, 0) << bin;
     EXPECT_NE(r.output.find("--"), std::string::npos) << bin;
   }
+}
+
+// --help types each value (INT, FLOAT, the choices), shows floats as written (0.05, not the
+// 0.0500000007 of a float's double), no default on a required flag, no CLI11 "{false}".
+TEST(CliTest, HelpIsTyped) {
+  auto line = [](const std::string& help, const std::string& flag) {
+    const size_t at = help.find("  " + flag + " ");
+    return at == std::string::npos ? std::string() : help.substr(at, help.find('\n', at) - at);
+  };
+  const std::string retry = Exec("retry_train --help").output;
+  EXPECT_NE(line(retry, "--steps").find("--steps INT"), std::string::npos) << retry;
+  EXPECT_NE(line(retry, "--gamma").find("--gamma FLOAT"), std::string::npos) << retry;
+  EXPECT_NE(line(retry, "--bank-sampling").find("{uniform,by_level}"), std::string::npos) << retry;
+  EXPECT_NE(line(retry, "--hidden").find("INT,..."), std::string::npos) << retry;
+  EXPECT_NE(line(retry, "--norm-min-std").find("(default 0.05)"), std::string::npos) << retry;
+  EXPECT_NE(retry.find("--task {drawer,push,nav,coin,pendulum}"), std::string::npos) << retry;
+  EXPECT_EQ(retry.find("0000000"), std::string::npos) << retry;
+  EXPECT_EQ(retry.find("{false}"), std::string::npos) << retry;
+  EXPECT_EQ(retry.find(" TEXT:"), std::string::npos) << retry;
+  const std::string method = line(retry, "--method");
+  EXPECT_NE(method.find("required"), std::string::npos) << method;
+  EXPECT_EQ(method.find("default"), std::string::npos) << method;
+  const std::string critiq = Exec("critiq_train --help").output;
+  EXPECT_NE(critiq.find("--method {bc,dagger,critiq}"), std::string::npos) << critiq;
+  EXPECT_NE(line(Exec("evaluate --help").output, "--episodes").find("--episodes INT"), std::string::npos);
+}
+
+// Every missing required flag is named at once.
+TEST(CliTest, MissingRequiredFlagsAreNamedTogether) {
+  ExpectError("retry_train", "--task, --method and --out are required");
+  ExpectError("critiq_train --task coin", "--method and --out are required");
+  ExpectError("retry_train --task coin --method sac", "--out is required");
+}
+
+// A budget that ends inside the warm-up would make no update: refused before anything runs.
+TEST(CliTest, RetryBudgetWithoutUpdatesIsRefused) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / "critiq_cli_no_updates";
+  fs::remove_all(dir);
+  ExpectError("retry_train --task coin --method retry --steps 10 --rounds 1 --out " + dir.string(),
+              "a budget of 10 steps makes no update");
+  ExpectError("retry_train --task coin --method sac --steps 600 --rounds 1 --warmup 600 --out " + dir.string(),
+              "raise --steps or lower --warmup");
+  EXPECT_FALSE(fs::exists(dir));
 }
 
 nlohmann::json ReadJson(const std::filesystem::path& path) {

@@ -1,0 +1,141 @@
+// A checkpoint written to a full file system: one error line naming the file, a non-zero exit,
+// no temporary file left, the previous checkpoint intact; once space is back the run resumes to
+// the numbers of an uninterrupted run. The file system is a small tmpfs, so the test needs root
+// (CI runs as root); elsewhere it is skipped and says why.
+#include <gtest/gtest.h>
+#include <sys/mount.h>
+#include <sys/statvfs.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "test_util.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using critiq::testutil::FinalWithoutTimes;
+using critiq::testutil::FreshDir;
+using critiq::testutil::ReadAll;
+
+struct CmdResult {
+  int status;
+  std::string out, err;
+};
+
+CmdResult Exec(const std::string& args, const fs::path& err_file) {
+  const std::string cmd = std::string(CRITIQ_BUILD_DIR) + "/" + args + " 2>" + err_file.string();
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  const int st = pclose(p);
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out, ReadAll(err_file)};
+}
+
+uint64_t FreeBytes(const fs::path& dir) {
+  struct statvfs s {};
+  if (::statvfs(dir.c_str(), &s) != 0) return 0;
+  return static_cast<uint64_t>(s.f_bavail) * s.f_frsize;
+}
+
+// A tmpfs of `megabytes` mounted on a fresh folder, unmounted at the end.
+class SmallFileSystem {
+ public:
+  explicit SmallFileSystem(int megabytes) : dir_(FreshDir("critiq_full_disk_" + std::to_string(::getpid()))) {
+    const std::string opts = "size=" + std::to_string(megabytes) + "m";
+    mounted_ = ::geteuid() == 0 && ::mount("tmpfs", dir_.c_str(), "tmpfs", 0, opts.c_str()) == 0;
+    if (!mounted_) why_ = std::strerror(errno);
+  }
+  ~SmallFileSystem() {
+    if (mounted_) ::umount2(dir_.c_str(), MNT_DETACH);
+    fs::remove_all(dir_);
+  }
+  bool mounted() const { return mounted_; }
+  const std::string& why() const { return why_; }
+  const fs::path& dir() const { return dir_; }
+
+  // Fills the file system until `leave` bytes are free (up to a page).
+  void FillLeaving(uint64_t leave) {
+    const uint64_t free = FreeBytes(dir_);
+    ASSERT_GT(free, leave);
+    std::ofstream filler(dir_ / "filler", std::ios::binary);
+    const std::string block(1 << 16, 'x');
+    for (uint64_t left = free - leave; left > 0;) {
+      const uint64_t k = std::min<uint64_t>(left, block.size());
+      filler.write(block.data(), static_cast<std::streamsize>(k));
+      left -= k;
+    }
+    filler.close();
+    ASSERT_TRUE(filler.good());
+  }
+  void Unfill() { fs::remove(dir_ / "filler"); }
+
+ private:
+  fs::path dir_;
+  bool mounted_ = false;
+  std::string why_;
+};
+
+struct Learner {
+  const char* name;
+  std::string run;  // a short run's flags, without --out
+};
+
+class FullDiskTest : public ::testing::TestWithParam<Learner> {};
+
+TEST_P(FullDiskTest, CheckpointFailsCleanlyAndTheRunResumesOnceSpaceIsBack) {
+  const Learner& l = GetParam();
+  SmallFileSystem small(16);
+  if (!small.mounted()) GTEST_SKIP() << "cannot mount a tmpfs (" << small.why() << "): needs root";
+  const fs::path scratch = FreshDir(std::string("critiq_full_disk_ref_") + l.name);
+  const fs::path err = scratch / "stderr.txt";
+
+  // The numbers to reach: the same run, uninterrupted, on an ordinary disk.
+  const CmdResult ref = Exec(l.run + " --out " + (scratch / "ref").string(), err);
+  ASSERT_EQ(ref.status, 0) << ref.err;
+
+  // One checkpoint on the small file system, then so little space that the next cannot fit (a
+  // checkpoint is far larger than the rows and live file written before it).
+  const fs::path run = small.dir() / "run";
+  const std::string first = l.run + " --checkpoint-every-s 0 --stop-after-checkpoints 1 --out " + run.string();
+  ASSERT_EQ(Exec(first, err).status, 0) << ReadAll(err);
+  const std::string checkpoint = ReadAll(run / "checkpoint.bin");
+  ASSERT_GT(checkpoint.size(), 64u << 10);
+  small.FillLeaving(2 * fs::file_size(run / "live.bin") + (16 << 10));
+
+  const CmdResult full = Exec(std::string(l.name) + " --resume " + run.string() + " --checkpoint-every-s 0 --quiet", err);
+  EXPECT_NE(full.status, 0);
+  EXPECT_EQ(full.err.rfind("error: ", 0), 0u) << full.err;
+  EXPECT_NE(full.err.find("checkpoint.bin"), std::string::npos) << full.err;
+  EXPECT_NE(full.err.find("No space left on device"), std::string::npos) << full.err;
+  EXPECT_EQ(std::count(full.err.begin(), full.err.end(), '\n'), 1) << full.err;
+  for (const auto& e : fs::directory_iterator(run)) {
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+  }
+  EXPECT_TRUE(ReadAll(run / "checkpoint.bin") == checkpoint) << "the previous checkpoint changed";
+
+  small.Unfill();
+  const CmdResult resumed = Exec(std::string(l.name) + " --resume " + run.string() + " --quiet", err);
+  ASSERT_EQ(resumed.status, 0) << resumed.err;
+  EXPECT_EQ(FinalWithoutTimes(run), FinalWithoutTimes(scratch / "ref"));
+  EXPECT_TRUE(ReadAll(run / "policy.bin") == ReadAll(scratch / "ref" / "policy.bin"));
+  fs::remove_all(scratch);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Learners, FullDiskTest,
+    ::testing::Values(Learner{"retry_train", "retry_train --preset coin-small --method retry --quiet"},
+                      Learner{"critiq_train", "critiq_train --task coin --method critiq --seed 1 --demos 3 "
+                                              "--iterations 3 --rollouts 3 --bc-steps 100 --train-steps 50 "
+                                              "--disc-steps 50 --val-episodes 4 --eval-episodes 5 --quiet"}),
+    [](const ::testing::TestParamInfo<Learner>& p) { return std::string(p.param.name); });
+
+}  // namespace
