@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# A fixed set of short runs (every learner, task and the resume path) for refactors that must
+# A fixed set of short runs (every learner, task, the head start and the resume path) for refactors that must
 # not change a number.  scripts/compare_runs.sh run BUILD OUT   runs them with BUILD's binaries;
 # scripts/compare_runs.sh diff A B   compares two such folders: final.json without its wall-time
 # fields, metrics.csv without its time columns, policy.bin byte for byte.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if [ "${1:-}" = diff ]; then exec python3 python/analysis/compare_runs.py "$2" "$3"; fi
+if [ "${1:-}" = diff ]; then scripts/setup.sh; exec .venv/bin/critiq-compare-runs "$2" "$3"; fi
 [ "${1:-}" = run ] || { echo "usage: $0 run BUILD OUT | diff A B" >&2; exit 2; }
 b=$2 out=$3
 mkdir -p "$out"
@@ -33,4 +33,12 @@ done
 "$b/evaluate" --task drawer --policy teacher --episodes 5 --perturb drawer_friction=1.5,obs_noise=0.01 \
   --random-start-steps 10 --out "$out/drawer__teacher-perturbed" $q >/dev/null
 "$b/evaluate" --policy "$out/coin__critiq/policy.bin" --episodes 20 --out "$out/coin__critiq-eval" $q >/dev/null
+# The head start (critiq+retry's two presets) and a bank seeded with CritiQ's states.
+"$b/retry_train" --task coin --method retry --preset head-start --init-policy "$out/coin__critiq/policy.bin" \
+  --bc-dataset "$out/coin__critiq/dataset" $small_rl --out "$out/coin__head-start" $q
+"$b/retry_train" --task coin --method retry --preset head-start-64 --bc-dataset "$out/coin__critiq/dataset" \
+  --init-bc-steps 300 $small_rl --out "$out/coin__head-start-64" $q
+"$b/critiq_train" --task coin --method critiq --save-states $small_imit --out "$out/coin__critiq-states" $q
+"$b/retry_train" --task coin --method retry --bank-dataset "$out/coin__critiq-states/dataset" $small_rl \
+  --out "$out/coin__retry-bank" $q
 echo "compare_runs: wrote $(ls "$out" | wc -l) run folders to $out"

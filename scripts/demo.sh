@@ -24,4 +24,4 @@ done
 # ReTRy on a small budget (the results table in README used 200,000 steps).
 build/retry_train --task drawer --method retry --seed 0 --steps 60000 --rounds 4 --threads 2 \
   --out "$out/drawer__retry__0" --overwrite
-python3 python/analysis/report.py "$out" --out "$out/report"
+.venv/bin/critiq-report "$out" --out "$out/report"

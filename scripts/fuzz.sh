@@ -42,7 +42,7 @@ cp "$seeds/imit/dataset/student_obs.npy" fuzz-corpus/npy/student_obs.npy
 printf 'drawer_friction=4' > fuzz-corpus/perturb/a
 printf 'block_mass=4,block_friction=5,obs_noise=0.005' > fuzz-corpus/perturb/b
 printf 'actuator_gain=0.5,obs_noise=0.0025' > fuzz-corpus/perturb/c
-python3 - "$seeds/rl/checkpoint.bin" fuzz-corpus/buffers <<'PY'
+.venv/bin/python - "$seeds/rl/checkpoint.bin" fuzz-corpus/buffers <<'PY'
 # The replay buffer's section of a real checkpoint: from its magic to the end.
 import sys
 data = open(sys.argv[1], "rb").read()

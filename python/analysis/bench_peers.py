@@ -1,16 +1,15 @@
-#!/usr/bin/env python3
 """Our SAC against RLtools' on the same work, side by side in one run: Pendulum, 64 x 64 actor and
 critics, batch 256, one update per env step, one thread each, the same steps and warm-up.
 
-    python3 python/analysis/bench_peers.py [--steps 20000] [--warmup 1000] [--hidden 64]
+    critiq-bench-peers [--steps 20000] [--warmup 1000] [--hidden 64]
         [--repeats 3] [--build build] [--peer python/analysis/peers/rltools_sac.py]
 
 Each repeat runs `build/bench_sac` and the peer script (peers/rltools_sac.py, RLtools' own
 Python package, C++ with OpenBLAS, gymnasium's Pendulum-v1) one after the other, alternating
 which goes first, with OMP/OpenBLAS held to one thread. It prints one row per repeat with both
 env steps/s (whole training loop, warm-up included, as each reports it) and their ratio, then
-the medians, then one line of JSON. The peer needs `python3 -m pip install rltools gymnasium`
-and Debian's libopenblas-dev; RLtools compiles its C++ on first use of a step count (about 15 s,
+the medians, then one line of JSON. The peer needs `.venv/bin/python -m pip install rltools
+gymnasium` (in the project's environment) and Debian's libopenblas-dev; RLtools compiles its C++ on first use of a step count (about 15 s,
 before its clock starts). Run it with nothing else on the machine.
 """
 import argparse
@@ -20,7 +19,8 @@ import statistics
 import subprocess
 import sys
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from critiq_retry import BUILD_HELP, build_dir
+
 PEER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers", "rltools_sac.py")
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -54,7 +54,7 @@ def main(argv=None):
     p.add_argument("--warmup", type=int, default=1000, help="random-action steps before updates (RLtools' N_WARMUP_STEPS)")
     p.add_argument("--hidden", type=int, default=64, help="width of the two hidden layers of actor and critics")
     p.add_argument("--repeats", type=int, default=3, help="runs of each, interleaved")
-    p.add_argument("--build", default=os.path.join(ROOT, "build"), help="folder with bench_sac")
+    p.add_argument("--build", default=build_dir(), help="folder with bench_sac (default: $CRITIQ_BUILD, else <repo>/build)")
     p.add_argument("--peer", default=PEER, help="the peer script (prints one JSON line)")
     args = p.parse_args(argv)
     if args.steps < 2 or args.repeats < 1 or args.hidden < 1 or not 0 <= args.warmup < args.steps:
@@ -66,7 +66,7 @@ def main(argv=None):
     if args.peer == PEER:
         probe = subprocess.run([sys.executable, "-c", "import rltools, gymnasium"], capture_output=True)
         if probe.returncode != 0:
-            p.error("RLtools is not installed: python3 -m pip install rltools gymnasium "
+            p.error(f"RLtools is not installed: {sys.executable} -m pip install rltools gymnasium "
                     "(and apt-get install libopenblas-dev)")
     try:
         print(f"SAC on Pendulum, {args.hidden} x {args.hidden}, batch 256, one update per step, "

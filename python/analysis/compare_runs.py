@@ -1,5 +1,9 @@
 """Compares two folders of run folders (scripts/compare_runs.sh): the numbers a run computes,
-leaving out what a clock measures. Exits 1 and names every difference."""
+leaving out what a clock measures. Exits 1 and names every difference.
+
+    critiq-compare-runs A B
+"""
+import argparse
 import csv
 import json
 import sys
@@ -25,8 +29,15 @@ def metrics(path):
     return [{k: v for k, v in r.items() if not timed(k)} for r in rows]
 
 
-def main(a, b):
-    a, b = Path(a), Path(b)
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0] + " " + __doc__.split("\n")[1].strip())
+    p.add_argument("a", help="a folder of run folders (scripts/compare_runs.sh run BUILD A)")
+    p.add_argument("b", help="the other one")
+    args = p.parse_args(argv)
+    a, b = Path(args.a), Path(args.b)
+    for d in (a, b):
+        if not d.is_dir():
+            p.error(f"no such folder '{d}'")
     diffs, runs = [], sorted(p.name for p in a.iterdir() if p.is_dir())
     missing = sorted(set(runs) ^ {p.name for p in b.iterdir() if p.is_dir()})
     diffs += [f"{m}: only in one folder" for m in missing]
@@ -47,7 +58,7 @@ def main(a, b):
             same.append(f"policy.bin {'=' if ok else 'DIFFERS'}")
             if not ok:
                 diffs.append(f"{run}/policy.bin differs")
-        sr = json.loads((pa / "final.json").read_text()).get("success_rate")
+        sr = json.loads((pa / "final.json").read_text()).get("success_rate") if (pa / "final.json").exists() else "-"
         table.append(f"| {run} | {sr} | {', '.join(same)} |")
     print("| run | test success | before = after |\n|---|---|---|")
     print("\n".join(table))
@@ -57,4 +68,4 @@ def main(a, b):
 
 
 if __name__ == "__main__":
-    sys.exit(main(*sys.argv[1:3]))
+    sys.exit(main())

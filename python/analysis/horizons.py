@@ -1,10 +1,9 @@
-#!/usr/bin/env python3
 """Measures the realizable ceiling behind the horizon rule (docs/tasks.md): for every task and
 option count, `build/evaluate --policy searcher:ORDER` over search orders (all of them up to 24,
 else the natural, the reversed and 8 more) with a long horizon, and prints a markdown table of the
 episode lengths the best and worst orders need next to the evaluation horizon the task uses.
 
-    python3 python/analysis/horizons.py [--tasks drawer,push,nav] [--seed 12345] [--jobs 2]
+    critiq-horizons [--tasks drawer,push,nav] [--seed 12345] [--jobs 2]
 """
 import argparse
 import csv
@@ -16,7 +15,8 @@ import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from critiq_retry import BUILD_HELP, build_dir
+
 OPTIONS = {"drawer": range(2, 6), "push": range(2, 6), "nav": range(2, 7)}
 
 
@@ -51,7 +51,7 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=12345)
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
-    p.add_argument("--build", default=os.path.join(ROOT, "build"))
+    p.add_argument("--build", default=build_dir(), help=BUILD_HELP)
     args = p.parse_args(argv)
     jobs = [(t, n, o) for t in args.tasks.split(",") for n in OPTIONS[t] for o in orders(n)]
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(args.jobs) as ex:

@@ -1,6 +1,6 @@
-"""Reads a run's live.bin (cpp/learners/live_file.h) through numpy.memmap: no copy, no parsing.
+"""Reads a run's live.bin (cpp/learners/io/live_file.h) through numpy.memmap: no copy, no parsing.
 
-    import live
+    from critiq_retry import live
     r = live.read("results/paper/drawer__retry__0")   # None when there is no live file
     r.state, r.counters["env_steps"], r.columns, r.rows   # rows: (k, C) float64 view of the file
 """

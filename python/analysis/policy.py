@@ -1,13 +1,13 @@
-#!/usr/bin/env python3
 """A numpy reader of policy.bin (student.h: magic CRQPOL, version 1, task, head, options, the
 observation normaliser, then the MLP file format of mlp.h) and its forward pass, so that Python
 gets the C++ student's actions without the binaries.
 
-    python3 python/analysis/policy.py RUN/policy.bin [TRACE_DIR]
+    critiq-policy RUN/policy.bin [TRACE_DIR]
 
 prints the network; with a trace folder (`build/evaluate --policy RUN/policy.bin --trace DIR`)
 it also prints the largest difference between its actions and the C++ ones on that trace.
 """
+import argparse
 import struct
 import sys
 
@@ -110,23 +110,25 @@ class Policy:
         return f"Policy({self.task}, {self.num_options} options, {self.head}, sizes {self.sizes}, {acts})"
 
 
-def main(argv):
-    if len(argv) not in (1, 2):
-        sys.stderr.write(__doc__)
-        return 2
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
+    ap.add_argument("policy", help="a policy.bin")
+    ap.add_argument("trace", nargs="?", help="a folder written by evaluate --policy POLICY --trace DIR: "
+                                             "compare the actions")
+    args = ap.parse_args(argv)
     try:
-        p = Policy(argv[0])
+        p = Policy(args.policy)
     except (OSError, PolicyFileError) as e:
         sys.stderr.write(f"error: {e}\n")
         return 1
     print(p)
-    if len(argv) == 2:
-        obs = np.load(f"{argv[1]}/student_obs.npy", mmap_mode="r")
-        act = np.load(f"{argv[1]}/action.npy", mmap_mode="r")
+    if args.trace is not None:
+        obs = np.load(f"{args.trace}/student_obs.npy", mmap_mode="r")
+        act = np.load(f"{args.trace}/action.npy", mmap_mode="r")
         diff = np.abs(p.act(obs) - act).max()
         print(f"{len(obs)} steps, largest |numpy - C++| action difference {diff:.2e}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())

@@ -1,10 +1,12 @@
-"""experiment.py's runs on a Ray cluster (`sweep.py EXPERIMENT --backend ray [--address ADDR]`).
+"""experiment.py's runs on a Ray cluster (`critiq-sweep EXPERIMENT --backend ray [--address ADDR]`).
 
 Each run is a Ray task that asks for the CPUs its --threads gives and runs the same binary on a
 worker, in the same run folder: the build and the folders must be at the same path on every
-node (a shared file system). A task decides when it starts what to run (launch_command: skip a
-finished folder, resume from a checkpoint, restart one that has none), so a task Ray retries
-after its worker or node died resumes. On a worker:
+node (a shared file system), and each node's Ray must run from an environment with this package
+installed (the repository's .venv: `.venv/bin/ray start ...`), since a task imports it. A task
+decides when it starts what to run (launch_command: skip a finished folder, resume from a
+checkpoint, restart one that has none), so a task Ray retries after its worker or node died
+resumes. On a worker:
 
 - the trainer ends with the task, gracefully: it gets SIGUSR1 when the worker process ends
   (PR_SET_PDEATHSIG), checkpoints and exits 75. Not SIGTERM: the kernel sends the parent-death
@@ -45,7 +47,7 @@ def _wait_for_folder(folder):
 
 def run_task(name, folder, cmd):
     """One run on a worker: (status, log tail)."""
-    import experiment  # on the worker: python/analysis is on its PYTHONPATH (runtime_env)
+    from critiq_retry import experiment  # on the worker: installed in its environment (.venv)
     os.makedirs(folder, exist_ok=True)
     training = experiment.is_training(cmd)
     status, stage = 0, folder
@@ -70,10 +72,9 @@ def run_task(name, folder, cmd):
 def run(todo, address, finish, tick, poll_s=0.5):
     """Runs the (name, folder, command) items as Ray tasks; finish(item, status, tail) per item."""
     import ray
-    here = os.path.dirname(os.path.abspath(__file__))
     if not ray.is_initialized():
         extra = {} if address else {"include_dashboard": False}  # a new local cluster's settings
-        ray.init(address=address, runtime_env={"env_vars": {"PYTHONPATH": here}}, log_to_driver=False, **extra)
+        ray.init(address=address, log_to_driver=False, **extra)
     pending = {}
     for item in todo:
         name, folder, cmd = item

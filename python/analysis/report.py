@@ -1,7 +1,6 @@
-#!/usr/bin/env python3
 """Figures and a markdown table from a sweep's run folders (reads only their CSV / JSON files).
 
-    python3 python/analysis/report.py runs/sweep --out runs/sweep/report
+    critiq-report runs/sweep --out runs/sweep/report
 
 A run folder with a missing or malformed final.json, or a truncated metrics.csv, is reported by
 name and skipped (its curves only, when just the CSV is bad).

@@ -1,12 +1,10 @@
-#!/usr/bin/env python3
 """Evaluates every trained policy of a sweep under changed dynamics (our stand-in for the paper's
 real-robot test): `build/evaluate --policy RUN/policy.bin --perturb KEY=VALUE` per perturbation,
 into RUN/robust/<label>/final.json, a few processes at a time.
 
-    python3 python/analysis/robustness.py runs/sweep [--jobs N] [--episodes 100] [--reeval]
-                                          [--reeval-only]
-    python3 python/analysis/robustness.py --rounds RUN [RUN ...] [--jobs N] [--episodes 50]
-                                          [--plot FILE.png] [--after-val 0.95] [--from-round K]
+    critiq-robustness runs/sweep [--jobs N] [--episodes 100] [--reeval] [--reeval-only]
+    critiq-robustness --rounds RUN [RUN ...] [--jobs N] [--episodes 50]
+                      [--plot FILE.png] [--after-val 0.95] [--from-round K]
 
 The test episodes are the run's own (its final.json's eval_seed). With --reeval it also evaluates
 each policy unchanged into RUN/reeval/final.json, for the fields a run's own final.json predates
@@ -31,9 +29,8 @@ import subprocess
 import sys
 import time
 
-from procs import run_parallel
-
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from critiq_retry import BUILD_HELP, build_dir
+from critiq_retry.procs import run_parallel
 
 # Per task: changes the teacher mostly shrugs off (README, "Teacher under changed dynamics").
 PERTURBATIONS = {
@@ -228,7 +225,7 @@ def main(argv=None):
                         "success reaches V (default 0.95)")
     p.add_argument("--from-round", type=int, default=1, metavar="K",
                    help="with --rounds: and from round K on at the earliest (default 1)")
-    p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
+    p.add_argument("--build", default=build_dir(), help=BUILD_HELP)
     p.add_argument("--reeval", action="store_true",
                    help="also evaluate each policy unchanged, into RUN/reeval")
     p.add_argument("--reeval-only", action="store_true",

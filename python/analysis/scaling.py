@@ -1,8 +1,7 @@
-#!/usr/bin/env python3
 """Issue 14's scaling table, measured: ReTRy's env steps/s at each thread count and drawer count,
 and CritiQ's wall time per drawer count, each from real runs of the binaries with their defaults.
 
-    python3 python/analysis/scaling.py [--threads 1,2] [--options 3,4,5] [--round-steps 20000]
+    critiq-scaling [--threads 1,2] [--options 3,4,5] [--round-steps 20000]
         [--no-retry] [--no-critiq] [--build build] [--out DIR]
 
 ReTRy runs `retry_train --task drawer --method retry` for three rounds of round-steps and times
@@ -22,10 +21,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-import compare_runs
-from report import read_metrics
-
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from critiq_retry import BUILD_HELP, build_dir, compare_runs
+from critiq_retry.report import read_metrics
 
 
 def run(cmd):
@@ -73,7 +70,7 @@ def main(argv=None):
     p.add_argument("--no-retry", action="store_true", help="CritiQ only")
     p.add_argument("--no-critiq", action="store_true", help="ReTRy only")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--build", default=os.path.join(ROOT, "build"))
+    p.add_argument("--build", default=build_dir(), help=BUILD_HELP)
     p.add_argument("--out", help="run folders (default: a temporary directory)")
     args = p.parse_args(argv)
     try:

@@ -1,9 +1,8 @@
-#!/usr/bin/env python3
 """The search orders of a traced evaluation: in which order each episode tried the options, and
 how its failures ended. Reads `build/evaluate ... --trace TR --trace-episodes 100` (the tried
 flags are the last N columns of TR/student_obs.npy, N the option count).
 
-    python3 python/analysis/search_orders.py TR N
+    critiq-search-orders TR N
 
 Prints one line per kind of failure, (context, the options tried in order, whether the student
 stalled: every |action| < 0.2 over most of its last 50 steps) with its count, then the orders of
@@ -12,6 +11,7 @@ the successful episodes by count.
 import argparse
 import collections
 import os
+import sys
 
 import numpy as np
 
@@ -45,7 +45,8 @@ def main(argv=None):
     wins = collections.Counter(o for c, o, ok, s in rows if ok)
     print("successes by order tried before the object's: " +
           ", ".join(f"{','.join(map(str, o)) or '-'} {k}" for o, k in wins.most_common()))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

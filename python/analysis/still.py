@@ -1,10 +1,9 @@
-#!/usr/bin/env python3
 """One still image from rendered frames (`build/evaluate --render DIR`): frames side by side, or
 with --trail one frame holding the darkest pixel of them all, which draws the (dark) robot's
 path over the scene.
 
-    python3 python/analysis/still.py DIR/episode_001/frame_0007.png DIR/episode_001/frame_0013.png --out push.png
-    python3 python/analysis/still.py DIR/episode_005/frame_*.png --trail --out nav.png
+    critiq-still DIR/episode_001/frame_0007.png DIR/episode_001/frame_0013.png --out push.png
+    critiq-still DIR/episode_005/frame_*.png --trail --out nav.png
 """
 import argparse
 import sys

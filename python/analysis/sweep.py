@@ -1,11 +1,10 @@
-#!/usr/bin/env python3
 """Launches critiq_train / retry_train runs as processes, a few at a time, one run folder each.
 
-    python3 python/analysis/sweep.py experiments/paper.toml [--jobs N] [--overwrite]
+    critiq-sweep experiments/paper.toml [--jobs N] [--overwrite]
 
 runs an experiment file (experiment.py: runs, evaluations, robustness, report). Without one:
 
-    python3 python/analysis/sweep.py --tasks drawer,push,nav --methods bc,dagger,critiq \
+    critiq-sweep --tasks drawer,push,nav --methods bc,dagger,critiq \
         --seeds 0,1,2 --out runs/sweep [--jobs N] [-- extra flags for every run]
 
 A finished run is skipped when its config.json equals what the flags ask now, and refused
@@ -21,12 +20,11 @@ import subprocess
 import sys
 import time
 
-import live
-from procs import run_parallel
+from critiq_retry import BUILD_HELP, build_dir, live
+from critiq_retry.procs import run_parallel
 
 IMITATION = {"bc", "dagger", "critiq"}
 RL = {"sac", "retry"}
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def run_name(task, method, seed):
@@ -102,19 +100,21 @@ def draw(done, total, fractions, failed, started, force=False):
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0].endswith(".toml"):  # an experiment file: experiment.py runs it
-        import experiment
+        from critiq_retry import experiment
         return experiment.main(argv)
     extra = []
     if "--" in argv:
         i = argv.index("--")
         argv, extra = argv[:i], argv[i + 1:]
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                epilog="With an experiment file first (EXPERIMENT.toml), the flags are "
+                                       "critiq-experiment's (critiq-sweep EXPERIMENT.toml --help).")
     p.add_argument("--tasks", default="drawer,push,nav")
     p.add_argument("--methods", default="bc,dagger,critiq,sac,retry")
     p.add_argument("--seeds", default="0,1,2")
     p.add_argument("--out", required=True, help="sweep folder (one run folder per run inside)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time")
-    p.add_argument("--build", default=os.path.join(ROOT, "build"), help="where the binaries are")
+    p.add_argument("--build", default=build_dir(), help=BUILD_HELP)
     p.add_argument("--imitation-flags", default="", help="extra flags for critiq_train only")
     p.add_argument("--rl-flags", default="", help="extra flags for retry_train only")
     p.add_argument("--overwrite", action="store_true",
@@ -130,7 +130,7 @@ def main(argv=None):
         p.error("--jobs must be >= 1")
     os.makedirs(args.out, exist_ok=True)
 
-    import experiment
+    from critiq_retry import experiment
     todo, skipped, refused = [], 0, []
     for task in tasks:
         for method in methods:
@@ -168,7 +168,6 @@ def main(argv=None):
         os.makedirs(folder, exist_ok=True)
         cmd = command(args.build, task, method, seed, folder, extra, args.imitation_flags,
                       args.rl_flags)
-        import experiment
         log = experiment.open_log(folder, cmd)
         try:
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)

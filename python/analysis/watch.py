@@ -1,8 +1,7 @@
-#!/usr/bin/env python3
 """Live progress of runs from their live.bin files: a progress bar with ETA per run (tqdm) and,
 with --plot, learning curves redrawn as they grow.
 
-    python3 python/analysis/watch.py RUN_OR_SWEEP_DIR... [--interval 2] [--plot curves.png] [--once]
+    critiq-watch RUN_OR_SWEEP_DIR... [--interval 2] [--plot curves.png] [--once]
 
 A directory with a live.bin is a run; any other directory is searched one level down (a sweep
 or an experiment's results/<name>/). It returns when no run is running any more.
@@ -12,7 +11,7 @@ import os
 import sys
 import time
 
-import live
+from critiq_retry import live
 
 
 def runs_in(paths):

@@ -1,6 +1,4 @@
-import os
-import sys
+from critiq_retry import ROOT, build_dir
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-sys.path.insert(0, os.path.join(ROOT, "python", "analysis"))
-BUILD = os.path.join(ROOT, "build")
+# The binaries the tests run: <repo>/build, or $CRITIQ_BUILD (the tools under test use the same).
+BUILD = build_dir()

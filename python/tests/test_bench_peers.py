@@ -5,9 +5,9 @@ import subprocess
 import sys
 
 import pytest
-from conftest import BUILD, ROOT
+from conftest import BUILD
 
-SCRIPT = os.path.join(ROOT, "python", "analysis", "bench_peers.py")
+SCRIPT = [sys.executable, "-m", "critiq_retry.bench_peers"]
 needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "bench_sac")),
                                  reason="build/bench_sac not built")
 
@@ -20,7 +20,7 @@ def test_prints_both_rates_and_their_ratio(tmp_path):
                     "assert sys.argv[1:] == ['300', '16'], sys.argv\n"
                     "assert os.environ['OPENBLAS_NUM_THREADS'] == '1'\n"
                     "print(json.dumps({'env_steps_per_s': 100.0, 'eval_return': -1.5}))\n")
-    r = subprocess.run([sys.executable, SCRIPT, "--steps", "300", "--warmup", "100", "--hidden", "16",
+    r = subprocess.run([*SCRIPT, "--steps", "300", "--warmup", "100", "--hidden", "16",
                         "--repeats", "2", "--peer", str(fake)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.splitlines()[-1])
@@ -33,9 +33,9 @@ def test_prints_both_rates_and_their_ratio(tmp_path):
 
 
 def test_bad_input_is_one_line_and_nonzero(tmp_path):
-    r = subprocess.run([sys.executable, SCRIPT, "--peer", str(tmp_path / "missing.py"), "--build", BUILD],
+    r = subprocess.run([*SCRIPT, "--peer", str(tmp_path / "missing.py"), "--build", BUILD],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode != 0
     assert "no peer script" in r.stderr or "no bench_sac" in r.stderr
-    r = subprocess.run([sys.executable, SCRIPT, "--warmup", "30000"], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([*SCRIPT, "--warmup", "30000"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--warmup" in r.stderr

@@ -10,9 +10,9 @@ import sys
 import pytest
 from conftest import BUILD, ROOT
 
-import experiment
+from critiq_retry import experiment
 
-SWEEP = os.path.join(ROOT, "python", "analysis", "sweep.py")
+SWEEP = [sys.executable, "-m", "critiq_retry.sweep"]
 needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")),
                                  reason="build/ not built")
 
@@ -44,7 +44,7 @@ def write(tmp_path, bc_steps=50):
 
 
 def run(path, out, *args):
-    cmd = [sys.executable, SWEEP, str(path), "--out", str(out), *args]
+    cmd = [*SWEEP, str(path), "--out", str(out), *args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
 
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from conftest import BUILD
 
-import live
-import policy
+from critiq_retry import live
+from critiq_retry import policy
 
 needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")),
                                  reason="build/ not built")

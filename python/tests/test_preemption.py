@@ -13,8 +13,8 @@ import time
 import pytest
 from conftest import BUILD
 
-import experiment
-import live
+from critiq_retry import experiment
+from critiq_retry import live
 
 pytestmark = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")), reason="build/ not built")
 

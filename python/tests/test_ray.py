@@ -14,9 +14,9 @@ import tempfile
 import time
 
 import pytest
-from conftest import BUILD, ROOT
+from conftest import BUILD
 
-SWEEP = os.path.join(ROOT, "python", "analysis", "sweep.py")
+SWEEP = [sys.executable, "-m", "critiq_retry.sweep"]
 # Ray's command line, installed beside this interpreter by pip (PATH may not have it yet).
 RAY = os.path.join(os.path.dirname(sys.executable), "ray")
 pytestmark = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")), reason="build/ not built")
@@ -107,7 +107,7 @@ def test_ray_backend_survives_killed_worker_and_trainer(tmp_path):
     exp = tmp_path / "small.toml"
     exp.write_text(SMALL.format(tmp=tmp_path))
     local, on_ray = tmp_path / "local", tmp_path / "ray"
-    r = subprocess.run([sys.executable, SWEEP, str(exp), "--out", str(local), "--runs-only"],
+    r = subprocess.run([*SWEEP, str(exp), "--out", str(local), "--runs-only"],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
 
@@ -121,7 +121,7 @@ def test_ray_backend_survives_killed_worker_and_trainer(tmp_path):
                     "--include-dashboard=false", "--disable-usage-stats"],
                    check=True, capture_output=True, env=env, timeout=120)
     try:
-        sweep = subprocess.Popen([sys.executable, SWEEP, str(exp), "--out", str(on_ray), "--runs-only",
+        sweep = subprocess.Popen([*SWEEP, str(exp), "--out", str(on_ray), "--runs-only",
                                   "--backend", "ray", "--address", f"127.0.0.1:{port}"],
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         retry_dir, critiq_dir = str(on_ray / "coin__retry__0"), str(on_ray / "coin__critiq__0")

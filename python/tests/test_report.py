@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-import report
+from critiq_retry import report
 
 HEADER = ("iteration,wall_time_s,env_steps,teacher_queries,dataset_size,loss/imitation,"
           "eval/val_success,eval/val_exploration_level\n")

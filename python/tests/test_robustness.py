@@ -5,11 +5,11 @@ import subprocess
 import sys
 
 import pytest
-from conftest import BUILD, ROOT
+from conftest import BUILD
 
-import robustness
+from critiq_retry import robustness
 
-SCRIPT = os.path.join(ROOT, "python", "analysis", "robustness.py")
+SCRIPT = [sys.executable, "-m", "critiq_retry.robustness"]
 needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "critiq_train")),
                                  reason="build/critiq_train not built")
 
@@ -27,7 +27,7 @@ def test_evaluates_each_perturbation_then_skips(tmp_path):
              "--out", str(run), "--quiet"]
     subprocess.run(train, check=True, capture_output=True, timeout=120)
     (tmp_path / "coin__bc__1").mkdir()  # unfinished: no policy, ignored
-    cmd = [sys.executable, SCRIPT, str(tmp_path), "--episodes", "5", "--jobs", "2"]
+    cmd = [*SCRIPT, str(tmp_path), "--episodes", "5", "--jobs", "2"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     for spec in robustness.PERTURBATIONS["coin"]:
@@ -39,7 +39,7 @@ def test_evaluates_each_perturbation_then_skips(tmp_path):
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert "0/0 evaluations done" in again.stdout
     # --reeval adds the unchanged evaluation, the same numbers as the run's own test episodes.
-    cmd3 = [sys.executable, SCRIPT, str(tmp_path), "--episodes", "3", "--reeval-only"]
+    cmd3 = [*SCRIPT, str(tmp_path), "--episodes", "3", "--reeval-only"]
     r = subprocess.run(cmd3, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "1/1 evaluations done" in r.stdout
@@ -57,7 +57,7 @@ def test_rounds_evaluates_every_saved_round(tmp_path):
     train = [os.path.join(BUILD, "retry_train"), "--preset", "coin-small", "--method", "retry",
              "--save-rounds", "--out", str(run), "--quiet"]
     subprocess.run(train, check=True, capture_output=True, timeout=120)
-    cmd = [sys.executable, SCRIPT, "--rounds", str(run), "--episodes", "4", "--jobs", "2"]
+    cmd = [*SCRIPT, "--rounds", str(run), "--episodes", "4", "--jobs", "2"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     rows = open(run / "rounds_robust.csv").read().splitlines()
@@ -98,9 +98,9 @@ def test_rounds_evaluates_every_saved_round(tmp_path):
     assert tail.returncode == 0 and summary["first_round"] == last and summary["rounds"] == 1
     assert summary["mean"]["unchanged"] == unchanged_col[-1]
     assert (tmp_path / "rounds.png").read_bytes()[:4] == b"\x89PNG"
-    bad = subprocess.run([sys.executable, SCRIPT, "--rounds", str(tmp_path)], capture_output=True,
+    bad = subprocess.run([*SCRIPT, "--rounds", str(tmp_path)], capture_output=True,
                          text=True, timeout=60)
     assert bad.returncode != 0 and "has no rounds/ folder" in bad.stderr
-    bad = subprocess.run([sys.executable, SCRIPT, "--rounds", str(run), "--after-val", "2"], capture_output=True,
+    bad = subprocess.run([*SCRIPT, "--rounds", str(run), "--after-val", "2"], capture_output=True,
                          text=True, timeout=60)
     assert bad.returncode != 0 and "--after-val must be in [0, 1]" in bad.stderr

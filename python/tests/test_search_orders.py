@@ -6,7 +6,7 @@ import subprocess
 import pytest
 from conftest import BUILD
 
-import search_orders
+from critiq_retry import search_orders
 
 needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "evaluate")), reason="build/ not built")
 

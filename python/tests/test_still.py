@@ -1,7 +1,7 @@
 """still.py: frames side by side, or the darkest pixel of all (the robot's trail)."""
 import numpy as np
 
-import still
+from critiq_retry import still
 
 
 def test_side_by_side_and_trail():

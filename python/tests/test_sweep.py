@@ -5,11 +5,11 @@ import subprocess
 import sys
 
 import pytest
-from conftest import BUILD, ROOT
+from conftest import BUILD
 
-import sweep
+from critiq_retry import sweep
 
-SWEEP = os.path.join(ROOT, "python", "analysis", "sweep.py")
+SWEEP = [sys.executable, "-m", "critiq_retry.sweep"]
 TINY = ["--hidden", "16", "--bc-steps", "50", "--train-steps", "20", "--disc-steps", "20",
         "--iterations", "1", "--rollouts", "2", "--val-episodes", "2", "--eval-episodes", "3"]
 
@@ -18,7 +18,7 @@ needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "critiq_
 
 
 def run_sweep(out, *args):
-    cmd = [sys.executable, SWEEP, "--out", str(out), "--jobs", "2", *args]
+    cmd = [*SWEEP, "--out", str(out), "--jobs", "2", *args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
 
 

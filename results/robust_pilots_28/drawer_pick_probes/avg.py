@@ -1,7 +1,6 @@
 """Average the float regions (normaliser and MLP weights) of policy files of one run."""
 import struct, sys, numpy as np
-sys.path.insert(0, "/work/main/python/analysis")
-import policy
+from critiq_retry import policy
 
 def regions(data):
     r = policy._Reader(data, "x"); r.take(8); r.u32(); n = r.u32(); r.take(n); r.u32(); r.i32(); dim = r.i32()
