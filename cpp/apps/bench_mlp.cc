@@ -10,10 +10,10 @@
 
 #include "bench_rate.h"
 #include "cli.h"
-#include "mlp.h"
-#include "optim.h"
+#include "core/settings.h"
+#include "nn/mlp.h"
+#include "nn/optim.h"
 #include "rng.h"
-#include "settings.h"
 
 namespace {
 

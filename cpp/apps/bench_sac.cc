@@ -11,8 +11,8 @@
 
 #include "bench_rate.h"
 #include "cli.h"
-#include "retry.h"
-#include "sac.h"
+#include "rl/retry.h"
+#include "sac/sac.h"
 
 namespace {
 

@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "cli.h"
-#include "live_file.h"
 #include "env.h"
+#include "io/live_file.h"
 #include "tasks.h"
 
 namespace {

@@ -14,8 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "run_io.h"
-#include "settings.h"
+#include "core/settings.h"
+#include "run/run_io.h"
 
 namespace critiq {
 
@@ -91,9 +91,37 @@ class ConfigFlags {
     }
     std::string names;
     for (const auto& p : presets) names += std::string(names.empty() ? "" : "; ") + p.name + ": " + p.doc;
+    app.add_flag("--list-presets", list_presets_,
+                 "print every preset as JSON (its doc and the settings it changes from the defaults) and exit");
     app.add_option("--preset", presets_given_,
                    "named settings applied before the other flags, several in the order given (" + names + ")")
         ->delimiter(',')->type_name("NAME,...");
+  }
+
+  // --list-presets: {"NAME": {"doc": "...", "settings": {"key": value, "group": {...}}}, ...},
+  // each preset's settings that differ from the defaults, as config.json writes them. The
+  // experiment runner reads its preset facts from here.
+  bool list_presets() const { return list_presets_; }
+  int PrintPresets() const {
+    nlohmann::json all = nlohmann::json::object();
+    const C defaults;
+    for (const Preset<C>& p : presets_) {
+      C c;
+      p.apply(c);
+      nlohmann::json settings = nlohmann::json::object();
+      for (const Field<C>& f : fields_) {
+        const nlohmann::json v = f.to_json(c);
+        if (v == f.to_json(defaults)) continue;
+        if (f.group.empty()) {
+          settings[f.name] = v;
+        } else {
+          settings[f.group][f.name] = v;
+        }
+      }
+      all[p.name] = {{"doc", p.doc}, {"settings", settings}};
+    }
+    std::printf("%s\n", all.dump(2).c_str());
+    return 0;
   }
 
   // The defaults, or `base` (a --config file's settings), then the preset, then the flags given.
@@ -122,6 +150,7 @@ class ConfigFlags {
   const std::vector<Preset<C>>& presets_;
   std::deque<Slot> slots_;
   std::vector<std::string> presets_given_;
+  bool list_presets_ = false;
 };
 
 // --config FILE: a config.json (a run folder's reruns it exactly), its older versions migrated;

@@ -6,8 +6,8 @@
 #include <string>
 
 #include "cli.h"
-#include "imitation.h"
-#include "stop_signal.h"
+#include "core/stop_signal.h"
+#include "imitation/imitation.h"
 
 int main(int argc, char** argv) {
   using namespace critiq;
@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   AddRunFlags(app, &run, &quiet, /*extend=*/false);
 
   return RunMain(app, argc, argv, [&]() {
+    if (flags.list_presets()) return flags.PrintPresets();
     run.progress = !quiet;
     ImitationConfig c;
     if (!TakeResume(app, resume, &out, &run)) {

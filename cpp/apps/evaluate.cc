@@ -2,7 +2,7 @@
 #include <cstdio>
 
 #include "cli.h"
-#include "evaluate_job.h"
+#include "eval/evaluate_job.h"
 #include "tasks.h"
 
 int main(int argc, char** argv) {

@@ -7,8 +7,8 @@
 #include <string>
 
 #include "cli.h"
-#include "retry.h"
-#include "stop_signal.h"
+#include "core/stop_signal.h"
+#include "rl/retry.h"
 
 int main(int argc, char** argv) {
   using namespace critiq;
@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   AddRunFlags(app, &run, &quiet, /*extend=*/true);
 
   return RunMain(app, argc, argv, [&]() {
+    if (flags.list_presets()) return flags.PrintPresets();
     run.progress = !quiet;
     RetryConfig c;
     if (!TakeResume(app, resume, &out, &run)) {

@@ -3,8 +3,8 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "replay_buffer.h"
-#include "sac.h"
+#include "sac/replay_buffer.h"
+#include "sac/sac.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace critiq;

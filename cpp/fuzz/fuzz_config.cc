@@ -3,9 +3,9 @@
 #include <stdexcept>
 
 #include "fuzz_util.h"
-#include "imitation_config.h"
-#include "retry_config.h"
-#include "run_io.h"
+#include "imitation/imitation_config.h"
+#include "rl/retry_config.h"
+#include "run/run_io.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace critiq;

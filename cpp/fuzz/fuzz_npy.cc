@@ -4,7 +4,7 @@
 #include <stdexcept>
 
 #include "fuzz_util.h"
-#include "npy.h"
+#include "io/npy.h"
 
 namespace {
 template <typename T>

@@ -3,7 +3,7 @@
 #include <stdexcept>
 
 #include "fuzz_util.h"
-#include "student.h"
+#include "policy/student.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace critiq;

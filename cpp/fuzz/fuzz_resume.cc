@@ -8,12 +8,12 @@
 #include <cstring>
 #include <stdexcept>
 
-#include "binary_io.h"
+#include "core/stop_signal.h"
 #include "fuzz_util.h"
-#include "imitation.h"
-#include "retry.h"
-#include "retry_checkpoint.h"
-#include "stop_signal.h"
+#include "imitation/imitation.h"
+#include "io/binary_io.h"
+#include "rl/retry.h"
+#include "rl/retry_checkpoint.h"
 
 namespace {
 

@@ -1,0 +1,91 @@
+// Student lanes.
+#include "rl/collector.h"
+
+#include <cstring>
+
+#include "sac/sac.h"
+
+namespace critiq {
+namespace {
+
+void StartEpisode(Lane& l, const CollectContext& cx) {
+  const bool from_bank = cx.bank && !cx.bank->items.empty() && l.rng.Uniform() >= cx.settings.reset_share;
+  if (from_bank) {
+    l.env->Restore(cx.bank->Sample(l.rng, cx.settings.by_level));
+    if (cx.settings.zero_velocities) l.env->ZeroVelocities();
+  } else {
+    l.env->Reset(l.rng.Next());
+  }
+  l.from_bank = from_bank;
+  l.start_tried = l.env->num_tried();
+  l.in_episode = true;
+  l.ep_return = 0.0;
+  l.ep_length = 0;
+  l.burst_left = 0;
+}
+
+}  // namespace
+
+void Collect(Lane& l, int steps, const CollectContext& cx) {
+  Env& env = *l.env;
+  const int d = env.student_obs_dim(), na = env.action_dim();
+  const int cap = steps + l.ring.n();  // every step, plus open entries flushed at an episode end
+  l.n = 0;
+  l.n_visited = 0;
+  l.ended.clear();
+  l.obs.resize(static_cast<size_t>(cap) * d);
+  l.next_obs.resize(static_cast<size_t>(cap) * d);
+  l.act.resize(static_cast<size_t>(cap) * na);
+  l.reward.resize(cap);
+  l.terminal.resize(cap);
+  l.steps.resize(cap);
+  l.context.resize(cap);
+  // Every transition emitted belongs to the episode in progress (the ring empties at its end).
+  auto emit = [&](const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
+    const size_t t = static_cast<size_t>(l.n++);
+    std::memcpy(&l.obs[t * d], o, sizeof(float) * d);
+    std::memcpy(&l.act[t * na], a, sizeof(float) * na);
+    std::memcpy(&l.next_obs[t * d], o2, sizeof(float) * d);
+    l.reward[t] = r;
+    l.terminal[t] = terminal ? 1 : 0;
+    l.steps[t] = static_cast<uint8_t>(k);
+    l.context[t] = env.context();
+  };
+  for (int t = 0; t < steps; ++t) {
+    if (!l.in_episode) StartEpisode(l, cx);
+    env.StudentObservation(&l.sobs);
+    if (cx.bank && l.ep_length % cx.settings.state_stride == 0 && !(l.from_bank && cx.settings.student_from_initial)) {
+      if (l.n_visited == static_cast<int>(l.visited.size())) l.visited.emplace_back();
+      env.Save(&l.visited[l.n_visited++]);
+    }
+    float* a = l.ring.Open(l.sobs.x.data());
+    // A burst's chance is drawn from the lane's stream only when burst_prob > 0, so runs without
+    // bursts keep their numbers.
+    bool random = cx.random;
+    if (!random && l.burst_left == 0 && cx.settings.burst_prob > 0 && l.rng.Uniform() < cx.settings.burst_prob) {
+      l.burst_left = cx.settings.burst_steps;
+    }
+    if (!random && l.burst_left > 0) {
+      --l.burst_left;
+      random = true;
+    }
+    if (random) {
+      for (int i = 0; i < na; ++i) a[i] = static_cast<float>(l.rng.Uniform(-1.0, 1.0));
+    } else {
+      cx.norm->Apply(l.sobs.x.data(), l.x.data());
+      ActTanhGaussian(*cx.actor, l.x.data(), false, cx.settings.log_std_min, cx.settings.log_std_max, l.rng, &l.ws,
+                      l.head.data(), a);
+    }
+    const StepResult sr = env.Step(a);
+    env.StudentObservation(&l.snext);
+    l.ring.Close(static_cast<float>(sr.reward), l.snext.x.data(), sr.terminal(), sr.done(), emit);
+    l.ep_return += sr.reward;
+    ++l.ep_length;
+    if (sr.done()) {
+      l.ended.push_back({l.ep_return, l.ep_length, sr.success, l.from_bank, l.start_tried});
+      l.in_episode = false;
+    }
+  }
+}
+
+}  // namespace critiq

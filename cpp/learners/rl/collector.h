@@ -1,0 +1,77 @@
+// ReTRy's and SAC's collector: student lanes, each stepping its own environment with its own
+// random stream for a chunk of steps, their transitions (n-step), the states they offer to
+// D_student and the episodes that ended. Lanes run in parallel; the caller merges in lane order.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "env.h"
+#include "nn/mlp.h"
+#include "policy/student.h"
+#include "rl/state_bank.h"
+#include "rng.h"
+#include "sac/replay_buffer.h"
+
+namespace critiq {
+
+struct EpisodeEnd {
+  double ret = 0.0;
+  int length = 0;
+  bool success = false;
+  bool from_bank = false;
+  int start_tried = 0;  // options already tried at the start (bank states can have some)
+};
+
+struct Lane {
+  std::unique_ptr<Env> env;
+  Rng rng;
+  bool in_episode = false;
+  bool from_bank = false;
+  int start_tried = 0;
+  double ep_return = 0.0;
+  int ep_length = 0;
+  int burst_left = 0;  // uniform random actions still to take in this episode (burst_prob)
+  // This chunk's output: n transitions (column-major; n-step ones when n_step > 1) with their
+  // episode's hidden context, the states offered to D_student, the episodes that ended.
+  int n = 0;
+  std::vector<float> obs, act, reward, next_obs;
+  std::vector<uint8_t> terminal, steps;
+  std::vector<int32_t> context;
+  NStepRing ring;  // n-step returns: the steps whose transition is not complete yet
+  std::vector<EnvSnapshot> visited;
+  int n_visited = 0;
+  std::vector<EpisodeEnd> ended;
+  // Scratch.
+  StudentObs sobs, snext;
+  InferWorkspace ws;
+  std::vector<float> x, head;
+};
+
+// The settings a lane's episodes follow (from RetryConfig, retry_config.h).
+struct LaneSettings {
+  double reset_share = 0.5;          // share of episodes from the task's initial states
+  bool by_level = true;              // bank draws: a level uniformly, then a state of it
+  bool zero_velocities = true;       // bank resets zero the velocities
+  int state_stride = 1;              // every k-th state is offered to D_student
+  bool student_from_initial = true;  // ... only in episodes from the initial states
+  double burst_prob = 0.0;           // per step: a burst of uniform actions starts
+  int burst_steps = 10;              // actions per burst
+  float log_std_min = -20.f, log_std_max = 2.f;  // the actor's log std clamp
+};
+
+// What the lanes read during a chunk (nothing writes it while they run).
+struct CollectContext {
+  LaneSettings settings;
+  const Mlp* actor = nullptr;       // the policy as of the chunk's start
+  const Normalizer* norm = nullptr;
+  const StateBank* bank = nullptr;  // ReTRy's D_teacher: episodes may start from it, and
+                                    // visited states are offered to D_student; null for SAC
+  bool random = false;              // warm-up: uniform actions
+};
+
+// Steps the lane `steps` times, starting episodes as needed.
+void Collect(Lane& l, int steps, const CollectContext& cx);
+
+}  // namespace critiq

@@ -1,0 +1,616 @@
+// ReTRy and SAC: the round loop as named phases over one RunState. The machinery lives beside
+// it: worker_pool.h (threads), collector.h (student lanes), rollout.h (the teacher's rollouts),
+// retry_checkpoint.h (RunState and its file), metrics.h (metrics.csv).
+#include "rl/retry.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+
+#include "core/stop_signal.h"
+#include "core/worker_pool.h"
+#include "eval/rollout.h"
+#include "io/critiq_dataset.h"
+#include "io/live_file.h"
+#include "rl/collector.h"
+#include "rl/head_start.h"
+#include "rl/retry_checkpoint.h"
+#include "rl/state_bank.h"
+#include "run/run_folder.h"
+#include "run/run_io.h"
+#include "tasks.h"
+
+namespace critiq {
+
+RetryConfig ReadCheckpointConfig(const std::string& out_dir) {
+  const std::string path = CheckpointPath(out_dir);
+  return ConfigFromPayload(ReadCheckpointPayload(path), path);
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+constexpr int kEvalGroups = 4;               // validation episodes run as this many seed streams
+constexpr int64_t kMaxSkippedInARow = 1000;  // then the run stops: something is badly wrong
+
+// A copy of the weights without the training caches.
+Mlp WeightsOnly(const Mlp& src) {
+  Mlp m(src.sizes(), src.hidden_activation(), src.output_activation());
+  m.CopyFrom(src);
+  return m;
+}
+
+bool AllFinite(const float* p, size_t n) {
+  for (size_t i = 0; i < n; ++i) {
+    if (!std::isfinite(p[i])) return false;
+  }
+  return true;
+}
+
+// The config a run uses: the given one, or on resume its checkpoint's (extended when asked).
+RetryConfig RunConfig(const RetryConfig& given, const std::string& out_dir, const RunOptions& run,
+                      std::string* payload) {
+  if (!run.resume) return given;
+  if (out_dir.empty()) throw std::invalid_argument("resume needs a run folder");
+  const std::string path = CheckpointPath(out_dir);
+  *payload = ReadCheckpointPayload(path);
+  RetryConfig c = ConfigFromPayload(*payload, path);
+  if (run.extend_rounds > 0) {
+    // Rounds of equal size are all a run's budget changes: a run started with the new one takes
+    // the same rounds up to the checkpoint (its last round, which skips the teacher phase, is
+    // never checkpointed).
+    if (c.steps % c.rounds != 0) {
+      throw std::invalid_argument("cannot extend '" + out_dir + "': its " + std::to_string(c.steps) +
+                                  " steps are not whole rounds of " + std::to_string(c.rounds));
+    }
+    c.steps = c.steps / c.rounds * run.extend_rounds;
+    c.rounds = run.extend_rounds;
+  }
+  RemoveTemporaryCheckpoints(out_dir);
+  return c;
+}
+
+// One run: its settings, environments, teacher and state, and the phases of a round.
+class RetryRun {
+ public:
+  RetryRun(const RetryConfig& c, const std::string& out_dir, const RunOptions& run)
+      : c_(c), out_dir_(out_dir), run_(run), retry_(c.method == RetryMethod::kRetry),
+        folder_(out_dir, run, c.task, NameOf(c.method), c.seed, RetryColumns(), static_cast<uint64_t>(c.rounds)),
+        pool_(run.threads) {
+    EnvOptions eo;
+    eo.options = c.options;
+    eo.horizon = c.horizon;
+    eo.models_dir = c.models_dir;
+    slot_env_.resize(run.threads);  // one per worker thread (teacher rollouts, validation)
+    for (auto& e : slot_env_) e = MakeEnv(c.task, eo);
+    Env& env0 = *slot_env_[0];
+    obs_dim_ = env0.student_obs_dim();
+    act_dim_ = env0.action_dim();
+    num_options_ = env0.num_options();
+    if (retry_) teacher_ = MakeTeacher(c.task, num_options_);
+    Rng init_rng = Rng::Stream(c.seed, 0x1417);
+    s_.agent = std::make_unique<SacAgent>(obs_dim_, act_dim_, c.sac, init_rng, c.critic_context ? num_options_ : 0);
+    s_.buffer = ReplayBuffer(obs_dim_, act_dim_, c.buffer);
+    s_.norm = Normalizer::Identity(obs_dim_);
+    s_.update_rng = Rng::Stream(c.seed, 0x0DA7E);
+    s_.bank_rng = Rng::Stream(c.seed, 0xBA4C);
+    s_.bank.capacity = c.bank_size;
+    s_.bank.reservoir = c.bank_replace == BankReplace::kReservoir;
+    s_.student.capacity = c.student_states;
+    s_.student.reservoir = false;
+    s_.lanes.resize(c.lanes);
+    for (int i = 0; i < c.lanes; ++i) {
+      Lane& l = s_.lanes[i];
+      l.env = MakeEnv(c.task, eo);
+      l.rng = Rng::Stream(c.seed, 0x1A0E0000ull + i);
+      l.ws = s_.agent->actor().MakeWorkspace();
+      l.ring = NStepRing(c.n_step, obs_dim_, act_dim_, c.sac.gamma);
+      l.x.resize(obs_dim_);
+      l.head.resize(2 * act_dim_);
+    }
+    // The head start (a resumed run's actor and normaliser come from its checkpoint instead).
+    head_start_ = std::make_unique<HeadStart>(c_, obs_dim_, act_dim_, num_options_);
+    if (!run.resume) head_start_->CopyPolicy(s_.agent.get(), &s_.norm, &s_.norm_fitted);
+    head_start_->ReadDataset();
+    if (!run.resume) {
+      head_start_->FitActor(s_.agent.get(), &s_.norm, &s_.norm_fitted,
+                            [&](const std::string& line) { Log("%s", line.c_str()); });
+    }
+    // A new run's bank states, read and checked before anything is written (a resumed run's
+    // bank is in its checkpoint).
+    if (!c.bank_dataset.empty() && !run.resume) bank_states_ = LoadBankDataset(c.bank_dataset);
+    val_seed_ = Rng::Stream(c.seed, 0x5EED).Next();
+    s_.best_params = s_.agent->actor().GetParams();
+    rollout_actor_ = WeightsOnly(s_.agent->actor());
+  }
+
+  RunState& state() { return s_; }
+
+  // A new run: config.json, metrics.csv and ReTRy's initial bank, every state of the
+  // successful teacher episodes from the task's initial states.
+  void Start() {
+    folder_.Start(ToJson(c_));
+    UpdateLive(RetryRow(), RoundSums());
+    if (!retry_) return;
+    if (c_.teacher_episodes > 0) {
+      const auto t0 = Clock::now();
+      std::vector<TeacherRollout> ro(c_.teacher_episodes);
+      pool_.Run(c_.teacher_episodes, [&](int i, int slot) {
+        Env& e = *slot_env_[slot];
+        e.Reset(Rng::Stream(c_.seed, 0x7EAC0000ull + i).Next());
+        RunTeacher(e, *teacher_, c_.state_stride, &ro[i]);
+      });
+      const int ok = AddSuccessfulRollouts(ro);
+      Log("initial bank: %lld states from %d/%d successful teacher episodes (%.1f s)",
+          static_cast<long long>(s_.bank.items.size()), ok, c_.teacher_episodes, Since(t0));
+    }
+    if (!bank_states_.empty()) {
+      for (const EnvSnapshot& st : bank_states_) s_.bank.Offer(st, s_.bank_rng);
+      Log("initial bank: %zu states offered from %s, %lld held (by level %s)", bank_states_.size(),
+          c_.bank_dataset.c_str(), static_cast<long long>(s_.bank.items.size()), s_.bank.LevelShares().c_str());
+      bank_states_ = {};
+    }
+  }
+
+  // bank_dataset's states (critiq_train --save-states: DIR/state_{context,tried,sim}.npy), each
+  // checked against this task: its simulator arrays' size, its flags, its context.
+  std::vector<EnvSnapshot> LoadBankDataset(const std::string& dir) const {
+    EnvSnapshot probe;
+    slot_env_[0]->Save(&probe);
+    return ReadCritiqStates(dir, static_cast<int64_t>(probe.sim.size()), num_options_);
+  }
+
+  // A resumed run: its state from the checkpoint, metrics.csv rewritten with its rows.
+  void Resume(const std::string& payload) {
+    LoadState(payload, CheckpointPath(out_dir_), &s_);
+    if (run_.extend_rounds > 0) {
+      if (s_.rounds_done >= c_.rounds) {
+        throw std::invalid_argument("cannot extend '" + out_dir_ + "' to " + std::to_string(c_.rounds) +
+                                    " rounds: its checkpoint has done " + std::to_string(s_.rounds_done));
+      }
+      folder_.WriteConfig(ToJson(c_));
+    }
+    folder_.Resume(s_.rows);
+    UpdateLive(RetryRow(), RoundSums());
+    Log("resumed after round %d/%d (%lld env steps)", s_.rounds_done, c_.rounds,
+        static_cast<long long>(s_.env_steps));
+  }
+
+  // A round's progress before its first chunk: all of the round's student steps left.
+  RoundProgress BeginRound(int round) const {
+    RoundProgress p;
+    p.active = true;
+    p.row.round = round;
+    p.remaining = c_.steps / c_.rounds + (round == c_.rounds ? c_.steps % c_.rounds : 0);
+    p.skipped_before = s_.agent->skipped_updates();
+    return p;
+  }
+
+  // Student phase: lanes collect chunk k while this thread runs chunk k-1's updates. A stop
+  // requested with steps of the round left throws RunStopped at a chunk boundary: `p` then holds
+  // what the checkpoint needs to continue the round from there.
+  void StudentPhase(RoundProgress* p) {
+    const auto t_train = Clock::now();
+    auto account_time = [&]() {
+      const double t = Since(t_train);
+      p->row.time_train_s += t;
+      s_.train_time_s += t;
+      p->row.time_update_s = p->sums.update_s;
+    };
+    std::vector<int> lane_steps(c_.lanes);
+    while (p->remaining > 0) {
+      if (folder_.StopDue(s_.env_steps)) {
+        account_time();
+        throw RunStopped{};
+      }
+      const int64_t total = std::min<int64_t>(static_cast<int64_t>(c_.lanes) * c_.chunk, p->remaining);
+      for (int i = 0; i < c_.lanes; ++i) {
+        lane_steps[i] = static_cast<int>(total / c_.lanes + (i < total % c_.lanes ? 1 : 0));
+      }
+      const bool random = s_.env_steps < c_.warmup;
+      if (!random && c_.normalize && !s_.norm_fitted) {
+        s_.norm = FitFlooredNormalizer(s_.buffer.observations(), num_options_, c_.norm_min_std);
+        s_.norm_fitted = true;
+      }
+      rollout_actor_.CopyFrom(s_.agent->actor());
+      const CollectContext cx = Context(random);
+      auto collect = [&](int i, int) { Collect(s_.lanes[i], lane_steps[i], cx); };
+      pool_.Launch(c_.lanes, collect);
+      Updates(p->pending, p->row.round, &p->sums);
+      pool_.Wait();
+      for (Lane& l : s_.lanes) Merge(l, &p->row, &p->sums);
+      const int64_t before = s_.env_steps;
+      s_.env_steps += total;
+      p->remaining -= total;
+      p->pending = UpdatesDue(c_, s_.env_steps) - UpdatesDue(c_, before);
+      UpdateLive(p->row, p->sums);
+    }
+    Updates(p->pending, p->row.round, &p->sums);
+    p->pending = 0;
+    account_time();
+    if (!s_.agent->AllFinite()) {
+      throw std::runtime_error("the networks became non-finite in round " + std::to_string(p->row.round) +
+                               folder_.ResumeHint());
+    }
+  }
+
+  // Validation on the task's own initial states (seed streams distinct from the test's); keeps
+  // the best round's actor.
+  void ValidationPhase(RetryRow* row) {
+    const auto t0 = Clock::now();
+    const StudentNet current = Student(nullptr);
+    std::vector<EvalResult> groups(kEvalGroups);
+    pool_.Run(kEvalGroups, [&](int g, int slot) {
+      EvalOptions eo;
+      eo.episodes = c_.val_episodes / kEvalGroups + (g < c_.val_episodes % kEvalGroups ? 1 : 0);
+      eo.seed = Rng::Stream(val_seed_, g).Next();
+      if (eo.episodes == 0) return;
+      MlpStudentPolicy policy(current);
+      groups[g] = Evaluate(*slot_env_[slot], policy, eo);
+    });
+    double successes = 0.0, returns = 0.0;
+    for (const EvalResult& g : groups) {
+      successes += g.success_rate * g.episodes;
+      returns += g.mean_return * g.episodes;
+      row->val_exploration_level = std::max(row->val_exploration_level, g.exploration_level);
+    }
+    row->val_success = successes / c_.val_episodes;
+    row->val_return = returns / c_.val_episodes;
+    row->time_eval_s = Since(t0);
+    if (run_.save_rounds && !out_dir_.empty()) {
+      char name[32];
+      std::snprintf(name, sizeof name, "/round_%03d.bin", row->round);
+      std::filesystem::create_directories(out_dir_ + "/rounds");
+      SaveStudent(out_dir_ + "/rounds" + name, current);
+    }
+    const bool tie_wins = c_.best_ties == BestTies::kLatest || row->val_return > s_.best_return;
+    if (row->val_success > s_.best_success || (row->val_success == s_.best_success && tie_wins)) {
+      s_.best_success = row->val_success;
+      s_.best_return = row->val_return;
+      s_.best_round = row->round;
+      s_.best_params = s_.agent->actor().GetParams();
+    }
+  }
+
+  // ReTRy: the teacher from sampled student states; its successful rollouts join the bank.
+  void TeacherPhase(RetryRow* row) {
+    if (!retry_ || row->round == c_.rounds || s_.student.items.empty() || c_.teacher_rollouts == 0) return;
+    const auto t0 = Clock::now();
+    std::vector<const EnvSnapshot*> starts(c_.teacher_rollouts);
+    const bool by_level = c_.bank_sampling == BankSampling::kByLevel;
+    for (auto& p : starts) p = &s_.student.Sample(s_.bank_rng, by_level);
+    std::vector<TeacherRollout> ro(c_.teacher_rollouts);
+    pool_.Run(c_.teacher_rollouts, [&](int i, int slot) {
+      Env& e = *slot_env_[slot];
+      e.Restore(*starts[i]);
+      RunTeacher(e, *teacher_, c_.state_stride, &ro[i]);
+    });
+    const int ok = AddSuccessfulRollouts(ro);
+    row->teacher_rollouts = c_.teacher_rollouts;
+    row->teacher_success = static_cast<double>(ok) / c_.teacher_rollouts;
+    row->time_teacher_s = Since(t0);
+  }
+
+  // The round's row: means, bank shares, metrics.csv, progress.json and the log line.
+  void FinishRow(RetryRow* row, const RoundSums& sums, int64_t skipped_before) {
+    RetryRow& r = *row;
+    r.env_steps = s_.env_steps;
+    r.teacher_env_steps = s_.teacher_env_steps;
+    r.updates = s_.agent->updates();
+    if (sums.n_stats > 0) {
+      r.loss_critic = sums.critic / sums.n_stats;
+      r.loss_actor = sums.actor / sums.n_stats;
+      r.loss_alpha = sums.alpha_loss / sums.n_stats;
+      r.entropy = sums.entropy / sums.n_stats;
+      r.q_mean = sums.q / sums.n_stats;
+    }
+    r.alpha = s_.agent->alpha();
+    if (r.train_episodes > 0) {
+      r.train_return = sums.ret / r.train_episodes;
+      r.train_success = static_cast<double>(sums.successes) / r.train_episodes;
+      r.train_bank_starts = static_cast<double>(sums.bank_starts) / r.train_episodes;
+    }
+    if (sums.initial_starts > 0) r.train_success_initial = static_cast<double>(sums.initial_successes) / sums.initial_starts;
+    if (sums.recovery_starts > 0) r.train_success_recovery = static_cast<double>(sums.recovery_successes) / sums.recovery_starts;
+    r.bank_size = static_cast<int64_t>(s_.bank.items.size());
+    if (!s_.bank.items.empty()) {  // states with at least one option tried: all but level 0
+      r.bank_recovery_share = static_cast<double>(r.bank_size - s_.bank.level_count[0]) / s_.bank.items.size();
+    }
+    r.student_states = static_cast<int64_t>(s_.student.items.size());
+    r.skipped_updates = s_.agent->skipped_updates();
+    r.nonfinite_transitions = s_.nonfinite_transitions;
+    r.wall_time_s = s_.elapsed_s + Since(t_start_);
+    s_.rows.push_back(r);
+    s_.rounds_done = r.round;
+    folder_.AddRow(r, {{"round", r.round},
+                       {"rounds", c_.rounds},
+                       {"env_steps", s_.env_steps},
+                       {"fraction", static_cast<double>(s_.env_steps) / (c_.steps + 1.0)},
+                       {"wall_time_s", r.wall_time_s},
+                       {"val_success", r.val_success}});
+    char bank[384] = "";
+    if (retry_) {
+      std::snprintf(bank, sizeof(bank), " (initial %.2f, recovery %.2f), bank %lld (by level %s; "
+                    "student states %s), teacher success %.2f", r.train_success_initial,
+                    r.train_success_recovery, static_cast<long long>(r.bank_size),
+                    s_.bank.LevelShares().c_str(), s_.student.LevelShares().c_str(), r.teacher_success);
+    }
+    Log("round %d/%d: %lld steps, val success %.2f return %.1f exploration %d (best %.2f, round "
+        "%d), train success %.2f%s, alpha %.3g, skipped %lld, %.0f steps/s, %.0f s",
+        r.round, c_.rounds, static_cast<long long>(r.env_steps), r.val_success, r.val_return,
+        r.val_exploration_level, s_.best_success, s_.best_round, r.train_success, bank, r.alpha,
+        static_cast<long long>(r.skipped_updates - skipped_before),
+        (c_.steps / c_.rounds) / std::max(1e-9, r.time_train_s), r.wall_time_s);
+  }
+
+  // --stop-success: validation at the target in this round and the stop_rounds - 1 before it.
+  bool TargetHeld(const RetryRow& current) const {
+    const int before = c_.stop_rounds - 1;
+    if (c_.stop_success <= 0.0 || current.val_success < c_.stop_success ||
+        static_cast<int>(s_.rows.size()) < before) {
+      return false;
+    }
+    for (size_t i = s_.rows.size() - before; i < s_.rows.size(); ++i) {
+      if (s_.rows[i].val_success < c_.stop_success) return false;
+    }
+    Log("validation success >= %.2f for %d rounds in a row: the run ends after round %d",
+        c_.stop_success, c_.stop_rounds, current.round);
+    return true;
+  }
+
+  // A checkpoint at the round boundary when due, or when a stop was requested (then the run
+  // stops: RunStopped; the last round goes on to its test instead).
+  void CheckpointPhase(int round) {
+    if (!folder_.has_dir() || round == c_.rounds) return;
+    const bool stop = folder_.StopDue(s_.env_steps);
+    if (!stop && (run_.checkpoint_every_s < 0.0 || folder_.SinceCheckpoint() < run_.checkpoint_every_s)) return;
+    Checkpoint("after round " + std::to_string(round));
+    folder_.ThrowIfStopAfterCheckpoint();
+  }
+
+  // What TrainRetry returns for a run that stopped (RunStopped): a stop inside a round
+  // checkpoints the round's progress first.
+  RetryResult Stopped() {
+    if (s_.round.active) {
+      Checkpoint("inside round " + std::to_string(s_.round.row.round) + " (" + std::to_string(s_.env_steps) +
+                 " env steps)");
+    }
+    RetryResult r;
+    r.config = c_;
+    r.stopped = true;
+    r.stop_signal = StopSignal();
+    r.rows = s_.rows;
+    r.env_steps = s_.env_steps;
+    folder_.MarkStopped();
+    return r;
+  }
+
+  // The best round's actor on the test episodes; final.json and policy.bin.
+  RetryResult Finish() {
+    RetryResult res;
+    res.config = c_;
+    res.student = Student(&s_.best_params);
+    {
+      MlpStudentPolicy policy(res.student);
+      EvalOptions test;
+      test.episodes = c_.eval_episodes;
+      test.seed = c_.eval_seed;
+      res.test = Evaluate(*slot_env_[0], policy, test);
+    }
+    res.best_round = s_.best_round;
+    res.rows = s_.rows;
+    res.env_steps = s_.env_steps;
+    res.teacher_env_steps = s_.teacher_env_steps;
+    res.updates = s_.agent->updates();
+    res.train_time_s = s_.train_time_s;
+    if (out_dir_.empty()) return res;
+    nlohmann::json j = FinalJson(c_.task, NameOf(c_.method), c_.seed, c_.eval_seed, num_options_, res.test);
+    j["method"] = NameOf(c_.method);
+    j["best_round"] = res.best_round;
+    j["best_val_success"] = s_.best_success;
+    j["train_env_steps"] = s_.env_steps;
+    j["rounds_done"] = s_.rounds_done;
+    j["teacher_env_steps"] = s_.teacher_env_steps;
+    j["updates"] = res.updates;
+    j["skipped_updates"] = s_.agent->skipped_updates();
+    j["nonfinite_transitions"] = s_.nonfinite_transitions;
+    j["bank_size"] = s_.bank.items.size();
+    j["train_wall_time_s"] = s_.elapsed_s + Since(t_start_);
+    j["train_steps_per_s"] = s_.env_steps / std::max(1e-9, s_.train_time_s);
+    folder_.Finish(res.student, j);
+    return res;
+  }
+
+ private:
+  CollectContext Context(bool random) const {
+    CollectContext cx;
+    cx.settings = LaneSettingsOf(c_);
+    cx.actor = &rollout_actor_;
+    cx.norm = &s_.norm;
+    cx.bank = retry_ ? &s_.bank : nullptr;
+    // A head start acts with its actor from the first step.
+    cx.random = random && !head_start_->active();
+    return cx;
+  }
+
+  // n gradient steps on this thread; batches are normalised in place.
+  void Updates(int64_t n, int round, RoundSums* sums) {
+    const auto t0 = Clock::now();
+    for (int64_t k = 0; k < n; ++k) {
+      s_.buffer.Sample(s_.update_rng, c_.batch, &tb_);
+      if (c_.normalize || s_.norm_fitted) {
+        tb_.obs = ((tb_.obs.colwise() - s_.norm.mean).array().colwise() * s_.norm.inv_std.array()).matrix();
+        tb_.next_obs =
+            ((tb_.next_obs.colwise() - s_.norm.mean).array().colwise() * s_.norm.inv_std.array()).matrix();
+      }
+      const int64_t attempt = s_.agent->updates() + s_.agent->skipped_updates() + 1;
+      if (run_.inject_nan_every > 0 && attempt % run_.inject_nan_every == 0) {
+        tb_.reward(0, 0) = std::numeric_limits<float>::quiet_NaN();
+      }
+      const SacStats st = s_.agent->Update(tb_, s_.update_rng, head_start_->Extras(s_.agent->updates(), s_.norm));
+      if (st.skipped) {
+        if (++skipped_in_a_row_ >= kMaxSkippedInARow) {
+          throw std::runtime_error(std::to_string(kMaxSkippedInARow) +
+                                   " updates in a row had a non-finite loss or gradient (round " +
+                                   std::to_string(round) + "); the networks were left as they were" +
+                                   folder_.ResumeHint());
+        }
+        continue;
+      }
+      skipped_in_a_row_ = 0;
+      sums->critic += st.critic_loss;
+      sums->actor += st.actor_loss;
+      sums->alpha_loss += st.alpha_loss;
+      sums->entropy += st.entropy;
+      sums->q += st.q_mean;
+      ++sums->n_stats;
+    }
+    sums->update_s += Since(t0);
+  }
+
+  void Checkpoint(const std::string& where) {
+    const auto t0 = Clock::now();
+    folder_.WriteCheckpoint(kRetryCheckpointMagic, kRetryCheckpointVersion,
+                            CheckpointPayload(c_, s_, s_.elapsed_s + Since(t_start_)));
+    Log("checkpoint %s (%.1f s)", where.c_str(), Since(t0));
+  }
+
+  // live.bin's counters, per chunk (its rows come with FinishRow).
+  void UpdateLive(const RetryRow& row, const RoundSums& sums) {
+    LiveCounters lc;
+    lc.fraction = static_cast<double>(s_.env_steps) / std::max<int64_t>(1, c_.steps);
+    lc.env_steps = static_cast<double>(s_.env_steps);
+    lc.teacher_env_steps = static_cast<double>(s_.teacher_env_steps);
+    lc.updates = static_cast<double>(s_.agent->updates());
+    int64_t episodes = row.train_episodes;
+    for (const RetryRow& r : s_.rows) episodes += r.train_episodes;
+    lc.episodes = static_cast<double>(episodes);
+    lc.wall_time_s = s_.elapsed_s + Since(t_start_);
+    if (row.train_episodes > 0) {
+      lc.recent_return = sums.ret / row.train_episodes;
+      lc.recent_success = static_cast<double>(sums.successes) / row.train_episodes;
+    }
+    folder_.SetCounters(lc);
+  }
+
+  // A lane's chunk into the replay buffer, D_student and the round's episode counts.
+  void Merge(const Lane& l, RetryRow* row, RoundSums* sums) {
+    for (int t = 0; t < l.n; ++t) {
+      const float* o = &l.obs[static_cast<size_t>(t) * obs_dim_];
+      const float* o2 = &l.next_obs[static_cast<size_t>(t) * obs_dim_];
+      const float* a = &l.act[static_cast<size_t>(t) * act_dim_];
+      if (!AllFinite(o, obs_dim_) || !AllFinite(o2, obs_dim_) || !AllFinite(a, act_dim_) ||
+          !std::isfinite(l.reward[t])) {
+        ++s_.nonfinite_transitions;
+        continue;
+      }
+      s_.buffer.Add(o, a, l.reward[t], o2, l.terminal[t] != 0, l.steps[t], l.context[t]);
+    }
+    for (int k = 0; k < l.n_visited; ++k) s_.student.Offer(l.visited[k], s_.bank_rng);
+    for (const EpisodeEnd& e : l.ended) {
+      ++row->train_episodes;
+      sums->ret += e.ret;
+      sums->successes += e.success ? 1 : 0;
+      sums->bank_starts += e.from_bank ? 1 : 0;
+      if (!e.from_bank) {
+        ++sums->initial_starts;
+        sums->initial_successes += e.success ? 1 : 0;
+      } else if (e.start_tried > 0) {
+        ++sums->recovery_starts;
+        sums->recovery_successes += e.success ? 1 : 0;
+      }
+    }
+  }
+
+  // Counts the teacher's steps and offers every state of its successful rollouts to D_teacher,
+  // in rollout order; returns how many succeeded.
+  int AddSuccessfulRollouts(const std::vector<TeacherRollout>& ro) {
+    int ok = 0;
+    for (const TeacherRollout& r : ro) {
+      s_.teacher_env_steps += r.steps;
+      if (!r.success) continue;
+      ++ok;
+      for (int k = 0; k < r.n_states; ++k) s_.bank.Offer(r.states[k], s_.bank_rng);
+    }
+    return ok;
+  }
+
+  // The student with the actor's current weights, or with `params` (the best round's).
+  StudentNet Student(const std::vector<float>* params) const {
+    StudentNet s;
+    s.task = c_.task;
+    s.num_options = num_options_;
+    s.head = PolicyHead::kTanhGaussian;
+    s.norm = s_.norm;
+    s.net = WeightsOnly(s_.agent->actor());
+    if (params) s.net.SetParams(*params);
+    return s;
+  }
+
+  template <typename... Args>
+  void Log(const char* fmt, Args... args) const {
+    folder_.Log(fmt, args...);
+  }
+
+  const RetryConfig c_;
+  const std::string out_dir_;
+  const RunOptions run_;
+  const bool retry_;
+  RunFolder<RetryRow> folder_;  // the run folder's files, stops and progress lines (run_folder.h)
+  const Clock::time_point t_start_ = Clock::now();
+  WorkerPool pool_;
+  std::vector<std::unique_ptr<Env>> slot_env_;
+  int obs_dim_ = 0, act_dim_ = 0, num_options_ = 0;
+  std::unique_ptr<Teacher> teacher_;
+  std::unique_ptr<HeadStart> head_start_;  // critiq+retry's (head_start.h); inactive without its settings
+  RunState s_;
+  uint64_t val_seed_ = 0;
+  Mlp rollout_actor_;  // the lanes' copy of the actor, refreshed per chunk
+  TransitionBatch tb_;
+  std::vector<EnvSnapshot> bank_states_;     // bank_dataset's states, until Start offers them
+  int64_t skipped_in_a_row_ = 0;
+};
+
+}  // namespace
+
+RetryResult TrainRetry(const RetryConfig& config, const std::string& out_dir, const RunOptions& run) {
+  Validate(run);
+  std::optional<RunFolderLock> lock;
+  if (!out_dir.empty() && std::filesystem::is_directory(out_dir)) lock.emplace(out_dir);
+  std::string payload;
+  const RetryConfig c = Resolve(RunConfig(config, out_dir, run, &payload));
+  Validate(c);
+  RetryRun r(c, out_dir, run);
+  if (run.resume) {
+    r.Resume(payload);
+  } else {
+    r.Start();
+  }
+  RoundProgress& p = r.state().round;  // a resumed run may be inside a round
+  try {
+    for (int round = p.active ? p.row.round : r.state().rounds_done + 1; round <= c.rounds; ++round) {
+      if (!p.active) p = r.BeginRound(round);
+      r.StudentPhase(&p);
+      r.ValidationPhase(&p.row);
+      const bool target_held = r.TargetHeld(p.row);  // then no teacher phase: nothing will use it
+      if (!target_held) r.TeacherPhase(&p.row);
+      p.active = false;
+      r.FinishRow(&p.row, p.sums, p.skipped_before);
+      if (target_held) break;
+      r.CheckpointPhase(round);
+    }
+  } catch (const RunStopped&) {
+    return r.Stopped();
+  }
+  return r.Finish();
+}
+
+}  // namespace critiq
