@@ -8,7 +8,8 @@
 #   run        run folders, run options, metrics tables
 #   imitation  BC, DAgger and CritiQ (with the discriminator)
 #   sac        SAC's agent and replay buffer (n-step returns)
-#   rl         SAC and ReTRy runs: banks, lanes, the head start, checkpoints
+#   lanes      the student's environments stepping side by side, and the state banks
+#   rl         SAC and ReTRy runs: their settings, the head start, updates, rows, checkpoints
 # A new learner is a folder beside imitation/ and rl/, linking what it uses below it.
 
 # critiq_layer(NAME FOLDER SOURCES... [DEPS layers...] [LINK targets...]): library critiq_NAME
@@ -47,7 +48,7 @@ endfunction()
 critiq_layer(core core SOURCES core/stop_signal.cc
              LINK critiq_sim nlohmann_json::nlohmann_json Threads::Threads)
 critiq_layer(io io SOURCES io/binary_io.cc io/files.cc io/npy.cc io/live_file.cc io/critiq_dataset.cc DEPS core)
-critiq_layer(nn nn SOURCES nn/mlp.cc nn/dense_kernels.cc nn/optim.cc DEPS io core)
+critiq_layer(nn nn SOURCES nn/mlp.cc nn/activations.cc nn/dense_kernels.cc nn/optim.cc DEPS io core)
 critiq_layer(policy policy SOURCES policy/student.cc DEPS nn io core)
 critiq_layer(eval eval SOURCES eval/rollout.cc eval/evaluation.cc DEPS policy nn io core)
 # build/evaluate's job (policies by name, traces, frames): its own library, so that only what
@@ -55,10 +56,15 @@ critiq_layer(eval eval SOURCES eval/rollout.cc eval/evaluation.cc DEPS policy nn
 critiq_layer(evaluate eval SOURCES eval/evaluate_job.cc DEPS eval policy nn io core LINK critiq_render)
 critiq_layer(run run SOURCES run/run_io.cc DEPS eval policy nn io core)
 critiq_layer(imitation imitation SOURCES imitation/imitation_config.cc imitation/discriminator.cc
-             imitation/imitation.cc DEPS run eval policy nn io core)
+             imitation/student_trainer.cc imitation/best_iterate.cc imitation/dataset.cc
+             imitation/imitation_checkpoint.cc
+             imitation/imitation.cc
+             DEPS run eval policy nn io core)
 critiq_layer(sac sac SOURCES sac/replay_buffer.cc sac/sac.cc DEPS nn io core)
-critiq_layer(rl rl SOURCES rl/collector.cc rl/retry_config.cc rl/retry_checkpoint.cc rl/head_start.cc rl/retry.cc
-             DEPS sac run eval policy nn io core)
+critiq_layer(lanes lanes SOURCES lanes/collector.cc DEPS sac policy nn io core)
+critiq_layer(rl rl SOURCES rl/retry_config.cc rl/retry_checkpoint.cc rl/head_start.cc
+             rl/round_book.cc rl/updater.cc rl/retry.cc
+             DEPS lanes sac run eval policy nn io core)
 # AVX-512 builds of SAC's sampling call glibc's 16-float exp, tanh and log1p (libmvec, sac.cc).
 find_library(CRITIQ_LIBMVEC mvec)
 if(CRITIQ_LIBMVEC)

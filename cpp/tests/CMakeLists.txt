@@ -22,14 +22,16 @@ critiq_test(apps cli_test)
 critiq_test(core settings_test)
 critiq_test(io binary_io_test)
 critiq_test(io npy_test)
+critiq_test(io critiq_dataset_test)
 critiq_test(imitation discriminator_test)
 # One test file per library source: the run folder, metrics table, worker pool, rollouts, lanes,
 # and evaluate's job (policies by name, the searcher ceiling, traces).
 critiq_test(run run_io_test)
 critiq_test(run metrics_test)
+critiq_test(run run_folder_test)
 critiq_test(core worker_pool_test)
 critiq_test(eval rollout_test)
-critiq_test(rl collector_test)
+critiq_test(lanes collector_test)
 critiq_test(eval evaluate_job_test)
 target_link_libraries(evaluate_job_test PRIVATE critiq_evaluate)
 # A checkpoint on a full file system (a small tmpfs: needs root, else skipped).
@@ -41,7 +43,8 @@ endforeach()
 
 # Pendulum, the replay buffer and SAC, ReTRy's banks and loop; the learning checks are labelled slow.
 critiq_test(sim pendulum_test)
-critiq_test(rl state_bank_test)
+critiq_test(lanes state_bank_test)
+critiq_test(rl round_book_test)
 foreach(test sac/sac_test rl/retry_test)
   get_filename_component(name ${test} NAME)
   add_executable(${name} ${test}.cc)

@@ -6,6 +6,7 @@
 #include <cstdio>
 
 #include "eval/rollout.h"
+#include "rng.h"
 
 namespace critiq {
 
@@ -140,6 +141,29 @@ nlohmann::json EvalToJson(const EvalResult& r) {
   j["env_steps"] = r.env_steps;
   j["wall_time_s"] = r.wall_time_s;
   return j;
+}
+
+GroupedEval EvaluateInGroups(WorkerPool& pool, const std::vector<std::unique_ptr<Env>>& envs, const StudentNet& net,
+                             int episodes, int groups, uint64_t seed) {
+  std::vector<EvalResult> results(groups);
+  pool.Run(groups, [&](int g, int slot) {
+    EvalOptions eo;
+    eo.episodes = episodes / groups + (g < episodes % groups ? 1 : 0);
+    eo.seed = Rng::Stream(seed, g).Next();
+    if (eo.episodes == 0) return;
+    MlpStudentPolicy policy(net);
+    results[g] = Evaluate(*envs[slot], policy, eo);
+  });
+  double successes = 0.0, returns = 0.0;
+  GroupedEval out;
+  for (const EvalResult& r : results) {
+    successes += r.success_rate * r.episodes;
+    returns += r.mean_return * r.episodes;
+    out.exploration_level = std::max(out.exploration_level, r.exploration_level);
+  }
+  out.success_rate = successes / episodes;
+  out.mean_return = returns / episodes;
+  return out;
 }
 
 nlohmann::json FinalJson(const std::string& task, const std::string& policy, uint64_t seed,

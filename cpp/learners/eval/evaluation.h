@@ -4,13 +4,16 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "core/worker_pool.h"
 #include "env.h"
 #include "policy/policy.h"
+#include "policy/student.h"
 
 namespace critiq {
 
@@ -54,6 +57,16 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& options);
 
 // The fields of final.json that every binary writes.
 nlohmann::json EvalToJson(const EvalResult& r);
+
+// A student on `episodes` episodes split into `groups` seed streams of `seed` (stream g gets the
+// g-th share), run side by side on `pool`, one of `envs` per worker slot: the streams' success
+// rate and mean return over all episodes, and the highest exploration level.
+struct GroupedEval {
+  double success_rate = 0.0, mean_return = 0.0;
+  int exploration_level = 0;
+};
+GroupedEval EvaluateInGroups(WorkerPool& pool, const std::vector<std::unique_ptr<Env>>& envs, const StudentNet& net,
+                             int episodes, int groups, uint64_t seed);
 
 // The fields of final.json every binary writes: what ran and its test evaluation. Training runs
 // give eval_seed (the test seed beside the training seed); evaluate, whose seed is the test

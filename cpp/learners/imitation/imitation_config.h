@@ -25,7 +25,7 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
   X(ImitationMethod, method, ImitationMethod::kCritiq, "bc, dagger or critiq", Any())              \
   X(uint64_t, seed, 0, "training seed (demonstrations, rollouts, initialisation)", Any())         \
   X(int, options, 0, "number of options (0: the task's default)", In(0, 64))                      \
-  X(std::string, models_dir, "", "models directory (empty: $CRITIQ_MODELS_DIR, else beside the binary, else the source tree's)", \
+  X(std::string, models_dir, "", "models directory (empty: $CRITIQ_MODELS_DIR, else beside the binary, else the source)", \
     Any().Flag("models"))                                                                         \
   /* Data. */                                                                                      \
   X(int, demos, 30, "teacher demonstrations for BC (the start of every method)", AtLeast(1))      \

@@ -18,10 +18,12 @@
 #include "eval/rollout.h"
 #include "io/critiq_dataset.h"
 #include "io/live_file.h"
-#include "rl/collector.h"
+#include "lanes/collector.h"
+#include "lanes/state_bank.h"
 #include "rl/head_start.h"
 #include "rl/retry_checkpoint.h"
-#include "rl/state_bank.h"
+#include "rl/round_book.h"
+#include "rl/updater.h"
 #include "run/run_folder.h"
 #include "run/run_io.h"
 #include "tasks.h"
@@ -39,21 +41,6 @@ using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 constexpr int kEvalGroups = 4;               // validation episodes run as this many seed streams
-constexpr int64_t kMaxSkippedInARow = 1000;  // then the run stops: something is badly wrong
-
-// A copy of the weights without the training caches.
-Mlp WeightsOnly(const Mlp& src) {
-  Mlp m(src.sizes(), src.hidden_activation(), src.output_activation());
-  m.CopyFrom(src);
-  return m;
-}
-
-bool AllFinite(const float* p, size_t n) {
-  for (size_t i = 0; i < n; ++i) {
-    if (!std::isfinite(p[i])) return false;
-  }
-  return true;
-}
 
 // The config a run uses: the given one, or on resume its checkpoint's (extended when asked).
 RetryConfig RunConfig(const RetryConfig& given, const std::string& out_dir, const RunOptions& run,
@@ -120,6 +107,7 @@ class RetryRun {
     head_start_ = std::make_unique<HeadStart>(c_, obs_dim_, act_dim_, num_options_);
     if (!run.resume) head_start_->CopyPolicy(s_.agent.get(), &s_.norm, &s_.norm_fitted);
     head_start_->ReadDataset();
+    updater_ = std::make_unique<Updater>(c_, run_, head_start_.get());
     if (!run.resume) {
       head_start_->FitActor(s_.agent.get(), &s_.norm, &s_.norm_fitted,
                             [&](const std::string& line) { Log("%s", line.c_str()); });
@@ -148,7 +136,7 @@ class RetryRun {
         e.Reset(Rng::Stream(c_.seed, 0x7EAC0000ull + i).Next());
         RunTeacher(e, *teacher_, c_.state_stride, &ro[i]);
       });
-      const int ok = AddSuccessfulRollouts(ro);
+      const int ok = AddSuccessfulRollouts(ro, &s_);
       Log("initial bank: %lld states from %d/%d successful teacher episodes (%.1f s)",
           static_cast<long long>(s_.bank.items.size()), ok, c_.teacher_episodes, Since(t0));
     }
@@ -221,19 +209,21 @@ class RetryRun {
         s_.norm_fitted = true;
       }
       rollout_actor_.CopyFrom(s_.agent->actor());
-      const CollectContext cx = Context(random);
+      // A head start acts with its actor from the first step.
+      const CollectContext cx{LaneSettingsOf(c_), &rollout_actor_, &s_.norm, retry_ ? &s_.bank : nullptr,
+                              random && !head_start_->active()};
       auto collect = [&](int i, int) { Collect(s_.lanes[i], lane_steps[i], cx); };
       pool_.Launch(c_.lanes, collect);
-      Updates(p->pending, p->row.round, &p->sums);
+      updater_->Run(p->pending, p->row.round, &s_, &p->sums, folder_.ResumeHint());
       pool_.Wait();
-      for (Lane& l : s_.lanes) Merge(l, &p->row, &p->sums);
+      for (Lane& l : s_.lanes) MergeLane(l, obs_dim_, act_dim_, &s_, &p->row, &p->sums);
       const int64_t before = s_.env_steps;
       s_.env_steps += total;
       p->remaining -= total;
       p->pending = UpdatesDue(c_, s_.env_steps) - UpdatesDue(c_, before);
       UpdateLive(p->row, p->sums);
     }
-    Updates(p->pending, p->row.round, &p->sums);
+    updater_->Run(p->pending, p->row.round, &s_, &p->sums, folder_.ResumeHint());
     p->pending = 0;
     account_time();
     if (!s_.agent->AllFinite()) {
@@ -246,24 +236,11 @@ class RetryRun {
   // the best round's actor.
   void ValidationPhase(RetryRow* row) {
     const auto t0 = Clock::now();
-    const StudentNet current = Student(nullptr);
-    std::vector<EvalResult> groups(kEvalGroups);
-    pool_.Run(kEvalGroups, [&](int g, int slot) {
-      EvalOptions eo;
-      eo.episodes = c_.val_episodes / kEvalGroups + (g < c_.val_episodes % kEvalGroups ? 1 : 0);
-      eo.seed = Rng::Stream(val_seed_, g).Next();
-      if (eo.episodes == 0) return;
-      MlpStudentPolicy policy(current);
-      groups[g] = Evaluate(*slot_env_[slot], policy, eo);
-    });
-    double successes = 0.0, returns = 0.0;
-    for (const EvalResult& g : groups) {
-      successes += g.success_rate * g.episodes;
-      returns += g.mean_return * g.episodes;
-      row->val_exploration_level = std::max(row->val_exploration_level, g.exploration_level);
-    }
-    row->val_success = successes / c_.val_episodes;
-    row->val_return = returns / c_.val_episodes;
+    const StudentNet current = ActorStudent(s_, c_.task, num_options_, nullptr);
+    const GroupedEval v = EvaluateInGroups(pool_, slot_env_, current, c_.val_episodes, kEvalGroups, val_seed_);
+    row->val_success = v.success_rate;
+    row->val_return = v.mean_return;
+    row->val_exploration_level = std::max(row->val_exploration_level, v.exploration_level);
     row->time_eval_s = Since(t0);
     if (run_.save_rounds && !out_dir_.empty()) {
       char name[32];
@@ -293,7 +270,7 @@ class RetryRun {
       e.Restore(*starts[i]);
       RunTeacher(e, *teacher_, c_.state_stride, &ro[i]);
     });
-    const int ok = AddSuccessfulRollouts(ro);
+    const int ok = AddSuccessfulRollouts(ro, &s_);
     row->teacher_rollouts = c_.teacher_rollouts;
     row->teacher_success = static_cast<double>(ok) / c_.teacher_rollouts;
     row->time_teacher_s = Since(t0);
@@ -302,31 +279,7 @@ class RetryRun {
   // The round's row: means, bank shares, metrics.csv, progress.json and the log line.
   void FinishRow(RetryRow* row, const RoundSums& sums, int64_t skipped_before) {
     RetryRow& r = *row;
-    r.env_steps = s_.env_steps;
-    r.teacher_env_steps = s_.teacher_env_steps;
-    r.updates = s_.agent->updates();
-    if (sums.n_stats > 0) {
-      r.loss_critic = sums.critic / sums.n_stats;
-      r.loss_actor = sums.actor / sums.n_stats;
-      r.loss_alpha = sums.alpha_loss / sums.n_stats;
-      r.entropy = sums.entropy / sums.n_stats;
-      r.q_mean = sums.q / sums.n_stats;
-    }
-    r.alpha = s_.agent->alpha();
-    if (r.train_episodes > 0) {
-      r.train_return = sums.ret / r.train_episodes;
-      r.train_success = static_cast<double>(sums.successes) / r.train_episodes;
-      r.train_bank_starts = static_cast<double>(sums.bank_starts) / r.train_episodes;
-    }
-    if (sums.initial_starts > 0) r.train_success_initial = static_cast<double>(sums.initial_successes) / sums.initial_starts;
-    if (sums.recovery_starts > 0) r.train_success_recovery = static_cast<double>(sums.recovery_successes) / sums.recovery_starts;
-    r.bank_size = static_cast<int64_t>(s_.bank.items.size());
-    if (!s_.bank.items.empty()) {  // states with at least one option tried: all but level 0
-      r.bank_recovery_share = static_cast<double>(r.bank_size - s_.bank.level_count[0]) / s_.bank.items.size();
-    }
-    r.student_states = static_cast<int64_t>(s_.student.items.size());
-    r.skipped_updates = s_.agent->skipped_updates();
-    r.nonfinite_transitions = s_.nonfinite_transitions;
+    FillRow(s_, s_.agent->updates(), s_.agent->alpha(), s_.agent->skipped_updates(), sums, &r);
     r.wall_time_s = s_.elapsed_s + Since(t_start_);
     s_.rows.push_back(r);
     s_.rounds_done = r.round;
@@ -353,14 +306,7 @@ class RetryRun {
 
   // --stop-success: validation at the target in this round and the stop_rounds - 1 before it.
   bool TargetHeld(const RetryRow& current) const {
-    const int before = c_.stop_rounds - 1;
-    if (c_.stop_success <= 0.0 || current.val_success < c_.stop_success ||
-        static_cast<int>(s_.rows.size()) < before) {
-      return false;
-    }
-    for (size_t i = s_.rows.size() - before; i < s_.rows.size(); ++i) {
-      if (s_.rows[i].val_success < c_.stop_success) return false;
-    }
+    if (!critiq::TargetHeld(s_.rows, current, c_.stop_success, c_.stop_rounds)) return false;
     Log("validation success >= %.2f for %d rounds in a row: the run ends after round %d",
         c_.stop_success, c_.stop_rounds, current.round);
     return true;
@@ -397,7 +343,7 @@ class RetryRun {
   RetryResult Finish() {
     RetryResult res;
     res.config = c_;
-    res.student = Student(&s_.best_params);
+    res.student = ActorStudent(s_, c_.task, num_options_, &s_.best_params);
     {
       MlpStudentPolicy policy(res.student);
       EvalOptions test;
@@ -430,52 +376,6 @@ class RetryRun {
   }
 
  private:
-  CollectContext Context(bool random) const {
-    CollectContext cx;
-    cx.settings = LaneSettingsOf(c_);
-    cx.actor = &rollout_actor_;
-    cx.norm = &s_.norm;
-    cx.bank = retry_ ? &s_.bank : nullptr;
-    // A head start acts with its actor from the first step.
-    cx.random = random && !head_start_->active();
-    return cx;
-  }
-
-  // n gradient steps on this thread; batches are normalised in place.
-  void Updates(int64_t n, int round, RoundSums* sums) {
-    const auto t0 = Clock::now();
-    for (int64_t k = 0; k < n; ++k) {
-      s_.buffer.Sample(s_.update_rng, c_.batch, &tb_);
-      if (c_.normalize || s_.norm_fitted) {
-        tb_.obs = ((tb_.obs.colwise() - s_.norm.mean).array().colwise() * s_.norm.inv_std.array()).matrix();
-        tb_.next_obs =
-            ((tb_.next_obs.colwise() - s_.norm.mean).array().colwise() * s_.norm.inv_std.array()).matrix();
-      }
-      const int64_t attempt = s_.agent->updates() + s_.agent->skipped_updates() + 1;
-      if (run_.inject_nan_every > 0 && attempt % run_.inject_nan_every == 0) {
-        tb_.reward(0, 0) = std::numeric_limits<float>::quiet_NaN();
-      }
-      const SacStats st = s_.agent->Update(tb_, s_.update_rng, head_start_->Extras(s_.agent->updates(), s_.norm));
-      if (st.skipped) {
-        if (++skipped_in_a_row_ >= kMaxSkippedInARow) {
-          throw std::runtime_error(std::to_string(kMaxSkippedInARow) +
-                                   " updates in a row had a non-finite loss or gradient (round " +
-                                   std::to_string(round) + "); the networks were left as they were" +
-                                   folder_.ResumeHint());
-        }
-        continue;
-      }
-      skipped_in_a_row_ = 0;
-      sums->critic += st.critic_loss;
-      sums->actor += st.actor_loss;
-      sums->alpha_loss += st.alpha_loss;
-      sums->entropy += st.entropy;
-      sums->q += st.q_mean;
-      ++sums->n_stats;
-    }
-    sums->update_s += Since(t0);
-  }
-
   void Checkpoint(const std::string& where) {
     const auto t0 = Clock::now();
     folder_.WriteCheckpoint(kRetryCheckpointMagic, kRetryCheckpointVersion,
@@ -485,74 +385,7 @@ class RetryRun {
 
   // live.bin's counters, per chunk (its rows come with FinishRow).
   void UpdateLive(const RetryRow& row, const RoundSums& sums) {
-    LiveCounters lc;
-    lc.fraction = static_cast<double>(s_.env_steps) / std::max<int64_t>(1, c_.steps);
-    lc.env_steps = static_cast<double>(s_.env_steps);
-    lc.teacher_env_steps = static_cast<double>(s_.teacher_env_steps);
-    lc.updates = static_cast<double>(s_.agent->updates());
-    int64_t episodes = row.train_episodes;
-    for (const RetryRow& r : s_.rows) episodes += r.train_episodes;
-    lc.episodes = static_cast<double>(episodes);
-    lc.wall_time_s = s_.elapsed_s + Since(t_start_);
-    if (row.train_episodes > 0) {
-      lc.recent_return = sums.ret / row.train_episodes;
-      lc.recent_success = static_cast<double>(sums.successes) / row.train_episodes;
-    }
-    folder_.SetCounters(lc);
-  }
-
-  // A lane's chunk into the replay buffer, D_student and the round's episode counts.
-  void Merge(const Lane& l, RetryRow* row, RoundSums* sums) {
-    for (int t = 0; t < l.n; ++t) {
-      const float* o = &l.obs[static_cast<size_t>(t) * obs_dim_];
-      const float* o2 = &l.next_obs[static_cast<size_t>(t) * obs_dim_];
-      const float* a = &l.act[static_cast<size_t>(t) * act_dim_];
-      if (!AllFinite(o, obs_dim_) || !AllFinite(o2, obs_dim_) || !AllFinite(a, act_dim_) ||
-          !std::isfinite(l.reward[t])) {
-        ++s_.nonfinite_transitions;
-        continue;
-      }
-      s_.buffer.Add(o, a, l.reward[t], o2, l.terminal[t] != 0, l.steps[t], l.context[t]);
-    }
-    for (int k = 0; k < l.n_visited; ++k) s_.student.Offer(l.visited[k], s_.bank_rng);
-    for (const EpisodeEnd& e : l.ended) {
-      ++row->train_episodes;
-      sums->ret += e.ret;
-      sums->successes += e.success ? 1 : 0;
-      sums->bank_starts += e.from_bank ? 1 : 0;
-      if (!e.from_bank) {
-        ++sums->initial_starts;
-        sums->initial_successes += e.success ? 1 : 0;
-      } else if (e.start_tried > 0) {
-        ++sums->recovery_starts;
-        sums->recovery_successes += e.success ? 1 : 0;
-      }
-    }
-  }
-
-  // Counts the teacher's steps and offers every state of its successful rollouts to D_teacher,
-  // in rollout order; returns how many succeeded.
-  int AddSuccessfulRollouts(const std::vector<TeacherRollout>& ro) {
-    int ok = 0;
-    for (const TeacherRollout& r : ro) {
-      s_.teacher_env_steps += r.steps;
-      if (!r.success) continue;
-      ++ok;
-      for (int k = 0; k < r.n_states; ++k) s_.bank.Offer(r.states[k], s_.bank_rng);
-    }
-    return ok;
-  }
-
-  // The student with the actor's current weights, or with `params` (the best round's).
-  StudentNet Student(const std::vector<float>* params) const {
-    StudentNet s;
-    s.task = c_.task;
-    s.num_options = num_options_;
-    s.head = PolicyHead::kTanhGaussian;
-    s.norm = s_.norm;
-    s.net = WeightsOnly(s_.agent->actor());
-    if (params) s.net.SetParams(*params);
-    return s;
+    folder_.SetCounters(RoundCounters(s_, c_.steps, s_.agent->updates(), s_.elapsed_s + Since(t_start_), row, sums));
   }
 
   template <typename... Args>
@@ -571,12 +404,11 @@ class RetryRun {
   int obs_dim_ = 0, act_dim_ = 0, num_options_ = 0;
   std::unique_ptr<Teacher> teacher_;
   std::unique_ptr<HeadStart> head_start_;  // critiq+retry's (head_start.h); inactive without its settings
+  std::unique_ptr<Updater> updater_;       // SAC's gradient steps (updater.h)
   RunState s_;
   uint64_t val_seed_ = 0;
   Mlp rollout_actor_;  // the lanes' copy of the actor, refreshed per chunk
-  TransitionBatch tb_;
   std::vector<EnvSnapshot> bank_states_;     // bank_dataset's states, until Start offers them
-  int64_t skipped_in_a_row_ = 0;
 };
 
 }  // namespace

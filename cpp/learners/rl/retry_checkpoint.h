@@ -8,11 +8,11 @@
 #include <string>
 #include <vector>
 
+#include "lanes/collector.h"
+#include "lanes/state_bank.h"
 #include "policy/student.h"
-#include "rl/collector.h"
 #include "rl/retry_config.h"
 #include "rl/retry_row.h"
-#include "rl/state_bank.h"
 #include "run/run_io.h"
 #include "sac/replay_buffer.h"
 #include "sac/sac.h"

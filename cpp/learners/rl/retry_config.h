@@ -7,7 +7,7 @@
 #include <string>
 
 #include "core/settings.h"
-#include "rl/collector.h"
+#include "lanes/collector.h"
 #include "sac/sac.h"
 #include "tasks.h"
 
@@ -30,7 +30,7 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
   X(uint64_t, seed, 0, "training seed (networks, episodes, banks)", Any())                        \
   X(int, options, 0, "number of options (0: the task's default)", In(0, 64))                      \
   X(int, horizon, 0, "training episode horizon (0: the task's training horizon)", AtLeast(0))     \
-  X(std::string, models_dir, "", "models directory (empty: $CRITIQ_MODELS_DIR, else beside the binary, else the source tree's)", \
+  X(std::string, models_dir, "", "models directory (empty: $CRITIQ_MODELS_DIR, else beside the binary, else the source)", \
     Any().Flag("models"))                                                                         \
   /* Budget and schedule. */                                                                       \
   X(int64_t, steps, 0,                                                                             \

@@ -14,6 +14,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "test_util.h"
+
 namespace {
 
 struct CmdResult {
@@ -22,14 +24,8 @@ struct CmdResult {
 };
 
 CmdResult Exec(const std::string& args) {
-  const std::string cmd = std::string(CRITIQ_BUILD_DIR) + "/" + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int st = pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+  const auto r = critiq::testutil::Shell(std::string(CRITIQ_BUILD_DIR) + "/" + args + " 2>&1");
+  return {r.status, r.output};
 }
 
 // Fails unless the command exits non-zero with exactly one line, starting "error:", containing

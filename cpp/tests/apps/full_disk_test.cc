@@ -5,10 +5,8 @@
 #include <gtest/gtest.h>
 #include <sys/mount.h>
 #include <sys/statvfs.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
-#include <array>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -30,14 +28,8 @@ struct CmdResult {
 };
 
 CmdResult Exec(const std::string& args, const fs::path& err_file) {
-  const std::string cmd = std::string(CRITIQ_BUILD_DIR) + "/" + args + " 2>" + err_file.string();
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int st = pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out, ReadAll(err_file)};
+  const auto r = critiq::testutil::Shell(std::string(CRITIQ_BUILD_DIR) + "/" + args + " 2>" + err_file.string());
+  return {r.status, r.output, ReadAll(err_file)};
 }
 
 uint64_t FreeBytes(const fs::path& dir) {

@@ -1,7 +1,7 @@
 // ReTRy's lanes: a chunk is a pure function of the lane's seed and the policy; it emits one
 // transition per step (one-step returns) or one per step once n-step entries close, starts
 // episodes from the bank at the configured share, and offers visited states only with a bank.
-#include "rl/collector.h"
+#include "lanes/collector.h"
 
 #include <gtest/gtest.h>
 

@@ -1,6 +1,6 @@
 // ReTRy's state banks: the per-level counts follow every offer and replacement, and sampling by
 // level gives each level the same share however few states it has.
-#include "rl/state_bank.h"
+#include "lanes/state_bank.h"
 
 #include <gtest/gtest.h>
 

@@ -8,9 +8,9 @@
 #include <vector>
 
 #include "env.h"
+#include "lanes/state_bank.h"
 #include "nn/mlp.h"
 #include "policy/student.h"
-#include "rl/state_bank.h"
 #include "rng.h"
 #include "sac/replay_buffer.h"
 

@@ -1,5 +1,5 @@
 // Student lanes.
-#include "rl/collector.h"
+#include "lanes/collector.h"
 
 #include <cstring>
 

@@ -1,0 +1,162 @@
+// The student's training on the aggregated pairs, its label weights and its weight average.
+#include "imitation/student_trainer.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace critiq {
+namespace {
+
+// label_baseline_steps: the most one pair may weigh against a pair of average steps to go
+// (AWR's clip).
+constexpr float kMaxLabelWeight = 20.f;
+
+// Column k of a per-sample gradient times weight[idx[k]] over the batch's mean weight (a batch
+// whose weights are all 0 is left as it is).
+void WeightColumns(const std::vector<float>& weight, const std::vector<int>& idx, Eigen::MatrixXf* d) {
+  double sum = 0.0;
+  for (int i : idx) sum += weight[i];
+  if (sum <= 0.0) return;
+  const float scale = static_cast<float>(idx.size() / sum);
+  for (size_t k = 0; k < idx.size(); ++k) d->col(k) *= weight[idx[k]] * scale;
+}
+
+ConstMap Obs(const CritiqDataset& d) { return {d.obs.data(), d.obs_dim, d.size()}; }
+ConstMap Act(const CritiqDataset& d) { return {d.act.data(), d.act_dim, d.size()}; }
+
+}  // namespace
+
+void Gather(const ConstMap& src, const std::vector<int>& idx, Eigen::MatrixXf* out) {
+  out->resize(src.rows(), idx.size());
+  for (size_t k = 0; k < idx.size(); ++k) out->col(k) = src.col(idx[k]);
+}
+
+StudentTrainer::StudentTrainer(const ImitationConfig& c, int obs_dim, int act_dim, StudentNet* student,
+                               std::function<void()> check_stop)
+    : c_(c), obs_dim_(obs_dim), act_dim_(act_dim), student_(student), check_stop_(std::move(check_stop)) {}
+
+void StudentTrainer::Build(Rng& rng, const std::string& task, int num_options) {
+  StudentNet& s = *student_;
+  s.task = task;
+  s.num_options = num_options;
+  std::vector<int> sizes = {obs_dim_};
+  sizes.insert(sizes.end(), c_.hidden.begin(), c_.hidden.end());
+  sizes.push_back(act_dim_);
+  s.net = Mlp(sizes, c_.activation, Activation::kTanh, rng);
+  adam_cfg_.lr = c_.lr;
+  adam_ = std::make_unique<Adam>(s.net, adam_cfg_);
+  disc_.emplace(obs_dim_, act_dim_, c_.disc_hidden, c_.disc_lr, rng);
+  average_ = c_.ema > 0.f ? s.net.GetParams() : std::vector<float>();
+}
+
+void StudentTrainer::Reinit(Rng& rng) {
+  student_->net.Init(rng);
+  adam_ = std::make_unique<Adam>(student_->net, adam_cfg_);
+}
+
+const StudentNet& StudentTrainer::Acting() {
+  if (c_.ema <= 0.f) return *student_;
+  acting_ = *student_;
+  acting_.net.SetParams(average_);
+  return acting_;
+}
+
+// average += (1 - ema) (weights - average), after every gradient step.
+void StudentTrainer::UpdateAverage() {
+  const float w = 1.f - c_.ema;
+  Mlp& net = student_->net;
+  float* avg = average_.data();
+  for (int b = 0; b < net.num_param_blocks(); ++b) {
+    const ParamBlock block = net.param_block(b);
+    for (int64_t i = 0; i < block.size; ++i) avg[i] += w * (block.param[i] - avg[i]);
+    avg += block.size;
+  }
+}
+
+std::vector<float> StudentTrainer::LabelWeights(const CritiqDataset& data, const ConstMap& nobs, float discount,
+                                                Rng& rng) {
+  std::vector<float> weight(data.size());
+  std::vector<float> baseline;
+  if (c_.label_baseline_steps > 0) baseline = MeanStepsToGo(data, nobs, rng);
+  for (int64_t i = 0; i < data.size(); ++i) {
+    const float to_go = static_cast<float>(data.steps_to_go[i]);
+    weight[i] = baseline.empty() ? std::pow(discount, to_go)
+                                 : std::min(kMaxLabelWeight, std::pow(discount, to_go - baseline[i]));
+  }
+  return weight;
+}
+
+// The mean steps to go at each pair's observation: a 64 x 64 ReLU net (from fresh weights, its
+// own generator seeded from the run's) regressed on the data's steps to go for
+// label_baseline_steps Adam steps, then evaluated on every pair.
+std::vector<float> StudentTrainer::MeanStepsToGo(const CritiqDataset& data, const ConstMap& nobs, Rng& run_rng) {
+  Rng rng(run_rng.Next());
+  const int64_t n = data.size();
+  double total = 0.0;
+  for (int32_t t : data.steps_to_go) total += t;
+  const float scale = static_cast<float>(std::max(1.0, total / n));  // targets of order 1
+  Mlp net({obs_dim_, 64, 64, 1}, Activation::kRelu, Activation::kNone, rng);
+  Adam adam(net, adam_cfg_);
+  const int batch = static_cast<int>(std::min<int64_t>(c_.batch, n));
+  Eigen::MatrixXf target(1, batch), d;
+  for (int step = 0; step < c_.label_baseline_steps; ++step) {
+    if (step % 64 == 0) check_stop_();
+    SampleIndices(rng, n, batch, &idx_);
+    Gather(nobs, idx_, &xb_);
+    for (int k = 0; k < batch; ++k) target(0, k) = data.steps_to_go[idx_[k]] / scale;
+    net.ZeroGrad();
+    MseLoss(net.Forward(xb_), target, &d);
+    net.BackwardParams(d);
+    adam.Step(net);
+  }
+  std::vector<float> mean(n);
+  for (int64_t first = 0; first < n; first += 4096) {
+    const int64_t m = std::min<int64_t>(4096, n - first);
+    const Eigen::MatrixXf& pred = net.Forward(nobs.middleCols(first, m));
+    for (int64_t k = 0; k < m; ++k) mean[first + k] = scale * pred(0, k);
+  }
+  return mean;
+}
+
+double StudentTrainer::Train(const CritiqDataset& data, const Eigen::MatrixXf& student_states, int steps,
+                             bool adversarial, float welsch_scale, float discount, Rng& rng) {
+  StudentNet& s = *student_;
+  const Eigen::MatrixXf norm_obs = s.norm.Apply(Obs(data));
+  const ConstMap nobs(norm_obs.data(), obs_dim_, data.size());
+  const ConstMap acts = Act(data);
+  std::vector<float> weight;
+  if (discount < 1.f) weight = LabelWeights(data, nobs, discount, rng);
+  const int batch = static_cast<int>(std::min<int64_t>(c_.batch, data.size()));
+  for (int step = 0; step < steps; ++step) {
+    if (step % 64 == 0) check_stop_();
+    SampleIndices(rng, data.size(), batch, &idx_);
+    Gather(nobs, idx_, &xb_);
+    Gather(acts, idx_, &yb_);
+    s.net.ZeroGrad();
+    const Eigen::MatrixXf& pred = s.net.Forward(xb_);
+    if (welsch_scale > 0.f) {
+      WelschLoss(pred, yb_, welsch_scale, &dpred_);
+    } else {
+      MseLoss(pred, yb_, &dpred_);
+    }
+    if (!weight.empty()) WeightColumns(weight, idx_, &dpred_);
+    s.net.BackwardParams(dpred_);
+    if (adversarial && c_.lambda > 0.0f && student_states.cols() > 0) {
+      const ConstMap ss(student_states.data(), obs_dim_, student_states.cols());
+      SampleIndices(rng, student_states.cols(), batch, &sidx_);
+      Gather(ss, sidx_, &sb_);
+      const Eigen::MatrixXf actions = s.net.Forward(sb_);
+      s.net.Backward(disc_->ActionGradient(sb_, actions, c_.lambda));
+    }
+    adam_->Step(s.net);
+    if (c_.ema > 0.f) UpdateAverage();
+  }
+  const int n = static_cast<int>(std::min<int64_t>(4096, data.size()));
+  SampleIndices(rng, data.size(), n, &idx_);
+  Gather(nobs, idx_, &xb_);
+  Gather(acts, idx_, &yb_);
+  // The mean squared error whatever the training loss: the aliasing error the figures compare.
+  return static_cast<double>(MseLoss(s.net.Forward(xb_), yb_, &dpred_));
+}
+
+}  // namespace critiq

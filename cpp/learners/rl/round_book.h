@@ -1,0 +1,45 @@
+// A ReTRy or SAC run's bookkeeping over its RunState (retry_checkpoint.h): what a lane's chunk
+// and the teacher's rollouts add to the buffer, the banks and the round's sums; the round's row
+// from its sums; live.bin's counters; the stop rule on validation.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "eval/rollout.h"
+#include "io/live_file.h"
+#include "lanes/collector.h"
+#include "rl/retry_checkpoint.h"
+#include "rl/retry_row.h"
+
+namespace critiq {
+
+// A lane's chunk into the replay buffer (a transition with a non-finite value is counted, not
+// stored), D_student and the round's episode counts.
+void MergeLane(const Lane& l, int obs_dim, int act_dim, RunState* s, RetryRow* row, RoundSums* sums);
+
+// Counts the teacher's steps and offers every state of its successful rollouts to D_teacher, in
+// rollout order; returns how many succeeded.
+int AddSuccessfulRollouts(const std::vector<TeacherRollout>& ro, RunState* s);
+
+// The row's counters and means at the round's end (the state's steps, the sums' means, the banks'
+// sizes), before its wall time.
+void FillRow(const RunState& s, int64_t updates, double alpha, int64_t skipped_updates, const RoundSums& sums,
+             RetryRow* r);
+
+// live.bin's counters during `row` (a round in progress; its episodes so far in `sums`).
+LiveCounters RoundCounters(const RunState& s, int64_t steps, int64_t updates, double wall_time_s, const RetryRow& row,
+                           const RoundSums& sums);
+
+// A copy of the weights without the training caches.
+Mlp WeightsOnly(const Mlp& src);
+
+// The student (policy.bin) of the actor's current weights, or of `params` (the best round's).
+StudentNet ActorStudent(const RunState& s, const std::string& task, int num_options, const std::vector<float>* params);
+
+// The stop rule: validation at `target` in `current` and the `rounds` - 1 rows before it
+// (target <= 0: never).
+bool TargetHeld(const std::vector<RetryRow>& rows, const RetryRow& current, double target, int rounds);
+
+}  // namespace critiq

@@ -1,0 +1,45 @@
+// SAC's gradient steps of a run.
+#include "rl/updater.h"
+
+#include <chrono>
+#include <limits>
+#include <stdexcept>
+
+namespace critiq {
+namespace {
+constexpr int64_t kMaxSkippedInARow = 1000;  // then the run stops: something is badly wrong
+}  // namespace
+
+void Updater::Run(int64_t n, int round, RunState* s, RoundSums* sums, const std::string& resume_hint) {
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int64_t k = 0; k < n; ++k) {
+    s->buffer.Sample(s->update_rng, c_.batch, &tb_);
+    if (c_.normalize || s->norm_fitted) {
+      tb_.obs = ((tb_.obs.colwise() - s->norm.mean).array().colwise() * s->norm.inv_std.array()).matrix();
+      tb_.next_obs = ((tb_.next_obs.colwise() - s->norm.mean).array().colwise() * s->norm.inv_std.array()).matrix();
+    }
+    const int64_t attempt = s->agent->updates() + s->agent->skipped_updates() + 1;
+    if (run_.inject_nan_every > 0 && attempt % run_.inject_nan_every == 0) {
+      tb_.reward(0, 0) = std::numeric_limits<float>::quiet_NaN();
+    }
+    const SacStats st = s->agent->Update(tb_, s->update_rng, head_start_->Extras(s->agent->updates(), s->norm));
+    if (st.skipped) {
+      if (++skipped_in_a_row_ >= kMaxSkippedInARow) {
+        throw std::runtime_error(std::to_string(kMaxSkippedInARow) +
+                                 " updates in a row had a non-finite loss or gradient (round " + std::to_string(round) +
+                                 "); the networks were left as they were" + resume_hint);
+      }
+      continue;
+    }
+    skipped_in_a_row_ = 0;
+    sums->critic += st.critic_loss;
+    sums->actor += st.actor_loss;
+    sums->alpha_loss += st.alpha_loss;
+    sums->entropy += st.entropy;
+    sums->q += st.q_mean;
+    ++sums->n_stats;
+  }
+  sums->update_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace critiq
