@@ -15,7 +15,7 @@ import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
 
-from critiq_retry import BUILD_HELP, build_dir
+from critiq_retry import BUILD_HELP, build_dir, runs
 
 OPTIONS = {"drawer": range(2, 6), "push": range(2, 6), "nav": range(2, 7)}
 
@@ -33,7 +33,7 @@ def lengths(build, task, n, order, seed, episodes, folder):
     """Steps each episode needed to succeed (None: it did not, within 3,000 steps)."""
     o = ",".join(map(str, order))
     trace = os.path.join(folder, f"{task}_{n}_{o.replace(',', '')}.csv")
-    subprocess.run([os.path.join(build, "evaluate"), "--task", task, "--options", str(n), "--policy",
+    subprocess.run([os.path.join(build, runs.EVALUATE), "--task", task, "--options", str(n), "--policy",
                     "searcher:" + o, "--seed", str(seed), "--episodes", str(episodes), "--horizon", "3000",
                     "--trace", trace, "--trace-episodes", str(episodes), "--quiet"],
                    check=True, stdout=subprocess.DEVNULL)
@@ -60,7 +60,7 @@ def main(argv=None):
         for t in args.tasks.split(","):
             for n in OPTIONS[t]:
                 d = os.path.join(tmp, f"h_{t}_{n}")
-                subprocess.run([os.path.join(args.build, "evaluate"), "--task", t, "--options", str(n),
+                subprocess.run([os.path.join(args.build, runs.EVALUATE), "--task", t, "--options", str(n),
                                 "--episodes", "1", "--quiet", "--out", d], check=True, stdout=subprocess.DEVNULL)
                 with open(os.path.join(d, "final.json")) as f:
                     horizon[(t, n)] = json.load(f)["horizon"]

@@ -1,5 +1,10 @@
-"""Running commands as processes, a few at a time (sweep.py's runs, robustness.py's evaluations)."""
+"""Running commands as processes on this machine, a few at a time: the experiment runner's local
+backend (run: (name, folder, command) jobs, as runs.py runs one), and the process pool under it
+(run_parallel, for sweep.py's runs and robustness.py's evaluations too)."""
+import sys
 import time
+
+from critiq_retry import runs
 
 
 def run_parallel(todo, jobs, start, finish, tick=None, poll_s=0.2):
@@ -28,3 +33,29 @@ def run_parallel(todo, jobs, start, finish, tick=None, poll_s=0.2):
         running = still
         if tick:
             tick([item for item, _ in running], changed)
+
+
+def run(todo, jobs, finish, tick, poll_s=0.5):
+    """Runs the (name, folder, command) items as local processes, `jobs` at a time; finish(item,
+    status, log tail) per item (status -1 when it could not start), tick(running items, changed)
+    after every poll. A run with stages runs them in turn."""
+    logs = {}
+
+    def start(item):
+        name, folder, cmd = item
+        job = runs.begin_job(folder, cmd)
+        cmd, stage = job or ([sys.executable, "-c", ""], folder)  # a finished run: a no-op in its place
+        proc, log = runs.start_job(cmd, stage)
+        logs[folder] = (log, stage)
+        return proc
+
+    def finish_local(item, proc, error):
+        folder, stage = item[1], item[1]
+        if folder in logs:
+            log, stage = logs.pop(folder)
+            log.close()
+        if error is None and proc.returncode == 0 and runs.more_stages(folder, item[2]):
+            return True  # its next stage: start the item again
+        finish(item, proc.returncode if error is None else -1, runs.log_tail(stage) if error is None else str(error))
+
+    run_parallel(todo, jobs, start, finish_local, tick, poll_s=poll_s)

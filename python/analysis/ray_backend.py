@@ -1,12 +1,12 @@
-"""experiment.py's runs on a Ray cluster (`critiq-sweep EXPERIMENT --backend ray [--address ADDR]`).
+"""The experiment runner's Ray backend: experiment.py's runs on a Ray cluster (`critiq-sweep EXPERIMENT --backend ray [--address ADDR]`).
 
 Each run is a Ray task that asks for the CPUs its --threads gives and runs the same binary on a
 worker, in the same run folder: the build and the folders must be at the same path on every
 node (a shared file system), and each node's Ray must run from an environment with this package
-installed (the repository's .venv: `.venv/bin/ray start ...`), since a task imports it. A task
-decides when it starts what to run (launch_command: skip a finished folder, resume from a
-checkpoint, restart one that has none), so a task Ray retries after its worker or node died
-resumes. On a worker:
+installed (the repository's .venv: `.venv/bin/ray start ...`), since a task imports it (this
+module and runs.py, nothing else of ours). A task decides when it starts what to run
+(runs.launch_command: skip a finished folder, resume from a checkpoint, restart one that has
+none), so a task Ray retries after its worker or node died resumes. On a worker:
 
 - the trainer ends with the task, gracefully: it gets SIGUSR1 when the worker process ends
   (PR_SET_PDEATHSIG), checkpoints and exits 75. Not SIGTERM: the kernel sends the parent-death
@@ -24,7 +24,8 @@ local backend from the runs' live.bin files.
 """
 import os
 import signal
-import subprocess
+
+from critiq_retry import runs
 
 ATTEMPTS = 5    # processes per task: a preempted trainer is resumed this many times at most
 RETRIES = 3     # times Ray reruns a task whose worker or node died
@@ -40,37 +41,35 @@ def _die_with_parent():
 def _wait_for_folder(folder):
     """Blocks until no process holds the folder's lock (a dying predecessor's checkpoint)."""
     import fcntl
-    with open(os.path.join(folder, ".lock"), "a") as f:
+    with open(os.path.join(folder, runs.LOCK), "a") as f:
         fcntl.flock(f, fcntl.LOCK_EX)
         fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def run_task(name, folder, cmd):
     """One run on a worker: (status, log tail)."""
-    from critiq_retry import experiment  # on the worker: installed in its environment (.venv)
     os.makedirs(folder, exist_ok=True)
-    training = experiment.is_training(cmd)
+    training = runs.is_training(cmd)
     status, stage = 0, folder
     for _ in range(ATTEMPTS):
-        for c in experiment.stages_of(cmd) if training else []:
-            os.makedirs(experiment.command_folder(c, folder), exist_ok=True)
-            _wait_for_folder(experiment.command_folder(c, folder))
-        c = experiment.launch_command(folder, cmd) if training else cmd
-        if c is None:
+        for c in runs.stages_of(cmd) if training else []:
+            os.makedirs(runs.command_folder(c, folder), exist_ok=True)
+            _wait_for_folder(runs.command_folder(c, folder))
+        job = runs.begin_job(folder, cmd)
+        if job is None:
             return 0, ""
-        stage = experiment.command_folder(c, folder)
-        with experiment.open_log(stage, c) as log:
-            status = subprocess.call(c, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                                     preexec_fn=_die_with_parent)
-        if status == 0 and training and experiment.more_stages(folder, cmd):
+        c, stage = job
+        status = runs.run_job(c, stage, start_new_session=True, preexec_fn=_die_with_parent)
+        if status == 0 and training and runs.more_stages(folder, cmd):
             continue  # a head start's CritiQ stage has finished: its ReTRy stage next
-        if status == 0 or not training or not (status == experiment.STOPPED or status < 0):
+        if status == 0 or not training or not (status == runs.STOPPED or status < 0):
             break
-    return status, experiment.log_tail(stage)
+    return status, runs.log_tail(stage)
 
 
 def run(todo, address, finish, tick, poll_s=0.5):
-    """Runs the (name, folder, command) items as Ray tasks; finish(item, status, tail) per item."""
+    """Runs the (name, folder, command) items as Ray tasks; finish(item, status, log tail) per
+    item, tick(pending items, changed) after every wait."""
     import ray
     if not ray.is_initialized():
         extra = {} if address else {"include_dashboard": False}  # a new local cluster's settings

@@ -3,7 +3,9 @@
     critiq-report runs/sweep --out runs/sweep/report
 
 A run folder with a missing or malformed final.json, or a truncated metrics.csv, is reported by
-name and skipped (its curves only, when just the CSV is bad).
+name and skipped (its curves only, when just the CSV is bad). An experiment's report
+(write_experiment_report, for experiment.py) adds a head (what made the runs, their training
+time), the summary tables and the figures to that table. Of the package, it imports runs.py only.
 """
 import argparse
 import csv
@@ -14,7 +16,8 @@ import sys
 
 import numpy as np
 
-METHOD_ORDER = ["bc", "dagger", "critiq", "sac", "retry", "critiq+retry"]
+from critiq_retry.runs import (EVALUATION_ROWS, EVALUATION_SEED, FINAL, HEAD_START_STAGE, HYBRID, METHODS, METRICS,
+                               REEVAL, ROBUST, copied, finished, logged_machines, parse_run_name, run_name)
 
 
 def ci95(values):
@@ -52,12 +55,12 @@ def read_metrics(path):
 def read_robust(folder, name, warn):
     """Success under each perturbation (robustness.py's RUN/robust/<label>/final.json)."""
     out = {}
-    root = os.path.join(folder, "robust")
+    root = os.path.join(folder, ROBUST)
     if not os.path.isdir(root):
         return out
     for lab in sorted(os.listdir(root)):
         try:
-            with open(os.path.join(root, lab, "final.json")) as f:
+            with open(os.path.join(root, lab, FINAL)) as f:
                 out[lab] = float(json.load(f)["success_rate"])
         except (OSError, ValueError, KeyError, TypeError) as e:
             warn(f"{name}: robust/{lab} unreadable ({type(e).__name__}); skipped")
@@ -88,25 +91,25 @@ def robustness_table(runs):
 
 
 def load_runs(sweep, warn):
-    runs = []
+    found = []
     for name in sorted(os.listdir(sweep)):
         folder = os.path.join(sweep, name)
-        parts = name.split("__")
-        if not os.path.isdir(folder) or len(parts) != 3:
+        parts = parse_run_name(name)
+        if not os.path.isdir(folder) or parts is None:
             continue
         task, method, seed = parts
-        if not os.path.exists(os.path.join(folder, "final.json")):
+        if not finished(folder):
             sys.stderr.write(f"report: {name}: not finished (no final.json); skipped\n")
             continue
         try:
-            with open(os.path.join(folder, "final.json")) as f:
+            with open(os.path.join(folder, FINAL)) as f:
                 final = json.load(f)
             float(final["success_rate"])
         except (OSError, ValueError, KeyError, TypeError) as e:
             warn(f"{name}: no usable final.json ({type(e).__name__}: {e}); skipped")
             continue
         metrics = None
-        path = os.path.join(folder, "metrics.csv")
+        path = os.path.join(folder, METRICS)
         if os.path.exists(path):
             try:
                 metrics = read_metrics(path)
@@ -118,32 +121,31 @@ def load_runs(sweep, warn):
         needed = final.get("success_by_needed") if "search_order" in final else None
         tried = final.get("successes_by_tried")
         try:
-            with open(os.path.join(folder, "reeval", "final.json")) as f:
+            with open(os.path.join(folder, REEVAL, FINAL)) as f:
                 reeval = json.load(f)
             needed = needed or reeval["success_by_needed"]
             tried = tried or reeval.get("successes_by_tried")
         except (OSError, ValueError, KeyError):
             pass
         wall = final.get("train_wall_time_s")
-        if method in HEAD_STARTS:
+        if method in HYBRID:
             if metrics is not None:
                 metrics = with_head_start(folder, metrics, name, warn)
-            wall = add_stage_time(folder, method, wall)
-        runs.append({"name": name, "task": task, "method": method, "seed": seed,
-                     "final": final, "metrics": metrics, "needed": needed, "tried": tried,
-                     "robust": read_robust(folder, name, warn), "train_wall_s": wall})
-    return runs
+            wall = add_stage_time(folder, wall)
+        found.append({"name": name, "task": task, "method": method, "seed": seed,
+                      "final": final, "metrics": metrics, "needed": needed, "tried": tried,
+                      "robust": read_robust(folder, name, warn), "train_wall_s": wall})
+    return found
 
 
-HEAD_STARTS = {"critiq+retry": "critiq"}  # method: the subfolder of the stage that starts it
 CURVE_KEYS = ("wall_time_s", "env_steps", "eval/val_success", "eval/val_exploration_level")
 
 
-def add_stage_time(folder, method, wall):
+def add_stage_time(folder, wall):
     """A head-started run's train wall time with its first stage's added (None when either is
     missing), so that its cost counts the whole method."""
     try:
-        with open(os.path.join(folder, HEAD_STARTS[method], "final.json")) as f:
+        with open(os.path.join(folder, HEAD_START_STAGE, FINAL)) as f:
             return float(wall) + float(json.load(f)["train_wall_time_s"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
@@ -153,10 +155,10 @@ def with_head_start(folder, metrics, name, warn):
     """A head-started run's curves from its start: the first stage's rows (CritiQ's iterations),
     then the run's own with the first stage's wall time and env steps (its student's and the
     teacher's) added, so that time and steps to a level count the whole method."""
-    stage = os.path.join(folder, HEAD_STARTS[name.split("__")[1]])
+    stage = os.path.join(folder, HEAD_START_STAGE)
     try:
-        first = read_metrics(os.path.join(stage, "metrics.csv"))
-        with open(os.path.join(stage, "final.json")) as f:
+        first = read_metrics(os.path.join(stage, METRICS))
+        with open(os.path.join(stage, FINAL)) as f:
             final = json.load(f)
         wall, steps = float(final["train_wall_time_s"]), float(final["train_env_steps"])
     except (OSError, ValueError, KeyError, TypeError) as e:
@@ -173,7 +175,7 @@ def with_head_start(folder, metrics, name, warn):
 
 
 def ordered(methods):
-    return sorted(methods, key=lambda m: (METHOD_ORDER.index(m) if m in METHOD_ORDER else 99, m))
+    return sorted(methods, key=lambda m: (METHODS.index(m) if m in METHODS else 99, m))
 
 
 def first_reach(metrics, level=0.95):
@@ -325,6 +327,150 @@ def save(fig, out, name):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+# --- an experiment's report (experiment.py writes it) ---------------------------------------
+
+def run_machines(root):
+    """{machine line: finished run folders (training runs and the teacher and ceiling evaluations)
+    whose log.txt names it}, and how many finished run folders name none (their log.txt predates
+    the machine line, 2026-12-17). A run resumed on another machine counts under each."""
+    made, unknown = {}, 0
+    for name in sorted(os.listdir(root)) if os.path.isdir(root) else []:
+        folder = os.path.join(root, name)
+        if not finished(folder):
+            continue
+        lines = logged_machines(folder)
+        for m in lines:
+            made[m] = made.get(m, 0) + 1
+        unknown += not lines
+    return made, unknown
+
+
+def train_hours(root):
+    """(hours, runs): the train wall time summed over the finished training runs (a head start's
+    first stage included unless it was copied from the critiq row, which counts it already), as
+    each run's final.json records it; evaluations are not counted."""
+    stages = ("", HEAD_START_STAGE)
+    total, count = 0.0, 0
+    for name in sorted(os.listdir(root)) if os.path.isdir(root) else []:
+        folder = os.path.join(root, name)
+        seconds = []
+        for sub in stages:
+            if sub and copied(os.path.join(folder, sub)):
+                continue
+            try:
+                with open(os.path.join(folder, sub, FINAL)) as f:
+                    seconds.append(float(json.load(f)["train_wall_time_s"]))
+            except (OSError, ValueError, KeyError, TypeError):
+                pass
+        if finished(folder) and seconds:
+            total += sum(seconds)
+            count += 1
+    return total / 3600, count
+
+
+def row_results(e, root, task, method):
+    """(seeds asked, test successes of those finished) for one table row."""
+    seeds = [EVALUATION_SEED] if method in EVALUATION_ROWS else e["seeds"]
+    vals = []
+    for seed in seeds:
+        try:
+            with open(os.path.join(root, run_name(task, method, seed), FINAL)) as f:
+                vals.append(float(json.load(f)["success_rate"]))
+        except (OSError, ValueError, KeyError):
+            pass
+    return seeds, vals
+
+
+def summary_table(e, root):
+    """docs/results.md's summary: per task and method, finished seeds, mean ± 95% interval, per
+    seed, the paper's number; then the teacher and ceiling rows."""
+    lines = ["| task | method | seeds done | success (mean ± 95% CI) | per seed | paper |", "|---|---|---|---|---|---|"]
+    for task in e["tasks"]:
+        for method in ordered(set(e["methods"])) + list(EVALUATION_ROWS):
+            seeds, vals = row_results(e, root, task, method)
+            paper = e["paper"].get(task, {}).get(method)
+            paper = "-" if paper is None else f"{paper:.2f}"
+            if not vals:
+                lines.append(f"| {task} | {method} | 0/{len(seeds)} | not run yet | - | {paper} |")
+                continue
+            done = "-" if method in EVALUATION_ROWS else f"{len(vals)}/{len(seeds)}"
+            per = ", ".join(f"{v:.2f}" for v in vals)
+            lines.append(f"| {task} | {method} | {done} | {show(*ci95(vals))} | {per} | {paper} |")
+    return "\n".join(lines) + "\n"
+
+
+def compact_table(e, root):
+    """README's table: a row per task, a column per method; each cell ours (seeds done) / paper."""
+    methods = ordered(set(e["methods"]))
+    lines = ["| task | " + " | ".join(methods) + " | ceiling | teacher |",
+             "|---" * (len(methods) + 3) + "|"]
+    for task in e["tasks"]:
+        cells = []
+        for method in methods + list(EVALUATION_ROWS):
+            seeds, vals = row_results(e, root, task, method)
+            paper = e["paper"].get(task, {}).get(method)
+            ours = "-" if not vals else show(*ci95(vals))
+            if vals and len(seeds) > 1:
+                ours += f" ({len(vals)}/{len(seeds)})"
+            cells.append(ours if paper is None else f"{ours} / {paper:.2f}")
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def train_time_line(e, root):
+    hours, count = train_hours(root)
+    jobs = max(int(e.get("jobs", 1)), 1)
+    return (f"- Training time: {hours:.1f} hours summed over the {count} finished training runs (train wall "
+            f"time in each final.json, each run beside others on the machines above; evaluations not "
+            f"counted), so about {hours / jobs:.1f} hours at {jobs} runs at a time if they pack evenly.")
+
+
+def write_experiment_report(e, root, out_md, figures, made_on, settings, base):
+    """An experiment's report into out_md: a head (the experiment file and its hash, this machine
+    `made_on`, the machines that made the runs, the `settings` line on whether the runs hold what
+    the file asks now, the training time), the summary, every row (main's table) and the figures
+    (in `figures`); summary.md and summary_compact.md beside the run folders in `root`. `e` is
+    the experiment file as experiment.load reads it; paths are shown from `base` (the repository)."""
+    os.makedirs(figures, exist_ok=True)
+    rc = main([root, "--out", figures])
+    if rc != 0:
+        return rc
+    with open(os.path.join(figures, "results.md")) as f:
+        body = f.read()
+    os.remove(os.path.join(figures, "results.md"))
+    made, unknown = run_machines(root)
+    machines = "; ".join(f"{m} ({n} run{'s' * (n != 1)})" for m, n in sorted(made.items()))
+    if unknown:
+        machines += ("; " if machines else "") + f"not recorded ({unknown} runs made before log.txt named the machine)"
+    rel = os.path.relpath(figures, os.path.dirname(out_md))
+    pics = sorted(p for p in os.listdir(figures) if p.endswith(".png"))
+    head = [f"# {e.get('description', e['name'])}", "",
+            "Generated by `critiq-sweep " + os.path.relpath(e["path"], base) +
+            "` from the run folders in `" + os.path.relpath(root, base) + "/`; do not edit by hand.", "",
+            f"- Experiment file: `{os.path.relpath(e['path'], base)}`, sha256 `{e['hash']}...`",
+            f"- Report made on: {made_on}",
+            f"- Runs made on: {machines or 'no finished runs'}",
+            settings,
+            train_time_line(e, root),
+            f"- Test seed {e['test_seed']} (100 test episodes per run unless the file says otherwise); "
+            f"seeds {', '.join(map(str, e['seeds']))}; "
+            "rows `teacher` (privileged) and `ceiling` (`evaluate --policy searcher:ORDER`, the teacher told only "
+            "the tried flags: what a realizable student can reach) are evaluations, not training runs.",
+            "- Intervals are 95% Student-t intervals over seeds; a single seed shows none. The same seed gives "
+            "other numbers on another CPU (README, Reproducibility): compare statistics over seeds.", ""]
+    summary = summary_table(e, root)
+    with open(os.path.join(root, "summary.md"), "w") as f:
+        f.write(summary)
+    with open(os.path.join(root, "summary_compact.md"), "w") as f:
+        f.write(compact_table(e, root))
+    with open(out_md, "w") as f:
+        f.write("\n".join(head) + "\n## Summary\n\n" + summary + "\n## Every row\n\n" + body + "\n")
+        for p in pics:
+            f.write(f"\n![{p[:-4]}]({rel}/{p})\n")
+    print(f"experiment: wrote {os.path.relpath(out_md, base)}")
+    return 0
 
 
 def main(argv=None):

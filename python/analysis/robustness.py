@@ -29,8 +29,9 @@ import subprocess
 import sys
 import time
 
-from critiq_retry import BUILD_HELP, build_dir
-from critiq_retry.procs import run_parallel
+from critiq_retry import BUILD_HELP, build_dir, runs
+from critiq_retry.local_backend import run_parallel
+from critiq_retry.runs import robust_label as label  # a perturbation spec's folder name
 
 # Per task: changes the teacher mostly shrugs off (README, "Teacher under changed dynamics").
 PERTURBATIONS = {
@@ -41,17 +42,12 @@ PERTURBATIONS = {
 }
 
 
-def label(spec):
-    """A folder name for a perturbation spec: drawer_friction=4 -> drawer_friction_4."""
-    return spec.replace("=", "_").replace(",", "+")
-
-
 def evaluation(build, policy, episodes, seed, out, spec):
     """The evaluate command of one policy into `out` (unchanged when spec is None), or None when
     out/final.json exists already."""
-    if os.path.exists(os.path.join(out, "final.json")):
+    if runs.finished(out):
         return None
-    return [os.path.join(build, "evaluate"), "--policy", policy, "--episodes", str(episodes),
+    return [os.path.join(build, runs.EVALUATE), "--policy", policy, "--episodes", str(episodes),
             "--seed", str(seed), "--out", out, "--overwrite"] + ([] if spec is None else ["--perturb", spec])
 
 
@@ -59,18 +55,18 @@ def jobs_for(sweep, episodes, build, reeval=False, perturb=True):
     todo = []
     for name in sorted(os.listdir(sweep)):
         folder = os.path.join(sweep, name)
-        parts = name.split("__")
-        policy = os.path.join(folder, "policy.bin")
-        if len(parts) != 3 or not os.path.isfile(policy):
+        parts = runs.parse_run_name(name)
+        policy = os.path.join(folder, runs.POLICY)
+        if parts is None or not os.path.isfile(policy):
             continue
         try:
-            with open(os.path.join(folder, "final.json")) as f:
+            with open(os.path.join(folder, runs.FINAL)) as f:
                 eval_seed = int(json.load(f).get("eval_seed", 12345))
         except (OSError, ValueError, TypeError):
             continue  # an unfinished run
         specs = ([None] if reeval else []) + (PERTURBATIONS.get(parts[0], []) if perturb else [])
         for spec in specs:
-            sub = "reeval" if spec is None else os.path.join("robust", label(spec))
+            sub = runs.REEVAL if spec is None else os.path.join(runs.ROBUST, label(spec))
             cmd = evaluation(build, policy, episodes, eval_seed, os.path.join(folder, sub), spec)
             if cmd:
                 todo.append((f"{name} {spec or 'unchanged'}", cmd))
@@ -86,7 +82,7 @@ def round_policies(run):
 
 def run_task_and_seed(run):
     """The task and test seed of a run folder, from its config.json."""
-    with open(os.path.join(run, "config.json")) as f:
+    with open(os.path.join(run, runs.CONFIG)) as f:
         config = json.load(f)
     return config["task"], int(config.get("eval_seed", 12345))
 
@@ -111,13 +107,13 @@ def write_rounds_csv(run):
     """RUN/rounds_robust.csv: round, val_success, then the success of each evaluation done."""
     task, _ = run_task_and_seed(run)
     specs = [None] + PERTURBATIONS.get(task, [])
-    with open(os.path.join(run, "metrics.csv")) as f:
+    with open(os.path.join(run, runs.METRICS)) as f:
         val = {int(r["round"]): r["eval/val_success"] for r in csv.DictReader(f)}
     lines = [",".join(["round", "val_success"] + [label(s) if s else "unchanged" for s in specs])]
     for k, _ in round_policies(run):
         cells = [str(k), val.get(k, "")]
         for spec in specs:
-            path = os.path.join(round_evaluation_dir(run, k, spec), "final.json")
+            path = os.path.join(round_evaluation_dir(run, k, spec), runs.FINAL)
             cells.append(f"{json.load(open(path))['success_rate']:.2f}" if os.path.exists(path) else "")
         lines.append(",".join(cells))
     with open(os.path.join(run, "rounds_robust.csv"), "w") as f:
@@ -132,7 +128,7 @@ def rounds_summary(run, after_val, from_round=1):
     with open(os.path.join(run, "rounds_robust.csv")) as f:
         rows = list(csv.DictReader(f))
     cols = [c for c in (rows[0].keys() if rows else []) if c not in ("round", "val_success")]
-    final = os.path.join(run, "final.json")  # absent while a run is unfinished
+    final = os.path.join(run, runs.FINAL)  # absent while a run is unfinished
     picked = None
     if os.path.exists(final):
         with open(final) as f:
@@ -182,13 +178,13 @@ def summary_table(summaries):
     return "\n".join(lines)
 
 
-def plot_rounds(runs, path):
+def plot_rounds(folders, path):
     """One panel per run: validation and each evaluation's success per round (rounds_robust.csv)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 3.2), squeeze=False, sharey=True)
-    for ax, run in zip(axes[0], runs):
+    fig, axes = plt.subplots(1, len(folders), figsize=(4.2 * len(folders), 3.2), squeeze=False, sharey=True)
+    for ax, run in zip(axes[0], folders):
         with open(os.path.join(run, "rounds_robust.csv")) as f:
             rows = list(csv.DictReader(f))
         rounds = [int(r["round"]) for r in rows]

@@ -21,7 +21,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from critiq_retry import BUILD_HELP, build_dir, compare_runs
+from critiq_retry import BUILD_HELP, build_dir, compare_runs, runs
 from critiq_retry.report import read_metrics
 
 
@@ -33,7 +33,7 @@ def run(cmd):
 
 def retry_round(build, options, threads, round_steps, out, seed):
     folder = os.path.join(out, f"retry_o{options}_t{threads}")
-    run([os.path.join(build, "retry_train"), "--task", "drawer", "--method", "retry", "--seed", str(seed),
+    run([os.path.join(build, runs.RETRY_TRAIN), "--task", "drawer", "--method", "retry", "--seed", str(seed),
          "--options", str(options), "--steps", str(3 * round_steps), "--rounds", "3", "--threads", str(threads),
          "--out", folder, "--quiet", "--overwrite"])
     m = read_metrics(os.path.join(folder, "metrics.csv"))
@@ -48,7 +48,7 @@ def retry_round(build, options, threads, round_steps, out, seed):
 
 def critiq_run(build, options, out, seed):
     folder = os.path.join(out, f"critiq_o{options}")
-    run([os.path.join(build, "critiq_train"), "--task", "drawer", "--method", "critiq", "--seed", str(seed),
+    run([os.path.join(build, runs.CRITIQ_TRAIN), "--task", "drawer", "--method", "critiq", "--seed", str(seed),
          "--options", str(options), "--threads", "1", "--out", folder, "--quiet", "--overwrite"])
     with open(os.path.join(folder, "final.json")) as f:
         final = json.load(f)

@@ -1,18 +1,15 @@
 """bench_peers.py: our bench_sac and a peer script side by side, the ratio of the two rates."""
 import json
-import os
 import subprocess
 import sys
 
 import pytest
-from conftest import BUILD
+from conftest import BUILD, needs
 
 SCRIPT = [sys.executable, "-m", "critiq_retry.bench_peers"]
-needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "bench_sac")),
-                                 reason="build/bench_sac not built")
 
 
-@needs_build
+@needs("bench_sac")
 def test_prints_both_rates_and_their_ratio(tmp_path):
     fake = tmp_path / "peer.py"
     # A stand-in peer with a known rate that checks it got the steps and width it was asked for.

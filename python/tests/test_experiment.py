@@ -5,16 +5,12 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 
 import pytest
-from conftest import BUILD, ROOT
+from conftest import BUILD, ROOT, SWEEP, needs_build
 
-from critiq_retry import experiment
-
-SWEEP = [sys.executable, "-m", "critiq_retry.sweep"]
-needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")),
-                                 reason="build/ not built")
+from critiq_retry import experiment, report, runs
+from critiq_retry.compare_runs import timed
 
 TINY = """
 name = "tiny"
@@ -76,8 +72,8 @@ def test_experiment_runs_skips_refuses_and_overwrites(tmp_path):
     assert "| coin | bc | 2 |" in report and "| coin | ceiling | 1 |" in report
     assert "sha256" in report and "Report made on:" in report
     # Each run's log.txt names the machine that made its numbers, and the report counts them.
-    here = experiment.machine_line(BUILD)
-    assert (out / "coin__bc__0" / "log.txt").read_text().startswith(experiment.MACHINE_PREFIX + here + "\n$ ")
+    here = runs.machine_line(BUILD)
+    assert (out / "coin__bc__0" / "log.txt").read_text().startswith(runs.MACHINE_PREFIX + here + "\n$ ")
     folders = [f for f in os.listdir(out) if (out / f / "final.json").exists()]
     assert f"- Runs made on: {here} ({len(folders)} runs)\n" in report
     assert "- Every finished run holds the settings the experiment file asks now.\n" in report
@@ -162,6 +158,11 @@ def test_bad_experiment_files_are_refused_by_name(tmp_path):
     # A method of the engine that the file does not run is still a method (its flags lie idle).
     bad.write_text(head + '[flags]\nsac = "--steps 5"\n')
     assert experiment.load(str(bad))["flags"]["sac"] == "--steps 5"
+
+
+@needs_build
+def test_the_experiment_files_load():
+    """Their head_start presets are retry_train's head starts (its --list-presets)."""
     assert experiment.load(os.path.join(ROOT, "experiments", "paper.toml"))["name"] == "paper"
     assert experiment.load(os.path.join(ROOT, "experiments", "smoke.toml"))["name"] == "smoke"
 
@@ -186,16 +187,16 @@ def test_training_time_sums_finished_runs_and_their_head_starts(tmp_path):
     final(tmp_path / "nav__critiq+retry__0" / "critiq", success_rate=0.9, train_wall_time_s=1800.0)
     final(tmp_path / "nav__critiq+retry__1" / "critiq", success_rate=0.9, train_wall_time_s=900.0)  # unfinished
     final(tmp_path / "nav__teacher__test", success_rate=1.0)  # an evaluation: no train time
-    assert experiment.train_hours(str(tmp_path)) == (2.0, 2)
-    assert "2.0 hours summed over the 2 finished training runs" in experiment.train_time_line(
+    assert report.train_hours(str(tmp_path)) == (2.0, 2)
+    assert "2.0 hours summed over the 2 finished training runs" in report.train_time_line(
         {"jobs": 2}, str(tmp_path))
-    assert "about 1.0 hours at 2 runs at a time" in experiment.train_time_line({"jobs": 2}, str(tmp_path))
+    assert "about 1.0 hours at 2 runs at a time" in report.train_time_line({"jobs": 2}, str(tmp_path))
     # A stage copied from the critiq row counts once, as that row.
     final(tmp_path / "nav__critiq__2", success_rate=0.9, train_wall_time_s=1800.0)
     final(tmp_path / "nav__critiq+retry__2", success_rate=1.0, train_wall_time_s=1800.0)
     final(tmp_path / "nav__critiq+retry__2" / "critiq", success_rate=0.9, train_wall_time_s=1800.0)
     (tmp_path / "nav__critiq+retry__2" / "critiq" / "log.txt").write_text("# copied from ../../nav__critiq__2: x\n")
-    assert experiment.train_hours(str(tmp_path)) == (3.0, 4)
+    assert report.train_hours(str(tmp_path)) == (3.0, 4)
 
 
 @needs_build
@@ -211,7 +212,7 @@ def test_a_run_folders_config_reruns_it_exactly(tmp_path):
         assert again.returncode == 0, again.stderr
         assert (a / "config.json").read_text() == (b / "config.json").read_text()
         assert (a / "policy.bin").read_bytes() == (b / "policy.bin").read_bytes()
-        untimed = lambda p: {k: v for k, v in json.load(open(p)).items() if "time" not in k and "per_s" not in k}
+        untimed = lambda p: {k: v for k, v in json.load(open(p)).items() if not timed(k)}
         assert untimed(a / "final.json") == untimed(b / "final.json")
         # A flag beside --config overrides the file's setting.
         cfg = subprocess.run([os.path.join(BUILD, binary), "--config", str(a / "config.json"), "--seed", "7",
@@ -246,9 +247,7 @@ def test_a_folder_left_before_its_first_checkpoint_restarts_and_one_with_a_check
     assert "--resume" in (out / "coin__retry__0" / "log.txt").read_text()
     for name, final in want.items():
         got = json.load(open(out / name / "final.json"))
-        for k in ("wall_time_s", "train_wall_time_s", "train_steps_per_s"):
-            got.pop(k, None), final.pop(k, None)
-        assert got == final, name
+        assert {k: v for k, v in got.items() if not timed(k)} == {k: v for k, v in final.items() if not timed(k)}, name
 
 
 HYBRID = """
@@ -353,15 +352,17 @@ def test_critiq_stage_is_copied_from_the_critiq_row_with_the_same_config(tmp_pat
     assert (stage / "policy.bin").read_bytes() != (row / "policy.bin").read_bytes()
 
 
+@needs_build
 def test_head_start_preset_per_task(tmp_path):
     """head_start names a task's preset: head-start's actor is the CritiQ student, head-start-64's
-    is fitted to its dataset (no --init-policy); an unknown preset is refused by name."""
+    is fitted to its dataset (no --init-policy), as retry_train --list-presets says; an unknown
+    preset is refused by name."""
     path = tmp_path / "h.toml"
     path.write_text('name = "h"\ntasks = ["coin", "drawer"]\nmethods = ["critiq+retry"]\nseeds = [0]\n'
                     'head_start = { drawer = "head-start-64" }\n')
     e = experiment.load(str(path))
-    coin = experiment.train_command("build", e, "coin", "critiq+retry", 0, "F")
-    drawer = experiment.train_command("build", e, "drawer", "critiq+retry", 0, "F")
+    coin = experiment.train_command(BUILD, e, "coin", "critiq+retry", 0, "F")
+    drawer = experiment.train_command(BUILD, e, "drawer", "critiq+retry", 0, "F")
     assert coin[coin.index("--preset") + 1] == "head-start" and "--init-policy" in coin
     assert drawer[drawer.index("--preset") + 1] == "head-start-64" and "--init-policy" not in drawer
     assert drawer[drawer.index("--bc-dataset") + 1] == os.path.join("F", "critiq", "dataset")
@@ -371,6 +372,7 @@ def test_head_start_preset_per_task(tmp_path):
         experiment.load(str(path))
 
 
+@needs_build
 def test_head_start_critiq_flags_reach_only_the_critiq_stage(tmp_path):
     """head_start_critiq_flags (a string, or a table by task) go after the critiq method's flags
     in critiq+retry's CritiQ stage, and nowhere else."""
@@ -378,17 +380,17 @@ def test_head_start_critiq_flags_reach_only_the_critiq_stage(tmp_path):
     path.write_text('name = "h"\ntasks = ["coin"]\nmethods = ["critiq", "critiq+retry"]\nseeds = [0]\n'
                     'head_start_critiq_flags = "--label-discount 1"\n[flags]\ncritiq = "--rollouts 4"\n')
     e = experiment.load(str(path))
-    (stage, critiq), (_, retry) = experiment.run_stages("build", e, "coin", "critiq+retry", 0, "F")
+    (stage, critiq), (_, retry) = experiment.run_stages(BUILD, e, "coin", "critiq+retry", 0, "F")
     assert stage == os.path.join("F", "critiq")
     assert critiq[-4:] == ["--rollouts", "4", "--label-discount", "1"]
     assert "--label-discount" not in retry
-    assert "--label-discount" not in experiment.train_command("build", e, "coin", "critiq", 0)
+    assert "--label-discount" not in experiment.train_command(BUILD, e, "coin", "critiq", 0)
     # A table by task: only that task's stage gets them.
     path.write_text('name = "h"\ntasks = ["coin", "drawer"]\nmethods = ["critiq+retry"]\nseeds = [0]\n'
                     'head_start_critiq_flags = { drawer = "--demo-noise 0.6" }\n')
     e = experiment.load(str(path))
-    (_, drawer), _ = experiment.run_stages("build", e, "drawer", "critiq+retry", 0, "F")
-    (_, coin), _ = experiment.run_stages("build", e, "coin", "critiq+retry", 0, "F")
+    (_, drawer), _ = experiment.run_stages(BUILD, e, "drawer", "critiq+retry", 0, "F")
+    (_, coin), _ = experiment.run_stages(BUILD, e, "coin", "critiq+retry", 0, "F")
     assert drawer[-2:] == ["--demo-noise", "0.6"] and "--demo-noise" not in coin
     for bad in ("1", "{ drawer = 1 }"):
         path.write_text('name = "h"\ntasks = ["coin"]\nmethods = ["critiq+retry"]\nseeds = [0]\n'

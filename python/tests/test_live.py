@@ -10,13 +10,11 @@ import time
 
 import numpy as np
 import pytest
-from conftest import BUILD
+from conftest import BUILD, needs_build
 
 from critiq_retry import live
 from critiq_retry import policy
 
-needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")),
-                                 reason="build/ not built")
 
 
 @needs_build

@@ -15,6 +15,8 @@ except ImportError:  # Python < 3.11
 with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
     SCRIPTS = tomllib.load(f)["project"]["scripts"]
 BIN = os.path.dirname(sys.executable)  # the environment's bin/, where pip put the entry points
+# The modules without a command of their own.
+LIBRARIES = ("__init__.py", "live.py", "local_backend.py", "progress.py", "ray_backend.py", "runs.py")
 
 
 def clean_env():
@@ -31,7 +33,7 @@ def test_imports_from_any_folder(tmp_path):
 def test_every_module_has_an_entry_point():
     modules = {target.split(":")[0] for target in SCRIPTS.values()}
     here = {f"critiq_retry.{f[:-3]}" for f in os.listdir(os.path.join(ROOT, "python", "analysis"))
-            if f.endswith(".py") and f not in ("__init__.py", "live.py", "procs.py", "ray_backend.py")}
+            if f.endswith(".py") and f not in LIBRARIES}
     assert modules == here
     assert all(name.startswith("critiq-") and target.endswith(":main") for name, target in SCRIPTS.items())
 

@@ -1,5 +1,5 @@
 """SIGTERM at random moments: retry_train and critiq_train are each stopped 10 times and resumed as
-the experiment runner would (experiment.launch_command: --resume from a checkpoint, else a fresh
+the experiment runner would (runs.launch_command: --resume from a checkpoint, else a fresh
 start). Every stop leaves a readable folder (config.json, whole metrics.csv rows, live.bin), and
 the final numbers equal an uninterrupted run's."""
 import csv
@@ -11,12 +11,12 @@ import subprocess
 import time
 
 import pytest
-from conftest import BUILD
+from conftest import BUILD, needs_build
 
-from critiq_retry import experiment
-from critiq_retry import live
+from critiq_retry import live, runs
+from critiq_retry.compare_runs import timed
 
-pytestmark = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")), reason="build/ not built")
+pytestmark = needs_build
 
 RUNS = {
     "retry_train": ["--preset", "coin-small", "--method", "retry", "--steps", "300000", "--rounds", "5",
@@ -41,11 +41,9 @@ def command(binary, folder):
 
 def numbers(folder):
     """final.json, policy.bin and metrics.csv without their wall-clock fields."""
-    final = json.load(open(os.path.join(folder, "final.json")))
-    for k in ("wall_time_s", "train_wall_time_s", "train_steps_per_s"):
-        final.pop(k, None)
+    final = {k: v for k, v in json.load(open(os.path.join(folder, "final.json"))).items() if not timed(k)}
     rows = list(csv.reader(open(os.path.join(folder, "metrics.csv"))))
-    keep = [i for i, c in enumerate(rows[0]) if not c.startswith("time/") and c != "wall_time_s"]
+    keep = [i for i, c in enumerate(rows[0]) if not timed(c)]
     return final, open(os.path.join(folder, "policy.bin"), "rb").read(), [[r[i] for i in keep] for r in rows]
 
 
@@ -69,7 +67,7 @@ def test_sigterm_at_random_moments_then_resume_gives_the_same_numbers(binary, tm
         attempts += 1
         assert attempts < 40, f"{binary}: no end after {attempts} starts"
         os.makedirs(cut, exist_ok=True)
-        cmd = experiment.launch_command(cut, command(binary, cut))
+        cmd = runs.launch_command(cut, command(binary, cut))
         resumed += "--resume" in cmd
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         if stops < STOPS:
@@ -77,7 +75,7 @@ def test_sigterm_at_random_moments_then_resume_gives_the_same_numbers(binary, tm
             time.sleep(base + rng.uniform(0.1, 1.0) * share * run_s)
             proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=600)
-        if proc.returncode == experiment.STOPPED:
+        if proc.returncode == runs.STOPPED:
             stops += 1
             assert "stopped by signal 15" in out, out
             assert_readable(cut)

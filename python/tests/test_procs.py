@@ -2,7 +2,7 @@
 import subprocess
 import sys
 
-from critiq_retry.procs import run_parallel
+from critiq_retry.local_backend import run_parallel
 
 
 def test_every_item_finishes_once_within_the_job_limit():

@@ -13,13 +13,11 @@ import sys
 import tempfile
 import time
 
-import pytest
-from conftest import BUILD
+from conftest import SWEEP, needs_build
 
-SWEEP = [sys.executable, "-m", "critiq_retry.sweep"]
 # Ray's command line, installed beside this interpreter by pip (PATH may not have it yet).
 RAY = os.path.join(os.path.dirname(sys.executable), "ray")
-pytestmark = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")), reason="build/ not built")
+pytestmark = needs_build
 
 SMALL = """
 name = "small"

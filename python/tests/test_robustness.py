@@ -5,13 +5,11 @@ import subprocess
 import sys
 
 import pytest
-from conftest import BUILD
+from conftest import BUILD, needs_build
 
 from critiq_retry import robustness
 
 SCRIPT = [sys.executable, "-m", "critiq_retry.robustness"]
-needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "critiq_train")),
-                                 reason="build/critiq_train not built")
 
 
 def test_labels():

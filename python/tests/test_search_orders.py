@@ -3,15 +3,12 @@ to the object's."""
 import os
 import subprocess
 
-import pytest
-from conftest import BUILD
+from conftest import BUILD, needs
 
 from critiq_retry import search_orders
 
-needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "evaluate")), reason="build/ not built")
 
-
-@needs_build
+@needs("evaluate")
 def test_the_searcher_tries_its_order_up_to_the_object(tmp_path, capsys):
     trace = tmp_path / "trace"
     subprocess.run([os.path.join(BUILD, "evaluate"), "--task", "coin", "--policy", "searcher:2,0,1", "--episodes", "12",

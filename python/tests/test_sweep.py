@@ -2,19 +2,13 @@
 import json
 import os
 import subprocess
-import sys
 
-import pytest
-from conftest import BUILD
+from conftest import BUILD, SWEEP, needs_build
 
 from critiq_retry import sweep
 
-SWEEP = [sys.executable, "-m", "critiq_retry.sweep"]
 TINY = ["--hidden", "16", "--bc-steps", "50", "--train-steps", "20", "--disc-steps", "20",
         "--iterations", "1", "--rollouts", "2", "--val-episodes", "2", "--eval-episodes", "3"]
-
-needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "critiq_train")),
-                                 reason="build/critiq_train not built")
 
 
 def run_sweep(out, *args):

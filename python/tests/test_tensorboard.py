@@ -7,12 +7,11 @@ import subprocess
 import sys
 
 import pytest
-from conftest import BUILD
+from conftest import BUILD, needs_build
 
 from critiq_retry import tensorboard as tb
 
 EXPORT = [sys.executable, "-m", "critiq_retry.tensorboard"]
-needs_build = pytest.mark.skipif(not os.path.exists(os.path.join(BUILD, "retry_train")), reason="build/ not built")
 
 
 def accumulator(folder):

@@ -1,0 +1,356 @@
+"""Runs and their commands: the bottom of the package, which imports nothing of ours.
+
+What a run is on disk and how one is run, for the backends (local_backend.py, ray_backend.py),
+the planner (experiment.py, sweep.py) and the report (report.py) alike:
+
+- the binaries, the method families and the head start's stage; the trainers' exit status when
+  a signal stopped them (STOPPED);
+- run folders (`<task>__<method>__<seed>`) and the files a run writes; what counts as finished;
+- the preset facts, read from the binaries themselves (`retry_train --list-presets`);
+- the commands to train and evaluate one run, and a run's stages (THEN);
+- one job: a command list run with its output appended to its folder's log.txt (the machine and
+  the command line first); what to run now for a run folder (finished: nothing; a checkpoint:
+  --resume; else a fresh start), a head start's CritiQ stage copied from the critiq row.
+"""
+import json
+import os
+import platform
+import shlex
+import shutil
+import subprocess
+
+# The binaries, in the build folder.
+CRITIQ_TRAIN = "critiq_train"
+RETRY_TRAIN = "retry_train"
+EVALUATE = "evaluate"
+TRAINERS = (RETRY_TRAIN, CRITIQ_TRAIN)
+
+# The method families: imitation (critiq_train), RL (retry_train), and the head start: the run's
+# CritiQ student (trained first, in the run folder's critiq/ subfolder, with the critiq method's
+# flags) starts ReTRy's actor and feeds its BC term (retry_train --preset P --bc-dataset ...).
+IMITATION = ("bc", "dagger", "critiq")
+RL = ("sac", "retry")
+HYBRID = ("critiq+retry",)
+METHODS = IMITATION + RL + HYBRID  # the tables' order too
+HEAD_START_STAGE = "critiq"  # a hybrid run's subfolder for its CritiQ stage
+
+STOPPED = 75  # the trainers' exit status when a signal stopped them at a checkpoint
+RESUME_FLAGS = ("--threads", "--checkpoint-every-s")  # what a trainer takes beside --resume
+
+# Run folders: RESULTS/<task>__<method>__<seed>/; the teacher's and the realizable ceiling's rows
+# are evaluations, in RESULTS/<task>__<row>__test/.
+SEPARATOR = "__"
+EVALUATION_ROWS = ("ceiling", "teacher")
+EVALUATION_SEED = "test"
+CONFIG = "config.json"
+METRICS = "metrics.csv"
+FINAL = "final.json"
+POLICY = "policy.bin"
+CHECKPOINT = "checkpoint.bin"
+PROGRESS = "progress.json"
+LOG = "log.txt"
+DATASET = "dataset"  # critiq_train's (student observation, teacher action) pairs
+LOCK = ".lock"  # held by a running trainer
+ROBUST = "robust"  # RUN/robust/<label>/: the policy under changed dynamics
+REEVAL = "reeval"  # RUN/reeval/: the policy evaluated again, unchanged
+RECORD = "command.json"  # an evaluation's arguments, beside its final.json
+RUN_FILES = (CONFIG, METRICS, FINAL, POLICY, CHECKPOINT, PROGRESS, LOG)
+
+# log.txt: the machine, then each command line ("$ ..."), then its output.
+MACHINE_PREFIX = "# machine: "
+COPIED = "# copied from "  # the log.txt line of a head start's stage that copy_twin copied
+THEN = "&&"  # joins the commands of a run with stages: each runs when the one before has finished
+
+
+class RunError(Exception):
+    """A binary refused a command or a config, or is missing."""
+
+
+def run_name(task, method, seed):
+    return f"{task}{SEPARATOR}{method}{SEPARATOR}{seed}"
+
+
+def parse_run_name(name):
+    """(task, method, seed) of a run folder's name (seed a string), else None."""
+    parts = name.split(SEPARATOR)
+    return tuple(parts) if len(parts) == 3 else None
+
+
+def robust_label(spec):
+    """A folder name for a perturbation spec: drawer_friction=4 -> drawer_friction_4."""
+    return spec.replace("=", "_").replace(",", "+")
+
+
+def finished(folder):
+    """A run (or evaluation) has finished when its final.json is there."""
+    return os.path.exists(os.path.join(folder, FINAL))
+
+
+def trainer(method):
+    """The binary that trains `method` (a head start's last stage: retry_train)."""
+    return CRITIQ_TRAIN if method in IMITATION else RETRY_TRAIN
+
+
+def is_training(cmd):
+    return os.path.basename(cmd[0]) in TRAINERS
+
+
+# --- preset facts, from the binaries -------------------------------------------------------
+
+_presets = {}
+
+
+def presets(build, binary=RETRY_TRAIN):
+    """{name: {"doc": ..., "settings": {...}}}: `binary --list-presets`, each preset's settings
+    that differ from the defaults as config.json writes them. Read once per process and build
+    folder."""
+    path = os.path.join(build, binary)
+    key = os.path.realpath(path)
+    if key not in _presets:
+        if not os.path.isfile(path):
+            raise RunError(f"{path}: no such binary (the presets come from its --list-presets; build it "
+                           "with scripts/build.sh, or name the build folder with --build or $CRITIQ_BUILD)")
+        r = subprocess.run([path, "--list-presets"], capture_output=True, text=True)
+        if r.returncode != 0:
+            raise RunError(f"{path} --list-presets: {r.stderr.strip().removeprefix('error: ')}")
+        try:
+            _presets[key] = json.loads(r.stdout)
+        except ValueError as err:
+            raise RunError(f"{path} --list-presets: not JSON ({err})")
+    return _presets[key]
+
+
+def head_starts(build):
+    """{preset: whether it starts the actor from the CritiQ student (--init-policy)} for
+    retry_train's head-start presets: those with a BC term on CritiQ's dataset (bc_weight > 0).
+    One that fits its own actor to the dataset first (init_bc_steps > 0) takes no --init-policy."""
+    out = {}
+    for name, preset in presets(build, RETRY_TRAIN).items():
+        settings = preset.get("settings", {})
+        if settings.get("bc_weight", 0) > 0:
+            out[name] = not settings.get("init_bc_steps", 0) > 0
+    return out
+
+
+# --- commands ------------------------------------------------------------------------------
+
+def train_command(build, task, method, seed, eval_seed, flags=(), head_start=None, folder=""):
+    """The trainer's command line for one run, without --out. A critiq+retry run's is the ReTRy
+    stage's under the head-start preset `head_start`, started from the CritiQ student in
+    folder/critiq (the flags come after the preset's)."""
+    binary, flags = trainer(method), list(flags)
+    if method in HYBRID:
+        starts = head_starts(build)
+        if head_start not in starts:
+            raise RunError(f"unknown head-start preset '{head_start}' (expected {', '.join(starts)})")
+        stage = os.path.join(folder, HEAD_START_STAGE)
+        start = ["--init-policy", os.path.join(stage, POLICY)] if starts[head_start] else []
+        flags = ["--preset", head_start] + start + ["--bc-dataset", os.path.join(stage, DATASET)] + flags
+        method = "retry"
+    return [os.path.join(build, binary), "--task", task, "--method", method, "--seed", str(seed),
+            "--eval-seed", str(eval_seed)] + flags
+
+
+def staged_command(stages, threads):
+    """One command line for a run's [(folder, command without --out)] stages, joined with THEN."""
+    run = []
+    for stage, cmd in stages:
+        run += ([THEN] if run else []) + cmd + ["--out", stage, "--quiet", "--threads", str(threads)]
+    return run
+
+
+def evaluate_command(build, args, folder):
+    """`evaluate ARGS` into `folder`."""
+    return [os.path.join(build, EVALUATE)] + list(args) + ["--out", folder, "--overwrite", "--quiet"]
+
+
+def expected_config(cmd):
+    """The config.json `cmd` would write (the binary's --print-config)."""
+    r = subprocess.run(cmd + ["--print-config"], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RunError(f"{' '.join(cmd[1:])}: {r.stderr.strip().removeprefix('error: ')}")
+    return json.loads(r.stdout)
+
+
+def stages_of(cmd):
+    """The commands a run's command line joins with THEN."""
+    out = [[]]
+    for c in cmd:
+        if c == THEN:
+            out.append([])
+        else:
+            out[-1].append(c)
+    return out
+
+
+def command_folder(cmd, default):
+    """The folder a trainer's command writes (--out or --resume), else `default`."""
+    for flag in ("--out", "--resume"):
+        if flag in cmd[:-1]:
+            return cmd[cmd.index(flag) + 1]
+    return default
+
+
+# --- run folders ---------------------------------------------------------------------------
+
+def stage_done(folder, last):
+    """A stage has finished: final.json, and a stage that starts the next one keeps its dataset."""
+    return finished(folder) and (last or os.path.isdir(os.path.join(folder, DATASET)))
+
+
+def more_stages(folder, cmd):
+    """True when a run with stages has finished one and has another to run."""
+    return len(stages_of(cmd)) > 1 and not finished(folder)
+
+
+def clear_run(folder):
+    """A run folder as before its run (its robustness evaluations go too)."""
+    for f in RUN_FILES:
+        if os.path.exists(os.path.join(folder, f)):
+            os.remove(os.path.join(folder, f))
+    shutil.rmtree(os.path.join(folder, ROBUST), ignore_errors=True)
+
+
+def launch_command(folder, cmd):
+    """What to run for a training run's folder now (for a retried task too): None when it has
+    finished, --resume when it has a checkpoint, else `cmd` in a cleared folder (a run killed, or
+    whose node vanished, before its first checkpoint). A run with stages (THEN) runs its first
+    unfinished stage; the stages after it are cleared, since they start from its results. A head
+    start's CritiQ stage is copied from the critiq row instead when that has made it (copy_twin)."""
+    stages = stages_of(cmd)
+    for i, c in enumerate(stages):
+        stage = command_folder(c, folder)
+        if stage_done(stage, i == len(stages) - 1):
+            continue
+        for later in stages[i + 1:]:
+            clear_run(command_folder(later, folder))
+        os.makedirs(stage, exist_ok=True)
+        if i < len(stages) - 1 and copy_twin(folder, stage, c):
+            continue
+        if os.path.exists(os.path.join(stage, CHECKPOINT)):
+            return [c[0], "--resume", stage, "--quiet", "--threads", c[c.index("--threads") + 1]]
+        clear_run(stage)
+        return c
+    return None
+
+
+def twin_of(folder, stage):
+    """The experiment's own critiq row a critiq+retry run's CritiQ stage would repeat:
+    ROOT/TASK__critiq__SEED for ROOT/TASK__critiq+retry__SEED/critiq (else None)."""
+    parts = parse_run_name(os.path.basename(os.path.normpath(folder)))
+    if parts is None or parts[1] not in HYBRID or os.path.relpath(stage, folder) != HEAD_START_STAGE:
+        return None
+    return os.path.join(os.path.dirname(os.path.normpath(folder)), run_name(parts[0], "critiq", parts[2]))
+
+
+def copy_twin(folder, stage, cmd):
+    """A head start's CritiQ stage copied from the critiq row of the same task and seed when that
+    row has finished with the config this stage asks (same build, machine and seed: the run it
+    would make, bit for bit); its evaluations stay behind. True when copied."""
+    twin = twin_of(folder, stage)
+    if twin is None or not stage_done(twin, False):
+        return False
+    try:  # --print-config ignores the stage's --out, --quiet and --threads (not settings)
+        same = expected_config([cmd[0], "--config", os.path.join(twin, CONFIG)]) == expected_config(cmd)
+    except RunError:
+        return False
+    if not same:
+        return False
+    clear_run(stage)
+    shutil.rmtree(os.path.join(stage, DATASET), ignore_errors=True)
+    shutil.copytree(twin, stage, dirs_exist_ok=True, ignore=lambda d, names: [
+        n for n in names if d == twin and n in (ROBUST, REEVAL, LOCK)])
+    with open(os.path.join(stage, LOG), "a") as log:
+        log.write(f"{COPIED}{os.path.relpath(twin, stage)}: the critiq row, the same config\n")
+    return True
+
+
+def copied(stage):
+    """Whether a head start's stage folder is a copy of the critiq row (copy_twin's log line)."""
+    try:
+        with open(os.path.join(stage, LOG)) as f:
+            return any(line.startswith(COPIED) for line in f)
+    except OSError:
+        return False
+
+
+# --- the machine and log.txt ---------------------------------------------------------------
+
+def machine(build):
+    cpu = platform.processor() or "?"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    try:  # written by CMake at configure time
+        with open(os.path.join(build, "build_flags.txt")) as f:
+            flags = f.read().strip()
+    except OSError:
+        flags = "unknown (no build_flags.txt in the build folder)"
+    return cpu, os.cpu_count(), flags
+
+
+def machine_line(build):
+    cpu, cores, flags = machine(build)
+    return f"{cpu}, {cores} cores; build: `{flags}`"
+
+
+def open_log(folder, cmd):
+    """The run folder's log.txt, opened for appending, with the machine (what made the numbers:
+    the same seed rounds differently on another CPU) and the command line written first."""
+    log = open(os.path.join(folder, LOG), "a")
+    if is_training(cmd) or os.path.basename(cmd[0]) == EVALUATE:  # not the local backend's no-op placeholder
+        log.write(MACHINE_PREFIX + machine_line(os.path.dirname(cmd[0])) + "\n")
+    log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
+    log.flush()
+    return log
+
+
+def log_tail(folder, lines=5, missing=""):
+    """The last lines of the folder's log.txt (`missing` when it has none)."""
+    try:
+        with open(os.path.join(folder, LOG), errors="replace") as f:
+            return "".join(f.readlines()[-lines:])
+    except OSError:
+        return missing
+
+
+def logged_machines(folder):
+    """The machine lines of the folder's log.txt (a run resumed elsewhere names several)."""
+    try:
+        with open(os.path.join(folder, LOG), errors="replace") as f:
+            return {l[len(MACHINE_PREFIX):].strip() for l in f if l.startswith(MACHINE_PREFIX)}
+    except OSError:
+        return set()
+
+
+# --- one job -------------------------------------------------------------------------------
+
+def begin_job(folder, cmd):
+    """(command, folder it writes) of what one job runs now, or None when it is a training run
+    that has finished. A training run starts as launch_command says (so a rerun or a retried
+    task resumes it); an evaluation runs as it is."""
+    os.makedirs(folder, exist_ok=True)
+    c = launch_command(folder, cmd) if is_training(cmd) else cmd
+    return None if c is None else (c, command_folder(c, folder))
+
+
+def start_job(cmd, folder, **popen):
+    """Starts `cmd` with its output appended to folder/log.txt: (process, the open log, for the
+    caller to close when it ends). Raises OSError, the log closed, when it cannot start."""
+    log = open_log(folder, cmd)
+    try:
+        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, **popen), log
+    except OSError:
+        log.close()
+        raise
+
+
+def run_job(cmd, folder, **popen):
+    """Runs `cmd` to its end, its output appended to folder/log.txt: its exit status."""
+    with open_log(folder, cmd) as log:
+        return subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, **popen)
