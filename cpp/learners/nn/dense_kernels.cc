@@ -31,8 +31,9 @@ inline void Tile(const Product& p, int i0, int j0, __mmask16 last) {
       }
     }
   }
-  const float* a = p.a + i0;
-  const float* b = p.b + j0 * p.b_col;
+  // With k = 0 nothing is read, and A or B may be empty (null): no offset from a null pointer.
+  const float* a = p.k > 0 ? p.a + i0 : p.a;
+  const float* b = p.k > 0 ? p.b + j0 * p.b_col : p.b;
   for (int kk = 0; kk < p.k; ++kk) {
     __m512 av[MV];
     #pragma GCC unroll 8
