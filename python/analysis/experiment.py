@@ -11,8 +11,12 @@ config.json equals the config the binary would write for what the file asks now 
 --print-config); a different one is refused, naming the settings that differ, unless
 --overwrite (a config.json of an older version is compared as this build migrates it,
 `--config FILE --print-config`); a run killed or stopped with a checkpoint resumes; anything
-else (re)starts. Nothing runs before every folder has been checked. --backend ray runs the same
-commands as Ray tasks (ray_backend.py), on folders every node sees. The report (the file's `report` path, docs/results.md
+else (re)starts. A finished folder that is not whole (runs.damage: each file read and checked,
+policy.bin loaded) is named with what is wrong, moved to RESULTS/.damaged/<name>.<time>/ (never
+deleted) and run again from the start, unless a live trainer holds it (its .lock), which is
+left as it is; likewise an evaluation whose final.json is not whole. Nothing runs before every
+folder has been checked. --backend ray runs the same commands as Ray tasks (ray_backend.py), on
+folders every node sees. The report (the file's `report` path, docs/results.md
 for the paper) carries the experiment file's hash and the machine (CPU, build flags).
 
 This module is the planner: the experiment file, the runs and evaluations it asks for, which
@@ -34,6 +38,7 @@ except ImportError:  # Python < 3.11
     import tomli as tomllib
 
 from critiq_retry import BUILD_HELP, ROOT, build_dir, local_backend, progress, ray_backend, report, runs
+from critiq_retry.policy import Policy
 from critiq_retry.runs import HYBRID, METHODS, RunError, run_name
 
 # The preset of a task's head start (critiq+retry) when the experiment's head_start names none;
@@ -166,18 +171,54 @@ def shown(value):
     return f"{value:.7g}" if isinstance(value, float) else json.dumps(value)
 
 
+def damage(folder):
+    """What is wrong with a finished run's or evaluation row's folder (runs.damage, policy.bin
+    loaded with the numpy reader), else None."""
+    return runs.damage(folder, Policy)
+
+
+def shown_path(path):
+    """A path as the runner's lines show it: from the current folder when it is under it."""
+    rel = os.path.relpath(path)
+    return path if rel == ".." or rel.startswith(".." + os.sep) else rel
+
+
+def set_aside(root, damaged):
+    """Moves each damaged (folder, what is wrong) to root/.damaged/ (runs.set_aside), one line
+    each on stderr, and returns the folders left where they are because a live trainer holds them
+    (never moved: it is still writing them)."""
+    held = []
+    for folder, problem in damaged:
+        pid = runs.holder(folder)
+        if pid is not None:
+            held.append(folder)
+            sys.stderr.write(f"{shown_path(folder)}: damaged ({problem}); a running trainer holds it (pid {pid}): "
+                             "left as it is, not redone now\n")
+            continue
+        dest = runs.set_aside(root, folder)
+        sys.stderr.write(f"{shown_path(folder)}: damaged ({problem}); moved to {shown_path(dest)}; redoing it\n")
+    return held
+
+
 def plan_runs(e, build, root, overwrite):
-    """(todo, skipped, refused): what to run, how many are done, and the folders that differ."""
-    todo, skipped, refused = [], 0, []
+    """(todo, skipped, refused, damaged): what to run, how many are done, the folders that
+    differ, and the (folder, what is wrong) of those that are finished but not whole (damage),
+    which are in todo as fresh starts once set_aside has moved them. Moves nothing itself."""
+    todo, skipped, refused, damaged = [], 0, [], []
     for method in e["methods"]:  # in the file's order: it says what runs first
         for task in e["tasks"]:
             for seed in e["seeds"]:
                 name = run_name(task, method, seed)
                 folder = os.path.join(root, name)
                 stages = run_stages(build, e, task, method, seed, folder)
+                wants = [runs.expected_config(cmd) for _, cmd in stages]  # a bad flag is refused before anything runs
+                problem = damage(folder)
+                if problem:  # a fresh start in its place, whatever its config held
+                    damaged.append((folder, problem))
+                    todo.append((name, folder, runs.staged_command(stages, e["threads"])))
+                    continue
                 diff, first_differing = [], None
-                for i, (stage, cmd) in enumerate(stages):
-                    want = runs.expected_config(cmd)  # a bad flag is refused before anything runs
+                for i, ((stage, cmd), want) in enumerate(zip(stages, wants)):
                     config = os.path.join(stage, runs.CONFIG)
                     if not os.path.exists(config):
                         continue
@@ -202,18 +243,22 @@ def plan_runs(e, build, root, overwrite):
                         runs.clear_run(stage)
                 # Resumed from its checkpoint or (re)started, as runs.launch_command decides when it runs.
                 todo.append((name, folder, runs.staged_command(stages, e["threads"])))
-    return todo, skipped, refused
+    return todo, skipped, refused, damaged
 
 
 def plan_sweep(items, command, overwrite):
-    """(todo, skipped, refused) for sweep.py's runs without an experiment file: items (task,
-    method, seed, folder) in order. A finished folder is done only if it ran what is asked now
-    (its config.json against command(item)'s --print-config); one that differs is refused by name
-    unless `overwrite`; the others are to run."""
-    todo, skipped, refused = [], 0, []
+    """(todo, skipped, refused, damaged) for sweep.py's runs without an experiment file: items
+    (task, method, seed, folder) in order. A finished folder is done only if it is whole and ran
+    what is asked now (its config.json against command(item)'s --print-config); one that differs
+    is refused by name unless `overwrite`; one that is not whole is in damaged, (folder, what is
+    wrong), and in todo, for set_aside to move first; the others are to run."""
+    todo, skipped, refused, damaged = [], 0, [], []
     for item in items:
         folder = item[-1]
-        if runs.finished(folder):
+        problem = damage(folder)
+        if problem:
+            damaged.append((folder, problem))
+        elif runs.finished(folder):
             cmd = command(item)
             try:
                 want = runs.expected_config(cmd)
@@ -228,7 +273,7 @@ def plan_sweep(items, command, overwrite):
                 refused.append(f"{os.path.basename(folder)}: {'; '.join(diff)}")
                 continue
         todo.append(item)
-    return todo, skipped, refused
+    return todo, skipped, refused, damaged
 
 def evaluation_record(args, folder):
     """An evaluation's arguments as its command.json keeps them: a --policy file as a path from the
@@ -241,7 +286,8 @@ def evaluation_record(args, folder):
 
 
 def evaluation_jobs(e, build, root):
-    """The teacher's and the realizable ceiling's rows, and the robustness evaluations."""
+    """The teacher's and the realizable ceiling's rows, and the robustness evaluations (of whole
+    runs). An evaluation whose final.json is not whole is set aside (set_aside) and done again."""
     jobs = []
     episodes = int(e["ceiling"].get("episodes", 100))
     for task in e["tasks"]:
@@ -257,20 +303,27 @@ def evaluation_jobs(e, build, root):
             for method in rob.get("methods", e["methods"]):
                 for seed in e["seeds"]:
                     run = os.path.join(root, run_name(task, method, seed))
-                    if not runs.finished(run):
+                    if not runs.finished(run) or damage(run):
                         continue
                     folder = os.path.join(run, runs.ROBUST, runs.robust_label(spec))
                     args = ["--policy", os.path.join(run, runs.POLICY), "--episodes",
                             str(rob.get("episodes", 50)), "--seed", str(e["test_seed"]), "--perturb", spec]
                     jobs.append((f"{run_name(task, method, seed)} {spec}", folder, args))
-    todo = []
+    todo, damaged = [], []
     for label, folder, args in jobs:
         record = os.path.join(folder, runs.RECORD)
-        if runs.finished(folder) and os.path.exists(record):
-            with open(record) as f:
-                if json.load(f) in (evaluation_record(args, folder), args):  # args: an older record
-                    continue
+        problem = runs.evaluation_damage(folder) if runs.finished(folder) else None
+        if problem:
+            damaged.append((folder, problem))
+        elif runs.finished(folder) and os.path.exists(record):
+            try:
+                with open(record) as f:
+                    if json.load(f) in (evaluation_record(args, folder), args):  # args: an older record
+                        continue
+            except (OSError, ValueError):  # an unreadable record: evaluated again
+                pass
         todo.append((label, folder, args))
+    set_aside(root, damaged)  # no trainer holds an evaluation's folder
     return [(label, folder, runs.evaluate_command(build, args, folder)) for label, folder, args in todo]
 
 
@@ -282,9 +335,14 @@ def run_all(todo, jobs, what, backend="local", address=None):
     def finish(item, returncode, tail):
         name, folder, cmd = item
         done[0] += 1
-        if returncode != 0 or not runs.finished(folder):
+        problem = None
+        if returncode == 0 and runs.finished(folder):  # finished means whole
+            problem = damage(folder) if runs.is_training(cmd) else runs.evaluation_damage(folder)
+        if returncode != 0 or not runs.finished(folder) or problem:
             if returncode == runs.STOPPED:
                 tail = "stopped by a signal with a checkpoint: rerun the same command to resume\n" + tail
+            if problem:
+                tail = f"finished, but damaged ({problem})\n" + tail
             failed.append(name)
             sys.stderr.write(f"{what}: {name} failed:\n{tail}\n")
         elif not runs.is_training(cmd):
@@ -317,7 +375,7 @@ def write_report(e, build, root):
                     "- Every finished run holds the settings the experiment file asks now.")
     except (RunError, OSError) as err:
         settings = f"- Settings not checked against the experiment file ({err})."
-    return report.write_experiment_report(e, root, out_md, figures, runs.machine_line(build), settings, ROOT)
+    return report.write_experiment_report(e, root, out_md, figures, runs.machine_line(build), settings, ROOT, damage)
 
 
 def main(argv=None):
@@ -349,13 +407,15 @@ def main(argv=None):
         started = time.time()
         failed = []
         if not args.report_only and not args.skip_runs:
-            todo, skipped, refused = plan_runs(e, args.build, root, args.overwrite)
+            todo, skipped, refused, damaged = plan_runs(e, args.build, root, args.overwrite)
             if refused:
                 sys.stderr.write("experiment: refused, these run folders hold other settings than "
                                  f"{args.experiment} asks (rerun with --overwrite to replace them):\n")
                 for r in refused:
                     sys.stderr.write(f"  {r}\n")
                 return 2
+            held = set_aside(root, damaged)
+            todo = [item for item in todo if item[1] not in held]
             sys.stderr.write(f"experiment {e['name']}: {len(todo)} runs to do, {skipped} done\n")
             failed += run_all(todo, jobs, "runs", args.backend, args.address)
         if not args.report_only and not args.runs_only:

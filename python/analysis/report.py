@@ -5,10 +5,11 @@
 A run folder with a missing or malformed final.json, or a truncated metrics.csv, is reported by
 name and skipped (its curves only, when just the CSV is bad). An experiment's report
 (write_experiment_report, for experiment.py) adds a head (what made the runs, their training
-time), the summary tables and the figures to that table. Of the package, it imports runs.py only.
+time), the summary tables and the figures to that table, and uses only whole runs: given a check
+(experiment.py passes runs.damage with the numpy reader of policy.bin), every run it does not use
+is named with what is wrong, in the report and on stderr. Of the package, it imports runs.py only.
 """
 import argparse
-import csv
 import json
 import math
 import os
@@ -17,7 +18,8 @@ import sys
 import numpy as np
 
 from critiq_retry.runs import (EVALUATION_ROWS, EVALUATION_SEED, FINAL, HEAD_START_STAGE, HYBRID, METHODS, METRICS,
-                               REEVAL, ROBUST, copied, finished, logged_machines, parse_run_name, run_name)
+                               REEVAL, ROBUST, copied, finished, logged_machines, metrics_columns, parse_run_name,
+                               run_name)
 
 
 def ci95(values):
@@ -38,18 +40,7 @@ def show(mean, half):
 
 def read_metrics(path):
     """metrics.csv as a dict of float columns; raises ValueError when truncated or malformed."""
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows:
-        raise ValueError("empty")
-    header = rows[0]
-    data = {h: [] for h in header}
-    for i, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise ValueError(f"line {i} has {len(row)} fields, the header {len(header)}")
-        for h, x in zip(header, row):
-            data[h].append(float(x))
-    return {h: np.asarray(v) for h, v in data.items()}
+    return {h: np.asarray(v) for h, v in metrics_columns(path).items()}
 
 
 def read_robust(folder, name, warn):
@@ -90,7 +81,14 @@ def robustness_table(runs):
     return "\n".join(lines)
 
 
-def load_runs(sweep, warn):
+def not_used(name, problem):
+    """The report's line for a run it does not use, damaged."""
+    return f"{name}: damaged ({problem}); not used (critiq-sweep sets it aside and runs it again)"
+
+
+def load_runs(sweep, warn, check=None):
+    """The finished runs of `sweep` as the tables read them. check(folder): what is wrong with a
+    finished run's folder, else None; a run it names is not used (warned with why)."""
     found = []
     for name in sorted(os.listdir(sweep)):
         folder = os.path.join(sweep, name)
@@ -100,6 +98,10 @@ def load_runs(sweep, warn):
         task, method, seed = parts
         if not finished(folder):
             sys.stderr.write(f"report: {name}: not finished (no final.json); skipped\n")
+            continue
+        problem = check(folder) if check else None
+        if problem:
+            warn(not_used(name, problem))
             continue
         try:
             with open(os.path.join(folder, FINAL)) as f:
@@ -331,14 +333,15 @@ def save(fig, out, name):
 
 # --- an experiment's report (experiment.py writes it) ---------------------------------------
 
-def run_machines(root):
+def run_machines(root, check=None):
     """{machine line: finished run folders (training runs and the teacher and ceiling evaluations)
     whose log.txt names it}, and how many finished run folders name none (their log.txt predates
-    the machine line, 2026-12-17). A run resumed on another machine counts under each."""
+    the machine line, 2026-12-17). A run resumed on another machine counts under each; one that
+    check(folder) names (damaged) does not count."""
     made, unknown = {}, 0
     for name in sorted(os.listdir(root)) if os.path.isdir(root) else []:
         folder = os.path.join(root, name)
-        if not finished(folder):
+        if not finished(folder) or (check and check(folder)):
             continue
         lines = logged_machines(folder)
         for m in lines:
@@ -347,10 +350,10 @@ def run_machines(root):
     return made, unknown
 
 
-def train_hours(root):
+def train_hours(root, check=None):
     """(hours, runs): the train wall time summed over the finished training runs (a head start's
     first stage included unless it was copied from the critiq row, which counts it already), as
-    each run's final.json records it; evaluations are not counted."""
+    each run's final.json records it; evaluations and the runs check(folder) names are not counted."""
     stages = ("", HEAD_START_STAGE)
     total, count = 0.0, 0
     for name in sorted(os.listdir(root)) if os.path.isdir(root) else []:
@@ -364,32 +367,36 @@ def train_hours(root):
                     seconds.append(float(json.load(f)["train_wall_time_s"]))
             except (OSError, ValueError, KeyError, TypeError):
                 pass
-        if finished(folder) and seconds:
+        if finished(folder) and seconds and not (check and check(folder)):
             total += sum(seconds)
             count += 1
     return total / 3600, count
 
 
-def row_results(e, root, task, method):
-    """(seeds asked, test successes of those finished) for one table row."""
+def row_results(e, root, task, method, check=None):
+    """(seeds asked, test successes of those finished and whole: none that check(folder) names)
+    for one table row."""
     seeds = [EVALUATION_SEED] if method in EVALUATION_ROWS else e["seeds"]
     vals = []
     for seed in seeds:
+        folder = os.path.join(root, run_name(task, method, seed))
         try:
-            with open(os.path.join(root, run_name(task, method, seed), FINAL)) as f:
-                vals.append(float(json.load(f)["success_rate"]))
-        except (OSError, ValueError, KeyError):
-            pass
+            with open(os.path.join(folder, FINAL)) as f:
+                value = float(json.load(f)["success_rate"])
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if not (check and check(folder)):
+            vals.append(value)
     return seeds, vals
 
 
-def summary_table(e, root):
+def summary_table(e, root, check=None):
     """docs/results.md's summary: per task and method, finished seeds, mean ± 95% interval, per
     seed, the paper's number; then the teacher and ceiling rows."""
     lines = ["| task | method | seeds done | success (mean ± 95% CI) | per seed | paper |", "|---|---|---|---|---|---|"]
     for task in e["tasks"]:
         for method in ordered(set(e["methods"])) + list(EVALUATION_ROWS):
-            seeds, vals = row_results(e, root, task, method)
+            seeds, vals = row_results(e, root, task, method, check)
             paper = e["paper"].get(task, {}).get(method)
             paper = "-" if paper is None else f"{paper:.2f}"
             if not vals:
@@ -401,7 +408,7 @@ def summary_table(e, root):
     return "\n".join(lines) + "\n"
 
 
-def compact_table(e, root):
+def compact_table(e, root, check=None):
     """README's table: a row per task, a column per method; each cell ours (seeds done) / paper."""
     methods = ordered(set(e["methods"]))
     lines = ["| task | " + " | ".join(methods) + " | ceiling | teacher |",
@@ -409,7 +416,7 @@ def compact_table(e, root):
     for task in e["tasks"]:
         cells = []
         for method in methods + list(EVALUATION_ROWS):
-            seeds, vals = row_results(e, root, task, method)
+            seeds, vals = row_results(e, root, task, method, check)
             paper = e["paper"].get(task, {}).get(method)
             ours = "-" if not vals else show(*ci95(vals))
             if vals and len(seeds) > 1:
@@ -419,28 +426,38 @@ def compact_table(e, root):
     return "\n".join(lines) + "\n"
 
 
-def train_time_line(e, root):
-    hours, count = train_hours(root)
+def train_time_line(e, root, check=None):
+    hours, count = train_hours(root, check)
     jobs = max(int(e.get("jobs", 1)), 1)
     return (f"- Training time: {hours:.1f} hours summed over the {count} finished training runs (train wall "
             f"time in each final.json, each run beside others on the machines above; evaluations not "
             f"counted), so about {hours / jobs:.1f} hours at {jobs} runs at a time if they pack evenly.")
 
 
-def write_experiment_report(e, root, out_md, figures, made_on, settings, base):
+def write_experiment_report(e, root, out_md, figures, made_on, settings, base, check=None):
     """An experiment's report into out_md: a head (the experiment file and its hash, this machine
     `made_on`, the machines that made the runs, the `settings` line on whether the runs hold what
     the file asks now, the training time), the summary, every row (main's table) and the figures
     (in `figures`); summary.md and summary_compact.md beside the run folders in `root`. `e` is
-    the experiment file as experiment.load reads it; paths are shown from `base` (the repository)."""
+    the experiment file as experiment.load reads it; paths are shown from `base` (the repository).
+    check(folder): what is wrong with a finished run's folder, else None; the tables and counts
+    leave out the runs it names, and the report names each (load_runs)."""
+    if check is not None:  # each folder checked once (a policy.bin loaded once)
+        seen, judge = {}, check
+
+        def check(folder):
+            key = os.path.normpath(folder)
+            if key not in seen:
+                seen[key] = judge(folder)
+            return seen[key]
     os.makedirs(figures, exist_ok=True)
-    rc = main([root, "--out", figures])
+    rc = main([root, "--out", figures], check)
     if rc != 0:
         return rc
     with open(os.path.join(figures, "results.md")) as f:
         body = f.read()
     os.remove(os.path.join(figures, "results.md"))
-    made, unknown = run_machines(root)
+    made, unknown = run_machines(root, check)
     machines = "; ".join(f"{m} ({n} run{'s' * (n != 1)})" for m, n in sorted(made.items()))
     if unknown:
         machines += ("; " if machines else "") + f"not recorded ({unknown} runs made before log.txt named the machine)"
@@ -453,18 +470,18 @@ def write_experiment_report(e, root, out_md, figures, made_on, settings, base):
             f"- Report made on: {made_on}",
             f"- Runs made on: {machines or 'no finished runs'}",
             settings,
-            train_time_line(e, root),
+            train_time_line(e, root, check),
             f"- Test seed {e['test_seed']} (100 test episodes per run unless the file says otherwise); "
             f"seeds {', '.join(map(str, e['seeds']))}; "
             "rows `teacher` (privileged) and `ceiling` (`evaluate --policy searcher:ORDER`, the teacher told only "
             "the tried flags: what a realizable student can reach) are evaluations, not training runs.",
             "- Intervals are 95% Student-t intervals over seeds; a single seed shows none. The same seed gives "
             "other numbers on another CPU (README, Reproducibility): compare statistics over seeds.", ""]
-    summary = summary_table(e, root)
+    summary = summary_table(e, root, check)
     with open(os.path.join(root, "summary.md"), "w") as f:
         f.write(summary)
     with open(os.path.join(root, "summary_compact.md"), "w") as f:
-        f.write(compact_table(e, root))
+        f.write(compact_table(e, root, check))
     with open(out_md, "w") as f:
         f.write("\n".join(head) + "\n## Summary\n\n" + summary + "\n## Every row\n\n" + body + "\n")
         for p in pics:
@@ -473,7 +490,9 @@ def write_experiment_report(e, root, out_md, figures, made_on, settings, base):
     return 0
 
 
-def main(argv=None):
+def main(argv=None, check=None):
+    """critiq-report. check(folder): what is wrong with a finished run's folder, else None (see
+    load_runs); the command itself reads only what it shows (final.json, metrics.csv)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("sweep", help="folder of <task>__<method>__<seed> run folders")
     p.add_argument("--out", help="report folder (default: SWEEP/report)")
@@ -488,7 +507,7 @@ def main(argv=None):
         warnings.append(msg)
         sys.stderr.write(f"report: {msg}\n")
 
-    runs = load_runs(args.sweep, warn)
+    runs = load_runs(args.sweep, warn, check)
     if not runs:
         p.error(f"no usable run folders in '{args.sweep}'")
     md, summary = table(runs)

@@ -5,19 +5,26 @@ the planner (experiment.py, sweep.py) and the report (report.py) alike:
 
 - the binaries, the method families and the head start's stage; the trainers' exit status when
   a signal stopped them (STOPPED);
-- run folders (`<task>__<method>__<seed>`) and the files a run writes; what counts as finished;
+- run folders (`<task>__<method>__<seed>`) and the files a run writes; what counts as finished,
+  and whether a finished folder is whole (damage: each file read and checked, policy.bin loaded
+  by a reader the caller passes in), whether a live trainer holds it (holder), and setting a
+  damaged one aside (set_aside: RESULTS/.damaged/, never deleted);
 - the preset facts, read from the binaries themselves (`retry_train --list-presets`);
 - the commands to train and evaluate one run, and a run's stages (THEN);
 - one job: a command list run with its output appended to its folder's log.txt (the machine and
   the command line first); what to run now for a run folder (finished: nothing; a checkpoint:
   --resume; else a fresh start), a head start's CritiQ stage copied from the critiq row.
 """
+import csv
+import fcntl
 import json
+import math
 import os
 import platform
 import shlex
 import shutil
 import subprocess
+import time
 
 # The binaries, in the build folder.
 CRITIQ_TRAIN = "critiq_train"
@@ -55,6 +62,12 @@ ROBUST = "robust"  # RUN/robust/<label>/: the policy under changed dynamics
 REEVAL = "reeval"  # RUN/reeval/: the policy evaluated again, unchanged
 RECORD = "command.json"  # an evaluation's arguments, beside its final.json
 RUN_FILES = (CONFIG, METRICS, FINAL, POLICY, CHECKPOINT, PROGRESS, LOG)
+DAMAGED = ".damaged"  # RESULTS/.damaged/<name>.<time>/: damaged run folders set aside, never deleted
+# What a whole final.json has: an evaluation's (evaluate), and a training run's (the trainers add
+# to the evaluate fields). Its dataset/ and live.bin are not asked of a finished run: results/ keeps
+# neither in git.
+EVALUATION_FIELDS = ("task", "policy", "episodes", "success_rate", "exploration_level")
+TRAINING_FIELDS = EVALUATION_FIELDS + ("method", "seed", "train_env_steps", "train_wall_time_s")
 
 # log.txt: the machine, then each command line ("$ ..."), then its output.
 MACHINE_PREFIX = "# machine: "
@@ -82,8 +95,160 @@ def robust_label(spec):
 
 
 def finished(folder):
-    """A run (or evaluation) has finished when its final.json is there."""
+    """A run (or evaluation) has finished when its final.json is there (whole or not: damage says)."""
     return os.path.exists(os.path.join(folder, FINAL))
+
+
+# --- whether a finished folder is whole ----------------------------------------------------
+
+def metrics_columns(path):
+    """metrics.csv as {column: [floats]}; raises ValueError when empty, truncated or malformed."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise ValueError("empty")
+    header = rows[0]
+    data = {h: [] for h in header}
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ValueError(f"line {i} has {len(row)} fields, the header {len(header)}")
+        for h, x in zip(header, row):
+            data[h].append(float(x))
+    return data
+
+
+def _read_json(folder, name, problems):
+    """The JSON object in folder/name, else None with what is wrong added to `problems`."""
+    path = os.path.join(folder, name)
+    if not os.path.exists(path):
+        problems.append(f"{name} is missing")
+        return None
+    try:
+        with open(path, encoding="utf-8") as f:
+            value = json.load(f)
+    except OSError as err:
+        problems.append(f"{name} is unreadable ({err.strerror or err})")
+        return None
+    except ValueError:  # truncated, empty, not UTF-8
+        problems.append(f"{name} is not JSON")
+        return None
+    if not isinstance(value, dict):
+        problems.append(f"{name} is not a JSON object")
+        return None
+    return value
+
+
+def _final_problems(folder, fields):
+    problems = []
+    final = _read_json(folder, FINAL, problems)
+    if final is None:
+        return problems
+    lacking = [k for k in fields if k not in final]
+    if lacking:
+        problems.append(f"{FINAL} lacks {', '.join(lacking)}")
+    rate = final.get("success_rate")
+    if "success_rate" in final and not (isinstance(rate, (int, float)) and not isinstance(rate, bool)
+                                        and math.isfinite(rate) and 0 <= rate <= 1):
+        problems.append(f"{FINAL}: success_rate is not a rate in [0, 1] ({json.dumps(rate)})")
+    episodes = final.get("episodes")
+    if "episodes" in final and not (isinstance(episodes, int) and not isinstance(episodes, bool) and episodes > 0):
+        problems.append(f"{FINAL}: episodes is not a positive count ({json.dumps(episodes)})")
+    return problems
+
+
+def _training_problems(folder, load_policy):
+    problems = []
+    _read_json(folder, CONFIG, problems)
+    problems += _final_problems(folder, TRAINING_FIELDS)
+    path = os.path.join(folder, METRICS)
+    if not os.path.exists(path):
+        problems.append(f"{METRICS} is missing")
+    else:
+        try:
+            columns = metrics_columns(path)
+            if not any(columns.values()):
+                problems.append(f"{METRICS} has no rows")
+        except (OSError, ValueError) as err:
+            problems.append(f"{METRICS} is malformed ({err})")
+    path = os.path.join(folder, POLICY)
+    if not os.path.exists(path):
+        problems.append(f"{POLICY} is missing")
+    else:
+        try:
+            load_policy(path)
+        except Exception as err:  # whatever the reader raises on a bad file, the run is not whole
+            text = str(err).removeprefix(f"'{path}': ") or type(err).__name__
+            problems.append(f"{POLICY} does not load ({text})")
+    return problems
+
+
+def evaluation_damage(folder):
+    """What is wrong with an evaluation's folder (the teacher and ceiling rows, RUN/robust/<label>/)
+    in words, else None: it needs only a whole final.json."""
+    return "; ".join(_final_problems(folder, EVALUATION_FIELDS)) or None
+
+
+def run_damage(folder, load_policy, stages=()):
+    """What is wrong with a training run's folder in words ('final.json is not JSON', 'policy.bin is
+    missing', 'critiq/metrics.csv has no rows', ...; several joined with '; '), else None. A run
+    that has finished (its final.json is there) is whole when config.json parses, final.json has a
+    finished run's fields, metrics.csv parses with a row at least and load_policy(policy.bin)
+    returns (critiq_retry.policy.Policy; the caller passes it in, since this module imports
+    nothing of ours). `stages`: the run's earlier stages (subfolders, a head start's critiq/), each
+    checked alike when it or the run has finished. Nothing finished: None (not finished is not
+    damage)."""
+    problems = []
+    done = finished(folder)
+    if done:
+        problems += _training_problems(folder, load_policy)
+    for stage in stages:
+        path = os.path.join(folder, stage)
+        if done or finished(path):
+            problems += [f"{stage}/{p}" for p in _training_problems(path, load_policy)]
+    return "; ".join(problems) or None
+
+
+def damage(folder, load_policy):
+    """run_damage or evaluation_damage, as the folder's name says (<task>__<row>__test: an
+    evaluation; <task>__critiq+retry__<seed>: a run with its critiq/ stage)."""
+    parts = parse_run_name(os.path.basename(os.path.normpath(folder)))
+    if parts is not None and (parts[1] in EVALUATION_ROWS or parts[2] == EVALUATION_SEED):
+        return evaluation_damage(folder) if finished(folder) else None
+    stages = (HEAD_START_STAGE,) if parts is not None and parts[1] in HYBRID else ()
+    return run_damage(folder, load_policy, stages)
+
+
+def holder(folder):
+    """The pid ('?' when it wrote none) of a live trainer holding the folder's .lock or its
+    critiq/ stage's, else None. Tried with a shared lock, released at once: never waits."""
+    for path in (os.path.join(folder, LOCK), os.path.join(folder, HEAD_START_STAGE, LOCK)):
+        try:
+            fd = os.open(path, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+    return None
+
+
+def set_aside(root, folder):
+    """Moves `folder` (under `root`) to root/.damaged/<its path from root>.<time>/ and returns
+    where: a damaged run kept as it was, for a look, while its run is done again."""
+    rel = os.path.relpath(os.path.normpath(folder), root)
+    base = os.path.join(root, DAMAGED, rel + "." + time.strftime("%Y%m%d-%H%M%S"))
+    dest, n = base, 1
+    while os.path.exists(dest):
+        n += 1
+        dest = f"{base}.{n}"
+    os.makedirs(os.path.dirname(dest), exist_ok=True)
+    os.rename(folder, dest)
+    return dest
 
 
 def trainer(method):

@@ -9,7 +9,9 @@ runs an experiment file (experiment.py: runs, evaluations, robustness, report). 
 
 A finished run is skipped when its config.json equals what the flags ask now, and refused
 (named, nothing touched) when it differs, unless --overwrite; one with a checkpoint is resumed;
-anything else is (re)started. A failed run is reported with the tail of its log and does not stop the others.
+a finished one that is not whole is named, moved to OUT/.damaged/ and started again (as the
+experiment runner does); anything else is (re)started. A failed run is reported with the tail of
+its log and does not stop the others.
 Progress comes from the live.bin (else progress.json) each binary keeps in its run folder.
 
 This is the command (critiq-sweep); the planner it runs an experiment file with is
@@ -81,12 +83,14 @@ def main(argv=None):
 
     items = [(task, method, seed, os.path.join(args.out, run_name(task, method, seed)))
              for task in tasks for method in methods for seed in seeds]
-    todo, skipped, refused = experiment.plan_sweep(items, lambda item: command(
+    todo, skipped, refused, damaged = experiment.plan_sweep(items, lambda item: command(
         args.build, *item, extra, args.imitation_flags, args.rl_flags), args.overwrite)
     if refused:
         sys.stderr.write("sweep: refused, these finished runs hold other settings than the flags ask "
                          "(--overwrite reruns them):\n" + "".join(f"  {r}\n" for r in refused))
         return 2
+    held = experiment.set_aside(args.out, damaged)
+    todo = [item for item in todo if item[-1] not in held]
     total = len(todo)
     if skipped:
         sys.stderr.write(f"sweep: {skipped} runs already done, skipped\n")
@@ -114,8 +118,10 @@ def main(argv=None):
             failures.append((folder, f"cannot start: {error}"))
             return
         logs.pop(folder).close()
-        if proc.returncode != 0 or not runs.finished(folder):
-            failures.append((folder, runs.log_tail(folder, 15, missing="(no log)")))
+        problem = experiment.damage(folder) if proc.returncode == 0 else None  # finished means whole
+        if proc.returncode != 0 or not runs.finished(folder) or problem:
+            tail = runs.log_tail(folder, 15, missing="(no log)")
+            failures.append((folder, f"finished, but damaged ({problem})\n{tail}" if problem else tail))
             sys.stderr.write(f"\nsweep: {os.path.basename(folder)} failed (exit "
                              f"{proc.returncode}):\n{failures[-1][1]}\n")
 

@@ -1,8 +1,11 @@
 """Experiment files on a tiny real experiment: runs, evaluations and report; a rerun skips what
-is done; a changed setting is refused naming it, with nothing overwritten; --overwrite replaces."""
+is done; a changed setting is refused naming it, with nothing overwritten; --overwrite replaces;
+a damaged run is named, set aside and redone."""
+import fcntl
 import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 
@@ -128,6 +131,75 @@ def test_experiment_runs_skips_refuses_and_overwrites(tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert "- Runs whose settings differ from what the experiment file asks now" in report
     assert "coin__bc__0: bc_steps: 60 here, 50 asked" in report and "coin__retry__0:" not in report
+
+
+@needs_build
+def test_damaged_runs_are_named_set_aside_and_redone(tmp_path):
+    """Issue 46's case: one run's final.json truncated, another's policy.bin deleted (and the
+    teacher row's final.json truncated). The report names each and leaves it out; the runner names
+    each, moves it to RESULTS/.damaged/ (kept as it was) and runs it again from the start, never
+    one a live trainer holds; then the table is whole again, with the same numbers."""
+    out = tmp_path / "runs"
+    path = write(tmp_path)
+    assert run(path, out).returncode == 0
+    bc, retry, teacher = out / "coin__bc__0", out / "coin__retry__1", out / "coin__teacher__test"
+    untimed = lambda p: {k: v for k, v in json.load(open(p)).items() if not timed(k)}
+    want = {d: (untimed(d / "final.json"), (d / "policy.bin").read_bytes()) for d in (bc, retry)}
+    truncated = (bc / "final.json").read_bytes()[:40]
+    (bc / "final.json").write_bytes(truncated)
+    os.remove(retry / "policy.bin")
+    (teacher / "final.json").write_bytes((teacher / "final.json").read_bytes()[:10])
+    damaged = {bc: "final.json is not JSON", retry: "policy.bin is missing", teacher: "final.json is not JSON"}
+
+    # The report alone: each damaged run named, in the report and on stderr, and not counted.
+    alone = run(path, out, "--report-only")
+    assert alone.returncode == 0, alone.stderr
+    md = (tmp_path / "report.md").read_text()
+    for folder, why in damaged.items():
+        line = report.not_used(folder.name, why)
+        assert f"- skipped: {line}\n" in md + "\n" and f"report: {line}\n" in alone.stderr, line
+    assert "| coin | bc | 1/2 |" in md and "| coin | retry | 1/2 |" in md and "| coin | teacher | 0/1 |" in md
+    assert "| coin | bc | 1 |" in md  # the row of every run, too
+
+    # A folder a live trainer holds is never moved (held here as a trainer holds its .lock).
+    moved = lambda folder: (rf"{re.escape(str(folder))}: damaged \({re.escape(damaged[folder])}\); moved to "
+                            rf"({re.escape(str(out))}/\.damaged/{re.escape(folder.name)}\.\d{{8}}-\d{{6}}); redoing it\n")
+    with open(retry / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        lock.write("4242\n")
+        lock.flush()
+        held = run(path, out, "--runs-only")
+    assert held.returncode == 0, held.stderr
+    assert (f"{retry}: damaged (policy.bin is missing); a running trainer holds it (pid 4242): left as it is, "
+            "not redone now\n") in held.stderr
+    bc_aside = re.search(moved(bc), held.stderr).group(1)
+    assert "1 runs to do, 2 done" in held.stderr
+    assert not (retry / "policy.bin").exists() and (retry / "final.json").exists()
+
+    # Released: the other run is set aside and redone, the teacher row evaluated again.
+    r = run(path, out)
+    assert r.returncode == 0, r.stderr
+    retry_aside, teacher_aside = re.search(moved(retry), r.stderr).group(1), re.search(moved(teacher), r.stderr).group(1)
+    assert "1 runs to do, 3 done" in r.stderr
+    # The damaged folders are kept as they were; the runs in their place are fresh, with the same numbers.
+    assert (tmp_path / "runs" / ".damaged" / bc_aside).exists()
+    assert open(os.path.join(bc_aside, "final.json"), "rb").read() == truncated
+    assert os.path.exists(os.path.join(retry_aside, "final.json")) and not os.path.exists(os.path.join(retry_aside, "policy.bin"))
+    assert os.path.exists(os.path.join(bc_aside, "robust", "obs_noise_0.05", "final.json"))  # its evaluations went with it
+    assert len(open(os.path.join(teacher_aside, "final.json"), "rb").read()) == 10
+    for folder, (final, policy) in want.items():
+        assert untimed(folder / "final.json") == final and (folder / "policy.bin").read_bytes() == policy, folder
+        assert (folder / "log.txt").read_text().count("$ ") == 1, folder  # a fresh start, not a resume
+    assert (bc / "robust" / "obs_noise_0.05" / "final.json").exists()  # its robustness evaluated again
+    assert json.load(open(teacher / "final.json"))["success_rate"] == 1.0
+    # The table is whole again: every seed counted, nothing named.
+    md = (tmp_path / "report.md").read_text()
+    assert "| coin | bc | 2/2 |" in md and "| coin | retry | 2/2 |" in md and "| coin | teacher | - |" in md
+    assert "| coin | bc | 2 |" in md and "| coin | retry | 2 |" in md
+    assert "damaged (" not in md and r.stderr.count("damaged (") == 2
+    # And a rerun finds everything done (.damaged/ is not a run folder).
+    again = run(path, out)
+    assert again.returncode == 0 and "0 runs to do, 4 done" in again.stderr and "evaluations:" not in again.stderr
 
 
 def test_bad_experiment_files_are_refused_by_name(tmp_path):

@@ -140,3 +140,27 @@ def test_robustness_table(tmp_path):
     assert "| method | seeds | nominal | drawer_friction_4 | obs_noise_0.0025 |" in md
     assert "| critiq | 2 | 0.70 | 0.50 (1 seeds) | 0.30 |" in md
     assert "robust/drawer_damping_4 unreadable" in md
+
+
+def test_runs_a_check_names_are_reported_and_left_out(tmp_path, capsys):
+    """Given a check (the experiment's report passes runs.damage with the policy reader), a run it
+    names is left out of the table and named with why, one line each in the report and on stderr."""
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    for seed, s in enumerate([0.3, 0.5, 0.7]):
+        make_run(sweep, f"push__bc__{seed}", s)
+    why = {"push__bc__1": "policy.bin is missing", "push__bc__2": "final.json lacks task"}
+    out = tmp_path / "report"
+    assert report.main([str(sweep), "--out", str(out)], check=lambda f: why.get(os.path.basename(f))) == 0
+    err = capsys.readouterr().err
+    md = (out / "results.md").read_text()
+    assert "| push | bc | 1 | 0.30 |" in md
+    for name, problem in why.items():
+        line = f"{name}: damaged ({problem}); not used (critiq-sweep sets it aside and runs it again)"
+        assert line == report.not_used(name, problem)
+        assert f"report: {line}\n" in err and f"- skipped: {line}" in md
+    # The experiment's summary counts the same runs.
+    e = {"tasks": ["push"], "methods": ["bc"], "seeds": [0, 1, 2], "paper": {}}
+    check = lambda f: why.get(os.path.basename(f))
+    assert "| push | bc | 1/3 | 0.30 | 0.30 | - |" in report.summary_table(e, str(sweep), check)
+    assert "| push | bc | 3/3 |" in report.summary_table(e, str(sweep))

@@ -1,6 +1,8 @@
-"""The sweep launcher on a tiny real sweep: runs, skips finished runs, survives a failing run."""
+"""The sweep launcher on a tiny real sweep: runs, skips finished runs, survives a failing run, sets a
+damaged run aside and redoes it."""
 import json
 import os
+import re
 import subprocess
 
 from conftest import BUILD, SWEEP, needs_build
@@ -90,3 +92,20 @@ def test_a_killed_rl_run_is_resumed_to_the_end(tmp_path):
     assert r.returncode == 0, r.stderr
     assert json.load(open(folder / "final.json"))["train_env_steps"] == 600
     assert "--resume" in (folder / "log.txt").read_text()
+
+
+@needs_build
+def test_a_damaged_run_is_set_aside_and_redone(tmp_path):
+    args = ("--tasks", "coin", "--methods", "bc", "--seeds", "0", "--", *TINY)
+    assert run_sweep(tmp_path, *args).returncode == 0
+    folder = tmp_path / "coin__bc__0"
+    policy = (folder / "policy.bin").read_bytes()
+    metrics = folder / "metrics.csv"
+    metrics.write_text(metrics.read_text().splitlines()[0] + "\n")
+    r = run_sweep(tmp_path, *args)
+    assert r.returncode == 0, r.stderr
+    assert re.search(rf"{re.escape(str(folder))}: damaged \(metrics.csv has no rows\); moved to "
+                     rf"{re.escape(str(tmp_path))}/\.damaged/coin__bc__0\.\d{{8}}-\d{{6}}; redoing it\n", r.stderr)
+    assert "1/1 runs finished, 0 skipped" in r.stdout
+    assert (folder / "policy.bin").read_bytes() == policy
+    assert len(os.listdir(tmp_path / ".damaged")) == 1
