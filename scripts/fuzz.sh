@@ -2,14 +2,14 @@
 # Fuzzes every loader of a file a user can hand in (cpp/fuzz/: policy.bin and the MLP format,
 # config.json of both learners, --perturb specs, the ReTRy checkpoint's frame and config, the
 # replay buffer, the n-step ring and the SAC state, and resuming from either learner's checkpoint
-# with any payload: every state loader behind --resume) for SECONDS each (default 60) under ASan + UBSan, from seed
+# with any payload: every state loader behind --resume; ReTRy's LoadState on its own) for SECONDS each (default 60) under ASan + UBSan, from seed
 # corpora of real files the binaries write. Prints, per target, the corpus size, executions per
 # second and whether it found anything; exits 1 on any crash, sanitizer report or timeout.
 #   scripts/fuzz.sh [SECONDS]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-60}
-targets="policy config perturb checkpoint buffers resume npy"
+targets="policy config perturb checkpoint buffers resume npy state"
 scripts/sanitize.sh --build-only $(printf 'fuzz_%s ' $targets) >/dev/null  # the sanitizer build's fuzz targets
 b=build-asan
 seeds=$(mktemp -d)
@@ -39,6 +39,12 @@ cp "$seeds/rl_small/checkpoint.bin" fuzz-corpus/resume/retry_boundary.bin
 cp "$seeds/rl_inside/checkpoint.bin" fuzz-corpus/resume/retry_inside.bin
 cp "$seeds/imit_small/checkpoint.bin" fuzz-corpus/resume/imitation.bin
 cp "$seeds/imit/dataset/student_obs.npy" fuzz-corpus/npy/student_obs.npy
+.venv/bin/python - "$seeds/rl/checkpoint.bin" fuzz-corpus/state <<'PY'
+# The ReTRy checkpoint's payload (fuzz_state loads it into a coin-small RunState): past the frame.
+import sys
+data = open(sys.argv[1], "rb").read()
+open(sys.argv[2] + "/coin_small.bin", "wb").write(data[8 + 4 + 8 + 8:])
+PY
 printf 'drawer_friction=4' > fuzz-corpus/perturb/a
 printf 'block_mass=4,block_friction=5,obs_noise=0.005' > fuzz-corpus/perturb/b
 printf 'actuator_gain=0.5,obs_noise=0.0025' > fuzz-corpus/perturb/c

@@ -1,5 +1,7 @@
-// BC, DAgger and CritiQ: named phases over one run's data, student and discriminator. The
-// discriminator and the critical-state test are in discriminator.h, the rollout loop in rollout.h.
+// BC, DAgger and CritiQ: named phases over one run's data, student and discriminator. Beside
+// it: discriminator.h (G and the critical-state test), student_trainer.h (the networks'
+// training), dataset.h (the pairs and the labelled teacher rollout), best_iterate.h (what the
+// run returns), imitation_checkpoint.h (its state), run_folder.h (its files), rollout.h.
 #include "imitation/imitation.h"
 
 #include <algorithm>

@@ -1,6 +1,7 @@
 // ReTRy and SAC: the round loop as named phases over one RunState. The machinery lives beside
-// it: worker_pool.h (threads), collector.h (student lanes), rollout.h (the teacher's rollouts),
-// retry_checkpoint.h (RunState and its file), metrics.h (metrics.csv).
+// it: run_folder.h (the run's files and stops), worker_pool.h (threads), collector.h (student
+// lanes), rollout.h (the teacher's rollouts), updater.h (SAC's gradient steps), head_start.h,
+// round_book.h (rows, counters, the stop rule), retry_checkpoint.h (RunState and its file).
 #include "rl/retry.h"
 
 #include <algorithm>
@@ -83,26 +84,7 @@ class RetryRun {
     act_dim_ = env0.action_dim();
     num_options_ = env0.num_options();
     if (retry_) teacher_ = MakeTeacher(c.task, num_options_);
-    Rng init_rng = Rng::Stream(c.seed, 0x1417);
-    s_.agent = std::make_unique<SacAgent>(obs_dim_, act_dim_, c.sac, init_rng, c.critic_context ? num_options_ : 0);
-    s_.buffer = ReplayBuffer(obs_dim_, act_dim_, c.buffer);
-    s_.norm = Normalizer::Identity(obs_dim_);
-    s_.update_rng = Rng::Stream(c.seed, 0x0DA7E);
-    s_.bank_rng = Rng::Stream(c.seed, 0xBA4C);
-    s_.bank.capacity = c.bank_size;
-    s_.bank.reservoir = c.bank_replace == BankReplace::kReservoir;
-    s_.student.capacity = c.student_states;
-    s_.student.reservoir = false;
-    s_.lanes.resize(c.lanes);
-    for (int i = 0; i < c.lanes; ++i) {
-      Lane& l = s_.lanes[i];
-      l.env = MakeEnv(c.task, eo);
-      l.rng = Rng::Stream(c.seed, 0x1A0E0000ull + i);
-      l.ws = s_.agent->actor().MakeWorkspace();
-      l.ring = NStepRing(c.n_step, obs_dim_, act_dim_, c.sac.gamma);
-      l.x.resize(obs_dim_);
-      l.head.resize(2 * act_dim_);
-    }
+    s_ = NewRunState(c, eo, obs_dim_, act_dim_, num_options_);
     // The head start (a resumed run's actor and normaliser come from its checkpoint instead).
     head_start_ = std::make_unique<HeadStart>(c_, obs_dim_, act_dim_, num_options_);
     if (!run.resume) head_start_->CopyPolicy(s_.agent.get(), &s_.norm, &s_.norm_fitted);

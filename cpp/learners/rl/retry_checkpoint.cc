@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "io/binary_io.h"
+#include "tasks.h"
 
 namespace critiq {
 namespace {
@@ -26,6 +27,31 @@ void GetBank(BinaryReader& r, StateBank* b) {
 }
 
 }  // namespace
+
+RunState NewRunState(const RetryConfig& c, const EnvOptions& eo, int obs_dim, int act_dim, int num_options) {
+  RunState s;
+  Rng init_rng = Rng::Stream(c.seed, 0x1417);
+  s.agent = std::make_unique<SacAgent>(obs_dim, act_dim, c.sac, init_rng, c.critic_context ? num_options : 0);
+  s.buffer = ReplayBuffer(obs_dim, act_dim, c.buffer);
+  s.norm = Normalizer::Identity(obs_dim);
+  s.update_rng = Rng::Stream(c.seed, 0x0DA7E);
+  s.bank_rng = Rng::Stream(c.seed, 0xBA4C);
+  s.bank.capacity = c.bank_size;
+  s.bank.reservoir = c.bank_replace == BankReplace::kReservoir;
+  s.student.capacity = c.student_states;
+  s.student.reservoir = false;
+  s.lanes.resize(c.lanes);
+  for (int i = 0; i < c.lanes; ++i) {
+    Lane& l = s.lanes[i];
+    l.env = MakeEnv(c.task, eo);
+    l.rng = Rng::Stream(c.seed, 0x1A0E0000ull + i);
+    l.ws = s.agent->actor().MakeWorkspace();
+    l.ring = NStepRing(c.n_step, obs_dim, act_dim, c.sac.gamma);
+    l.x.resize(obs_dim);
+    l.head.resize(2 * act_dim);
+  }
+  return s;
+}
 
 std::string CheckpointPayload(const RetryConfig& c, const RunState& s, double elapsed_s) {
   std::ostringstream out(std::ios::binary);

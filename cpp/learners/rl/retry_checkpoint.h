@@ -58,6 +58,11 @@ struct RunState {
   RoundProgress round;
 };
 
+// A new run's state for config `c` (resolved) on a task of these widths: the agent and buffer, the
+// generators, the empty banks, the lanes with their environments (made from `eo`). A resumed
+// run loads its checkpoint over it (LoadState).
+RunState NewRunState(const RetryConfig& c, const EnvOptions& eo, int obs_dim, int act_dim, int num_options);
+
 // checkpoint.bin: a framed file (binary_io.h) of this magic and version holding the payload.
 // Versions: 2 n-step rings, bank_replace; 3 the round in progress; 4 the lanes' random bursts.
 inline constexpr Magic kRetryCheckpointMagic = {'C', 'R', 'Q', 'C', 'K', 'P', 'T', '\1'};
