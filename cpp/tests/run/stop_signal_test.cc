@@ -173,9 +173,9 @@ ImitationConfig CoinImitation(const std::string& method) {
   c.iterations = 4;
   c.val_episodes = 10;
   c.eval_episodes = 20;
-  // The label baseline's fit still runs every iteration (and resumes), on a tenth of its default
-  // steps: under ASan the default made this test take over 300 s.
-  c.label_baseline_steps = 100;
+  // The label baseline's fit still runs every iteration (and resumes), on 2% of its default
+  // steps: under ASan the default made this test take over 300 s (100 steps: 298 s).
+  c.label_baseline_steps = 20;
   return c;
 }
 
