@@ -1,12 +1,18 @@
 # ctest: unit, contract and learning tests.
 include(GoogleTest)
+# A test's time limit; sanitizers (scripts/sanitize.sh) run the same code 3-5 times slower.
+if(CRITIQ_SANITIZE)
+  set(CRITIQ_TEST_TIMEOUT 1200)
+else()
+  set(CRITIQ_TEST_TIMEOUT 300)
+endif()
 
 # critiq_test(FOLDER NAME): FOLDER/NAME.cc, the tests of one module (the folders mirror cpp/).
 function(critiq_test folder name)
   add_executable(${name} ${folder}/${name}.cc)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE critiq_learners GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300 ${ARGN})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT ${CRITIQ_TEST_TIMEOUT} ${ARGN})
 endfunction()
 
 critiq_test(sim env_test)
@@ -50,7 +56,8 @@ foreach(test sac/sac_test rl/retry_test)
   add_executable(${name} ${test}.cc)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE critiq_learners GTest::gtest_main)
-  gtest_discover_tests(${name} TEST_FILTER "-*Slow*:*Experiment*" DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300)
+  gtest_discover_tests(${name} TEST_FILTER "-*Slow*:*Experiment*" DISCOVERY_TIMEOUT 30
+                       PROPERTIES TIMEOUT ${CRITIQ_TEST_TIMEOUT})
   gtest_discover_tests(${name} TEST_FILTER "*Slow*" DISCOVERY_TIMEOUT 30
                        PROPERTIES TIMEOUT 1200 LABELS slow)
   gtest_discover_tests(${name} TEST_FILTER "*Experiment*" DISCOVERY_TIMEOUT 30
