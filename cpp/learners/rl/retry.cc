@@ -128,6 +128,7 @@ class RetryRun {
           c_.bank_dataset.c_str(), static_cast<long long>(s_.bank.items.size()), s_.bank.LevelShares().c_str());
       bank_states_ = {};
     }
+    folder_.RestartCheckpointClock();
   }
 
   // bank_dataset's states (critiq_train --save-states: DIR/state_{context,tried,sim}.npy), each

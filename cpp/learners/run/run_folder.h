@@ -98,6 +98,9 @@ class RunFolder {
     ++checkpoints_;
   }
   double SinceCheckpoint() const { return Seconds(last_checkpoint_); }
+  // The interval to the first checkpoint counts from here (so a new run's set-up, such as
+  // ReTRy's initial bank, is not in it).
+  void RestartCheckpointClock() { last_checkpoint_ = Clock::now(); }
   // After a checkpoint: a stop was requested, or the test hook's count of checkpoints is reached.
   void ThrowIfStopAfterCheckpoint() const {
     if (StopRequested() || (run_.stop_after_checkpoints > 0 && checkpoints_ >= run_.stop_after_checkpoints)) {
