@@ -75,7 +75,7 @@ add_subdirectory(cpp/apps)
 # cmake --install build --prefix P: the binaries in P/bin, the models beside them in
 # P/share/critiq_retry/models, the build's flags, the licence and citation. The libraries are
 # static, so the tree needs only the system's shared libraries (MuJoCo, OSMesa, libpng).
-install(TARGETS evaluate critiq_train retry_train bench_sim bench_mlp bench_sac RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS evaluate critiq_train retry_train env_server bench_sim bench_mlp bench_sac RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY models/ DESTINATION ${CRITIQ_INSTALLED_MODELS_DIR} FILES_MATCHING PATTERN "*.xml")
 install(FILES ${CMAKE_BINARY_DIR}/build_flags.txt DESTINATION ${CMAKE_INSTALL_DATADIR}/critiq_retry)
 install(FILES LICENSE CITATION.cff README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})

@@ -11,3 +11,6 @@ add_executable(retry_train retry_train.cc)
 target_link_libraries(retry_train PRIVATE critiq_learners CLI11::CLI11)
 add_executable(bench_sac bench_sac.cc)
 target_link_libraries(bench_sac PRIVATE critiq_learners CLI11::CLI11)
+# The tasks for a client in another process (Python's Gymnasium adapter): serve/env_channel.h.
+add_executable(env_server env_server.cc)
+target_link_libraries(env_server PRIVATE critiq_serve CLI11::CLI11)

@@ -10,6 +10,7 @@
 #   sac        SAC's agent and replay buffer (n-step returns)
 #   lanes      the student's environments stepping side by side, and the state banks
 #   rl         SAC and ReTRy runs: their settings, the head start, updates, rows, checkpoints
+#   serve      the environment server: a task's environments for a client in another process
 # A new learner is a folder beside imitation/ and rl/, linking what it uses below it.
 
 # critiq_layer(NAME FOLDER SOURCES... [DEPS layers...] [LINK targets...]): library critiq_NAME
@@ -65,6 +66,7 @@ critiq_layer(lanes lanes SOURCES lanes/collector.cc DEPS sac policy nn io core)
 critiq_layer(rl rl SOURCES rl/retry_config.cc rl/retry_checkpoint.cc rl/head_start.cc
              rl/round_book.cc rl/updater.cc rl/retry.cc
              DEPS lanes sac run eval policy nn io core)
+critiq_layer(serve serve SOURCES serve/env_server.cc DEPS eval policy nn io core)
 # AVX-512 builds of SAC's sampling call glibc's 16-float exp, tanh and log1p (libmvec, sac.cc).
 find_library(CRITIQ_LIBMVEC mvec)
 if(CRITIQ_LIBMVEC)

@@ -39,6 +39,9 @@ critiq_test(core worker_pool_test)
 critiq_test(eval rollout_test)
 critiq_test(lanes collector_test)
 critiq_test(eval evaluate_job_test)
+# The environment server (its Python client: python/tests/test_envs.py).
+critiq_test(serve env_server_test)
+target_link_libraries(env_server_test PRIVATE critiq_serve)
 target_link_libraries(evaluate_job_test PRIVATE critiq_evaluate)
 # A checkpoint on a full file system (a small tmpfs: needs root, else skipped).
 critiq_test(apps full_disk_test)
