@@ -23,7 +23,7 @@ apt_install() {
 if [ ${#missing[@]} -gt 0 ]; then apt_install "${missing[@]}"; fi
 
 venv=.venv
-extras="ray,tensorboard,test"
+extras="ray,tensorboard,gym,test"
 stamp="$venv/.critiq-installed"  # what was installed: the hash of pyproject.toml and the extras
 want="$(sha256sum pyproject.toml | cut -d' ' -f1) $extras"
 

@@ -16,8 +16,9 @@ int main(int argc, char** argv) {
   app.add_option("--task", o.task, "task")->required()->check(CLI::IsMember(TaskNames()));
   app.add_option("--file", o.file, "the shared-memory file to create, e.g. /dev/shm/NAME (must not exist)")->required();
   app.add_option("--options", o.options, "number of options (0: task default)")->capture_default_str();
-  app.add_option("--horizon", o.horizon, "steps before truncation (0: the task's training horizon)")
-      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  app.add_option("--horizon", o.horizon,
+                 "steps before truncation (0: the task's training horizon, -1: its evaluation horizon)")
+      ->check(CLI::Range(-1, 100000000))->capture_default_str();
   app.add_option("--num-envs", o.num_envs, "environments")->check(CLI::Range(1, 4096))->capture_default_str();
   app.add_option("--threads", o.threads, "threads stepping them (results do not depend on it)")
       ->check(CLI::Range(1, 256))->capture_default_str();

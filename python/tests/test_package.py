@@ -16,7 +16,7 @@ with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
     SCRIPTS = tomllib.load(f)["project"]["scripts"]
 BIN = os.path.dirname(sys.executable)  # the environment's bin/, where pip put the entry points
 # The modules without a command of their own.
-LIBRARIES = ("__init__.py", "live.py", "local_backend.py", "progress.py", "ray_backend.py", "runs.py")
+LIBRARIES = ("__init__.py", "envs.py", "live.py", "local_backend.py", "progress.py", "ray_backend.py", "runs.py")
 
 
 def clean_env():

@@ -17,16 +17,20 @@
 //   48      uint32      request: the client adds 1 once a command is written (a futex word)
 //   52      uint32      response: the server sets it to request once it is done (a futex word)
 //   56      uint32      command (Command below)
-//   60      uint32      status of the last command: 0 ok, 1 error (message at 256)
+//   60      uint32      status of the last command: 0 ok, 1 refused (the environments' state does
+//                       not allow it), 2 a bad value (an action, context, snapshot); message at 256
 //   64      uint32      evaluation horizon (the task's, at this option count)
 //   68      uint32      threads stepping the environments
 //   72      uint64      file bytes
 //   80      char[32]    task name (NUL-padded)
 //   112     uint64[16]  array offsets from the file's start, in the order of Array below
+//   240     uint64      nanoseconds the server has spent running commands (not waiting)
+//   248     uint64      commands answered
 //   256     char[256]   error message of the last command (NUL-terminated)
 //
 // The arrays, each 64-byte aligned, one row per environment:
-//   mask      uint8[N]       the environments a command applies to
+//   mask      uint8[N]       the environments a command applies to (1); with step, 2 resets the
+//                            environment instead (next-step autoreset in one round trip)
 //   seed      uint64[N]      reset: the episode seed, or the test seed (seed_mode 1)
 //   episode   int32[N]       reset with seed_mode 1: the episode index (EpisodeSeed(seed, i),
 //                            evaluate's episode i)
@@ -62,10 +66,12 @@ constexpr char kEnvChannelMagic[8] = {'C', 'R', 'Q', 'E', 'N', 'V', '\0', '\0'};
 constexpr uint32_t kEnvChannelVersion = 1;
 constexpr uint32_t kEnvChannelHeaderBytes = 4096;
 
+constexpr uint32_t kStatusOk = 0, kStatusRefused = 1, kStatusBadValue = 2;
+
 enum class Command : uint32_t {
   kNone = 0,
   kReset = 1,    // masked envs: a new episode (seed, seed_mode, episode, context)
-  kStep = 2,     // masked envs: one step with their actions (non-finite actions refused)
+  kStep = 2,     // masked envs: one step with their actions (non-finite actions refused); mask 2: reset
   kExpert = 3,   // masked envs: the teacher's action for the current state, into action
   kSave = 4,     // masked envs: the whole episode state into snapshot
   kRestore = 5,  // masked envs: the state in snapshot
@@ -78,7 +84,7 @@ struct EnvChannelHeader {
                           kStudentDim = 24, kTeacherDim = 28, kOptions = 32, kHorizon = 36,
                           kSnapshotBytes = 40, kPid = 44, kRequest = 48, kResponse = 52, kCommand = 56,
                           kStatus = 60, kEvalHorizon = 64, kThreads = 68, kFileBytes = 72, kTask = 80,
-                          kOffsets = 112, kError = 256;
+                          kOffsets = 112, kBusyNs = 240, kAnswered = 248, kError = 256;
   static constexpr size_t kTaskBytes = 32, kErrorBytes = 256;
 };
 

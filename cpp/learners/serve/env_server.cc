@@ -95,23 +95,23 @@ void EncodeSnapshot(const EnvSnapshot& s, int options, unsigned char* out) {
 }
 
 void DecodeSnapshot(const unsigned char* in, size_t sim_values, int options, EnvSnapshot* s) {
-  if (Get<uint32_t>(in) != kSnapshotTag) throw std::runtime_error("not a snapshot of this server (bad tag)");
+  if (Get<uint32_t>(in) != kSnapshotTag) throw std::invalid_argument("not a snapshot of this server (bad tag)");
   const uint32_t m = Get<uint32_t>(in + 4), k = Get<uint32_t>(in + 20), done = Get<uint32_t>(in + 16);
   const int32_t context = Get<int32_t>(in + 8), steps = Get<int32_t>(in + 12);
   if (m != sim_values || k != static_cast<uint32_t>(options)) {
-    throw std::runtime_error("snapshot of another task or option count (" + std::to_string(m) + " simulator values, " +
+    throw std::invalid_argument("snapshot of another task or option count (" + std::to_string(m) + " simulator values, " +
                              std::to_string(k) + " options; this server has " + std::to_string(sim_values) + " and " +
                              std::to_string(options) + ")");
   }
   if (done > 1 || steps < 0 || (options > 0 && (context < 0 || context >= options)) || (options == 0 && context != 0)) {
-    throw std::runtime_error("malformed snapshot (context " + std::to_string(context) + ", steps " +
+    throw std::invalid_argument("malformed snapshot (context " + std::to_string(context) + ", steps " +
                              std::to_string(steps) + ")");
   }
   s->sim.resize(m);
   std::memcpy(s->sim.data(), in + kSnapshotHead, 8 * m);
   s->tried.assign(in + kSnapshotHead + 8 * m, in + kSnapshotHead + 8 * m + k);
   for (uint8_t t : s->tried) {
-    if (t > 1) throw std::runtime_error("malformed snapshot (a tried flag is " + std::to_string(t) + ")");
+    if (t > 1) throw std::invalid_argument("malformed snapshot (a tried flag is " + std::to_string(t) + ")");
   }
   s->context = context;
   s->steps = steps;
@@ -125,9 +125,13 @@ EnvServer::EnvServer(const EnvServerOptions& o) : opt_(o), pool_(std::max(1, std
   if (opt_.parent == 0) opt_.parent = ::getppid();
   EnvOptions eo;
   eo.options = o.options;
-  eo.horizon = o.horizon;
+  if (o.horizon < -1) throw std::runtime_error("--horizon must be -1 (the evaluation horizon), 0 or a step count");
+  eo.horizon = std::max(o.horizon, 0);
   eo.models_dir = o.models;
-  for (int i = 0; i < o.num_envs; ++i) envs_.push_back(MakeEnv(o.task, eo));
+  for (int i = 0; i < o.num_envs; ++i) {
+    envs_.push_back(MakeEnv(o.task, eo));
+    if (o.horizon == -1) envs_.back()->set_horizon(envs_.back()->eval_horizon());
+  }
   Env& e = *envs_[0];
   teacher_ = MakeTeacher(o.task, e.num_options());
   snaps_.resize(o.num_envs);
@@ -198,8 +202,8 @@ void EnvServer::WriteViews(int i) {
   std::memcpy(Array<uint8_t>(kTried) + size_t(i) * dims_.options, e.tried().data(), dims_.options);
 }
 
-void EnvServer::SetError(const std::string& message) {
-  Put<uint32_t>(base_ + EnvChannelHeader::kStatus, 1);
+void EnvServer::SetError(uint32_t status, const std::string& message) {
+  Put<uint32_t>(base_ + EnvChannelHeader::kStatus, status);
   char* out = reinterpret_cast<char*>(base_ + EnvChannelHeader::kError);
   std::memset(out, 0, EnvChannelHeader::kErrorBytes);
   std::strncpy(out, message.c_str(), EnvChannelHeader::kErrorBytes - 1);
@@ -210,8 +214,22 @@ void EnvServer::Execute(Command c) {
   base_[EnvChannelHeader::kError] = 0;
   try {
     Run(c);
+  } catch (const std::invalid_argument& e) {
+    SetError(kStatusBadValue, e.what());
   } catch (const std::exception& e) {
-    SetError(e.what());
+    SetError(kStatusRefused, e.what());
+  }
+}
+
+void EnvServer::CheckReset(int i) const {
+  const int ctx = Array<int32_t>(kContext)[i];
+  const int n = std::max(envs_[i]->num_options(), 1);
+  if (ctx < -1 || ctx >= n) {
+    throw std::invalid_argument("env " + std::to_string(i) + ": context " + std::to_string(ctx) + " is not in -1.." +
+                                std::to_string(n - 1));
+  }
+  if (Array<uint8_t>(kSeedMode)[i] > 1) {
+    throw std::invalid_argument("env " + std::to_string(i) + ": seed mode must be 0 or 1");
   }
 }
 
@@ -219,94 +237,84 @@ void EnvServer::Run(Command c) {
   const uint8_t* mask = Array<uint8_t>(kMask);
   active_.clear();
   for (int i = 0; i < opt_.num_envs; ++i) {
+    if (mask[i] > 2 || (mask[i] == 2 && c != Command::kStep)) {
+      throw std::invalid_argument("env " + std::to_string(i) + ": mask " + std::to_string(mask[i]) +
+                                  " (0 or 1; 2 only with step)");
+    }
     if (mask[i]) active_.push_back(i);
   }
-  const std::string env_ = "env ";  // the start of every refusal
   // Every check first: a refused command changes no environment.
-  switch (c) {
-    case Command::kReset:
-      for (int i : active_) {
-        const int ctx = Array<int32_t>(kContext)[i];
-        const int n = envs_[i]->num_options();
-        if (ctx < -1 || ctx >= std::max(n, 1)) {
-          throw std::runtime_error(env_ + std::to_string(i) + ": context " + std::to_string(ctx) + " is not in -1.." +
-                                   std::to_string(std::max(n, 1) - 1));
+  for (int i : active_) {
+    const std::string env = "env " + std::to_string(i) + ": ";
+    switch (c) {
+      case Command::kReset:
+        CheckReset(i);
+        break;
+      case Command::kStep: {
+        if (mask[i] == 2) {
+          CheckReset(i);
+          break;
         }
-        if (Array<uint8_t>(kSeedMode)[i] > 1) throw std::runtime_error(env_ + std::to_string(i) + ": seed mode must be 0 or 1");
-      }
-      break;
-    case Command::kStep:
-      for (int i : active_) {
-        if (envs_[i]->done()) {
-          throw std::runtime_error(env_ + std::to_string(i) + ": step after the episode ended (reset it first)");
-        }
+        if (envs_[i]->done()) throw std::runtime_error(env + "step after the episode ended (reset it first)");
         const float* a = Array<float>(kAction) + size_t(i) * dims_.action_dim;
         for (uint32_t j = 0; j < dims_.action_dim; ++j) {
           if (!std::isfinite(a[j])) {
-            throw std::runtime_error(env_ + std::to_string(i) + ": action[" + std::to_string(j) + "] is " +
-                                     (std::isnan(a[j]) ? "nan" : "infinite") + " (actions must be finite)");
+            throw std::invalid_argument(env + "action[" + std::to_string(j) + "] is " +
+                                        (std::isnan(a[j]) ? "nan" : "infinite") + " (actions must be finite)");
           }
         }
+        break;
       }
-      break;
-    case Command::kRestore:
-      for (int i : active_) {
+      case Command::kRestore:
         try {
           DecodeSnapshot(Array<uint8_t>(kSnapshot) + size_t(i) * dims_.snapshot_bytes, sim_values_, dims_.options,
                          &snaps_[i]);
-        } catch (const std::exception& e) {
-          throw std::runtime_error(env_ + std::to_string(i) + ": " + e.what());
+        } catch (const std::invalid_argument& e) {
+          throw std::invalid_argument(env + e.what());
         }
-      }
-      break;
-    case Command::kExpert:
-    case Command::kSave:
-    case Command::kClose:
-      break;
-    default:
-      throw std::runtime_error("unknown command " + std::to_string(static_cast<uint32_t>(c)));
+        break;
+      case Command::kExpert:
+      case Command::kSave:
+      case Command::kClose:
+        break;
+      default:
+        throw std::invalid_argument("unknown command " + std::to_string(static_cast<uint32_t>(c)));
+    }
   }
   auto work = [&](int k, int /*slot*/) {
     const int i = active_[k];
     Env& e = *envs_[i];
-    switch (c) {
-      case Command::kReset: {
-        const uint64_t seed = Array<uint64_t>(kSeed)[i];
-        const uint64_t s = Array<uint8_t>(kSeedMode)[i] ? EpisodeSeed(seed, Array<int32_t>(kEpisode)[i]) : seed;
-        const int ctx = Array<int32_t>(kContext)[i];
-        if (ctx < 0) {
-          e.Reset(s);
-        } else {
-          e.ResetWithContext(s, ctx);
-        }
-        Array<double>(kReward)[i] = 0.0;
-        std::memset(Array<uint8_t>(kFlags) + size_t(i) * kFlagCount, 0, kFlagCount);
-        break;
+    uint8_t* flags = Array<uint8_t>(kFlags) + size_t(i) * kFlagCount;
+    if (c == Command::kReset || (c == Command::kStep && mask[i] == 2)) {
+      const uint64_t seed = Array<uint64_t>(kSeed)[i];
+      const uint64_t s = Array<uint8_t>(kSeedMode)[i] ? EpisodeSeed(seed, Array<int32_t>(kEpisode)[i]) : seed;
+      const int ctx = Array<int32_t>(kContext)[i];
+      if (ctx < 0) {
+        e.Reset(s);
+      } else {
+        e.ResetWithContext(s, ctx);
       }
-      case Command::kStep: {
-        const StepResult r = e.Step(Array<float>(kAction) + size_t(i) * dims_.action_dim);
-        Array<double>(kReward)[i] = r.reward;
-        uint8_t* f = Array<uint8_t>(kFlags) + size_t(i) * kFlagCount;
-        f[0] = r.success, f[1] = r.failure, f[2] = r.diverged, f[3] = r.truncated, f[4] = r.collision, f[5] = r.done();
-        break;
-      }
-      case Command::kExpert:
-        teacher_->Act(tobs_[i], Array<float>(kAction) + size_t(i) * dims_.action_dim);
-        return;  // the views are unchanged
-      case Command::kSave:
-        e.Save(&snaps_[i]);
-        EncodeSnapshot(snaps_[i], dims_.options, Array<uint8_t>(kSnapshot) + size_t(i) * dims_.snapshot_bytes);
-        return;
-      case Command::kRestore: {
-        e.Restore(snaps_[i]);
-        Array<double>(kReward)[i] = 0.0;
-        uint8_t* f = Array<uint8_t>(kFlags) + size_t(i) * kFlagCount;
-        std::memset(f, 0, kFlagCount);
-        f[5] = e.done();
-        break;
-      }
-      default:
-        return;
+      Array<double>(kReward)[i] = 0.0;
+      std::memset(flags, 0, kFlagCount);
+    } else if (c == Command::kStep) {
+      const StepResult r = e.Step(Array<float>(kAction) + size_t(i) * dims_.action_dim);
+      Array<double>(kReward)[i] = r.reward;
+      flags[0] = r.success, flags[1] = r.failure, flags[2] = r.diverged, flags[3] = r.truncated;
+      flags[4] = r.collision, flags[5] = r.done();
+    } else if (c == Command::kExpert) {
+      teacher_->Act(tobs_[i], Array<float>(kAction) + size_t(i) * dims_.action_dim);
+      return;  // the views are unchanged
+    } else if (c == Command::kSave) {
+      e.Save(&snaps_[i]);
+      EncodeSnapshot(snaps_[i], dims_.options, Array<uint8_t>(kSnapshot) + size_t(i) * dims_.snapshot_bytes);
+      return;
+    } else if (c == Command::kRestore) {
+      e.Restore(snaps_[i]);
+      Array<double>(kReward)[i] = 0.0;
+      std::memset(flags, 0, kFlagCount);
+      flags[5] = e.done();
+    } else {
+      return;
     }
     WriteViews(i);
   };
@@ -340,8 +348,12 @@ int64_t EnvServer::Serve() {
     }
     last = now;
     const auto c = static_cast<Command>(Get<uint32_t>(base_ + EnvChannelHeader::kCommand));
+    const auto t0 = std::chrono::steady_clock::now();
     Execute(c);
     ++answered;
+    const int64_t ns = std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count();
+    Put<uint64_t>(base_ + EnvChannelHeader::kBusyNs, Get<uint64_t>(base_ + EnvChannelHeader::kBusyNs) + ns);
+    Put<uint64_t>(base_ + EnvChannelHeader::kAnswered, static_cast<uint64_t>(answered));
     response->store(now, std::memory_order_seq_cst);
     FutexWake(response);
     if (c == Command::kClose) return answered;

@@ -19,7 +19,7 @@ namespace critiq {
 struct EnvServerOptions {
   std::string task;
   int options = 0;        // 0: the task's default
-  int horizon = 0;        // 0: the task's training horizon
+  int horizon = 0;        // 0: the task's training horizon, -1: its evaluation horizon
   int num_envs = 1;
   int threads = 1;        // threads stepping the environments (results do not depend on it)
   std::string file;       // the shared-memory file to create (it must not exist)
@@ -59,9 +59,12 @@ class EnvServer {
   T* Array(int a) const {
     return reinterpret_cast<T*>(base_ + layout_.offset[a]);
   }
-  void Run(Command c);  // throws on a refused command, before any environment changed
+  // Throws on a refused command, before any environment changed: std::invalid_argument for a
+  // bad value (status kStatusBadValue), else std::runtime_error (kStatusRefused).
+  void Run(Command c);
+  void CheckReset(int i) const;  // env i's reset arguments
   void WriteViews(int i);
-  void SetError(const std::string& message);
+  void SetError(uint32_t status, const std::string& message);
 
   EnvServerOptions opt_;
   std::vector<std::unique_ptr<Env>> envs_;

@@ -145,7 +145,7 @@ TEST(EnvServerTest, RefusedCommandsChangeNoEnvironment) {
   for (uint32_t j = 0; j < 2 * c.d.action_dim; ++j) c.At<float>(kAction)[j] = 0.5f;
   c.At<float>(kAction)[c.d.action_dim + 1] = std::nanf("");
   s.Execute(Command::kStep);
-  EXPECT_EQ(c.status(), 1u);
+  EXPECT_EQ(c.status(), kStatusBadValue);
   EXPECT_EQ(c.error(), "env 1: action[1] is nan (actions must be finite)");
   EXPECT_EQ(c.At<int32_t>(kSteps)[0], 0);  // env 0 did not step either
   EXPECT_EQ(std::memcmp(before.data(), c.At<float>(kStudent), 4 * before.size()), 0);
@@ -159,8 +159,27 @@ TEST(EnvServerTest, RefusedCommandsChangeNoEnvironment) {
   c.At<int32_t>(kContext)[0] = 3;
   s.Execute(Command::kReset);
   EXPECT_EQ(c.error(), "env 0: context 3 is not in -1..2");
+  c.At<int32_t>(kContext)[0] = -1;
   s.Execute(static_cast<Command>(42));
   EXPECT_EQ(c.error(), "unknown command 42");
+  c.At<uint8_t>(kMask)[1] = 2;  // reset-in-step is for step alone
+  s.Execute(Command::kSave);
+  EXPECT_EQ(c.error(), "env 1: mask 2 (0 or 1; 2 only with step)");
+  // With step: env 0 steps, env 1 starts a new episode (its context given).
+  c.At<int32_t>(kContext)[1] = 1;
+  c.At<uint8_t>(kSeedMode)[1] = 0;
+  s.Execute(Command::kStep);
+  ASSERT_EQ(c.status(), kStatusOk) << c.error();
+  EXPECT_EQ(c.At<int32_t>(kSteps)[0], 2);
+  EXPECT_EQ(c.At<int32_t>(kSteps)[1], 0);
+  EXPECT_EQ(c.At<int32_t>(kContext)[1], 1);
+  // Stepping an ended episode is refused, not a bad value.
+  EnvServer one(Options("coin", 1, FreshFile("env-server-ended")));
+  Client d(one);
+  d.MaskAll();
+  for (int t = 0; t < 10000 && d.status() == kStatusOk; ++t) one.Execute(Command::kStep);
+  EXPECT_EQ(d.status(), kStatusRefused);
+  EXPECT_EQ(d.error(), "env 0: step after the episode ended (reset it first)");
 }
 
 TEST(EnvServerTest, SnapshotsRestoreTheEpisodeBitForBit) {
