@@ -4,6 +4,11 @@
 # at the repository root (made with `python3 -m venv`; Debian's python3-venv from apt when that
 # is missing). Nothing is written outside the repository but the apt packages. Quiet and fast
 # when all is present. Activate the environment with `source .venv/bin/activate`.
+#
+# scripts/setup.sh --peers makes .venv-peers instead: the package with the peer learners that run
+# on our tasks (critiq-peers: torch, stable-baselines3, imitation; about 6 GB, PyPI's torch brings
+# CUDA's libraries). It is a second environment because imitation 1.0 pins Gymnasium 0.29, while
+# .venv keeps the current Gymnasium for the tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
@@ -24,16 +29,23 @@ if [ ${#missing[@]} -gt 0 ]; then apt_install "${missing[@]}"; fi
 
 venv=.venv
 extras="ray,tensorboard,gym,test"
+if [ "${1:-}" = "--peers" ]; then
+  venv=.venv-peers
+  extras="gym,peers"
+elif [ $# -gt 0 ]; then
+  echo "usage: scripts/setup.sh [--peers]" >&2
+  exit 2
+fi
 stamp="$venv/.critiq-installed"  # what was installed: the hash of pyproject.toml and the extras
 want="$(sha256sum pyproject.toml | cut -d' ' -f1) $extras"
 
 # A usable environment: its python runs, it is this folder's (not one moved here with a clone)
 # and the package imports from this repository.
 usable() {
-  "$venv/bin/python" - "$PWD" 2>/dev/null <<'PY'
+  "$venv/bin/python" - "$PWD" "$venv" 2>/dev/null <<'PY'
 import os, sys
 root = os.path.realpath(sys.argv[1])
-assert os.path.realpath(sys.prefix) == os.path.join(root, ".venv")
+assert os.path.realpath(sys.prefix) == os.path.join(root, sys.argv[2])
 import critiq_retry
 assert os.path.realpath(critiq_retry.ROOT) == root
 PY
@@ -42,9 +54,9 @@ if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && usable; then
   exit 0
 fi
 
-if [ -e "$venv" ] && ! "$venv/bin/python" - "$PWD" 2>/dev/null <<'PY'
+if [ -e "$venv" ] && ! "$venv/bin/python" - "$PWD" "$venv" 2>/dev/null <<'PY'
 import os, sys
-assert os.path.realpath(sys.prefix) == os.path.join(os.path.realpath(sys.argv[1]), ".venv")
+assert os.path.realpath(sys.prefix) == os.path.join(os.path.realpath(sys.argv[1]), sys.argv[2])
 PY
 then
   echo "setup: $venv is broken or not this folder's; making it again"

@@ -17,6 +17,8 @@ with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
 BIN = os.path.dirname(sys.executable)  # the environment's bin/, where pip put the entry points
 # The modules without a command of their own.
 LIBRARIES = ("__init__.py", "envs.py", "live.py", "local_backend.py", "progress.py", "ray_backend.py", "runs.py")
+# Commands of the peers subpackage (its other files are scripts a command runs).
+PEER_COMMANDS = {"critiq_retry.peers.on_tasks"}
 
 
 def clean_env():
@@ -34,6 +36,7 @@ def test_every_module_has_an_entry_point():
     modules = {target.split(":")[0] for target in SCRIPTS.values()}
     here = {f"critiq_retry.{f[:-3]}" for f in os.listdir(os.path.join(ROOT, "python", "analysis"))
             if f.endswith(".py") and f not in LIBRARIES}
+    here |= PEER_COMMANDS
     assert modules == here
     assert all(name.startswith("critiq-") and target.endswith(":main") for name, target in SCRIPTS.items())
 
