@@ -2,14 +2,15 @@
 # Fuzzes every loader of a file a user can hand in (cpp/fuzz/: policy.bin and the MLP format,
 # config.json of both learners, --perturb specs, the ReTRy checkpoint's frame and config, the
 # replay buffer, the n-step ring and the SAC state, and resuming from either learner's checkpoint
-# with any payload: every state loader behind --resume; ReTRy's LoadState on its own) for SECONDS each (default 60) under ASan + UBSan, from seed
+# with any payload: every state loader behind --resume; ReTRy's LoadState on its own; the
+# environment server's commands over any channel content) for SECONDS each (default 60) under ASan + UBSan, from seed
 # corpora of real files the binaries write. Prints, per target, the corpus size, executions per
 # second and whether it found anything; exits 1 on any crash, sanitizer report or timeout.
 #   scripts/fuzz.sh [SECONDS]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-60}
-targets="policy config perturb checkpoint buffers resume npy state"
+targets="policy config perturb checkpoint buffers resume npy state channel"
 scripts/sanitize.sh --build-only $(printf 'fuzz_%s ' $targets) >/dev/null  # the sanitizer build's fuzz targets
 b=build-asan
 seeds=$(mktemp -d)
@@ -44,6 +45,29 @@ cp "$seeds/imit/dataset/student_obs.npy" fuzz-corpus/npy/student_obs.npy
 import sys
 data = open(sys.argv[1], "rb").read()
 open(sys.argv[2] + "/coin_small.bin", "wb").write(data[8 + 4 + 8 + 8:])
+PY
+# The environment server's channel (fuzz_channel's input: the server, the command count - 1,
+# then the arrays from the mask on, the command codes last): the arrays of 2 envs after a
+# reset, 5 teacher steps and a save, then "restore, step".
+.venv/bin/python - fuzz-corpus/channel <<'PY'
+import sys
+import numpy as np
+from critiq_retry import envs
+for which, task in enumerate(("drawer", "coin")):
+    server = envs.EnvServer(task, num_envs=2)
+    c = server.channel
+    c.mask[:] = 1
+    c.context[:] = -1
+    c.seed_mode[:] = 1
+    c.call(envs.RESET)
+    for _ in range(5):
+        c.call(envs.EXPERT)
+        c.call(envs.STEP)
+    c.call(envs.SAVE)
+    start = int(np.frombuffer(c._mm, dtype="<u8", count=1, offset=112)[0])
+    data = bytes([which, 1]) + bytes(c._mm[start:]) + bytes([envs.STEP, envs.RESTORE])
+    open(f"{sys.argv[1]}/{task}_restore_step", "wb").write(data)
+    server.close()
 PY
 printf 'drawer_friction=4' > fuzz-corpus/perturb/a
 printf 'block_mass=4,block_friction=5,obs_noise=0.005' > fuzz-corpus/perturb/b
