@@ -105,7 +105,10 @@ class Channel:
         (self.num_envs, self.action_dim, self.student_dim, self.teacher_dim, self.options, self.horizon,
          self.snapshot_bytes, self.pid) = (int(v) for v in u32[2:10])
         self.eval_horizon, self.threads = int(u32[14]), int(u32[15])
-        self.task = head[80:112].split(b"\x00")[0].decode()
+        try:
+            self.task = head[80:112].split(b"\x00")[0].decode()
+        except UnicodeDecodeError:
+            raise ChannelVersionError(f"'{path}': corrupt header (task name)") from None
         offsets = np.frombuffer(head, dtype="<u8", count=len(ARRAYS), offset=112)
         if int(np.frombuffer(head, dtype="<u8", count=1, offset=72)[0]) != size:
             raise ChannelVersionError(f"'{path}': its header's size is not the file's")

@@ -73,5 +73,8 @@ def read(folder, retries=100):
     pid = int(h["pid"][0])
     if state == "running" and not _alive(pid):
         state = "died"
-    names = [n.decode() for n in h["names"][0][:ncol]]
+    try:
+        names = [n.decode() for n in h["names"][0][:ncol]]
+    except UnicodeDecodeError:
+        raise LiveFileError(f"'{path}': corrupt header (column names)") from None
     return Live(state, dict(zip(COUNTERS, counters.tolist())), names, table, pid)

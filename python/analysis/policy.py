@@ -60,7 +60,10 @@ class Policy:
         n = r.u32()
         if n > 64:
             raise PolicyFileError(f"'{path}': corrupt policy file (task name)")
-        self.task = r.take(n).decode()
+        try:
+            self.task = r.take(n).decode()
+        except UnicodeDecodeError:
+            raise PolicyFileError(f"'{path}': corrupt policy file (task name)") from None
         self.head = HEADS.get(r.u32())
         if self.head is None:
             raise PolicyFileError(f"'{path}': corrupt policy file (head)")
@@ -70,8 +73,16 @@ class Policy:
         self.mean, self.inv_std = r.f32(dim), r.f32(dim)
         if r.take(8) != MLP_MAGIC or r.u32() != 1:
             raise PolicyFileError(f"'{path}': not a critiq MLP after the header")
-        sizes = [r.u32() for _ in range(r.u32())]
-        hidden, output = ACTIVATIONS[r.u32()], ACTIVATIONS[r.u32()]
+        layers = r.u32()
+        if not 2 <= layers <= 64:
+            raise PolicyFileError(f"'{path}': corrupt MLP header ({layers} layer sizes)")
+        sizes = [r.u32() for _ in range(layers)]
+        if not all(0 < k <= 1 << 20 for k in sizes):
+            raise PolicyFileError(f"'{path}': corrupt MLP header (layer sizes {sizes})")
+        codes = r.u32(), r.u32()
+        if not all(0 <= c < len(ACTIVATIONS) for c in codes):
+            raise PolicyFileError(f"'{path}': corrupt MLP header (activation {max(codes)})")
+        hidden, output = ACTIVATIONS[codes[0]], ACTIVATIONS[codes[1]]
         params = r.u64()
         if params != sum(sizes[i] * sizes[i + 1] + sizes[i + 1] for i in range(len(sizes) - 1)):
             raise PolicyFileError(f"'{path}': corrupt MLP header")
