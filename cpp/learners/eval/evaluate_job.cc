@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <numeric>
 #include <sstream>
@@ -65,9 +66,9 @@ bool IsNamedPolicy(const std::string& name) {
 // The student's trace: one CSV row per step of the first episodes.
 class TraceWriter {
  public:
-  TraceWriter(const std::string& path, int episodes, const Env& env) : episodes_(episodes) {
+  TraceWriter(const std::string& path, int episodes, const Env& env) : path_(path), episodes_(episodes) {
     out_.open(path, std::ios::trunc);
-    if (!out_) throw std::runtime_error("cannot write '" + path + "'");
+    if (!out_) Fail();
     out_ << "episode,step,context,tried,reward,success,failure";
     for (int i = 0; i < env.action_dim(); ++i) out_ << ",action/" << i;
     for (int i = 0; i < env.student_obs_dim(); ++i) out_ << ",obs/" << i;
@@ -81,9 +82,18 @@ class TraceWriter {
     for (int i = 0; i < e.action_dim(); ++i) out_ << ',' << a[i];
     for (int i = 0; i < obs_.x.size(); ++i) out_ << ',' << obs_.x[i];
     out_ << '\n';
+    if (sr.done()) Flush();  // a full disk fails at the episode's end, the episodes before it whole
+  }
+  void Flush() {
+    out_.flush();
+    if (!out_) Fail();
   }
 
  private:
+  [[noreturn]] void Fail() const {
+    throw std::runtime_error("cannot write '" + path_ + "': " + std::strerror(errno ? errno : EIO));
+  }
+  std::string path_;
   std::ofstream out_;
   int episodes_;
   StudentObs obs_;
@@ -225,6 +235,7 @@ nlohmann::json RunEvaluateJob(EvaluateJob job) {
     if (npy) npy->OnStep(ep, e, a, sr);
   };
   const EvalResult r = Evaluate(*env, noisy ? *noisy : *policy, opt);
+  if (csv) csv->Flush();
   if (npy) npy->Write(*env);
 
   nlohmann::json j = FinalJson(job.task, job.policy, job.seed, std::nullopt, env->num_options(), r);

@@ -122,6 +122,49 @@ TEST_P(FullDiskTest, CheckpointFailsCleanlyAndTheRunResumesOnceSpaceIsBack) {
   fs::remove_all(scratch);
 }
 
+// evaluate's writers on a full file system: the CSV trace, the .npy trace and final.json each fail
+// with one line naming the file and leave no temporary file; a final.json written before stays
+// whole; with space back the same command succeeds.
+TEST(FullDiskEvaluateTest, EveryWriterFailsCleanlyAndWorksOnceSpaceIsBack) {
+  SmallFileSystem small(4);
+  if (!small.mounted()) GTEST_SKIP() << "cannot mount a tmpfs (" << small.why() << "): needs root";
+  const fs::path err = FreshDir("critiq_full_disk_evaluate") / "stderr.txt";
+  const std::string eval = "evaluate --task coin --policy teacher --seed 3 --quiet ";
+  // A final.json to keep: written while there is space.
+  const fs::path out = small.dir() / "eval";
+  ASSERT_EQ(Exec(eval + "--episodes 20 --out " + out.string(), err).status, 0) << ReadAll(err);
+  const std::string before = ReadAll(out / "final.json");
+  small.FillLeaving(0);
+  struct Case {
+    std::string args, file;
+  };
+  const Case cases[] = {
+      {"--episodes 500 --trace-episodes 500 --trace " + (small.dir() / "trace.csv").string(), "trace.csv"},
+      {"--episodes 500 --trace-episodes 500 --trace " + (small.dir() / "trace").string(), "trace/"},
+      {"--episodes 20 --overwrite --out " + out.string(), "final.json"},
+  };
+  for (const Case& c : cases) {
+    const CmdResult r = Exec(eval + c.args, err);
+    EXPECT_EQ(r.status, 1) << c.args;
+    EXPECT_EQ(r.err.rfind("error: cannot write '", 0), 0u) << r.err;
+    EXPECT_NE(r.err.find(c.file), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("No space left on device"), std::string::npos) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  }
+  EXPECT_EQ(ReadAll(out / "final.json"), before);
+  for (const auto& e : fs::recursive_directory_iterator(small.dir())) {
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+  }
+  small.Unfill();
+  fs::remove_all(small.dir() / "trace");
+  for (const Case& c : cases) {
+    const CmdResult r = Exec(eval + c.args + " --overwrite", err);
+    EXPECT_EQ(r.status, 0) << c.args << ": " << r.err;
+  }
+  EXPECT_GT(fs::file_size(small.dir() / "trace.csv"), 10000u);
+  EXPECT_TRUE(fs::exists(small.dir() / "trace" / "teacher_obs.npy"));
+}
+
 INSTANTIATE_TEST_SUITE_P(
     Learners, FullDiskTest,
     ::testing::Values(Learner{"retry_train", "retry_train --preset coin-small --method retry --quiet"},
