@@ -346,8 +346,8 @@ def run_all(todo, jobs, what, backend="local", address=None):
             failed.append(name)
             sys.stderr.write(f"{what}: {name} failed:\n{tail}\n")
         elif not runs.is_training(cmd):
-            with open(os.path.join(folder, runs.RECORD), "w") as f:
-                json.dump(evaluation_record(cmd[1:cmd.index("--out")], folder), f)
+            runs.write_atomic(os.path.join(folder, runs.RECORD),
+                              json.dumps(evaluation_record(cmd[1:cmd.index("--out")], folder)))
         sys.stderr.write(f"{what}: {done[0]}/{len(todo)} done, {len(failed)} failed, "
                          f"{(time.time() - started) / 60:.1f} min ({name})\n")
 

@@ -18,8 +18,8 @@ import sys
 import numpy as np
 
 from critiq_retry.runs import (EVALUATION_ROWS, EVALUATION_SEED, FINAL, HEAD_START_STAGE, HYBRID, METHODS, METRICS,
-                               REEVAL, ROBUST, copied, finished, logged_machines, metrics_columns, parse_run_name,
-                               run_name)
+                               REEVAL, ROBUST, WriteError, copied, finished, logged_machines, metrics_columns,
+                               parse_run_name, run_name, write_atomic, write_figure)
 
 
 def ci95(values):
@@ -326,7 +326,7 @@ def figures(runs, summary, out):
 def save(fig, out, name):
     import matplotlib.pyplot as plt
     path = os.path.join(out, name)
-    fig.savefig(path, dpi=110)
+    write_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -478,14 +478,10 @@ def write_experiment_report(e, root, out_md, figures, made_on, settings, base, c
             "- Intervals are 95% Student-t intervals over seeds; a single seed shows none. The same seed gives "
             "other numbers on another CPU (README, Reproducibility): compare statistics over seeds.", ""]
     summary = summary_table(e, root, check)
-    with open(os.path.join(root, "summary.md"), "w") as f:
-        f.write(summary)
-    with open(os.path.join(root, "summary_compact.md"), "w") as f:
-        f.write(compact_table(e, root, check))
-    with open(out_md, "w") as f:
-        f.write("\n".join(head) + "\n## Summary\n\n" + summary + "\n## Every row\n\n" + body + "\n")
-        for p in pics:
-            f.write(f"\n![{p[:-4]}]({rel}/{p})\n")
+    write_atomic(os.path.join(root, "summary.md"), summary)
+    write_atomic(os.path.join(root, "summary_compact.md"), compact_table(e, root, check))
+    write_atomic(out_md, "\n".join(head) + "\n## Summary\n\n" + summary + "\n## Every row\n\n" + body + "\n"
+                 + "".join(f"\n![{p[:-4]}]({rel}/{p})\n" for p in pics))
     print(f"experiment: wrote {os.path.relpath(out_md, base)}")
     return 0
 
@@ -514,11 +510,12 @@ def main(argv=None, check=None):
     robust = robustness_table(runs)
     if robust:
         md += "\n## Success under changed dynamics\n\n" + robust
-    with open(os.path.join(out, "results.md"), "w") as f:
-        f.write(md)
-        for w in warnings:
-            f.write(f"\n- skipped: {w}")
-    written = figures(runs, summary, out)
+    try:
+        write_atomic(os.path.join(out, "results.md"), md + "".join(f"\n- skipped: {w}" for w in warnings))
+        written = figures(runs, summary, out)
+    except WriteError as err:
+        sys.stderr.write(f"error: {err}\n")
+        return 1
     print(md)
     print("wrote " + ", ".join([os.path.join(out, "results.md")] + written))
     return 0

@@ -116,8 +116,7 @@ def write_rounds_csv(run):
             path = os.path.join(round_evaluation_dir(run, k, spec), runs.FINAL)
             cells.append(f"{json.load(open(path))['success_rate']:.2f}" if os.path.exists(path) else "")
         lines.append(",".join(cells))
-    with open(os.path.join(run, "rounds_robust.csv"), "w") as f:
-        f.write("\n".join(lines) + "\n")
+    runs.write_atomic(os.path.join(run, "rounds_robust.csv"), "\n".join(lines) + "\n")
 
 
 def rounds_summary(run, after_val, from_round=1):
@@ -146,8 +145,7 @@ def rounds_summary(run, after_val, from_round=1):
         at_pick = [float(r[col]) for r in rows if int(r["round"]) == picked and r[col] != ""]
         if at_pick:
             summary["picked"][col] = at_pick[0]
-    with open(os.path.join(run, "rounds_summary.json"), "w") as f:
-        json.dump(summary, f, indent=1)
+    runs.write_atomic(os.path.join(run, "rounds_summary.json"), json.dumps(summary, indent=1))
     return summary
 
 
@@ -202,7 +200,7 @@ def plot_rounds(folders, path):
         ax.legend(fontsize=7, loc="lower right")
     axes[0][0].set_ylabel("success")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    runs.write_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -268,11 +266,15 @@ def main(argv=None):
 
     run_parallel(todo, args.jobs, start, finish)
     if args.rounds:
-        for run in args.sweep:
-            write_rounds_csv(run)
-        print(summary_table([rounds_summary(run, args.after_val, args.from_round) for run in args.sweep]))
-        if args.plot:
-            plot_rounds(args.sweep, args.plot)
+        try:
+            for run in args.sweep:
+                write_rounds_csv(run)
+            print(summary_table([rounds_summary(run, args.after_val, args.from_round) for run in args.sweep]))
+            if args.plot:
+                plot_rounds(args.sweep, args.plot)
+        except runs.WriteError as err:
+            sys.stderr.write(f"error: {err}\n")
+            return 1
     print(f"robustness: {total - len(failed)}/{total} evaluations done, {len(failed)} failed, "
           f"{(time.time() - started) / 60:.1f} min")
     return 1 if failed else 0

@@ -17,6 +17,7 @@ the planner (experiment.py, sweep.py) and the report (report.py) alike:
 """
 import csv
 import fcntl
+import io
 import json
 import math
 import os
@@ -77,6 +78,36 @@ THEN = "&&"  # joins the commands of a run with stages: each runs when the one b
 
 class RunError(Exception):
     """A binary refused a command or a config, or is missing."""
+
+
+class WriteError(RunError):
+    """A file could not be written (a full disk, a read-only folder); what it held is kept."""
+
+
+def write_atomic(path, data):
+    """Writes `data` (str or bytes) to `path` whole or not at all: a temporary file beside it,
+    flushed to disk, then renamed over it. On failure the temporary file goes, `path` keeps what
+    it held, and WriteError says "cannot write 'PATH': REASON"."""
+    tmp = f"{path}.tmp.{os.getpid()}"
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as err:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise WriteError(f"cannot write '{path}': {err.strerror or err}") from None
+
+
+def write_figure(fig, path, **savefig):
+    """A matplotlib figure into `path` (PNG or as its extension says) with write_atomic."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format=os.path.splitext(path)[1][1:] or "png", **savefig)
+    write_atomic(path, buf.getvalue())
 
 
 def run_name(task, method, seed):

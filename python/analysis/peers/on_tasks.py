@@ -265,7 +265,7 @@ def table(args):
         return json.load(open(path)) if os.path.exists(path) else None
 
     lines = ["| task | method | seeds | success (mean ± 95% CI) | per seed | exploration level | teacher queries "
-             "| train wall time (min) | train env steps/s |", "|---|---|---|---|---|---|---|---|---|"]
+             "| train wall time (min) | env steps/s in training |", "|---|---|---|---|---|---|---|---|---|"]
     for task in PEER_TASKS:
         for peer in PEER_METHODS:
             for name, root in ((OURS[peer], args.ours), (peer, args.root)):
@@ -276,12 +276,13 @@ def table(args):
                 success = [r["success_rate"] for r in runs]
                 mean, half = ci95(success)
                 expl = [r["exploration_level"] for r in runs]
-                queries = [r.get("teacher_queries", 0) for r in runs]
+                queries = [r.get("teacher_queries") or 0 for r in runs]
                 wall = [r["train_wall_time_s"] / 60 for r in runs]
-                rate = [r.get("train_steps_per_s") or r["train_env_steps"] / r["train_wall_time_s"] for r in runs]
+                rate = [r["train_env_steps"] / r["train_wall_time_s"] for r in runs]
                 lines.append(f"| {task} | {name} | {len(runs)} | {show(mean, half)} | "
                              f"{', '.join(f'{s:.2f}' for s in success)} | {min(expl)}-{max(expl)} | "
-                             f"{np.mean(queries):.0f} | {np.mean(wall):.1f} | {np.mean(rate):.0f} |")
+                             f"{f'{np.mean(queries):.0f}' if any(queries) else '-'} | {np.mean(wall):.1f} | "
+                             f"{np.mean(rate):.0f} |")
     text = "\n".join(lines) + "\n"
     if args.out:
         with open(args.out, "w") as f:
