@@ -38,8 +38,11 @@ def main(argv=None):
     for d in (a, b):
         if not d.is_dir():
             p.error(f"no such folder '{d}'")
-    diffs, runs = [], sorted(p.name for p in a.iterdir() if p.is_dir())
-    missing = sorted(set(runs) ^ {p.name for p in b.iterdir() if p.is_dir()})
+    def run_folders(d):  # not the runner's own (.damaged/: folders set aside)
+        return {p.name for p in d.iterdir() if p.is_dir() and not p.name.startswith(".")}
+
+    diffs, runs = [], sorted(run_folders(a))
+    missing = sorted(set(runs) ^ run_folders(b))
     diffs += [f"{m}: only in one folder" for m in missing]
     table = []
     for run in runs:
