@@ -24,9 +24,9 @@ import subprocess
 import sys
 import time
 
-from critiq_retry import BUILD_HELP, ROOT, build_dir, compare_runs
+from critiq_retry import BUILD_HELP, ROOT, build_dir, compare_runs, runs
 
-TRAINERS = ("critiq_train", "retry_train", "evaluate")
+KILLED = runs.TRAINERS + (runs.EVALUATE,)  # the processes a kill may hit, beside the runner
 
 
 def experiment_copy(src, out, phase):
@@ -63,7 +63,7 @@ def processes(pattern):
 
 def trainers_of(root):
     return {pid: cmd for pid, cmd in processes(root).items()
-            if any(os.path.basename(cmd.split(" ")[0]) == t for t in TRAINERS)}
+            if os.path.basename(cmd.split(" ")[0]) in KILLED}
 
 
 def ray_workers():
