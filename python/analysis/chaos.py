@@ -5,7 +5,8 @@ then again while trainers and the runner itself are killed at random moments, th
                  [--out DIR]
 
 The calm pass runs the experiment to its end into OUT/calm. The chaos pass runs it into OUT/chaos
-and, every 1-8 s (drawn from --seed, so that a failure can be replayed), sends SIGKILL or SIGTERM
+and, at moments drawn from --seed (so that a failure can be replayed) over about the first 70% of
+the calm pass's time, sends SIGKILL or SIGTERM
 to a training or evaluation process of that pass, or to the runner itself (a quarter of the
 kills; with --backend ray to a Ray worker instead, half of those), restarting the runner at once
 whenever it is gone, as a user reruns a command. After the last kill the runner runs to its end,
@@ -97,20 +98,24 @@ def main(argv=None):
     log = open(os.path.join(out, "runner.log"), "a")
 
     t0 = time.time()
+    calm_s = None
     if not (args.keep_calm and os.path.exists(os.path.join(out, "calm", "report.md"))):
         shutil.rmtree(os.path.join(out, "calm"), ignore_errors=True)
         status = run_to_end(runner_cmd(experiment_copy(args.experiment, out, "calm"), calm, args.build, args.backend),
                             log, tries=1)
         if status != 0:
             sys.exit(f"error: the calm pass failed (exit {status}; see {out}/runner.log)")
-    print(f"chaos: calm pass done in {(time.time() - t0) / 60:.1f} min", flush=True)
+        calm_s = time.time() - t0
+        print(f"chaos: calm pass done in {calm_s / 60:.1f} min", flush=True)
+    # The kills spread over about the first 70% of the calm pass's time (8 s apart at most).
+    gap = min(8.0, max(0.5, 0.7 * (calm_s or 300.0) / max(args.kills, 1)))
 
     shutil.rmtree(os.path.join(out, "chaos"), ignore_errors=True)
     cmd = runner_cmd(experiment_copy(args.experiment, out, "chaos"), chaos, args.build, args.backend)
     runner = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
     t1, kills, restarts = time.time(), 0, 0
     while kills < args.kills:
-        time.sleep(rng.uniform(1.0, 8.0))
+        time.sleep(rng.uniform(0.2, 2 * gap))
         if runner.poll() is not None:
             if runner.returncode == 0 and not trainers_of(chaos):
                 print(f"chaos: the runner finished after {kills} kills; starting it again for the rest", flush=True)
