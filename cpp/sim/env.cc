@@ -162,8 +162,15 @@ bool MujocoEnv::MayTouch() const {
 void MujocoEnv::ResetSim(Rng& rng) {
   mj_resetData(model_.get(), data_.get());
   ResetState(rng);
-  mj_kinematics(model_.get(), data_.get());
+  Kinematics();
   gate_wait_ = gate_backoff_ = 0;
+}
+
+void MujocoEnv::Kinematics() {
+  const int nq = model_->nq;
+  raw_qpos_.resize(nq);
+  std::memcpy(raw_qpos_.data(), data_->qpos, sizeof(mjtNum) * nq);
+  mj_kinematics(model_.get(), data_.get());
 }
 
 bool MujocoEnv::CheckDiverged() const {
@@ -219,7 +226,7 @@ bool MujocoEnv::Simulate(bool* collision) {
   }
   // Positions for the observations (mj_step leaves xpos at the pre-step state). mj_kinematics
   // does not touch qacc_warmstart, so restored snapshots replay bit for bit.
-  mj_kinematics(m, d);
+  Kinematics();
   return ok;
 }
 
@@ -233,7 +240,7 @@ void MujocoEnv::SaveSim(std::vector<double>* out) const {
     std::memcpy(p, src, sizeof(mjtNum) * len);
     p += len;
   };
-  put(d->qpos, m->nq);
+  put(raw_qpos_.size() == static_cast<size_t>(m->nq) ? raw_qpos_.data() : d->qpos, m->nq);
   put(d->qvel, m->nv);
   put(d->act, m->na);
   put(d->ctrl, m->nu);
@@ -260,7 +267,7 @@ bool MujocoEnv::LoadSimState(const mjModel* m, const std::vector<double>& in, mj
 
 bool MujocoEnv::RestoreSim(const std::vector<double>& in) {
   if (!LoadSimState(model_.get(), in, data_.get())) return false;
-  mj_kinematics(model_.get(), data_.get());
+  Kinematics();
   gate_wait_ = gate_backoff_ = 0;
   return true;
 }

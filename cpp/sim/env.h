@@ -166,6 +166,13 @@ class MujocoEnv : public Env {
   bool RestoreSim(const std::vector<double>& in) final;
   bool CheckDiverged() const;
   bool MayTouch() const;  // the gate's test, on the current geom_xpos/geom_xmat
+  // mj_kinematics for the observations, keeping the qpos it was given: MuJoCo 2.2 normalises
+  // free and ball joints' quaternions in qpos in place, so snapshots save the qpos from before
+  // (raw_qpos_). A restored state then normalises them as often as the episode it came from; a
+  // snapshot of the normalised qpos normalised them once more, and push's block drifted apart by
+  // rounding (67 steps after the restore, in one measured episode).
+  void Kinematics();
+  std::vector<mjtNum> raw_qpos_;
 
   // Geom pairs MuJoCo may test: different weld bodies, contype/conaffinity compatible.
   std::vector<std::pair<int, int>> gate_pairs_;

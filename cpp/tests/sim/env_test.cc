@@ -108,6 +108,44 @@ TEST_P(EnvContract, SnapshotRestoresBitForBitOver200Steps) {
   }
 }
 
+// Restored into another environment that has lived another history, an episode goes on exactly
+// as the one it came from. On push the random actions bump the block, which turns, so that its
+// quaternion is not exactly normalised: a snapshot of the qpos MuJoCo had normalised in place
+// made the restored block drift apart by rounding (67 steps after the restore, measured).
+TEST_P(EnvContract, SnapshotRestoresIntoAnotherEnv) {
+  auto a = MakeEnv(GetParam(), {});
+  auto b = MakeEnv(GetParam(), {});
+  for (auto* e : {a.get(), b.get()}) e->set_horizon(100000);
+  b->Reset(99);
+  Rng rng(5);
+  for (int i = 0; i < 7; ++i) b->Step(RandomAction(rng, b->action_dim()).data());
+  int checked = 0;
+  TeacherObs t;
+  for (uint64_t seed = 1; seed <= 8; ++seed) {
+    a->Reset(seed);
+    for (int i = 0; i < 20 && !a->done(); ++i) a->Step(RandomAction(rng, a->action_dim()).data());
+    if (a->done()) continue;
+    EnvSnapshot snap;
+    a->Save(&snap);
+    std::vector<std::vector<float>> actions;
+    std::vector<Eigen::VectorXf> views;
+    for (int i = 0; i < 150 && !a->done(); ++i) {
+      actions.push_back(RandomAction(rng, a->action_dim()));
+      a->Step(actions.back().data());
+      a->TeacherObservation(&t);
+      views.push_back(t.x);
+    }
+    b->Restore(snap);
+    for (size_t i = 0; i < actions.size(); ++i) {
+      b->Step(actions[i].data());
+      b->TeacherObservation(&t);
+      ASSERT_TRUE(BitEqual(t.x, views[i])) << "seed " << seed << ", step " << i << " after the restore";
+    }
+    checked += static_cast<int>(actions.size());
+  }
+  EXPECT_GT(checked, 8);
+}
+
 TEST_P(EnvContract, StudentObservationCarriesNoContext) {
   auto env = MakeEnv(GetParam(), {});
   const int n = env->num_options();
