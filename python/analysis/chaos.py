@@ -5,8 +5,8 @@ then again while trainers and the runner itself are killed at random moments, th
                  [--out DIR]
 
 The calm pass runs the experiment to its end into OUT/calm. The chaos pass runs it into OUT/chaos
-and, at moments drawn from --seed (so that a failure can be replayed) over about the first 70% of
-the calm pass's time, sends SIGKILL or SIGTERM
+and, at moments drawn from --seed over about the first 70% of the calm pass's time, sends SIGKILL
+or SIGTERM
 to a training or evaluation process of that pass, or to the runner itself (a quarter of the
 kills; with --backend ray to a Ray worker instead, half of those), restarting the runner at once
 whenever it is gone, as a user reruns a command. After the last kill the runner runs to its end,
