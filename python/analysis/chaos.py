@@ -127,9 +127,9 @@ def main(argv=None):
         targets = sorted(trainers_of(chaos).items())
         if args.backend == "ray" and roll < 0.125:
             targets, what = sorted(ray_workers().items()), "Ray worker"
-        elif roll < 0.25 or not targets:
+        elif roll < 0.25:
             targets, what = [(runner.pid, "the runner")], "runner"
-        else:
+        else:  # a trainer (none alive yet: the runner is starting, or between runs; wait)
             what = "trainer"
         if not targets:
             continue
