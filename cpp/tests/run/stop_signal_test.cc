@@ -108,6 +108,29 @@ TEST_F(StopTest, RetryStoppedAnywhereResumesToTheSameNumbers) {
   }
 }
 
+// On push (a free-jointed block), stopped inside round 2, after the bank's first teacher phase:
+// the lanes' states come back from snapshots. A snapshot of the qpos MuJoCo had normalised made
+// the resumed round's statistics differ (found by critiq-chaos).
+TEST_F(StopTest, RetryOnPushStoppedInsideARoundResumesToTheSameNumbers) {
+  RetryConfig c;
+  c.task = "push";
+  c.method = RetryMethod::kRetry;
+  c.steps = 4000;
+  c.rounds = 2;
+  c.warmup = 1000;
+  c.teacher_episodes = 4;
+  c.teacher_rollouts = 6;
+  c.val_episodes = 4;
+  c.eval_episodes = 10;
+  const fs::path full = FreshDir("critiq_stop_push_full");
+  TrainRetry(c, full.string(), Quiet());
+  const fs::path cut = FreshDir("critiq_stop_push_cut");
+  ASSERT_TRUE(TrainRetry(c, cut.string(), StopAt(2300)).stopped);
+  ClearStop();
+  EXPECT_FALSE(TrainRetry(RetryConfig(), cut.string(), Resume()).stopped);
+  ExpectSameRun(cut, full, "push stopped at 2300");
+}
+
 TEST_F(StopTest, RetryStoppedThreeTimesResumesToTheSameNumbers) {
   const RetryConfig c = CoinRetry("retry");
   const fs::path full = FreshDir("critiq_stop_twice_full");
