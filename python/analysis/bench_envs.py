@@ -12,19 +12,18 @@ bench_sim's step, the vector env's speedup over the single env)."""
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 
 import numpy as np
 
 from critiq_retry import BUILD_HELP, build_dir
+from critiq_retry.runs import last_json
 
 
 def bench_sim(build, task, steps):
-    r = subprocess.run([os.path.join(build, "bench_sim"), "--task", task, "--steps", str(steps), "--repeats", "1"],
-                       capture_output=True, text=True, check=True)
-    return json.loads(r.stdout.strip().splitlines()[-1])["env_steps_per_s"]
+    return last_json([os.path.join(build, "bench_sim"), "--task", task, "--steps", str(steps),
+                      "--repeats", "1"])["env_steps_per_s"]
 
 
 _M64 = (1 << 64) - 1

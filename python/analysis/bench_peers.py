@@ -20,20 +20,10 @@ import subprocess
 import sys
 
 from critiq_retry import BUILD_HELP, build_dir
+from critiq_retry.runs import last_json
 
 PEER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers", "rltools_sac.py")
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
-def last_json(cmd, env=None):
-    """Runs cmd; returns the JSON object on its last line of stdout."""
-    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
-    if p.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed (exit {p.returncode}):\n{p.stdout[-2000:]}")
-    lines = [l for l in p.stdout.splitlines() if l.startswith("{")]
-    if not lines:
-        raise RuntimeError(f"{' '.join(cmd)} printed no JSON line:\n{p.stdout[-2000:]}")
-    return json.loads(lines[-1])
 
 
 def ours(build, steps, warmup, hidden):

@@ -46,29 +46,9 @@ def runner_cmd(toml, root, build, backend):
             "--backend", backend]
 
 
-def processes(pattern):
-    """{pid: cmdline} of this machine's processes whose command line contains `pattern`."""
-    out = {}
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit():
-            continue
-        try:
-            with open(f"/proc/{pid}/cmdline", "rb") as f:
-                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:
-            continue
-        if pattern in cmd:
-            out[int(pid)] = cmd
-    return out
-
-
 def trainers_of(root):
-    return {pid: cmd for pid, cmd in processes(root).items()
+    return {pid: cmd for pid, cmd in runs.processes(root).items()
             if os.path.basename(cmd.split(" ")[0]) in KILLED}
-
-
-def ray_workers():
-    return {pid: cmd for pid, cmd in processes("ray::").items()}
 
 
 def run_to_end(cmd, log, tries=5):
@@ -112,21 +92,24 @@ def main(argv=None):
 
     shutil.rmtree(os.path.join(out, "chaos"), ignore_errors=True)
     cmd = runner_cmd(experiment_copy(args.experiment, out, "chaos"), chaos, args.build, args.backend)
-    runner = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+    def start():
+        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+
+    runner = start()
     t1, kills, restarts = time.time(), 0, 0
     while kills < args.kills:
         time.sleep(rng.uniform(0.2, 2 * gap))
         if runner.poll() is not None:
             if runner.returncode == 0 and not trainers_of(chaos):
                 print(f"chaos: the runner finished after {kills} kills; starting it again for the rest", flush=True)
-            runner = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+            runner = start()
             restarts += 1
             continue
         sig = rng.choice([signal.SIGKILL, signal.SIGTERM])
         roll = rng.random()
         targets = sorted(trainers_of(chaos).items())
         if args.backend == "ray" and roll < 0.125:
-            targets, what = sorted(ray_workers().items()), "Ray worker"
+            targets, what = sorted(runs.processes("ray::").items()), "Ray worker"
         elif roll < 0.25:
             targets, what = [(runner.pid, "the runner")], "runner"
         else:  # a trainer (none alive yet: the runner is starting, or between runs; wait)
@@ -144,7 +127,7 @@ def main(argv=None):
               f"({shown.replace(chaos + '/', '')})", flush=True)
         if what == "runner":
             runner.wait()
-            runner = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+            runner = start()
             restarts += 1
     runner.wait()
     while trainers_of(chaos):  # orphans of a killed runner finish their runs

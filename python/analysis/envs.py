@@ -376,9 +376,10 @@ class SearchVectorEnv(gym.vector.VectorEnv):
         self._needs_reset = np.zeros(num_envs, dtype=bool)
         self._every = np.ones(num_envs, dtype=bool)
 
-    def _info(self):
+    def _info(self, f=None):
+        """The info dict; f: the flags as bools, when the caller has them already."""
         c = self._c
-        f = c.flags.astype(bool)
+        f = c.flags.astype(bool) if f is None else f
         info = {"teacher_obs": c.teacher.copy(), "context": c.context.copy(), "tried": c.tried.copy(),
                 "steps": c.steps.copy(), "success": f[:, 0], "failure": f[:, 1], "diverged": f[:, 2],
                 "collision": f[:, 4]}
@@ -441,7 +442,7 @@ class SearchVectorEnv(gym.vector.VectorEnv):
             reward[resetting] = 0.0
             terminated[resetting] = truncated[resetting] = False
         self._needs_reset = terminated | truncated
-        return c.student.copy(), reward, terminated, truncated, self._info()
+        return c.student.copy(), reward, terminated, truncated, self._info(f)
 
     def expert_actions(self):
         """The scripted teacher's action for each environment's current state, (num_envs, A)."""

@@ -249,6 +249,33 @@ def damage(folder, load_policy):
     return run_damage(folder, load_policy, stages)
 
 
+def processes(pattern):
+    """{pid: command line} of this machine's processes whose command line contains `pattern`."""
+    out = {}
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if pattern in cmd:
+            out[int(pid)] = cmd
+    return out
+
+
+def last_json(cmd, env=None):
+    """Runs cmd; returns the JSON object on its last line of stdout."""
+    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed (exit {p.returncode}):\n{p.stdout[-2000:]}")
+    lines = [l for l in p.stdout.splitlines() if l.startswith("{")]
+    if not lines:
+        raise RuntimeError(f"{' '.join(cmd)} printed no JSON line:\n{p.stdout[-2000:]}")
+    return json.loads(lines[-1])
+
+
 def holder(folder):
     """The pid ('?' when it wrote none) of a live trainer holding the folder's .lock or its
     critiq/ stage's, else None. Tried with a shared lock, released at once: never waits."""

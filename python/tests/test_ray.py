@@ -15,6 +15,8 @@ import time
 
 from conftest import SWEEP, needs_build
 
+from critiq_retry import runs
+
 # Ray's command line, installed beside this interpreter by pip (PATH may not have it yet).
 RAY = os.path.join(os.path.dirname(sys.executable), "ray")
 pytestmark = needs_build
@@ -41,20 +43,16 @@ def free_port():
 
 
 def processes(needle):
-    """(pid, parent pid) of the processes whose command line contains `needle`."""
+    """(pid, parent pid) of the trainers whose command line contains `needle`."""
     out = []
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit():
+    for pid, cmd in runs.processes(needle).items():
+        if "retry_train" not in cmd and "critiq_train" not in cmd:
             continue
         try:
-            with open(f"/proc/{pid}/cmdline", "rb") as f:
-                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
             with open(f"/proc/{pid}/stat") as f:
-                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+                out.append((pid, int(f.read().rsplit(")", 1)[1].split()[1])))
         except OSError:
             continue
-        if needle in cmd and ("retry_train" in cmd or "critiq_train" in cmd):
-            out.append((int(pid), ppid))
     return out
 
 

@@ -33,6 +33,7 @@ import time
 import numpy as np
 
 from critiq_retry import ROOT, build_dir
+from critiq_retry.runs import write_atomic
 
 PEER_METHODS = ("imitation-bc", "imitation-dagger", "sb3-sac")
 PEER_TASKS = ("drawer", "push", "nav")
@@ -211,17 +212,13 @@ def run(method, task, seed, out, build, steps=0):
     else:
         train, predict, settings = run_imitation(method, task, seed, build)
     config = {"method": method, "task": task, "seed": seed, "versions": versions, **settings}
-    with open(os.path.join(out, "config.json"), "w") as f:
-        json.dump(config, f, indent=2)
+    write_atomic(os.path.join(out, "config.json"), json.dumps(config, indent=2))
     t0 = time.perf_counter()
     test = evaluate(predict, task, build)
     final = {"method": method, "task": task, "seed": seed, **test, **train,
              "train_steps_per_s": train["train_env_steps"] / max(train["train_wall_time_s"], 1e-9),
              "eval_wall_time_s": time.perf_counter() - t0}
-    tmp = final_path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(final, f, indent=2)
-    os.replace(tmp, final_path)
+    write_atomic(final_path, json.dumps(final, indent=2))
     print(f"{task} {method} seed={seed} success={final['success_rate']:.2f} "
           f"exploration={final['exploration_level']} queries={final['teacher_queries']} "
           f"train={final['train_wall_time_s'] / 60:.1f} min")
