@@ -10,7 +10,9 @@ The peers need torch, stable-baselines3 and imitation: `scripts/setup.sh --peers
 .venv-peers with them (imitation 1.0 pins Gymnasium 0.29, so they live apart from .venv).
 A run writes OUT/config.json first and OUT/final.json last (the same fields as our runs' where
 they mean the same: success_rate, exploration_level, teacher_queries, train_wall_time_s,
-train_env_steps, ...); a folder with its final.json is done and skipped by the sweep.
+train_env_steps, ...); a folder with its final.json is done and skipped by the sweep. An SB3 SAC
+run keeps OUT/checkpoint every 50,000 steps and continues from it when started again (with fresh
+episodes, so a resumed run is not bit for bit an unbroken one); the checkpoint goes with final.json.
 
 Budgets, as our binaries' defaults (results/paper's config.json):
 - imitation-bc: 30 teacher demonstrations at the evaluation horizon, 3,000 minibatches of 256,
@@ -26,6 +28,7 @@ Every run uses one thread (torch.set_num_threads(1)), as our runs in results/pap
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -145,7 +148,15 @@ def run_imitation(method, task, seed, build):
         "lr": LR, "horizon": "eval"}
 
 
-def run_sac(task, seed, build, steps):
+CHECKPOINT_STEPS = 50_000
+
+
+def run_sac(task, seed, build, steps, out):
+    """SB3's SAC for `steps` env steps. Every CHECKPOINT_STEPS it keeps OUT/checkpoint (model,
+    replay buffer, normalisation, steps done, wall time so far; state.json written last names the
+    files), and a run started on a folder with one continues from it: a resumed run goes on with
+    fresh episodes (the environments restart, seeded by the steps done), so it is not bit for bit
+    the run that was not stopped, as SB3 keeps no environment state."""
     import torch
     from stable_baselines3 import SAC
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -156,17 +167,48 @@ def run_sac(task, seed, build, steps):
     gamma = ours["sac"]["gamma"]
     torch.manual_seed(seed)
     env = envs.SearchEnv(task, build=build)  # our SAC trains at the training horizon
-    venv = VecNormalize(DummyVecEnv([lambda: env]), norm_obs=True, norm_reward=False, gamma=gamma)
-    venv.seed(seed)
+    venv = DummyVecEnv([lambda: env])
     settings = {"steps": steps, "gamma": gamma, "net_arch": ours["sac"]["hidden"], "batch": ours["batch"],
                 "learning_starts": ours["warmup"], "buffer": ours["buffer"], "lr": ours["sac"]["actor_lr"],
-                "tau": ours["sac"]["tau"], "train_freq": 1, "gradient_steps": 1, "normalize": True}
-    model = SAC("MlpPolicy", venv, gamma=gamma, batch_size=settings["batch"], learning_starts=settings["learning_starts"],
-                buffer_size=settings["buffer"], learning_rate=settings["lr"], tau=settings["tau"], train_freq=1,
-                gradient_steps=1, policy_kwargs={"net_arch": settings["net_arch"]}, seed=seed, verbose=0, device="cpu")
+                "tau": ours["sac"]["tau"], "train_freq": 1, "gradient_steps": 1, "normalize": True,
+                "checkpoint_steps": CHECKPOINT_STEPS}
+    ckpt = os.path.join(out, "checkpoint")
+    state = _load_json(os.path.join(ckpt, "state.json"))
+    if state and state.get("settings") != settings:
+        raise SystemExit(f"error: '{ckpt}' was written with other settings (remove it to start again)")
+    done, wall = (state["steps_done"], state["train_wall_time_s"]) if state else (0, 0.0)
+    if state:
+        venv = VecNormalize.load(os.path.join(ckpt, state["vecnorm"]), venv)
+        model = SAC.load(os.path.join(ckpt, state["model"]), env=venv, device="cpu")
+        model.load_replay_buffer(os.path.join(ckpt, state["buffer"]))
+        print(f"sb3-sac: resuming at {done}/{steps} steps from '{ckpt}'", file=sys.stderr, flush=True)
+    else:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=gamma)
+        model = SAC("MlpPolicy", venv, gamma=gamma, batch_size=settings["batch"],
+                    learning_starts=settings["learning_starts"], buffer_size=settings["buffer"],
+                    learning_rate=settings["lr"], tau=settings["tau"], train_freq=1, gradient_steps=1,
+                    policy_kwargs={"net_arch": settings["net_arch"]}, seed=seed, verbose=0, device="cpu")
+    venv.seed(seed + done)
     t0 = time.perf_counter()
-    model.learn(total_timesteps=steps, progress_bar=False, callback=_Progress(steps))
-    wall = time.perf_counter() - t0
+
+    def save(step_count):
+        os.makedirs(ckpt, exist_ok=True)
+        names = {"model": f"model-{step_count}.zip", "buffer": f"buffer-{step_count}.pkl",
+                 "vecnorm": f"vecnorm-{step_count}.pkl"}
+        model.save(os.path.join(ckpt, names["model"]))
+        model.save_replay_buffer(os.path.join(ckpt, names["buffer"]))
+        venv.save(os.path.join(ckpt, names["vecnorm"]))
+        write_atomic(os.path.join(ckpt, "state.json"), json.dumps(
+            {"settings": settings, "steps_done": step_count,
+             "train_wall_time_s": wall + time.perf_counter() - t0, **names}, indent=2))
+        for name in os.listdir(ckpt):
+            if name != "state.json" and name not in names.values():
+                os.unlink(os.path.join(ckpt, name))
+
+    if done < steps:
+        model.learn(total_timesteps=steps - done, progress_bar=False, reset_num_timesteps=not state,
+                    callback=_Progress(steps, done, save))
+    wall += time.perf_counter() - t0
     venv.training = False
 
     def predict(obs):
@@ -175,7 +217,16 @@ def run_sac(task, seed, build, steps):
     return {"train_wall_time_s": wall, "train_env_steps": steps, "teacher_queries": 0}, predict, settings
 
 
-def _Progress(total):
+def _load_json(path):
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except FileNotFoundError:
+        return None
+
+
+def _Progress(total, start, save):
+    """Prints progress every minute and calls save(steps done) every CHECKPOINT_STEPS."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Progress(BaseCallback):
@@ -185,10 +236,12 @@ def _Progress(total):
 
         def _on_step(self):
             now = time.perf_counter()
+            done = self.num_timesteps  # a loaded model keeps its count
+            if done % CHECKPOINT_STEPS == 0 and done < total:
+                save(done)
             if now - self.last > 60:
                 self.last = now
-                done = self.num_timesteps
-                rate = done / max(1e-9, now - self.t0)
+                rate = (done - start) / max(1e-9, now - self.t0)
                 print(f"sb3-sac: {done}/{total} steps, {rate:.0f} steps/s, "
                       f"{(total - done) / max(rate, 1e-9) / 60:.0f} min to go", file=sys.stderr, flush=True)
             return True
@@ -208,7 +261,7 @@ def run(method, task, seed, out, build, steps=0):
     versions = {"imitation": imitation.__version__, "stable_baselines3": stable_baselines3.__version__,
                 "torch": torch.__version__, "gymnasium": __import__("gymnasium").__version__}
     if method == "sb3-sac":
-        train, predict, settings = run_sac(task, seed, build, steps)
+        train, predict, settings = run_sac(task, seed, build, steps, out)
     else:
         train, predict, settings = run_imitation(method, task, seed, build)
     config = {"method": method, "task": task, "seed": seed, "versions": versions, **settings}
@@ -219,6 +272,7 @@ def run(method, task, seed, out, build, steps=0):
              "train_steps_per_s": train["train_env_steps"] / max(train["train_wall_time_s"], 1e-9),
              "eval_wall_time_s": time.perf_counter() - t0}
     write_atomic(final_path, json.dumps(final, indent=2))
+    shutil.rmtree(os.path.join(out, "checkpoint"), ignore_errors=True)  # SAC's: a finished run needs none
     print(f"{task} {method} seed={seed} success={final['success_rate']:.2f} "
           f"exploration={final['exploration_level']} queries={final['teacher_queries']} "
           f"train={final['train_wall_time_s'] / 60:.1f} min")
@@ -239,7 +293,7 @@ def sweep(args):
         while jobs and len(running) < args.jobs:
             method, task, seed, out = jobs.pop(0)
             os.makedirs(out, exist_ok=True)
-            log = open(os.path.join(out, "log.txt"), "w")
+            log = open(os.path.join(out, "log.txt"), "a")  # a resumed run adds to it
             cmd = [sys.executable, "-m", "critiq_retry.peers.on_tasks", "run", "--method", method, "--task", task,
                    "--seed", str(seed), "--out", out, "--build", args.build]
             running.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
