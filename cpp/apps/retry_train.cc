@@ -37,7 +37,9 @@ int main(int argc, char** argv) {
       Validate(c);
       if (print_config) return PrintConfig(ToJson(c));
       Validate(run);
-      PrepareOutDir(out, {"config.json", "metrics.csv", "final.json", "policy.bin", "checkpoint.bin"}, overwrite);
+      if (PrepareRunDir(out, ToJson(c), overwrite) && !quiet) {
+        std::fprintf(stderr, "'%s' holds this run, stopped before its first checkpoint: starting it over\n", out.c_str());
+      }
     }
     InstallStopHandlers();
     const RetryResult r = TrainRetry(c, out, run);

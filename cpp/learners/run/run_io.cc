@@ -22,6 +22,22 @@ void Validate(const RunOptions& run) {
 
 std::string CheckpointPath(const std::string& out_dir) { return out_dir + "/checkpoint.bin"; }
 
+bool PrepareRunDir(const std::string& dir, const nlohmann::json& config, bool overwrite) {
+  namespace fs = std::filesystem;
+  bool same_run = false;
+  if (!overwrite && fs::exists(dir + "/config.json") && !fs::exists(CheckpointPath(dir)) &&
+      !fs::exists(dir + "/final.json")) {
+    try {
+      same_run = ReadJsonFile(dir + "/config.json") == config;
+    } catch (const std::runtime_error&) {
+      same_run = false;  // a damaged config.json is not this run's: refused below
+    }
+  }
+  PrepareOutDir(dir, {"config.json", "metrics.csv", "final.json", "policy.bin", "checkpoint.bin"},
+                overwrite || same_run);
+  return same_run;
+}
+
 void RemoveTemporaryCheckpoints(const std::string& out_dir) {
   for (const auto& e : std::filesystem::directory_iterator(out_dir)) {
     if (e.path().filename().string().rfind("checkpoint.bin.tmp.", 0) == 0) std::filesystem::remove(e.path());

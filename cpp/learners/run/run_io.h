@@ -49,6 +49,12 @@ void LogLine(const std::string& task, const char* method, uint64_t seed, const c
 
 // DIR/checkpoint.bin (both learners').
 std::string CheckpointPath(const std::string& out_dir);
+
+// A new run's folder (--out): created if missing, a previous run's files refused unless
+// `overwrite`. A folder that holds this very run (its config.json equal to `config`) with neither
+// a checkpoint nor final.json ended before its first checkpoint (killed, or out of disk space):
+// the same command starts it over, as a run is a function of its config. Returns true then.
+bool PrepareRunDir(const std::string& dir, const nlohmann::json& config, bool overwrite);
 // A reader of a checkpoint's payload whose errors read "checkpoint 'SOURCE' is corrupt: ...".
 inline BinaryReader CheckpointPayloadReader(std::istream& in, const std::string& source) {
   return BinaryReader(in, "checkpoint '" + source + "' is corrupt: ");

@@ -11,8 +11,11 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <string>
+#include <vector>
 
+#include "run/metrics.h"
 #include "test_util.h"
 
 namespace {
@@ -120,6 +123,142 @@ TEST_P(FullDiskTest, CheckpointFailsCleanlyAndTheRunResumesOnceSpaceIsBack) {
   EXPECT_EQ(FinalWithoutTimes(run), FinalWithoutTimes(scratch / "ref"));
   EXPECT_TRUE(ReadAll(run / "policy.bin") == ReadAll(scratch / "ref" / "policy.bin"));
   fs::remove_all(scratch);
+}
+
+// Every writer of a run, one after another: a stopped run is copied onto the small file system
+// with 0, 1, 2, ... pages left and resumed, until the resume finishes; then the same from an empty
+// folder. Each attempt that runs out of space ends with one line naming the file it could not
+// write and no temporary file; a checkpoint (the last good state) is untouched; with space back the
+// same command finishes with the numbers of an uninterrupted run. The named files must include the
+// writers of a run's start (config.json, metrics.csv, live.bin) and of its end (the dataset
+// CritiQ's run keeps, policy.bin, final.json).
+struct Writers {
+  const char* name;
+  std::string run;                     // a short run's flags, without --out
+  std::vector<std::string> must_fail;  // files some attempt must name (a folder ends in '/')
+};
+
+class FullDiskWritersTest : public ::testing::TestWithParam<Writers> {};
+
+// The file in a "cannot ... 'PATH': REASON" line, relative to `dir` (empty if none).
+std::string NamedFile(const std::string& err, const fs::path& dir) {
+  const size_t a = err.find('\''), b = err.find('\'', a + 1);
+  if (a == std::string::npos || b == std::string::npos) return "";
+  const std::string path = err.substr(a + 1, b - a - 1), prefix = dir.string() + "/";
+  return path.rfind(prefix, 0) == 0 ? path.substr(prefix.size()) : path;
+}
+
+TEST_P(FullDiskWritersTest, EachWriterFailsCleanlyAndTheRunResumesOnceSpaceIsBack) {
+  const Writers& w = GetParam();
+  SmallFileSystem small(4);
+  if (!small.mounted()) GTEST_SKIP() << "cannot mount a tmpfs (" << small.why() << "): needs root";
+  const fs::path scratch = FreshDir(std::string("critiq_full_disk_writers_") + w.name);
+  const fs::path err = scratch / "stderr.txt";
+  ASSERT_EQ(Exec(w.run + " --out " + (scratch / "ref").string(), err).status, 0) << ReadAll(err);
+  const std::string stop = w.run + " --checkpoint-every-s 0 --stop-after-checkpoints 1 --out ";
+  ASSERT_EQ(Exec(stop + (scratch / "stopped").string(), err).status, 0) << ReadAll(err);
+  const std::string checkpoint = ReadAll(scratch / "stopped" / "checkpoint.bin");
+
+  // From the stopped run (its --resume), then from nothing (the first command, run again).
+  const fs::path run = small.dir() / "run";
+  const std::string resume = std::string(w.name) + " --resume " + run.string() + " --checkpoint-every-s -1 --quiet";
+  const std::string fresh = w.run + " --checkpoint-every-s -1 --out " + run.string();
+  std::set<std::string> named;
+  for (const bool from_stopped : {true, false}) {
+    const std::string& cmd = from_stopped ? resume : fresh;
+    bool finished = false;
+    for (int pages = 0; pages < 200 && !finished; ++pages) {
+      small.Unfill();
+      fs::remove_all(run);
+      if (from_stopped) fs::copy(scratch / "stopped", run, fs::copy_options::recursive);
+      small.FillLeaving(static_cast<uint64_t>(pages) * 4096);
+      const CmdResult r = Exec(cmd, err);
+      if (r.status == 0) {
+        finished = true;
+        EXPECT_EQ(FinalWithoutTimes(run), FinalWithoutTimes(scratch / "ref")) << pages << " pages";
+        break;
+      }
+      SCOPED_TRACE(std::string(from_stopped ? "resumed, " : "fresh, ") + std::to_string(pages) +
+                   " pages left: " + r.err);
+      EXPECT_EQ(r.status, 1);
+      EXPECT_EQ(r.err.rfind("error: cannot ", 0), 0u);
+      EXPECT_NE(r.err.find("No space left on device"), std::string::npos);
+      EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1);
+      for (const auto& e : fs::recursive_directory_iterator(run)) {
+        EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+      }
+      if (from_stopped) EXPECT_TRUE(ReadAll(run / "checkpoint.bin") == checkpoint) << "the checkpoint changed";
+      std::string file = NamedFile(r.err, run);
+      if (const size_t slash = file.find('/'); slash != std::string::npos) file = file.substr(0, slash + 1);
+      if (!named.insert(file).second) continue;
+      // The first failure at each writer: with space back, the same command finishes the run
+      // with the reference's numbers.
+      small.Unfill();
+      const CmdResult again = Exec(cmd, err);
+      ASSERT_EQ(again.status, 0) << again.err;
+      EXPECT_EQ(FinalWithoutTimes(run), FinalWithoutTimes(scratch / "ref"));
+      EXPECT_TRUE(ReadAll(run / "policy.bin") == ReadAll(scratch / "ref" / "policy.bin"));
+    }
+    EXPECT_TRUE(finished) << "the run never fitted";
+  }
+  std::string seen;
+  for (const auto& f : named) seen += " " + f;
+  std::printf("%s ran out of space at:%s\n", w.name, seen.c_str());
+  for (const auto& f : w.must_fail) EXPECT_TRUE(named.count(f)) << f << " never failed; failed:" << seen;
+  fs::remove_all(scratch);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Learners, FullDiskWritersTest,
+    ::testing::Values(
+        Writers{"retry_train", "retry_train --preset coin-small --method retry --hidden 64,64 --quiet",
+                {"config.json", "metrics.csv", "live.bin", "policy.bin", "final.json"}},
+        Writers{"critiq_train",
+                "critiq_train --task coin --method critiq --seed 1 --demos 3 --iterations 3 --rollouts 3 "
+                "--hidden 16,16 --bc-steps 100 --train-steps 50 --disc-steps 50 --val-episodes 4 --eval-episodes 5 "
+                "--quiet",
+                {"config.json", "metrics.csv", "live.bin", "dataset/", "policy.bin", "final.json"}}),
+    [](const ::testing::TestParamInfo<Writers>& p) { return std::string(p.param.name); });
+
+// metrics.csv on a full file system: the row that does not fit fails with one line naming the
+// file; the rows before it stay readable.
+TEST(FullDiskMetricsTest, ARowThatDoesNotFitFailsNamingTheFile) {
+  SmallFileSystem small(1);
+  if (!small.mounted()) GTEST_SKIP() << "cannot mount a tmpfs (" << small.why() << "): needs root";
+  struct Row {
+    int64_t step = 0;
+    double loss = 0;
+  };
+  const std::vector<critiq::Column<Row>> cols = {{"step", &Row::step}, {"loss", &Row::loss, "%.6g"}};
+  const fs::path path = small.dir() / "metrics.csv";
+  critiq::MetricsCsv<Row> csv(path.string(), &cols);
+  small.FillLeaving(4096);
+  std::string what;
+  int64_t written = 0;
+  try {
+    for (Row r; r.step < 100000; ++r.step, ++written) {
+      r.loss = 1.0 / (1 + r.step);
+      csv.Write(r);
+    }
+  } catch (const std::runtime_error& e) {
+    what = e.what();
+  }
+  EXPECT_EQ(what, "cannot write '" + path.string() + "': No space left on device");
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "step,loss");
+  int64_t whole = 0;
+  while (std::getline(in, line) && !in.eof()) {
+    EXPECT_EQ(line, std::to_string(whole) + "," + [&] {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%.6g", 1.0 / (1 + whole));
+      return std::string(buf);
+    }());
+    ++whole;
+  }
+  EXPECT_GT(whole, 100);  // the rows before the full page are all there
+  EXPECT_LE(whole, written);
 }
 
 // evaluate's writers on a full file system: the CSV trace, the .npy trace and final.json each fail

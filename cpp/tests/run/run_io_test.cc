@@ -36,6 +36,29 @@ TEST(RunIo, PrepareOutDirCreatesParentsAndRefusesExistingFiles) {
   EXPECT_THROW(PrepareOutDir("/proc/critiq_cannot_exist", {}, false), std::runtime_error);
 }
 
+// A folder holding this very run, ended before its first checkpoint, starts over; anything else
+// a previous run left is refused.
+TEST(RunIo, PrepareRunDirStartsOverOnlyTheSameRunWithNothingToResume) {
+  const fs::path d = FreshDir("critiq_run_io_same_run");
+  const nlohmann::json config = {{"task", "coin"}, {"seed", 1}, {"lr", 3e-4}};
+  EXPECT_FALSE(PrepareRunDir(d.string(), config, false));  // empty: a new run
+  WriteJsonAtomic((d / "config.json").string(), config);
+  WriteFileAtomic((d / "metrics.csv").string(), "step\n1\n");
+  EXPECT_TRUE(PrepareRunDir(d.string(), config, false));
+  nlohmann::json other = config;
+  other["seed"] = 2;
+  EXPECT_THROW(PrepareRunDir(d.string(), other, false), std::runtime_error);
+  EXPECT_TRUE(PrepareRunDir(d.string(), other, true) == false);  // --overwrite: allowed, not "the same run"
+  for (const char* kept : {"checkpoint.bin", "final.json"}) {  // something to resume, or a finished run
+    WriteFileAtomic((d / kept).string(), "x");
+    EXPECT_THROW(PrepareRunDir(d.string(), config, false), std::runtime_error) << kept;
+    fs::remove(d / kept);
+  }
+  WriteFileAtomic((d / "config.json").string(), "{\"task\": ");  // damaged: not this run's
+  EXPECT_THROW(PrepareRunDir(d.string(), config, false), std::runtime_error);
+  EXPECT_EQ(ReadAll(d / "metrics.csv"), "step\n1\n");  // refusals touch nothing
+}
+
 TEST(RunIo, AtomicWritesLeaveNoTemporaryBehind) {
   const fs::path d = FreshDir("critiq_run_io_atomic");
   fs::create_directories(d);
