@@ -44,7 +44,8 @@ uint64_t FreeBytes(const fs::path& dir) {
 // A tmpfs of `megabytes` mounted on a fresh folder, unmounted at the end.
 class SmallFileSystem {
  public:
-  explicit SmallFileSystem(int megabytes) : dir_(FreshDir("critiq_full_disk_" + std::to_string(::getpid()))) {
+  explicit SmallFileSystem(int megabytes)
+      : dir_(FreshDir("critiq_full_disk_" + std::to_string(::getpid()))), megabytes_(megabytes) {
     const std::string opts = "size=" + std::to_string(megabytes) + "m";
     mounted_ = ::geteuid() == 0 && ::mount("tmpfs", dir_.c_str(), "tmpfs", 0, opts.c_str()) == 0;
     if (!mounted_) why_ = std::strerror(errno);
@@ -72,9 +73,15 @@ class SmallFileSystem {
     ASSERT_TRUE(filler.good());
   }
   void Unfill() { fs::remove(dir_ / "filler"); }
+  // Remounts the file system read-only, or back to read-write.
+  bool SetReadOnly(bool ro) {
+    const std::string opts = "size=" + std::to_string(megabytes_) + "m";
+    return ::mount("tmpfs", dir_.c_str(), "tmpfs", MS_REMOUNT | (ro ? MS_RDONLY : 0), opts.c_str()) == 0;
+  }
 
  private:
   fs::path dir_;
+  int megabytes_;
   bool mounted_ = false;
   std::string why_;
 };
@@ -132,6 +139,7 @@ TEST_P(FullDiskTest, CheckpointFailsCleanlyAndTheRunResumesOnceSpaceIsBack) {
 // same command finishes with the numbers of an uninterrupted run. The named files must include the
 // writers of a run's start (config.json, metrics.csv, live.bin) and of its end (the dataset
 // CritiQ's run keeps, policy.bin, final.json).
+// Last, a read-only folder: one line, nothing changed, and the resume once it is writable again.
 struct Writers {
   const char* name;
   std::string run;                     // a short run's flags, without --out
@@ -205,6 +213,22 @@ TEST_P(FullDiskWritersTest, EachWriterFailsCleanlyAndTheRunResumesOnceSpaceIsBac
   for (const auto& f : named) seen += " " + f;
   std::printf("%s ran out of space at:%s\n", w.name, seen.c_str());
   for (const auto& f : w.must_fail) EXPECT_TRUE(named.count(f)) << f << " never failed; failed:" << seen;
+
+  // A read-only folder: one line saying so, nothing changed; writable again, the resume finishes.
+  small.Unfill();
+  fs::remove_all(run);
+  fs::copy(scratch / "stopped", run, fs::copy_options::recursive);
+  ASSERT_TRUE(small.SetReadOnly(true)) << std::strerror(errno);
+  const CmdResult ro = Exec(resume, err);
+  ASSERT_TRUE(small.SetReadOnly(false)) << std::strerror(errno);
+  EXPECT_EQ(ro.status, 1);
+  EXPECT_EQ(ro.err.rfind("error: ", 0), 0u) << ro.err;
+  EXPECT_NE(ro.err.find("Read-only file system"), std::string::npos) << ro.err;
+  EXPECT_EQ(std::count(ro.err.begin(), ro.err.end(), '\n'), 1) << ro.err;
+  EXPECT_TRUE(ReadAll(run / "checkpoint.bin") == checkpoint);
+  const CmdResult rw = Exec(resume, err);
+  ASSERT_EQ(rw.status, 0) << rw.err;
+  EXPECT_EQ(FinalWithoutTimes(run), FinalWithoutTimes(scratch / "ref"));
   fs::remove_all(scratch);
 }
 
