@@ -3,8 +3,30 @@
 # build-asan/, then ctest's fast suite (no slow or experiment labels) under them. Any report
 # (leak, overflow, use after free, undefined behaviour) fails its test. Extra arguments go to ctest;
 # `scripts/sanitize.sh --build-only TARGET...` builds only those targets (fuzz.sh's), no tests.
+#
+# A whole clean run (no extra arguments) on a committed tree writes scripts/sanitize.stamp: the
+# hash of what it tested (cpp/, models/, CMakeLists.txt and this script's files at HEAD). CI
+# (`scripts/sanitize.sh --check-stamp`) fails when that hash is not the one of the tree it tests,
+# so no C++ change lands without a clean sanitizer run: the suite takes about 16 minutes on 2
+# cores, too long to run in CI itself. Commit the stamp after the run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+STAMP=scripts/sanitize.stamp
+STAMPED_PATHS=(cpp models CMakeLists.txt scripts/sanitize.sh scripts/lsan.supp)
+tested_hash() {
+  local p
+  for p in "${STAMPED_PATHS[@]}"; do git rev-parse "HEAD:$p"; done | sha1sum | cut -d' ' -f1
+}
+if [ "${1:-}" = "--check-stamp" ]; then
+  want=$(tested_hash)
+  have=$(sed -n 's/^tested //p' "$STAMP" 2>/dev/null || true)
+  if [ "$have" != "$want" ]; then
+    echo "error: ${STAMPED_PATHS[*]} changed since the last clean sanitizer run ($STAMP says ${have:-nothing}, the tree is $want): run scripts/sanitize.sh and commit $STAMP" >&2
+    exit 1
+  fi
+  echo "sanitize: $STAMP matches the tree ($(sed -n 's/^date //p' "$STAMP"))"
+  exit 0
+fi
 scripts/setup.sh
 if ! command -v clang++ >/dev/null || ! ls /usr/lib/llvm-*/lib/clang/*/lib/linux/libclang_rt.asan-x86_64.a >/dev/null 2>&1; then
   echo "sanitize: installing clang and libclang-rt-14-dev"
@@ -25,5 +47,20 @@ cmake --build build-asan -j "$(nproc)"
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:strict_string_checks=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 export LSAN_OPTIONS=suppressions=$PWD/scripts/lsan.supp:print_suppressions=0
-(cd build-asan && ctest --output-on-failure -j "$(nproc)" -LE "slow|experiment" "$@")
+clean_tree=0
+if [ $# -eq 0 ] && git diff --quiet HEAD -- "${STAMPED_PATHS[@]}" 2>/dev/null; then clean_tree=1; fi
+(cd build-asan && ctest --output-on-failure -j "$(nproc)" -LE "slow|experiment" "$@" | tee ctest.log)
 echo "sanitize: the fast suite is clean under ASan + UBSan"
+if [ "$clean_tree" = 1 ]; then
+  {
+    echo "# scripts/sanitize.sh's last whole clean run (see that script): what it tested, when, where"
+    echo "tested $(tested_hash)"
+    echo "commit $(git rev-parse HEAD)"
+    echo "date $(date -u +%Y-%m-%dT%H:%MZ)"
+    echo "compiler $(clang++ --version | head -1)"
+    echo "result $(grep -E 'tests passed' build-asan/ctest.log | tail -1)"
+  } > "$STAMP"
+  echo "sanitize: wrote $STAMP (commit it)"
+else
+  echo "sanitize: no stamp written (extra arguments, or uncommitted changes in ${STAMPED_PATHS[*]})"
+fi
