@@ -6,7 +6,9 @@ and realizable-ceiling rows, the robustness evaluations, then the markdown and f
 
 (critiq-experiment takes the same arguments.)
 
-Run folders live in results/<name>/<task>__<method>__<seed>/. A folder is skipped only when its
+A row is a method or a variant of one ([variants]: a method plus flags under a name of its own,
+METHOD-LABEL, or a grid of them, one row per point; expand_variants). Run folders live in
+results/<name>/<task>__<row>__<seed>/. A folder is skipped only when its
 config.json equals the config the binary would write for what the file asks now (the binary's
 --print-config); a different one is refused, naming the settings that differ, unless
 --overwrite (a config.json of an older version is compared as this build migrates it,
@@ -39,7 +41,7 @@ except ImportError:  # Python < 3.11
 
 from critiq_retry import BUILD_HELP, ROOT, build_dir, local_backend, progress, ray_backend, report, runs
 from critiq_retry.policy import Policy
-from critiq_retry.runs import HYBRID, METHODS, RunError, run_name
+from critiq_retry.runs import HYBRID, METHODS, RunError, base_method, merge_flags, run_name
 
 # The preset of a task's head start (critiq+retry) when the experiment's head_start names none;
 # which presets are head starts, and whether each starts ReTRy's actor from the CritiQ student
@@ -47,7 +49,8 @@ from critiq_retry.runs import HYBRID, METHODS, RunError, run_name
 DEFAULT_HEAD_START = "head-start"
 KEYS = {"name", "description", "tasks", "methods", "seeds", "test_seed", "threads", "jobs", "report",
         "figures", "flags", "task_flags", "head_start", "head_start_critiq_flags", "ceiling", "robustness",
-        "paper"}
+        "paper", "variants"}
+VARIANT_KEYS = {"method", "flags", "task_flags", "head_start_critiq_flags", "grid", "tasks", "about"}
 
 
 class ExperimentError(RunError):
@@ -70,9 +73,13 @@ def load(path, build=None, check_presets=True):
     for key in ("name", "tasks", "methods", "seeds"):
         if key not in e:
             raise ExperimentError(f"{path}: '{key}' is required")
+    e["rows"] = expand_variants(path, e)
     for m in e["methods"]:
-        if m not in METHODS:
-            raise ExperimentError(f"{path}: unknown method '{m}' (expected {', '.join(METHODS)})")
+        if m not in METHODS and m not in e.get("variants", {}):
+            raise ExperimentError(f"{path}: unknown method '{m}' (expected {', '.join(METHODS)}, or a variant "
+                                  "the file's [variants] defines)")
+    # A grid variant stands for its rows, in their order.
+    e["methods"] = [r for m in e["methods"] for r in (e["rows"].get(m, {}).get("points") or [m])]
     e.setdefault("test_seed", 12345)
     e.setdefault("threads", 1)
     e.setdefault("jobs", os.cpu_count() or 1)
@@ -93,10 +100,89 @@ def load(path, build=None, check_presets=True):
                 raise ExperimentError(f"{path}: head_start.{task}: unknown preset '{preset}' (expected {', '.join(starts)})")
     e.setdefault("ceiling", {})
     e.setdefault("robustness", {})
+    if "methods" in e["robustness"]:
+        e["robustness"]["methods"] = [r for m in e["robustness"]["methods"]
+                                      for r in (e["rows"].get(m, {}).get("points") or [m])]
     e.setdefault("paper", {})
     e["hash"] = hashlib.sha256(text).hexdigest()[:16]
     e["path"] = path
     return e
+
+
+def expand_variants(path, e):
+    """The file's [variants], checked and expanded: {row: {"method", "flags", "task_flags",
+    "critiq_flags", "tasks", "about"}} for each row a variant gives (one, or one per point of its
+    grid), and {variant: {"points": [rows]}} for a grid variant. A variant's name is its method's,
+    a dash and a label (critiq-paper); a grid's rows add -KEYVALUE per key (retry-nstep-n1), its
+    flags take {KEY} for the point's value."""
+    rows = {}
+    variants = e.get("variants", {})
+    if not isinstance(variants, dict):
+        raise ExperimentError(f"{path}: variants: expected a table")
+    for name, v in variants.items():
+        where = f"{path}: variants.{name}"
+        if not isinstance(v, dict):
+            raise ExperimentError(f"{where}: expected a table")
+        unknown = set(v) - VARIANT_KEYS
+        if unknown:
+            raise ExperimentError(f"{where}: unknown keys {', '.join(sorted(unknown))} "
+                                  f"(expected {', '.join(sorted(VARIANT_KEYS))})")
+        method = v.get("method")
+        if method not in METHODS:
+            raise ExperimentError(f"{where}: method: expected one of {', '.join(METHODS)}, got {method!r}")
+        if base_method(name) != method or name == method:
+            raise ExperimentError(f"{where}: a variant's name is its method's, a dash and a label "
+                                  f"({method}-LABEL, letters, digits, '.', '_', '=' or '-')")
+        for key in ("flags", "head_start_critiq_flags", "about"):
+            if not isinstance(v.get(key, ""), str):
+                raise ExperimentError(f"{where}: {key}: expected a string")
+        if v.get("head_start_critiq_flags") and method not in HYBRID:
+            raise ExperimentError(f"{where}: head_start_critiq_flags: only a head start ({', '.join(HYBRID)}) "
+                                  "has a CritiQ stage")
+        task_flags = v.get("task_flags", {})
+        if not isinstance(task_flags, dict) or not all(isinstance(x, str) for x in task_flags.values()):
+            raise ExperimentError(f"{where}: task_flags: expected a table of flag strings by task")
+        tasks = v.get("tasks", list(e["tasks"]))
+        for t in list(task_flags) + list(tasks):
+            if t not in e["tasks"]:
+                raise ExperimentError(f"{where}: task '{t}' is not one of the experiment's tasks "
+                                      f"({', '.join(e['tasks'])})")
+        grid = v.get("grid", {})
+        if not isinstance(grid, dict) or not all(isinstance(x, list) and x for x in grid.values()):
+            raise ExperimentError(f"{where}: grid: expected a table of non-empty value lists")
+        points = [{}]
+        for key, values in grid.items():
+            points = [dict(p, **{key: value}) for p in points for value in values]
+        names = []
+        for point in points:
+            row = name + "".join(f"-{k}{x}" for k, x in point.items())
+            if base_method(row) != method or row in rows:
+                raise ExperimentError(f"{where}: grid point {point} gives the row name '{row}' "
+                                      "(values must be letters, digits, '.', '_' or '-', and rows distinct)")
+
+            def fill(text, point=point):
+                try:
+                    return text.format(**point)
+                except (KeyError, IndexError, ValueError) as err:
+                    raise ExperimentError(f"{where}: '{text}': cannot fill in {point} ({err!r}; a grid key is "
+                                          "{KEY}, a literal brace {{ or }})")
+            used = {k for k in grid if "{" + k + "}" in v.get("flags", "") + v.get("head_start_critiq_flags", "")
+                    + "".join(task_flags.values())}
+            if grid and used != set(grid):
+                raise ExperimentError(f"{where}: grid key(s) {', '.join(sorted(set(grid) - used))} appear in no flags")
+            rows[row] = {"method": method, "flags": fill(v.get("flags", "")), "tasks": list(tasks),
+                         "task_flags": {t: fill(x) for t, x in task_flags.items()},
+                         "critiq_flags": fill(v.get("head_start_critiq_flags", "")), "about": v.get("about", ""),
+                         "variant": name, "point": point}
+            names.append(row)
+        if grid:
+            rows[name] = {"points": names}
+    return rows
+
+
+def row_tasks(e, row):
+    """The tasks a row runs on: a variant's own list, else all the experiment's."""
+    return e.get("rows", {}).get(row, {}).get("tasks", e["tasks"])
 
 
 def _check_names(path, e):
@@ -123,23 +209,31 @@ def _check_names(path, e):
     check("robustness.perturb", e.get("robustness", {}).get("perturb", {}), tasks, "one of the experiment's tasks")
 
 
-def train_command(build, e, task, method, seed, folder=""):
-    """The trainer's command line for one run, without --out (the experiment's settings only). A
+def train_command(build, e, task, row, seed, folder=""):
+    """The trainer's command line for one run, without --out (the experiment's settings only): the
+    method's flags, its task's, then a variant's own (each replacing what it gives again). A
     critiq+retry run's is the ReTRy stage's, started from the CritiQ student in `folder`, under
     the task's head-start preset."""
-    flags = shlex.split(e["flags"].get(method, "")) + shlex.split(e["task_flags"].get(task, {}).get(method, ""))
+    method = base_method(row) or row
+    v = e.get("rows", {}).get(row, {})
+    flags = merge_flags(shlex.split(e["flags"].get(method, "")),
+                        shlex.split(e["task_flags"].get(task, {}).get(method, "")),
+                        shlex.split(v.get("flags", "")), shlex.split(v.get("task_flags", {}).get(task, "")))
     preset = e["head_start"].get(task, DEFAULT_HEAD_START) if method in HYBRID else None
     return runs.train_command(build, task, method, seed, e["test_seed"], flags, preset, folder)
 
 
-def run_stages(build, e, task, method, seed, folder):
-    """[(folder, command without --out)] of one run: its own, or a head start's CritiQ then ReTRy."""
+def run_stages(build, e, task, row, seed, folder):
+    """[(folder, command without --out)] of one run: its own, or a head start's CritiQ then ReTRy
+    (the CritiQ stage: the critiq method's flags, then head_start_critiq_flags, then a variant's)."""
     stages = []
-    if method in HYBRID:
+    if (base_method(row) or row) in HYBRID:
         hs = e["head_start_critiq_flags"]
-        critiq = train_command(build, e, task, "critiq", seed) + shlex.split(hs.get(task, "") if isinstance(hs, dict) else hs)
+        critiq = merge_flags(train_command(build, e, task, "critiq", seed),
+                             shlex.split(hs.get(task, "") if isinstance(hs, dict) else hs),
+                             shlex.split(e.get("rows", {}).get(row, {}).get("critiq_flags", "")))
         stages.append((os.path.join(folder, runs.HEAD_START_STAGE), critiq))
-    return stages + [(folder, train_command(build, e, task, method, seed, folder))]
+    return stages + [(folder, train_command(build, e, task, row, seed, folder))]
 
 
 def portable(config, name):
@@ -206,7 +300,7 @@ def plan_runs(e, build, root, overwrite):
     which are in todo as fresh starts once set_aside has moved them. Moves nothing itself."""
     todo, skipped, refused, damaged = [], 0, [], []
     for method in e["methods"]:  # in the file's order: it says what runs first
-        for task in e["tasks"]:
+        for task in row_tasks(e, method):
             for seed in e["seeds"]:
                 name = run_name(task, method, seed)
                 folder = os.path.join(root, name)

@@ -18,6 +18,7 @@ import sys
 import numpy as np
 
 from critiq_retry.runs import (EVALUATION_ROWS, EVALUATION_SEED, FINAL, HEAD_START_STAGE, HYBRID, METHODS, METRICS,
+                               base_method,
                                REEVAL, ROBUST, WriteError, copied, finished, logged_machines, metrics_columns,
                                parse_run_name, run_name, write_atomic, write_figure)
 
@@ -130,7 +131,7 @@ def load_runs(sweep, warn, check=None):
         except (OSError, ValueError, KeyError):
             pass
         wall = final.get("train_wall_time_s")
-        if method in HYBRID:
+        if base_method(method) in HYBRID:
             if metrics is not None:
                 metrics = with_head_start(folder, metrics, name, warn)
             wall = add_stage_time(folder, wall)
@@ -177,7 +178,16 @@ def with_head_start(folder, metrics, name, warn):
 
 
 def ordered(methods):
-    return sorted(methods, key=lambda m: (METHODS.index(m) if m in METHODS else 99, m))
+    """Rows in the tables' order: by method, each method before its variants (by name)."""
+    def key(m):
+        base = base_method(m)
+        return (METHODS.index(base) if base else 99, m != base, m)
+    return sorted(methods, key=key)
+
+
+def on_task(e, row, task):
+    """Whether the experiment runs `row` on `task` (a variant may name its own tasks)."""
+    return task in e.get("rows", {}).get(row, {}).get("tasks", e["tasks"])
 
 
 def first_reach(metrics, level=0.95):
@@ -396,6 +406,8 @@ def summary_table(e, root, check=None):
     lines = ["| task | method | seeds done | success (mean ± 95% CI) | per seed | paper |", "|---|---|---|---|---|---|"]
     for task in e["tasks"]:
         for method in ordered(set(e["methods"])) + list(EVALUATION_ROWS):
+            if method not in EVALUATION_ROWS and not on_task(e, method, task):
+                continue
             seeds, vals = row_results(e, root, task, method, check)
             paper = e["paper"].get(task, {}).get(method)
             paper = "-" if paper is None else f"{paper:.2f}"
@@ -416,6 +428,9 @@ def compact_table(e, root, check=None):
     for task in e["tasks"]:
         cells = []
         for method in methods + list(EVALUATION_ROWS):
+            if method not in EVALUATION_ROWS and not on_task(e, method, task):
+                cells.append("")
+                continue
             seeds, vals = row_results(e, root, task, method, check)
             paper = e["paper"].get(task, {}).get(method)
             ours = "-" if not vals else show(*ci95(vals))
@@ -432,6 +447,23 @@ def train_time_line(e, root, check=None):
     return (f"- Training time: {hours:.1f} hours summed over the {count} finished training runs (train wall "
             f"time in each final.json, each run beside others on the machines above; evaluations not "
             f"counted), so about {hours / jobs:.1f} hours at {jobs} runs at a time if they pack evenly.")
+
+
+def variants_table(e):
+    """The experiment's variant rows: each one's method, the flags it adds (after the method's
+    own), its tasks and what it is for ("" without variants)."""
+    rows = {r: v for r, v in e.get("rows", {}).items() if "method" in v and r in e["methods"]}
+    if not rows:
+        return ""
+    lines = ["| row | method | flags added | tasks | what it is |", "|---|---|---|---|---|"]
+    for r in ordered(rows):
+        v = rows[r]
+        flags = " ".join(filter(None, [v["flags"]] + [f"{t}: {x}" for t, x in v["task_flags"].items()]
+                                + ([f"CritiQ stage: {v['critiq_flags']}"] if v["critiq_flags"] else [])))
+        tasks = "all" if v["tasks"] == list(e["tasks"]) else ", ".join(v["tasks"])
+        lines.append(f"| {r} | {v['method']} | `{flags}` | {tasks} | {v['about']} |" if flags else
+                     f"| {r} | {v['method']} | (none) | {tasks} | {v['about']} |")
+    return "\n".join(lines) + "\n"
 
 
 def write_experiment_report(e, root, out_md, figures, made_on, settings, base, check=None):
@@ -477,6 +509,9 @@ def write_experiment_report(e, root, out_md, figures, made_on, settings, base, c
             "the tried flags: what a realizable student can reach) are evaluations, not training runs.",
             "- Intervals are 95% Student-t intervals over seeds; a single seed shows none. The same seed gives "
             "other numbers on another CPU (README, Reproducibility): compare statistics over seeds.", ""]
+    variants = variants_table(e)
+    if variants:
+        head += ["## Variants", "", variants]
     summary = summary_table(e, root, check)
     write_atomic(os.path.join(root, "summary.md"), summary)
     write_atomic(os.path.join(root, "summary_compact.md"), compact_table(e, root, check))

@@ -22,6 +22,7 @@ import json
 import math
 import os
 import platform
+import re
 import shlex
 import shutil
 import subprocess
@@ -41,6 +42,10 @@ RL = ("sac", "retry")
 HYBRID = ("critiq+retry",)
 METHODS = IMITATION + RL + HYBRID  # the tables' order too
 HEAD_START_STAGE = "critiq"  # a hybrid run's subfolder for its CritiQ stage
+# A row of an experiment is a method or a variant of one (experiment files' [variants]): a
+# variant's name is its method's, a dash, and a label (critiq-paper, retry-nstep-n1), so that a
+# run folder's name says which method it ran.
+VARIANT_LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=-]*$")
 
 STOPPED = 75  # the trainers' exit status when a signal stopped them at a checkpoint
 RESUME_FLAGS = ("--threads", "--checkpoint-every-s")  # what a trainer takes beside --resume
@@ -112,6 +117,43 @@ def write_figure(fig, path, **savefig):
 
 def run_name(task, method, seed):
     return f"{task}{SEPARATOR}{method}{SEPARATOR}{seed}"
+
+
+def base_method(row):
+    """The method a row runs: itself when it is one, else the longest method followed by a dash
+    and a label (critiq-paper -> critiq, critiq+retry-4d -> critiq+retry); None otherwise."""
+    if row in METHODS:
+        return row
+    for m in sorted(METHODS, key=len, reverse=True):
+        if row.startswith(m + "-") and VARIANT_LABEL.match(row[len(m) + 1:]):
+            return m
+    return None
+
+
+def merge_flags(*sources):
+    """Flag lists joined, a later list's option replacing an earlier list's (its values with it;
+    --no-X and --X are one option), since the trainers refuse an option given twice. Within one
+    list nothing is merged."""
+    def name(tok):
+        return tok[5:] if tok.startswith("--no-") else tok[2:]
+
+    def options(tokens):  # [(name or None, [tokens])]: an option and the values after it
+        out = []
+        for tok in tokens:
+            if tok.startswith("--"):
+                out.append((name(tok), [tok]))
+            elif out:
+                out[-1][1].append(tok)
+            else:
+                out.append((None, [tok]))
+        return out
+
+    merged = []
+    for src in sources:
+        given = options(list(src))
+        later = {n for n, _ in given if n is not None}
+        merged = [(n, toks) for n, toks in merged if n not in later] + given
+    return [t for _, toks in merged for t in toks]
 
 
 def parse_run_name(name):
@@ -245,7 +287,7 @@ def damage(folder, load_policy):
     parts = parse_run_name(os.path.basename(os.path.normpath(folder)))
     if parts is not None and (parts[1] in EVALUATION_ROWS or parts[2] == EVALUATION_SEED):
         return evaluation_damage(folder) if finished(folder) else None
-    stages = (HEAD_START_STAGE,) if parts is not None and parts[1] in HYBRID else ()
+    stages = (HEAD_START_STAGE,) if parts is not None and base_method(parts[1]) in HYBRID else ()
     return run_damage(folder, load_policy, stages)
 
 
@@ -457,35 +499,45 @@ def launch_command(folder, cmd):
     return None
 
 
-def twin_of(folder, stage):
-    """The experiment's own critiq row a critiq+retry run's CritiQ stage would repeat:
-    ROOT/TASK__critiq__SEED for ROOT/TASK__critiq+retry__SEED/critiq (else None)."""
+def twins_of(folder, stage):
+    """The experiment's own CritiQ rows a critiq+retry run's (or variant's) CritiQ stage may
+    repeat: ROOT/TASK__critiq__SEED, then the critiq variants' ROOT/TASK__critiq-LABEL__SEED, for
+    ROOT/TASK__<hybrid row>__SEED/critiq (else none)."""
     parts = parse_run_name(os.path.basename(os.path.normpath(folder)))
-    if parts is None or parts[1] not in HYBRID or os.path.relpath(stage, folder) != HEAD_START_STAGE:
-        return None
-    return os.path.join(os.path.dirname(os.path.normpath(folder)), run_name(parts[0], "critiq", parts[2]))
+    if parts is None or base_method(parts[1]) not in HYBRID or os.path.relpath(stage, folder) != HEAD_START_STAGE:
+        return []
+    root = os.path.dirname(os.path.normpath(folder))
+    try:
+        names = sorted(os.listdir(root))
+    except OSError:
+        names = []
+    variants = [n for n in names if (p := parse_run_name(n)) and p[0] == parts[0] and p[2] == parts[2]
+                and p[1] != "critiq" and base_method(p[1]) == "critiq"]
+    return [os.path.join(root, run_name(parts[0], "critiq", parts[2]))] + [os.path.join(root, n) for n in variants]
 
 
 def copy_twin(folder, stage, cmd):
-    """A head start's CritiQ stage copied from the critiq row of the same task and seed when that
-    row has finished with the config this stage asks (same build, machine and seed: the run it
+    """A head start's CritiQ stage copied from a CritiQ row (twins_of) of the same task and seed
+    that has finished with the config this stage asks (same build, machine and seed: the run it
     would make, bit for bit); its evaluations stay behind. True when copied."""
-    twin = twin_of(folder, stage)
-    if twin is None or not stage_done(twin, False):
-        return False
-    try:  # --print-config ignores the stage's --out, --quiet and --threads (not settings)
-        same = expected_config([cmd[0], "--config", os.path.join(twin, CONFIG)]) == expected_config(cmd)
-    except RunError:
-        return False
-    if not same:
-        return False
-    clear_run(stage)
-    shutil.rmtree(os.path.join(stage, DATASET), ignore_errors=True)
-    shutil.copytree(twin, stage, dirs_exist_ok=True, ignore=lambda d, names: [
-        n for n in names if d == twin and n in (ROBUST, REEVAL, LOCK)])
-    with open(os.path.join(stage, LOG), "a") as log:
-        log.write(f"{COPIED}{os.path.relpath(twin, stage)}: the critiq row, the same config\n")
-    return True
+    for twin in twins_of(folder, stage):
+        if not stage_done(twin, False):
+            continue
+        try:  # --print-config ignores the stage's --out, --quiet and --threads (not settings)
+            same = expected_config([cmd[0], "--config", os.path.join(twin, CONFIG)]) == expected_config(cmd)
+        except RunError:
+            continue
+        if not same:
+            continue
+        clear_run(stage)
+        shutil.rmtree(os.path.join(stage, DATASET), ignore_errors=True)
+        shutil.copytree(twin, stage, dirs_exist_ok=True, ignore=lambda d, names, twin=twin: [
+            n for n in names if d == twin and n in (ROBUST, REEVAL, LOCK)])
+        with open(os.path.join(stage, LOG), "a") as log:
+            log.write(f"{COPIED}{os.path.relpath(twin, stage)}: the {parse_run_name(os.path.basename(twin))[1]} "
+                      "row, the same config\n")
+        return True
+    return False
 
 
 def copied(stage):

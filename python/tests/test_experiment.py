@@ -469,3 +469,111 @@ def test_head_start_critiq_flags_reach_only_the_critiq_stage(tmp_path):
                         f'head_start_critiq_flags = {bad}\n')
         with pytest.raises(experiment.ExperimentError, match="head_start_critiq_flags: expected a string"):
             experiment.load(str(path))
+
+
+VARIANTS = """
+name = "v"
+tasks = ["coin", "drawer"]
+methods = ["bc", "bc-long", "bc-steps", "critiq+retry-quick"]
+seeds = [0]
+report = "{report}"
+figures = "{figures}"
+[flags]
+bc = "--demos 3 --bc-steps 40 --val-episodes 2 --eval-episodes 5"
+[variants.bc-long]
+method = "bc"
+flags = "--bc-steps 80"
+tasks = ["coin"]
+about = "twice the BC steps"
+[variants.bc-steps]
+method = "bc"
+flags = "--bc-steps {{n}} --retrain"
+grid = {{ n = [20, 60] }}
+tasks = ["coin"]
+[variants."critiq+retry-quick"]
+method = "critiq+retry"
+flags = "--steps 3000"
+head_start_critiq_flags = "--iterations 1"
+task_flags = {{ drawer = "--rounds 3" }}
+"""
+
+
+def test_variants_are_rows_of_a_method_plus_flags_and_grids_give_one_row_per_point(tmp_path):
+    path = tmp_path / "v.toml"
+    path.write_text(VARIANTS.format(report=tmp_path / "r.md", figures=tmp_path / "f"))
+    e = experiment.load(str(path), check_presets=False)
+    assert e["methods"] == ["bc", "bc-long", "bc-steps-n20", "bc-steps-n60", "critiq+retry-quick"]
+    assert [runs.base_method(m) for m in e["methods"]] == ["bc", "bc", "bc", "bc", "critiq+retry"]
+    assert experiment.row_tasks(e, "bc-long") == ["coin"] and experiment.row_tasks(e, "bc") == ["coin", "drawer"]
+    # A variant's flags come after the method's and replace what they give again.
+    cmd = experiment.train_command(BUILD, e, "coin", "bc-long", 0)
+    assert cmd[cmd.index("--method") + 1] == "bc" and cmd.count("--bc-steps") == 1
+    assert cmd[cmd.index("--bc-steps") + 1] == "80" and cmd[cmd.index("--demos") + 1] == "3"
+    n60 = experiment.train_command(BUILD, e, "coin", "bc-steps-n60", 0)
+    assert n60[n60.index("--bc-steps") + 1] == "60" and "--retrain" in n60
+    assert runs.merge_flags(["--pool", "--x", "1"], ["--no-pool"]) == ["--x", "1", "--no-pool"]
+    assert runs.merge_flags(["--perturb", "a", "--perturb", "b"], ["--y"]) == ["--perturb", "a", "--perturb", "b", "--y"]
+    assert e["rows"]["bc-long"]["about"] == "twice the BC steps"
+    assert "| bc-long | bc | `--bc-steps 80` | coin | twice the BC steps |" in report.variants_table(e)
+    assert "| bc-steps-n20 | bc | `--bc-steps 20 --retrain` | coin |  |" in report.variants_table(e)
+    # Refused by name.
+    head = 'name = "x"\ntasks = ["coin"]\nmethods = ["bc", "{row}"]\nseeds = [0]\n[variants.{name}]\n'
+    for name, body, match in (
+            ("paper", 'method = "critiq"', "a variant's name is its method's, a dash and a label"),
+            ("critiq-x", 'method = "bc"', "a variant's name is its method's"),
+            ("bc-x", 'method = "ppo"', "method: expected one of"),
+            ("bc-x", 'method = "bc"\nflag = "--demos 3"', "unknown keys flag"),
+            ("bc-x", 'method = "bc"\ntasks = ["nav"]', "task 'nav' is not one of the experiment's tasks"),
+            ("bc-x", 'method = "bc"\ngrid = { n = [1, 2] }', "grid key\\(s\\) n appear in no flags"),
+            ("bc-x", 'method = "bc"\nflags = "--bc-steps {n} --seed {m}"\ngrid = { n = [1] }', "cannot fill in"),
+            ("bc-x", 'method = "bc"\nflags = "--seed {n}"\ngrid = { n = ["a b"] }', "gives the row name 'bc-x-na b'"),
+            ("bc-x", 'method = "bc"\nhead_start_critiq_flags = "--iterations 1"', "only a head start")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(head.format(row=name, name=name) + body + "\n")
+        with pytest.raises(experiment.ExperimentError, match=match):
+            experiment.load(str(bad), check_presets=False)
+    bad.write_text('name = "x"\ntasks = ["coin"]\nmethods = ["bc-y"]\nseeds = [0]\n')
+    with pytest.raises(experiment.ExperimentError, match="unknown method 'bc-y'.*a variant the file"):
+        experiment.load(str(bad), check_presets=False)
+
+
+@needs_build
+def test_a_head_start_variant_has_its_stages_and_its_critiq_flags(tmp_path):
+    path = tmp_path / "v.toml"
+    path.write_text(VARIANTS.format(report=tmp_path / "r.md", figures=tmp_path / "f"))
+    e = experiment.load(str(path))
+    (stage, critiq), (_, retry) = experiment.run_stages(BUILD, e, "drawer", "critiq+retry-quick", 0, "F")
+    assert stage == os.path.join("F", "critiq") and critiq[-2:] == ["--iterations", "1"]
+    assert retry[retry.index("--preset") + 1] == "head-start" and retry[-4:] == ["--steps", "3000", "--rounds", "3"]
+    assert "--rounds" not in experiment.run_stages(BUILD, e, "coin", "critiq+retry-quick", 0, "F")[1][1]
+    # A variant's folder of a head start is checked with its stage, as critiq+retry's is.
+    folder = tmp_path / "drawer__critiq+retry-quick__0"
+    (folder / "critiq").mkdir(parents=True)
+    (folder / "final.json").write_text("{}")
+    assert "critiq/" in (experiment.damage(str(folder)) or "")
+
+
+@needs_build
+def test_variant_rows_run_skip_refuse_and_report_as_methods_do(tmp_path):
+    out = tmp_path / "runs"
+    path = tmp_path / "v.toml"
+    text = VARIANTS.format(report=tmp_path / "r.md", figures=tmp_path / "f")
+    text = text.replace('methods = ["bc", "bc-long", "bc-steps", "critiq+retry-quick"]', 'methods = ["bc", "bc-steps"]')
+    text = text[:text.index('[variants."critiq+retry-quick"]')]
+    path.write_text(text.replace('tasks = ["coin", "drawer"]', 'tasks = ["coin"]'))
+    r = run(path, out)
+    assert r.returncode == 0, r.stderr
+    assert "3 runs to do" in r.stderr
+    for name, steps in (("coin__bc__0", 40), ("coin__bc-steps-n20__0", 20), ("coin__bc-steps-n60__0", 60)):
+        assert json.load(open(out / name / "config.json"))["bc_steps"] == steps
+        assert (out / name / "final.json").exists()
+    text_report = (tmp_path / "r.md").read_text()
+    assert "## Variants" in text_report and "| coin | bc-steps-n60 | 1/1 |" in text_report
+    assert "0 runs to do, 3 done" in run(path, out, "--runs-only").stderr
+    # A variant's flag changed: that row is refused by name.
+    path.write_text(path.read_text().replace("n = [20, 60]", "n = [20, 70]").replace("--bc-steps {n}", "--bc-steps {n}"))
+    changed = run(path, out, "--runs-only")
+    assert changed.returncode == 0 and "1 runs to do, 2 done" in changed.stderr  # n70 is a new row
+    path.write_text(path.read_text().replace('flags = "--bc-steps {n} --retrain"', 'flags = "--bc-steps {n}"'))
+    refused = run(path, out, "--runs-only")
+    assert refused.returncode == 2 and "coin__bc-steps-n20__0:" in refused.stderr
