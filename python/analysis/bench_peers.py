@@ -3,6 +3,12 @@ critics, batch 256, one update per env step, one thread each, the same steps and
 
     critiq-bench-peers [--steps 20000] [--warmup 1000] [--hidden 64]
         [--repeats 3] [--build build] [--peer python/analysis/peers/rltools_sac.py]
+    critiq-bench-peers --native [--repeats 5]
+
+--native puts RLtools' own C++ benchmark (peers/rltools_native.py: its Pendulum SAC in BENCHMARK
+mode, built from its headers with OpenBLAS, -Ofast -march=native: 10,000 steps, batch 100, 100
+warm-up steps, 64 x 64) beside `bench_sac --steps 10000 --warmup 100 --batch 100`, the same
+shapes, instead of its Python package.
 
 Each repeat runs `build/bench_sac` and the peer script (peers/rltools_sac.py, RLtools' own
 Python package, C++ with OpenBLAS, gymnasium's Pendulum-v1) one after the other, alternating
@@ -26,9 +32,9 @@ PEER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peers", "rltool
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
-def ours(build, steps, warmup, hidden):
+def ours(build, steps, warmup, hidden, batch=256):
     r = last_json([os.path.join(build, "bench_sac"), "--steps", str(steps), "--warmup", str(warmup),
-                   "--hidden", str(hidden), str(hidden), "--seconds", "0.001"])
+                   "--hidden", str(hidden), str(hidden), "--batch", str(batch), "--seconds", "0.001"])
     return {"env_steps_per_s": r["env_steps_per_s"], "return": r["final_return"]}
 
 
@@ -46,7 +52,11 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=3, help="runs of each, interleaved")
     p.add_argument("--build", default=build_dir(), help="folder with bench_sac (default: $CRITIQ_BUILD, else <repo>/build)")
     p.add_argument("--peer", default=PEER, help="the peer script (prints one JSON line)")
+    p.add_argument("--native", action="store_true",
+                   help="RLtools' native C++ benchmark at its shapes (batch 100, 10,000 steps), not its Python package")
     args = p.parse_args(argv)
+    if args.native:
+        return native(args)
     if args.steps < 2 or args.repeats < 1 or args.hidden < 1 or not 0 <= args.warmup < args.steps:
         p.error("--steps >= 2, --repeats >= 1, --hidden >= 1 and 0 <= --warmup < --steps")
     if not os.path.isfile(os.path.join(args.build, "bench_sac")):
@@ -86,6 +96,42 @@ def main(argv=None):
                       "hidden": args.hidden, "ours_env_steps_per_s": med_a,
                       "peer_env_steps_per_s": med_b, "ratio": med_ratio,
                       "repeats": [{"ours": a, "peer": b, "ratio": r} for a, b, r in rows]}))
+    return 0
+
+
+def native(args):
+    """--native: bench_sac at RLtools' benchmark shapes beside that benchmark, alternating."""
+    from critiq_retry.peers import rltools_native
+    if not os.path.isfile(os.path.join(args.build, "bench_sac")):
+        sys.stderr.write(f"error: no bench_sac in {args.build} (scripts/build.sh builds it)\n")
+        return 1
+    steps, warmup, batch, hidden = rltools_native.STEPS, 100, 100, 64
+    try:
+        binary, commit, compiler = rltools_native.build(os.path.join(args.build, "peers"))
+        print(f"SAC on Pendulum at RLtools' benchmark shapes: {hidden} x {hidden}, batch {batch}, {steps} steps "
+              f"({warmup} warm-up), one thread each; RLtools headers at {commit[:12]}, {compiler}", flush=True)
+        print("| repeat | ours env steps/s | RLtools native env steps/s | ours / RLtools |")
+        print("|---|---|---|---|")
+        rows = []
+        for k in range(args.repeats):
+            runs_ = [lambda: ours(args.build, steps, warmup, hidden, batch), lambda: rltools_native.run(binary)]
+            got = [None, None]
+            for i in ((0, 1) if k % 2 == 0 else (1, 0)):  # alternate which of the two runs first
+                got[i] = runs_[i]()
+            a, b = got
+            rows.append((a["env_steps_per_s"], b["env_steps_per_s"]))
+            print(f"| {k} | {a['env_steps_per_s']:.0f} | {b['env_steps_per_s']:.0f} | "
+                  f"{a['env_steps_per_s'] / b['env_steps_per_s']:.2f} |", flush=True)
+    except (RuntimeError, OSError) as e:
+        sys.stderr.write(f"bench_peers: {e}\n")
+        return 1
+    med_a, med_b = statistics.median(r[0] for r in rows), statistics.median(r[1] for r in rows)
+    ratio = statistics.median(r[0] / r[1] for r in rows)
+    print(f"| median | {med_a:.0f} | {med_b:.0f} | {ratio:.2f} |")
+    print(json.dumps({"bench": "sac_vs_rltools_native", "steps": steps, "warmup": warmup, "batch": batch,
+                      "hidden": hidden, "rltools_commit": commit, "compiler": compiler,
+                      "ours_env_steps_per_s": med_a, "peer_env_steps_per_s": med_b, "ratio": ratio,
+                      "repeats": [{"ours": a, "peer": b} for a, b in rows]}))
     return 0
 
 
