@@ -41,8 +41,8 @@ void Dataset::Get(BinaryReader& r) {
   if (state_pair.size() != states.size()) r.Fail("saved states' pairs");
 }
 
-void LabelTeacherRollout(Env& env, const Teacher& teacher, float demo_noise, Rng& rng, Dataset* data,
-                         int64_t* queries, int64_t* env_steps) {
+bool LabelTeacherRollout(Env& env, const Teacher& teacher, float demo_noise, Rng& rng, Dataset* data,
+                         int64_t* queries, int64_t* env_steps, bool keep_failed) {
   StudentObs sobs;
   TeacherObs tobs;
   std::vector<float> buf(env.action_dim());
@@ -67,8 +67,13 @@ void LabelTeacherRollout(Env& env, const Teacher& teacher, float demo_noise, Rng
         }
       },
       [&](const Env&, const float*, const StepResult&) { ++*env_steps; });
+  if (!end.success && !keep_failed) {
+    data->Truncate(first);
+    return false;
+  }
   data->EndRollout(first);
   if (data->keep_states && end.success) data->AddStates(first, &states);
+  return end.success;
 }
 
 }  // namespace critiq

@@ -30,6 +30,13 @@ struct Dataset : CritiqDataset {
   void EndRollout(int64_t first) {
     for (int64_t i = first; i < size(); ++i) steps_to_go[i] = static_cast<int32_t>(size() - 1 - i);
   }
+  // Drops the pairs from `first` on (none of them has a saved state).
+  void Truncate(int64_t first) {
+    obs.resize(static_cast<size_t>(first) * obs_dim);
+    act.resize(static_cast<size_t>(first) * act_dim);
+    iteration.resize(first);
+    steps_to_go.resize(first);
+  }
   // The states of the pairs from `first` on, one per pair.
   void AddStates(int64_t first, std::vector<EnvSnapshot>* s) {
     for (size_t k = 0; k < s->size(); ++k) {
@@ -47,8 +54,10 @@ struct Dataset : CritiqDataset {
 
 // The teacher from the env's state to the episode's end, every step labelled with its action
 // (the executed one perturbed by demo_noise, DART, from `rng`; the label clean) into `data`,
-// counting the labels in `queries` and the steps in `env_steps`.
-void LabelTeacherRollout(Env& env, const Teacher& teacher, float demo_noise, Rng& rng, Dataset* data,
-                         int64_t* queries, int64_t* env_steps);
+// counting the labels in `queries` and the steps in `env_steps` (a rollout's labels count as
+// queries whether kept or not). Without keep_failed, a rollout that does not succeed leaves
+// `data` as it was. Returns whether it succeeded.
+bool LabelTeacherRollout(Env& env, const Teacher& teacher, float demo_noise, Rng& rng, Dataset* data,
+                         int64_t* queries, int64_t* env_steps, bool keep_failed = true);
 
 }  // namespace critiq

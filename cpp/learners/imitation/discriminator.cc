@@ -26,29 +26,40 @@ AdamConfig WithLr(float lr) {
 }
 }  // namespace
 
-Discriminator::Discriminator(int obs_dim, int act_dim, const std::vector<int>& hidden, float lr, Rng& rng)
-    : obs_dim_(obs_dim), act_dim_(act_dim),
-      net_(Sizes(obs_dim + act_dim, hidden), Activation::kRelu, Activation::kNone, rng),
+Discriminator::Discriminator(int obs_dim, int act_dim, const std::vector<int>& hidden, float lr, Rng& rng,
+                             int window)
+    : obs_dim_(obs_dim), act_dim_(act_dim), window_(window),
+      net_(Sizes((obs_dim + act_dim) * window, hidden), Activation::kRelu, Activation::kNone, rng),
       adam_(net_, WithLr(lr)) {}
 
 double Discriminator::Train(const ConstMap& teacher_obs, const ConstMap& teacher_act,
                             const ConstMap& student_obs, const ConstMap& student_act, int steps,
                             int batch, Rng& rng) {
+  auto pairs = [this](const ConstMap& obs, const ConstMap& act) {
+    return [this, &obs, &act](const std::vector<int>& idx, Eigen::MatrixXf* z, int col) {
+      for (size_t k = 0; k < idx.size(); ++k) {
+        z->col(col + static_cast<int>(k)).head(obs_dim_) = obs.col(idx[k]);
+        z->col(col + static_cast<int>(k)).tail(act_dim_) = act.col(idx[k]);
+      }
+    };
+  };
+  return TrainOn(teacher_obs.cols(), pairs(teacher_obs, teacher_act), student_obs.cols(),
+                 pairs(student_obs, student_act), steps, batch, 1.f, rng);
+}
+
+double Discriminator::TrainOn(int64_t n_teacher, const Fill& teacher, int64_t n_student, const Fill& student,
+                              int steps, int batch, float label, Rng& rng) {
   const int half = batch / 2 > 0 ? batch / 2 : 1;
   labels_.resize(1, 2 * half);
-  labels_.leftCols(half).setOnes();
-  labels_.rightCols(half).setZero();
+  labels_.leftCols(half).setConstant(label);
+  labels_.rightCols(half).setConstant(1.f - label);
   double loss_sum = 0.0;
   for (int s = 0; s < steps; ++s) {
-    z_.resize(obs_dim_ + act_dim_, 2 * half);
-    SampleIndices(rng, teacher_obs.cols(), half, &idx_);
-    SampleIndices(rng, student_obs.cols(), half, &sidx_);
-    for (int k = 0; k < half; ++k) {
-      z_.col(k).head(obs_dim_) = teacher_obs.col(idx_[k]);
-      z_.col(k).tail(act_dim_) = teacher_act.col(idx_[k]);
-      z_.col(half + k).head(obs_dim_) = student_obs.col(sidx_[k]);
-      z_.col(half + k).tail(act_dim_) = student_act.col(sidx_[k]);
-    }
+    z_.resize(input_dim(), 2 * half);
+    SampleIndices(rng, n_teacher, half, &idx_);
+    SampleIndices(rng, n_student, half, &sidx_);
+    teacher(idx_, &z_, 0);
+    student(sidx_, &z_, half);
     net_.ZeroGrad();
     loss_sum += BceWithLogitsLoss(net_.Forward(z_), labels_, &dlogit_);
     net_.BackwardParams(dlogit_);
@@ -81,6 +92,31 @@ Eigen::MatrixXf Discriminator::ActionGradient(const Eigen::MatrixXf& obs, const 
   Eigen::MatrixXf da = dz.bottomRows(act_dim_);
   net_.ZeroGrad();
   return da;
+}
+
+int BandCriticalStep(const float* scores, int n, float band, int run) {
+  int flagged = 0;
+  for (int t = 0; t < n; ++t) {
+    flagged = std::abs(scores[t] - 0.5f) > band ? flagged + 1 : 0;
+    if (flagged >= run) return t;
+  }
+  return -1;
+}
+
+void FillWindow(const ConstMap& obs, const ConstMap& act, int64_t start, int64_t t, int window, Eigen::MatrixXf* z,
+                int col) {
+  const int d = static_cast<int>(obs.rows()), a = static_cast<int>(act.rows());
+  for (int k = 0; k < window; ++k) {
+    const int64_t j = t - (window - 1) + k;
+    auto slot = z->col(col).segment(static_cast<int64_t>(k) * (d + a), d + a);
+    if (j < start) {
+      slot.head(d) = obs.col(start);
+      slot.tail(a).setZero();
+    } else {
+      slot.head(d) = obs.col(j);
+      slot.tail(a) = act.col(j);
+    }
+  }
 }
 
 std::vector<int> CriticalSteps(const float* scores, int n, float kappa) {

@@ -1,9 +1,11 @@
 // CritiQ's discriminator G(s, a) = P(the pair came from the teacher): an MLP on [s; a] with a
 // logit output, trained by binary cross-entropy on teacher pairs (label 1) against the student's
-// own pairs (label 0); and the critical-state test on its scores.
+// own pairs (label 0); and the critical-state test on its scores. The authors' released gate
+// (gate band) gives G a window of `window` pairs, [s_1; a_1; ...; s_W; a_W], and soft labels.
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
 #include <vector>
 
 #include "nn/mlp.h"
@@ -16,12 +18,19 @@ using ConstMap = Eigen::Map<const Eigen::MatrixXf>;
 
 class Discriminator {
  public:
-  Discriminator(int obs_dim, int act_dim, const std::vector<int>& hidden, float lr, Rng& rng);
+  Discriminator(int obs_dim, int act_dim, const std::vector<int>& hidden, float lr, Rng& rng, int window = 1);
 
   // `steps` Adam steps on batches of half teacher pairs (obs, act: (d, n) and (A, n)) and half
   // student pairs; returns the mean loss.
   double Train(const ConstMap& teacher_obs, const ConstMap& teacher_act, const ConstMap& student_obs,
                const ConstMap& student_act, int steps, int batch, Rng& rng);
+  // fill(idx, z, col): G's inputs of samples idx into z's columns from col on.
+  using Fill = std::function<void(const std::vector<int>& idx, Eigen::MatrixXf* z, int col)>;
+  // The same on samples made by `teacher` (n_teacher of them, labelled `label`) and `student`
+  // (n_student, labelled 1 - label): windows, for the band gate.
+  double TrainOn(int64_t n_teacher, const Fill& teacher, int64_t n_student, const Fill& student, int steps,
+                 int batch, float label, Rng& rng);
+  int input_dim() const { return (obs_dim_ + act_dim_) * window_; }
   // G on each column of [obs; act] ((d + A, n)): (1, n) in (0, 1).
   Eigen::MatrixXf Score(const Eigen::MatrixXf& pairs);
   // The mean of G over the columns (reduced as it is scored, without keeping the scores).
@@ -35,7 +44,7 @@ class Discriminator {
   void LoadFrom(std::istream& in, const std::string& source);
 
  private:
-  int obs_dim_, act_dim_;
+  int obs_dim_, act_dim_, window_;
   Mlp net_;
   Adam adam_;
   Eigen::MatrixXf z_, dlogit_, labels_;
@@ -44,6 +53,14 @@ class Discriminator {
 
 // The steps of one episode whose score is below kappa, in order (Algorithm 1's critical states).
 std::vector<int> CriticalSteps(const float* scores, int n, float kappa);
+// The authors' test: the first step at which `run` windows in a row had a score outside
+// 0.5 +- band (scores: one per step, of the window ending there), else -1.
+int BandCriticalStep(const float* scores, int n, float band, int run);
+// G's input for the window of `window` pairs ending at step t of a sequence whose step k has
+// observation obs.col(k) and action act.col(k), the sequence starting at step `start`: the steps
+// before it are the first observation with zero actions (as the authors pad). Into z.col(col).
+void FillWindow(const ConstMap& obs, const ConstMap& act, int64_t start, int64_t t, int window, Eigen::MatrixXf* z,
+                int col);
 
 // The appendix variant's start: the first critical step before the episode's last whose next
 // state (a column of `episode`, (d, n)) is farther than `radius` from every column of `data`;

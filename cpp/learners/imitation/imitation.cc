@@ -211,8 +211,9 @@ class ImitationRun {
 
   // CritiQ: G learns teacher pairs against this iteration's student pairs; the teacher labels
   // the critical states (query "state") or rolls out from the first critical state whose next
-  // state leaves the data (query "rollout").
+  // state leaves the data (query "rollout"). The authors' gate: QueryBand.
   void QueryCriticalStates(ImitationRow* row) {
+    if (c_.gate == CritiqGate::kBand) return QueryBand(row);
     const auto td = Clock::now();
     const Eigen::MatrixXf norm_obs = res_.student.norm.Apply(st_.data.Obs());
     const ConstMap nobs(norm_obs.data(), obs_dim_, st_.data.size());
@@ -271,6 +272,94 @@ class ImitationRun {
     row->time_query_s = Since(t0);
   }
 
+  // The authors' released gate (gate band; docs/experiments/2026-12-22-the-authors-critiq-code.md):
+  // G learns windows of gate_window pairs of the data, the teacher's actions (label disc_label)
+  // against the student's at the same observations (1 - disc_label); in each student episode the
+  // first step after gate_run windows in a row scored outside 0.5 +- gate_band is critical (its
+  // state: the one after that step's action); the teacher then rolls out gate_rollouts times per
+  // critical state, each from one drawn at random, and only its successful rollouts are kept
+  // (a rollout given up after 20 failures in a row). As theirs, no query when every episode had
+  // one.
+  void QueryBand(ImitationRow* row) {
+    const auto td = Clock::now();
+    const int64_t n = st_.data.size();
+    const int window = c_.gate_window;
+    const Eigen::MatrixXf norm_obs = res_.student.norm.Apply(st_.data.Obs());
+    const ConstMap nobs(norm_obs.data(), obs_dim_, n);
+    // Each pair's rollout start: a teacher rollout's pairs are consecutive, its last has 0 steps to go.
+    std::vector<int64_t> start(n);
+    for (int64_t i = 0; i < n; ++i) start[i] = (i == 0 || st_.data.steps_to_go[i - 1] == 0) ? i : start[i - 1];
+    // The student's actions at the data's observations.
+    StudentNet acting = trainer_->Acting();
+    Eigen::MatrixXf student_act(act_dim_, n);
+    for (int64_t c0 = 0; c0 < n; c0 += 4096) {
+      const int64_t m = std::min<int64_t>(4096, n - c0);
+      student_act.middleCols(c0, m) = acting.net.Forward(norm_obs.middleCols(c0, m));
+    }
+    const ConstMap tact = st_.data.Act(), sact(student_act.data(), act_dim_, n);
+    auto windows = [&](const ConstMap& acts) {
+      return [&, acts](const std::vector<int>& idx, Eigen::MatrixXf* z, int col) {
+        for (size_t k = 0; k < idx.size(); ++k) {
+          FillWindow(nobs, acts, start[idx[k]], idx[k], window, z, col + static_cast<int>(k));
+        }
+      };
+    };
+    Discriminator& disc = trainer_->disc();
+    row->loss_discriminator =
+        disc.TrainOn(n, windows(tact), n, windows(sact), c_.disc_steps, c_.batch, c_.disc_label, st_.rng);
+    {
+      const int m = static_cast<int>(std::min<int64_t>(4096, n));
+      SampleIndices(st_.rng, n, m, &idx_);
+      Eigen::MatrixXf zt(disc.input_dim(), m);
+      windows(tact)(idx_, &zt, 0);
+      row->disc_teacher_mean = disc.MeanScore(zt);
+    }
+    // Each episode's windows of the student's own pairs, scored.
+    std::vector<std::pair<size_t, int>> bank;  // (episode, step) of each critical state
+    double student_sum = 0.0;
+    int64_t first = 0, visits = 0;
+    for (size_t e = 0; e < episodes_.size(); ++e) {
+      const auto& ep = episodes_[e];
+      const int len = static_cast<int>(ep.size());
+      Eigen::MatrixXf acts(act_dim_, len);
+      for (int t = 0; t < len; ++t) acts.col(t) = ep[t].action;
+      const ConstMap eobs(student_states_.data() + first * obs_dim_, obs_dim_, len);
+      const ConstMap eact(acts.data(), act_dim_, len);
+      Eigen::MatrixXf z(disc.input_dim(), len);
+      for (int t = 0; t < len; ++t) FillWindow(eobs, eact, 0, t, window, &z, t);
+      const Eigen::MatrixXf g = disc.Score(z);
+      student_sum += g.sum();
+      visits += len;
+      const int t = BandCriticalStep(g.data(), len, c_.gate_band, c_.gate_run);
+      if (t >= 0) bank.emplace_back(e, std::min(t + 1, len - 1));
+      first += len;
+    }
+    row->disc_student_mean = visits > 0 ? student_sum / static_cast<double>(visits) : 0.0;
+    row->critical_states = static_cast<int>(bank.size());
+    row->time_train_s += Since(td);
+
+    const auto t0 = Clock::now();
+    int failed = 0;
+    if (!bank.empty() && bank.size() < episodes_.size()) {
+      const int64_t want = static_cast<int64_t>(c_.gate_rollouts) * static_cast<int64_t>(bank.size());
+      for (int64_t r = 0; r < want; ++r) {
+        for (int fails = 0; fails <= 20; ++fails) {
+          CheckStop();
+          const auto& [e, t] = bank[static_cast<size_t>(st_.rng.Uniform() * static_cast<double>(bank.size()))];
+          env_->Restore(snapshots_[e][t]);
+          if (LabelTeacherRollout(*env_, *teacher_, c_.demo_noise, st_.rng, &st_.data, &st_.queries, &st_.env_steps,
+                                  /*keep_failed=*/false)) {
+            break;
+          }
+          ++failed;
+        }
+      }
+    }
+    // Not in the metrics yet (a new column is a new checkpoint version): the log line says it.
+    if (failed > 0) Log("%d teacher rollouts from critical states failed (not kept)", failed);
+    row->time_query_s = Since(t0);
+  }
+
   void Train(ImitationRow* row) {
     const auto t0 = Clock::now();
     if (c_.retrain) {
@@ -279,7 +368,8 @@ class ImitationRun {
     // Welsch's loss only from a student already fitted (from random weights every label is far,
     // so a re-initialised student, --retrain, fits the squared error).
     row->loss_imitation = trainer_->Train(st_.data, student_states_, c_.retrain ? c_.bc_steps : c_.train_steps,
-                                          c_.method == ImitationMethod::kCritiq, c_.retrain ? 0.f : c_.welsch_scale,
+                                          c_.method == ImitationMethod::kCritiq && c_.gate == CritiqGate::kThreshold,
+                                          c_.retrain ? 0.f : c_.welsch_scale,
                                           c_.label_discount, st_.rng);
     row->time_train_s += Since(t0);
   }

@@ -61,6 +61,15 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
   }
   if (j.is_object() && j["version"] == 8) {
     j["save_states"] = false;  // 8 -> 9: no simulator states written
+    j["version"] = 9;
+  }
+  if (j.is_object() && j["version"] == 9) {
+    j["gate"] = "threshold";  // 9 -> 10: our gate with hard labels, as in those runs
+    j["gate_window"] = 20;
+    j["gate_band"] = 0.15;
+    j["gate_run"] = 8;
+    j["gate_rollouts"] = 2;
+    j["disc_label"] = 1.0;
     j["version"] = kImitationConfigVersion;
   }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {
@@ -89,6 +98,9 @@ ImitationConfig Resolve(ImitationConfig c) {
 
 void Validate(const ImitationConfig& c) {
   CheckFields(ImitationFields(), c);
+  if (c.method == ImitationMethod::kCritiq && c.gate == CritiqGate::kBand && c.query != CritiqQuery::kRollout) {
+    throw std::invalid_argument("gate band needs query rollout (the authors' gate rolls the teacher out)");
+  }
   FindTask(c.task).ResolveOptions(c.options);
 }
 

@@ -18,6 +18,10 @@ CRITIQ_ENUM_NAMES(ImitationMethod, {ImitationMethod::kBc, "bc"}, {ImitationMetho
                   {ImitationMethod::kCritiq, "critiq"});
 enum class CritiqQuery { kState, kRollout };
 CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRollout, "rollout"});
+// CritiQ's critical-state test: ours (the paper's Algorithm 1), or the authors' released one
+// (docs/experiments/2026-12-22-the-authors-critiq-code.md).
+enum class CritiqGate { kThreshold, kBand };
+CRITIQ_ENUM_NAMES(CritiqGate, {CritiqGate::kThreshold, "threshold"}, {CritiqGate::kBand, "band"});
 
 // type, name, default, doc, range/choices (the struct's members and the flags, in this order).
 #define CRITIQ_IMITATION_FIELDS(X)                                                                 \
@@ -34,7 +38,21 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
   X(int, horizon, 0, "steps per demonstration and rollout (0: the task's evaluation horizon)", AtLeast(0)) \
   X(double, beta, 0.0, "DAgger: chance of executing the teacher's action per step", In(0, 1))    \
   /* CritiQ. */                                                                                    \
-  X(float, kappa, 0.3f, "a state is critical when G(s, pi(s)) < kappa", InOpen(0, 1))            \
+  X(CritiqGate, gate, CritiqGate::kThreshold,                                                      \
+    "threshold: a state is critical when G(s, pi(s)) < kappa (Algorithm 1); band: the authors' "   \
+    "released test: G sees a window of the last gate_window (observation, action) pairs, a window " \
+    "is flagged when G leaves 0.5 +- gate_band, and a state is critical after gate_run flagged "   \
+    "windows in a row, the first such in each student episode; G learns the data's windows with "  \
+    "the teacher's actions against the same windows with the student's, and the teacher rolls out " \
+    "gate_rollouts times per critical state from critical states drawn at random, keeping the "   \
+    "successful rollouts (needs query rollout; no adversarial term, as theirs adds no gradient)",  \
+    Any())                                                                                         \
+  X(int, gate_window, 20, "band: the (observation, action) pairs G sees", In(1, 1000))           \
+  X(float, gate_band, 0.15f, "band: a window is flagged when |G - 0.5| > gate_band", InOpen(0, 0.5)) \
+  X(int, gate_run, 8, "band: flagged windows in a row that make a state critical", In(1, 100000)) \
+  X(int, gate_rollouts, 2, "band: successful teacher rollouts per critical state (each drawn at random)", \
+    In(1, 1000))                                                                                   \
+  X(float, kappa, 0.3f, "threshold: a state is critical when G(s, pi(s)) < kappa", InOpen(0, 1)) \
   X(float, lambda, 0.1f, "weight of -E_student[G(s, pi(s))] in the student's loss", AtLeast(0))  \
   X(CritiqQuery, query, CritiqQuery::kRollout,                                                     \
     "state: label critical states (Algorithm 1); rollout: the teacher's rollout from one (appendix)", Any()) \
@@ -87,6 +105,9 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
   X(std::vector<int>, disc_hidden, (std::vector<int>{64, 64}), "discriminator hidden sizes", In(1, 65536)) \
   X(float, disc_lr, 1e-3f, "discriminator Adam learning rate", Above(0))                          \
   X(int, disc_steps, 500, "discriminator gradient steps per iteration", AtLeast(0))               \
+  X(float, disc_label, 1.f,                                                                        \
+    "the label of the teacher's samples in G's cross-entropy, the student's 1 - disc_label (1: "   \
+    "hard labels; the authors' released code: 0.6)", InLeftOpen(0.5, 1))                   \
   /* Evaluation. */                                                                                \
   X(int, val_episodes, 30, "validation episodes per iteration (picks the best iterate)", AtLeast(1)) \
   X(int, select_top, 0,                                                                            \
@@ -101,10 +122,10 @@ struct ImitationConfig {
   CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-constexpr int kImitationConfigVersion = 9;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
-                                            // 5: select_top, select_episodes; 6: welsch_scale;
-                                            // 7: label_discount; 8: label_baseline_steps;
-                                            // 9: save_states
+constexpr int kImitationConfigVersion = 10;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
+                                             // 5: select_top, select_episodes; 6: welsch_scale;
+                                             // 7: label_discount; 8: label_baseline_steps;
+                                             // 9: save_states; 10: gate, gate_*, disc_label
 
 const FieldTable<ImitationConfig>& ImitationFields();
 const std::vector<Preset<ImitationConfig>>& ImitationPresets();

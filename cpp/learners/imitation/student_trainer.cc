@@ -45,7 +45,7 @@ void StudentTrainer::Build(Rng& rng, const std::string& task, int num_options) {
   s.net = Mlp(sizes, c_.activation, Activation::kTanh, rng);
   adam_cfg_.lr = c_.lr;
   adam_ = std::make_unique<Adam>(s.net, adam_cfg_);
-  disc_.emplace(obs_dim_, act_dim_, c_.disc_hidden, c_.disc_lr, rng);
+  disc_.emplace(obs_dim_, act_dim_, c_.disc_hidden, c_.disc_lr, rng, c_.gate == CritiqGate::kBand ? c_.gate_window : 1);
   average_ = c_.ema > 0.f ? s.net.GetParams() : std::vector<float>();
 }
 

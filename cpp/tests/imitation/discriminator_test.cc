@@ -55,5 +55,53 @@ TEST(DiscriminatorTest, CriticalStepsAndRolloutStart) {
   EXPECT_TRUE(RolloutStarts({7}, f, dm, 0.5f, 3).empty());
 }
 
+// The authors' gate: G on windows of pairs, with soft labels, and its run-of-flags test.
+TEST(DiscriminatorTest, WindowsPadTheSequenceStartAndSoftLabelsHoldGAtThem) {
+  // A sequence of 4 steps (obs 1-D, action 1-D) starting at step 1 of the data.
+  Eigen::MatrixXf obs(1, 5), act(1, 5);
+  obs << 9, 1, 2, 3, 4;
+  act << 9, 10, 20, 30, 40;
+  const ConstMap o(obs.data(), 1, 5), a(act.data(), 1, 5);
+  Eigen::MatrixXf z(6, 2);
+  FillWindow(o, a, 1, 2, 3, &z, 0);  // window 3 ending at step 2: one padded slot, then steps 1, 2
+  FillWindow(o, a, 1, 4, 3, &z, 1);  // ending at step 4: steps 2, 3, 4
+  Eigen::MatrixXf want(6, 2);
+  want << 1, 2, 0, 20, 1, 3, 10, 30, 2, 4, 20, 40;
+  EXPECT_EQ(z, want);
+
+  // Windows of 2 pairs where only the earlier pair tells the teacher (a = s) from the student
+  // (a = -s): G must read the window. With labels 0.6 / 0.4 it settles at them, not at 1 / 0.
+  Rng rng(5);
+  const int n = 400, window = 2;
+  Eigen::MatrixXf s = Eigen::MatrixXf::Random(1, n), ta = s, sa = -s;
+  sa.rightCols(n / 2) = ta.rightCols(n / 2);  // the later half: the same actions
+  const ConstMap so(s.data(), 1, n), tam(ta.data(), 1, n), sam(sa.data(), 1, n);
+  Discriminator g(1, 1, {32, 32}, 3e-3f, rng, window);
+  EXPECT_EQ(g.input_dim(), 4);
+  // Sample i: the window (pair i, pair i) for the teacher; (student's pair i, teacher's pair i).
+  auto teacher = [&](const std::vector<int>& idx, Eigen::MatrixXf* out, int col) {
+    for (size_t k = 0; k < idx.size(); ++k) out->col(col + k) << so(0, idx[k]), tam(0, idx[k]), so(0, idx[k]), tam(0, idx[k]);
+  };
+  auto student = [&](const std::vector<int>& idx, Eigen::MatrixXf* out, int col) {
+    for (size_t k = 0; k < idx.size(); ++k) out->col(col + k) << so(0, idx[k]), sam(0, idx[k]), so(0, idx[k]), tam(0, idx[k]);
+  };
+  g.TrainOn(n / 2, teacher, n / 2, student, 1500, 128, 0.6f, rng);
+  Eigen::MatrixXf zt(4, n / 2), zs(4, n / 2);
+  std::vector<int> idx(n / 2);
+  for (int i = 0; i < n / 2; ++i) idx[i] = i;
+  teacher(idx, &zt, 0);
+  student(idx, &zs, 0);
+  const double gt = g.MeanScore(zt), gs = g.MeanScore(zs);
+  EXPECT_NEAR(gt, 0.6, 0.05);
+  EXPECT_NEAR(gs, 0.4, 0.05);
+
+  // Critical after `run` flagged windows in a row (outside 0.5 +- band); an inside one resets.
+  const float scores[] = {0.5f, 0.7f, 0.2f, 0.55f, 0.1f, 0.9f, 0.8f, 0.3f};
+  EXPECT_EQ(BandCriticalStep(scores, 8, 0.15f, 2), 2);
+  EXPECT_EQ(BandCriticalStep(scores, 8, 0.15f, 3), 6);
+  EXPECT_EQ(BandCriticalStep(scores, 8, 0.15f, 5), -1);
+  EXPECT_EQ(BandCriticalStep(scores, 8, 0.45f, 1), -1);
+}
+
 }  // namespace
 }  // namespace critiq

@@ -75,6 +75,11 @@ OldConfig CoinConfigAsVersion(int version) {
     c.save_states = false;
     absent.push_back("save_states");
   }
+  if (version < 10) {
+    c.gate = CritiqGate::kThreshold;
+    c.disc_label = 1.f;
+    absent.insert(absent.end(), {"gate", "gate_window", "gate_band", "gate_run", "gate_rollouts", "disc_label"});
+  }
   nlohmann::json j = ToJson(c);
   j["version"] = version;
   for (const std::string& k : absent) j.erase(k);
@@ -430,6 +435,76 @@ TEST(ImitationTest, SaveStatesWritesTheRolloutPairsStatesAndChangesNothingElse) 
   }
   ExpectReadsAsItsRuns(8);
   for (const fs::path& p : {plain, with, cut}) fs::remove_all(p);
+}
+
+// The authors' released gate (gate band, soft labels 0.6): on every seed it learns to search all
+// three boxes where BC does not (0.95 / 0.98 / 0.99 against BC's 0.15 / 0.30 / 0.06 on seeds
+// 0-2); at most one critical state per student episode; only successful teacher rollouts join
+// the data, failed ones count as queries; stopped and resumed it gives the same numbers; a
+// version-9 config reads as our gate with hard labels; band needs rollout queries.
+class BandGateSeeds : public ::testing::TestWithParam<uint64_t> {};
+
+ImitationConfig BandConfig(uint64_t seed) {
+  ImitationConfig c = CoinConfig("critiq");
+  c.seed = seed;
+  c.gate = CritiqGate::kBand;
+  c.disc_label = 0.6f;
+  return c;
+}
+
+TEST_P(BandGateSeeds, TheAuthorsGateLearnsTheSearchWithOneCriticalStatePerEpisode) {
+  const ImitationConfig c = BandConfig(GetParam());
+  ImitationConfig b = CoinConfig("bc");
+  b.seed = GetParam();
+  const ImitationResult band = TrainImitation(Resolve(c), "", Quiet());
+  const ImitationResult bc = TrainImitation(Resolve(b), "", Quiet());
+  std::printf("seed %llu: band success %.2f exploration %d queries %lld; bc %.2f\n",
+              static_cast<unsigned long long>(GetParam()), band.test.success_rate, band.test.exploration_level,
+              static_cast<long long>(band.teacher_queries), bc.test.success_rate);
+  EXPECT_GE(band.test.success_rate, 0.8);
+  EXPECT_GE(band.test.success_rate, bc.test.success_rate + 0.4);
+  EXPECT_EQ(band.test.exploration_level, 3);
+  int critical = 0;
+  for (size_t i = 1; i < band.rows.size(); ++i) {
+    const ImitationRow &prev = band.rows[i - 1], &row = band.rows[i];
+    EXPECT_LE(row.critical_states, c.rollouts) << i;
+    EXPECT_GE(row.teacher_queries - prev.teacher_queries, row.dataset_size - prev.dataset_size) << i;
+    critical += row.critical_states;
+  }
+  EXPECT_GT(critical, 0);
+}
+
+INSTANTIATE_TEST_SUITE_P(ImitationTest, BandGateSeeds, ::testing::Values(0, 1, 2));
+
+TEST(ImitationTest, BandGateResumesToTheSameNumbersAndVersion9ReadsWithoutIt) {
+  namespace fs = std::filesystem;
+  using testutil::ReadAll;
+  const fs::path whole = testutil::FreshDir("critiq_band_whole"), cut = testutil::FreshDir("critiq_band_cut");
+  ImitationConfig c = BandConfig(1);
+  c.iterations = 3;
+  c.val_episodes = 5;
+  c.eval_episodes = 10;
+  c = Resolve(c);
+  TrainImitation(c, whole.string(), Quiet());
+  RunOptions stop = Quiet();
+  stop.stop_after_checkpoints = 2;
+  EXPECT_TRUE(TrainImitation(c, cut.string(), stop).stopped);
+  RunOptions resume = Quiet();
+  resume.resume = true;
+  TrainImitation(ImitationConfig(), cut.string(), resume);
+  EXPECT_EQ(ReadAll(whole / "policy.bin"), ReadAll(cut / "policy.bin"));
+  EXPECT_EQ(testutil::FinalWithoutTimes(whole), testutil::FinalWithoutTimes(cut));
+  EXPECT_EQ(ReadAll(whole / "dataset" / "steps_to_go.npy"), ReadAll(cut / "dataset" / "steps_to_go.npy"));
+  ExpectReadsAsItsRuns(9);
+  ImitationConfig bad = BandConfig(0);
+  bad.query = CritiqQuery::kState;
+  try {
+    Validate(bad);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("gate band needs query rollout"), std::string::npos) << e.what();
+  }
+  for (const fs::path& p : {whole, cut}) fs::remove_all(p);
 }
 
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
