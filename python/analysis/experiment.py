@@ -50,7 +50,7 @@ DEFAULT_HEAD_START = "head-start"
 KEYS = {"name", "description", "tasks", "methods", "seeds", "test_seed", "threads", "jobs", "report",
         "figures", "flags", "task_flags", "head_start", "head_start_critiq_flags", "ceiling", "robustness",
         "paper", "variants"}
-VARIANT_KEYS = {"method", "flags", "task_flags", "head_start_critiq_flags", "grid", "tasks", "about"}
+VARIANT_KEYS = {"method", "flags", "task_flags", "head_start_critiq_flags", "grid", "tasks", "about", "baseline"}
 
 
 class ExperimentError(RunError):
@@ -74,6 +74,10 @@ def load(path, build=None, check_presets=True):
         if key not in e:
             raise ExperimentError(f"{path}: '{key}' is required")
     e["rows"] = expand_variants(path, e)
+    for name, v in e["rows"].items():  # a baseline is a row the file runs
+        if v.get("baseline") and v["baseline"] not in e["methods"] and v["baseline"] not in e["rows"]:
+            raise ExperimentError(f"{path}: variants.{v['variant']}: baseline '{v['baseline']}' is not a row of "
+                                  "the experiment")
     for m in e["methods"]:
         if m not in METHODS and m not in e.get("variants", {}):
             raise ExperimentError(f"{path}: unknown method '{m}' (expected {', '.join(METHODS)}, or a variant "
@@ -133,7 +137,7 @@ def expand_variants(path, e):
         if base_method(name) != method or name == method:
             raise ExperimentError(f"{where}: a variant's name is its method's, a dash and a label "
                                   f"({method}-LABEL, letters, digits, '.', '_', '=' or '-')")
-        for key in ("flags", "head_start_critiq_flags", "about"):
+        for key in ("flags", "head_start_critiq_flags", "about", "baseline"):
             if not isinstance(v.get(key, ""), str):
                 raise ExperimentError(f"{where}: {key}: expected a string")
         if v.get("head_start_critiq_flags") and method not in HYBRID:
@@ -173,7 +177,7 @@ def expand_variants(path, e):
             rows[row] = {"method": method, "flags": fill(v.get("flags", "")), "tasks": list(tasks),
                          "task_flags": {t: fill(x) for t, x in task_flags.items()},
                          "critiq_flags": fill(v.get("head_start_critiq_flags", "")), "about": v.get("about", ""),
-                         "variant": name, "point": point}
+                         "baseline": v.get("baseline", ""), "variant": name, "point": point}
             names.append(row)
         if grid:
             rows[name] = {"points": names}
@@ -206,6 +210,11 @@ def _check_names(path, e):
     if isinstance(e["head_start_critiq_flags"], dict):
         check("head_start_critiq_flags", e["head_start_critiq_flags"], tasks, "one of the experiment's tasks")
     check("ceiling.order", e.get("ceiling", {}).get("order", {}), tasks, "one of the experiment's tasks")
+    counts = e.get("ceiling", {}).get("options", {})
+    check("ceiling.options", counts, tasks, "one of the experiment's tasks")
+    for task, ks in counts.items():
+        if not (isinstance(ks, list) and all(isinstance(k, int) and not isinstance(k, bool) and k >= 2 for k in ks)):
+            raise ExperimentError(f"{path}: ceiling.options.{task}: expected a list of option counts (integers >= 2)")
     check("robustness.perturb", e.get("robustness", {}).get("perturb", {}), tasks, "one of the experiment's tasks")
 
 
@@ -386,10 +395,12 @@ def evaluation_jobs(e, build, root):
     episodes = int(e["ceiling"].get("episodes", 100))
     for task in e["tasks"]:
         orders = e["ceiling"].get("order", {})
-        for row, policy in (("teacher", "teacher"),
-                            ("ceiling", "searcher" + (":" + orders[task] if task in orders else ""))):
+        rows = [("teacher", "teacher", []), ("ceiling", "searcher" + (":" + orders[task] if task in orders else ""), [])]
+        for k in e["ceiling"].get("options", {}).get(task, []):  # other option counts: the natural search order
+            rows += [(f"teacher-n{k}", "teacher", ["--options", str(k)]), (f"ceiling-n{k}", "searcher", ["--options", str(k)])]
+        for row, policy, extra in rows:
             folder = os.path.join(root, run_name(task, row, runs.EVALUATION_SEED))
-            args = ["--task", task, "--policy", policy, "--episodes", str(episodes), "--seed", str(e["test_seed"])]
+            args = ["--task", task, "--policy", policy, "--episodes", str(episodes), "--seed", str(e["test_seed"])] + extra
             jobs.append((f"{task} {row}", folder, args))
     rob = e["robustness"]
     for task in e["tasks"]:

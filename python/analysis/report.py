@@ -383,10 +383,64 @@ def train_hours(root, check=None):
     return total / 3600, count
 
 
+def seed_results(e, root, task, row, check=None):
+    """{seed: test success} of a row's finished, whole runs on one task."""
+    out = {}
+    for seed in e["seeds"]:
+        folder = os.path.join(root, run_name(task, row, seed))
+        try:
+            with open(os.path.join(folder, FINAL)) as f:
+                value = float(json.load(f)["success_rate"])
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if not (check and check(folder)):
+            out[seed] = value
+    return out
+
+
+def effects_table(e, root, check=None):
+    """Each variant with a baseline: per task, its test success minus the baseline's, seed by
+    seed (the seeds both finished), as a mean with a 95% Student-t interval over those seeds
+    ("" without such variants)."""
+    rows = [r for r in ordered(e.get("rows", {})) if e["rows"][r].get("baseline") and r in e["methods"]]
+    if not rows:
+        return ""
+    lines = ["| task | row | against | seeds | effect on success (mean ± 95% CI) | per seed |", "|---|---|---|---|---|---|"]
+    for task in e["tasks"]:
+        for r in rows:
+            if not on_task(e, r, task):
+                continue
+            base = e["rows"][r]["baseline"]
+            a, b = seed_results(e, root, task, r, check), seed_results(e, root, task, base, check)
+            both = [s for s in e["seeds"] if s in a and s in b]
+            if not both:
+                lines.append(f"| {task} | {r} | {base} | 0 | not run yet | - |")
+                continue
+            d = [a[s] - b[s] for s in both]
+            mean, half = ci95(d)
+            effect = f"{mean:+.2f}" if half is None else f"{mean:+.2f} ± {half:.2f}"
+            lines.append(f"| {task} | {r} | {base} | {len(both)} | {effect} | "
+                         f"{', '.join(f'{x:+.2f}' for x in d)} |")
+    return "\n".join(lines) + "\n"
+
+
+def evaluation_rows(e, task):
+    """The teacher's and the ceiling's rows of a task: at its option count, then at each of the
+    experiment's other counts ([ceiling] options: teacher-nK, ceiling-nK)."""
+    out = list(EVALUATION_ROWS)
+    for k in e.get("ceiling", {}).get("options", {}).get(task, []):
+        out += [f"teacher-n{k}", f"ceiling-n{k}"]
+    return out
+
+
+def is_evaluation(row):
+    return row in EVALUATION_ROWS or row.split("-n")[0] in EVALUATION_ROWS
+
+
 def row_results(e, root, task, method, check=None):
     """(seeds asked, test successes of those finished and whole: none that check(folder) names)
     for one table row."""
-    seeds = [EVALUATION_SEED] if method in EVALUATION_ROWS else e["seeds"]
+    seeds = [EVALUATION_SEED] if is_evaluation(method) else e["seeds"]
     vals = []
     for seed in seeds:
         folder = os.path.join(root, run_name(task, method, seed))
@@ -405,8 +459,8 @@ def summary_table(e, root, check=None):
     seed, the paper's number; then the teacher and ceiling rows."""
     lines = ["| task | method | seeds done | success (mean ± 95% CI) | per seed | paper |", "|---|---|---|---|---|---|"]
     for task in e["tasks"]:
-        for method in ordered(set(e["methods"])) + list(EVALUATION_ROWS):
-            if method not in EVALUATION_ROWS and not on_task(e, method, task):
+        for method in ordered(set(e["methods"])) + evaluation_rows(e, task):
+            if not is_evaluation(method) and not on_task(e, method, task):
                 continue
             seeds, vals = row_results(e, root, task, method, check)
             paper = e["paper"].get(task, {}).get(method)
@@ -414,7 +468,7 @@ def summary_table(e, root, check=None):
             if not vals:
                 lines.append(f"| {task} | {method} | 0/{len(seeds)} | not run yet | - | {paper} |")
                 continue
-            done = "-" if method in EVALUATION_ROWS else f"{len(vals)}/{len(seeds)}"
+            done = "-" if is_evaluation(method) else f"{len(vals)}/{len(seeds)}"
             per = ", ".join(f"{v:.2f}" for v in vals)
             lines.append(f"| {task} | {method} | {done} | {show(*ci95(vals))} | {per} | {paper} |")
     return "\n".join(lines) + "\n"
@@ -513,6 +567,10 @@ def write_experiment_report(e, root, out_md, figures, made_on, settings, base, c
     if variants:
         head += ["## Variants", "", variants]
     summary = summary_table(e, root, check)
+    effects = effects_table(e, root, check)
+    if effects:
+        summary += ("\n### Each variant against its baseline\n\nThe same seeds' test success, the variant's minus "
+                    "the baseline's.\n\n" + effects)
     write_atomic(os.path.join(root, "summary.md"), summary)
     write_atomic(os.path.join(root, "summary_compact.md"), compact_table(e, root, check))
     write_atomic(out_md, "\n".join(head) + "\n## Summary\n\n" + summary + "\n## Every row\n\n" + body + "\n"

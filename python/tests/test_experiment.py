@@ -577,3 +577,36 @@ def test_variant_rows_run_skip_refuse_and_report_as_methods_do(tmp_path):
     path.write_text(path.read_text().replace('flags = "--bc-steps {n} --retrain"', 'flags = "--bc-steps {n}"'))
     refused = run(path, out, "--runs-only")
     assert refused.returncode == 2 and "coin__bc-steps-n20__0:" in refused.stderr
+
+
+def test_a_variants_effect_is_its_success_minus_its_baselines_seed_by_seed(tmp_path):
+    path = tmp_path / "a.toml"
+    path.write_text('name = "a"\ntasks = ["drawer", "nav"]\nmethods = ["critiq-paper", "critiq-paper-ema"]\n'
+                    'seeds = [0, 1, 2]\n[variants.critiq-paper]\nmethod = "critiq"\nflags = "--ema 0"\n'
+                    '[variants.critiq-paper-ema]\nmethod = "critiq"\nflags = "--ema 0.995"\nbaseline = "critiq-paper"\n'
+                    '[ceiling]\noptions = { drawer = [4, 5] }\n')
+    e = experiment.load(str(path), check_presets=False)
+    root = tmp_path / "runs"
+    for row, values in (("critiq-paper", [0.5, 0.6, 0.7]), ("critiq-paper-ema", [0.7, 0.9, None])):
+        for seed, v in enumerate(values):
+            if v is not None:
+                (root / f"drawer__{row}__{seed}").mkdir(parents=True)
+                (root / f"drawer__{row}__{seed}" / "final.json").write_text(json.dumps({"success_rate": v}))
+    table = report.effects_table(e, str(root))
+    assert "| drawer | critiq-paper-ema | critiq-paper | 2 | +0.25 ± " in table and "+0.20, +0.30 |" in table
+    assert "| nav | critiq-paper-ema | critiq-paper | 0 | not run yet | - |" in table
+    # The teacher and the ceiling at each other option count are evaluation rows of their own.
+    jobs = experiment.evaluation_jobs(e, BUILD, str(root))
+    labels = [label for label, _, _ in jobs]
+    assert labels == ["drawer teacher", "drawer ceiling", "drawer teacher-n4", "drawer ceiling-n4", "drawer teacher-n5",
+                      "drawer ceiling-n5", "nav teacher", "nav ceiling"]
+    n5 = dict((label, cmd) for label, _, cmd in jobs)["drawer ceiling-n5"]
+    assert n5[n5.index("--options") + 1] == "5" and n5[n5.index("--policy") + 1] == "searcher"
+    assert "| drawer | ceiling-n5 | 0/1 |" in report.summary_table(e, str(root))
+    bad = tmp_path / "b.toml"
+    bad.write_text(path.read_text().replace('baseline = "critiq-paper"', 'baseline = "critiq"'))
+    with pytest.raises(experiment.ExperimentError, match="baseline 'critiq' is not a row of the experiment"):
+        experiment.load(str(bad), check_presets=False)
+    bad.write_text(path.read_text().replace("drawer = [4, 5]", "drawer = [1]"))
+    with pytest.raises(experiment.ExperimentError, match="ceiling.options.drawer: expected a list of option counts"):
+        experiment.load(str(bad), check_presets=False)
