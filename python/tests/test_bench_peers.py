@@ -36,3 +36,21 @@ def test_bad_input_is_one_line_and_nonzero(tmp_path):
     assert "no peer script" in r.stderr or "no bench_sac" in r.stderr
     r = subprocess.run([*SCRIPT, "--warmup", "30000"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--warmup" in r.stderr
+
+
+@needs("bench_sac")
+def test_native_runs_rltools_own_benchmark_beside_bench_sac_at_its_shapes(monkeypatch, capsys):
+    """--native: bench_sac at RLtools' benchmark shapes (10,000 steps, 100 warm-up, batch 100,
+    64 wide) and the native benchmark, alternating which runs first; the ratio of the medians."""
+    from critiq_retry import bench_peers
+    from critiq_retry.peers import rltools_native
+    calls = []
+    monkeypatch.setattr(rltools_native, "build", lambda cache: ("/bin/true", "a" * 40, "g++ 12"))
+    monkeypatch.setattr(rltools_native, "run", lambda binary: calls.append("peer") or {"env_steps_per_s": 1000.0})
+    monkeypatch.setattr(bench_peers, "ours", lambda build, steps, warmup, hidden, batch=256: calls.append(
+        ("ours", steps, warmup, hidden, batch)) or {"env_steps_per_s": 2500.0, "return": -150.0})
+    assert bench_peers.main(["--native", "--repeats", "3", "--build", BUILD]) == 0
+    shapes = ("ours", 10000, 100, 64, 100)
+    assert calls == [shapes, "peer", "peer", shapes, shapes, "peer"]
+    out = json.loads(capsys.readouterr().out.splitlines()[-1])
+    assert out["bench"] == "sac_vs_rltools_native" and out["ratio"] == 2.5 and out["batch"] == 100

@@ -32,7 +32,7 @@ from critiq_retry import build_dir
 
 RLTOOLS_VERSION = "2.2.1"
 STEPS = 10000
-FLAGS = ["-std=c++17", "-Ofast", "-march=native", "-DBENCHMARK", "-DRL_TOOLS_DISABLE_HDF5",
+CXX_FLAGS = ["-std=c++17", "-Ofast", "-march=native", "-DBENCHMARK", "-DRL_TOOLS_DISABLE_HDF5",
          "-DRL_TOOLS_DISABLE_TENSORBOARD", "-DRL_TOOLS_BACKEND_ENABLE_OPENBLAS"]
 LIBS = ["-lopenblas", "-lpthread"]
 
@@ -133,14 +133,14 @@ def build(cache):
     if cxx is None:
         raise RuntimeError("no C++ compiler (apt-get install g++)")
     version = subprocess.run([cxx, "--version"], capture_output=True, text=True).stdout.splitlines()[0]
-    key = hashlib.sha256("\n".join([SOURCE, inc, commit_of(inc), version, *FLAGS]).encode()).hexdigest()[:12]
+    key = hashlib.sha256("\n".join([SOURCE, inc, commit_of(inc), version, *CXX_FLAGS]).encode()).hexdigest()[:12]
     binary = os.path.join(cache, f"rltools_pendulum_sac_benchmark-{key}")
     if not os.path.exists(binary):
         os.makedirs(cache, exist_ok=True)
         src = binary + ".cc"
         with open(src, "w") as f:
             f.write(SOURCE)
-        r = subprocess.run([cxx, *FLAGS, "-I", inc, src, "-o", binary + ".part", *LIBS], capture_output=True, text=True)
+        r = subprocess.run([cxx, *CXX_FLAGS, "-I", inc, src, "-o", binary + ".part", *LIBS], capture_output=True, text=True)
         if r.returncode != 0:
             raise RuntimeError(f"building RLtools' benchmark failed (needs libopenblas-dev):\n{r.stderr[-2000:]}")
         os.rename(binary + ".part", binary)
