@@ -26,6 +26,9 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0, 100000))->capture_default_str();
   app.add_option("--parent-pid", o.parent, "exit once this process is gone (default: the parent process)")
       ->check(CLI::NonNegativeNumber);
+  app.add_option("--teacher", o.teacher,
+                 "the expert: a learned teacher's policy.bin (retry_train --method sac --view teacher; default: "
+                 "the task's scripted controller)");
   app.add_option("--models", o.models, "models directory (default: $CRITIQ_MODELS_DIR, else an installed tree's share/critiq_retry/models, else the source tree's)");
   return RunMain(app, argc, argv, [&]() {
     InstallStopHandlers();

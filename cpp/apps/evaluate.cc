@@ -14,8 +14,12 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember(TaskNames()));
   app.add_option("--policy", job.policy,
                  "teacher, searcher[:ORDER] (the teacher told only the tried flags: the first untried option "
-                 "in ORDER, e.g. 2,0,1; the realizable ceiling), random, zero, or a student's policy.bin")
+                 "in ORDER, e.g. 2,0,1; the realizable ceiling), random, zero, or a policy.bin (a student's, or a "
+                 "learned teacher's: it then reads the teacher's view)")
       ->capture_default_str();
+  app.add_option("--teacher", job.teacher,
+                 "a learned teacher's policy.bin (retry_train --method sac --view teacher) as the teacher of "
+                 "--policy teacher and searcher (default: the task's scripted controller)");
   app.add_option("--episodes", job.episodes, "test episodes")->check(CLI::Range(1, 1000000))->capture_default_str();
   app.add_option("--seed", job.seed, "evaluation seed (contexts and start states)")->capture_default_str();
   app.add_option("--out", job.out, "output directory for final.json (none: print only)");

@@ -50,7 +50,7 @@ critiq_layer(core core SOURCES core/stop_signal.cc
              LINK critiq_sim nlohmann_json::nlohmann_json Threads::Threads)
 critiq_layer(io io SOURCES io/binary_io.cc io/files.cc io/npy.cc io/live_file.cc io/critiq_dataset.cc DEPS core)
 critiq_layer(nn nn SOURCES nn/mlp.cc nn/activations.cc nn/dense_kernels.cc nn/optim.cc DEPS io core)
-critiq_layer(policy policy SOURCES policy/student.cc DEPS nn io core)
+critiq_layer(policy policy SOURCES policy/student.cc policy/learned_teacher.cc DEPS nn io core)
 critiq_layer(eval eval SOURCES eval/rollout.cc eval/evaluation.cc DEPS policy nn io core)
 # build/evaluate's job (policies by name, traces, frames): its own library, so that only what
 # renders links OSMesa.

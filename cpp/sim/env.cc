@@ -67,18 +67,14 @@ StepResult Env::Step(const float* action) {
   return r;
 }
 
-void Env::TeacherObservation(TeacherObs* obs) const {
+void Env::Observe(View view, Eigen::VectorXf* x) const {
   const int f = feature_dim();
-  obs->x.resize(f + num_options_);
-  Features(obs->x.data());
-  for (int i = 0; i < num_options_; ++i) obs->x[f + i] = (i == context_) ? 1.0f : 0.0f;
-}
-
-void Env::StudentObservation(StudentObs* obs) const {
-  const int f = feature_dim();
-  obs->x.resize(f + num_options_);
-  Features(obs->x.data());
-  for (int i = 0; i < num_options_; ++i) obs->x[f + i] = tried_[i] ? 1.0f : 0.0f;
+  x->resize(f + num_options_);
+  Features(x->data());
+  for (int i = 0; i < num_options_; ++i) {
+    const bool on = view == View::kTeacher ? i == context_ : tried_[i] != 0;
+    (*x)[f + i] = on ? 1.0f : 0.0f;
+  }
 }
 
 int Env::num_tried() const {

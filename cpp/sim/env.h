@@ -25,6 +25,12 @@ struct StudentObs {
   Eigen::VectorXf x;
 };
 
+// Which of the two a policy reads. Stored in policy.bin: never renumber.
+enum class View : uint32_t {
+  kStudent = 0,  // StudentObs: the features and the tried flags
+  kTeacher = 1,  // TeacherObs: the features and the context (a learned teacher's)
+};
+
 struct EnvOptions {
   int options = 0;         // number of options (drawers, targets, rooms); 0 = task default
   int horizon = 0;         // steps before truncation; 0 = the task's training horizon
@@ -78,8 +84,11 @@ class Env {
   // Advances one step with `action` (action_dim values, clipped to [-1, 1]; NaN -> 0).
   StepResult Step(const float* action);
 
-  void TeacherObservation(TeacherObs* obs) const;
-  void StudentObservation(StudentObs* obs) const;
+  void TeacherObservation(TeacherObs* obs) const { Observe(View::kTeacher, &obs->x); }
+  void StudentObservation(StudentObs* obs) const { Observe(View::kStudent, &obs->x); }
+  // Either view into `x` (resized): the features, then the context one-hot or the tried flags.
+  void Observe(View view, Eigen::VectorXf* x) const;
+  int obs_dim(View view) const { return view == View::kTeacher ? teacher_obs_dim() : student_obs_dim(); }
 
   int context() const { return context_; }
   const std::vector<uint8_t>& tried() const { return tried_; }

@@ -39,6 +39,8 @@ critiq_test(core worker_pool_test)
 critiq_test(eval rollout_test)
 critiq_test(lanes collector_test)
 critiq_test(eval evaluate_job_test)
+# Learned teachers: policy.bin's view, the network as a Teacher, the refusals.
+critiq_test(policy learned_teacher_test)
 # The environment server (its Python client: python/tests/test_envs.py).
 critiq_test(serve env_server_test)
 target_link_libraries(env_server_test PRIVATE critiq_serve)

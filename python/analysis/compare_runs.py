@@ -1,5 +1,7 @@
 """Compares two folders of run folders (scripts/compare_runs.sh): the numbers a run computes,
-leaving out what a clock measures. Exits 1 and names every difference.
+leaving out what a clock measures. Exits 1 and names every difference. A field or column that
+only one side has (a format that gained one) is named, not a difference; policy.bin files whose
+bytes differ are the same when their networks are (another format version of the same policy).
 
     critiq-compare-runs A B
 """
@@ -8,6 +10,10 @@ import csv
 import json
 import sys
 from pathlib import Path
+
+import numpy as np
+
+from .policy import Policy
 
 TIMED = ("wall_time", "steps_per_s", "time/")
 
@@ -27,6 +33,31 @@ def metrics(path):
     with path.open() as f:
         rows = list(csv.DictReader(f))
     return [{k: v for k, v in r.items() if not timed(k)} for r in rows]
+
+
+def same_policy(pa, pb):
+    """'=' (the same bytes), '= (format)' (the same network in another file format) or None."""
+    if pa.read_bytes() == pb.read_bytes():
+        return "="
+    a, b = Policy(str(pa)), Policy(str(pb))
+    fields = ("task", "head", "view", "num_options", "sizes")
+    if any(getattr(a, f) != getattr(b, f) for f in fields):
+        return None
+    arrays = [(a.mean, b.mean), (a.inv_std, b.inv_std)]
+    arrays += [(x, y) for la, lb in zip(a.layers, b.layers) for x, y in zip(la[:2], lb[:2])]
+    same = all(np.array_equal(x, y) for x, y in arrays) and [l[2] for l in a.layers] == [l[2] for l in b.layers]
+    return "= (format)" if same else None
+
+
+def common(x, y, extra):
+    """x and y on their shared keys (rows of dicts: keys of the first row); the others into extra."""
+    rows_x, rows_y = (x, y) if isinstance(x, list) else ([x], [y])
+    keys_x = set(rows_x[0]) if rows_x else set()
+    keys_y = set(rows_y[0]) if rows_y else set()
+    extra.update(keys_x ^ keys_y)
+    keep = keys_x & keys_y
+    pick = lambda rows: [{k: v for k, v in r.items() if k in keep} for r in rows]  # noqa: E731
+    return pick(rows_x), pick(rows_y)
 
 
 def main(argv=None):
@@ -52,14 +83,19 @@ def main(argv=None):
         same = []
         for name, read in (("final.json", final), ("metrics.csv", metrics)):
             if (pa / name).exists():
-                ok = (pb / name).exists() and read(pa / name) == read(pb / name)
-                same.append(f"{name} {'=' if ok else 'DIFFERS'}")
+                extra = set()
+                ok = (pb / name).exists()
+                if ok:
+                    x, y = common(read(pa / name), read(pb / name), extra)
+                    ok = x == y
+                note = f" (only one has {', '.join(sorted(extra))})" if extra else ""
+                same.append(f"{name} {'=' if ok else 'DIFFERS'}{note}")
                 if not ok:
                     diffs.append(f"{run}/{name} differs")
         if (pa / "policy.bin").exists():
-            ok = (pb / "policy.bin").exists() and (pa / "policy.bin").read_bytes() == (pb / "policy.bin").read_bytes()
-            same.append(f"policy.bin {'=' if ok else 'DIFFERS'}")
-            if not ok:
+            verdict = same_policy(pa / "policy.bin", pb / "policy.bin") if (pb / "policy.bin").exists() else None
+            same.append(f"policy.bin {verdict or 'DIFFERS'}")
+            if verdict is None:
                 diffs.append(f"{run}/policy.bin differs")
         sr = json.loads((pa / "final.json").read_text()).get("success_rate") if (pa / "final.json").exists() else "-"
         table.append(f"| {run} | {sr} | {', '.join(same)} |")

@@ -226,7 +226,7 @@ class EnvServer:
     in a loop sends it within that)."""
 
     def __init__(self, task, num_envs=1, options=0, horizon=0, threads=1, spin_us=50, build=None, models=None,
-                 server_spin_us=50):
+                 server_spin_us=50, teacher=None):
         binary = os.path.join(build or build_dir(), "env_server")
         if not os.path.isfile(binary):
             raise EnvServerError(f"{binary}: no such binary (build it with scripts/build.sh, or name the build "
@@ -242,6 +242,8 @@ class EnvServer:
             cmd += ["--horizon", str(int(horizon))]
         if models:
             cmd += ["--models", str(models)]
+        if teacher:
+            cmd += ["--teacher", str(teacher)]  # a learned teacher's policy.bin as the expert
         stderr = tempfile.TemporaryFile()
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=stderr)
         proc._critiq_stderr = stderr
@@ -267,12 +269,13 @@ class SearchEnv(gym.Env):
     task's default) and `horizon` steps before truncation (0: the task's training horizon, as our
     trainers use; "eval": the evaluation horizon, as evaluate uses). The client spins up to
     `spin_us` microseconds on each answer (about one env step: a wake-up from the futex costs
-    15-30 us here) before it sleeps."""
+    15-30 us here) before it sleeps. `teacher`: a learned teacher's policy.bin as expert_action's
+    teacher (default: the task's scripted controller)."""
 
     metadata = {"render_modes": []}
 
-    def __init__(self, task="drawer", options=0, horizon=0, spin_us=300, build=None, models=None):
-        self.server = EnvServer(task, 1, options, horizon, 1, spin_us, build, models)
+    def __init__(self, task="drawer", options=0, horizon=0, spin_us=300, build=None, models=None, teacher=None):
+        self.server = EnvServer(task, 1, options, horizon, 1, spin_us, build, models, teacher=teacher)
         c = self._c = self.server.channel
         self.task, self.num_options, self.horizon = c.task, c.options, c.horizon
         self.observation_space = spaces.Box(-np.inf, np.inf, (c.student_dim,), np.float32)
@@ -361,8 +364,8 @@ class SearchVectorEnv(gym.vector.VectorEnv):
     metadata = {"autoreset_mode": getattr(getattr(gym.vector, "AutoresetMode", None), "NEXT_STEP", "next_step")}
 
     def __init__(self, task="drawer", num_envs=8, threads=2, options=0, horizon=0, spin_us=50, build=None,
-                 models=None):
-        self.server = EnvServer(task, num_envs, options, horizon, threads, spin_us, build, models)
+                 models=None, teacher=None):
+        self.server = EnvServer(task, num_envs, options, horizon, threads, spin_us, build, models, teacher=teacher)
         c = self._c = self.server.channel
         self.num_envs = num_envs
         self.task, self.num_options, self.horizon = c.task, c.options, c.horizon

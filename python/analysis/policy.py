@@ -1,5 +1,5 @@
-"""A numpy reader of policy.bin (student.h: magic CRQPOL, version 1, task, head, options, the
-observation normaliser, then the MLP file format of mlp.h) and its forward pass, so that Python
+"""A numpy reader of policy.bin (student.h: magic CRQPOL, version 2, task, head, view, options,
+the observation normaliser, then the MLP file format of mlp.h) and its forward pass, so that Python
 gets the C++ student's actions without the binaries.
 
     critiq-policy RUN/policy.bin [TRACE_DIR]
@@ -17,6 +17,7 @@ POLICY_MAGIC = b"CRQPOL\x00\x01"
 MLP_MAGIC = b"CRQMLP\x00\x01"
 ACTIVATIONS = {0: "none", 1: "relu", 2: "tanh"}
 HEADS = {0: "direct", 1: "tanh_gaussian"}
+VIEWS = {0: "student", 1: "teacher"}  # the observation the network reads (env.h View)
 
 
 class PolicyFileError(ValueError):
@@ -48,15 +49,17 @@ class _Reader:
 
 
 class Policy:
-    """The student: task, head, num_options, mean, inv_std, layers [(W (out, in), b, activation)]."""
+    """A trained network: task, head, view ("student", or "teacher" for a learned teacher),
+    num_options, mean, inv_std, layers [(W (out, in), b, activation)]."""
 
     def __init__(self, path):
         with open(path, "rb") as f:
             r = _Reader(f.read(), path)
         if r.take(8) != POLICY_MAGIC:
             raise PolicyFileError(f"'{path}': not a policy file")
-        if r.u32() != 1:
-            raise PolicyFileError(f"'{path}': unsupported policy file version")
+        version = r.u32()
+        if version not in (1, 2):
+            raise PolicyFileError(f"'{path}': unsupported policy file version {version} (this reader reads 1 and 2)")
         n = r.u32()
         if n > 64:
             raise PolicyFileError(f"'{path}': corrupt policy file (task name)")
@@ -67,6 +70,9 @@ class Policy:
         self.head = HEADS.get(r.u32())
         if self.head is None:
             raise PolicyFileError(f"'{path}': corrupt policy file (head)")
+        self.view = VIEWS.get(r.u32()) if version >= 2 else "student"
+        if self.view is None:
+            raise PolicyFileError(f"'{path}': corrupt policy file (view)")
         self.num_options, dim = r.i32(), r.i32()
         if not 0 < dim <= 100000:
             raise PolicyFileError(f"'{path}': corrupt policy file (shapes)")
@@ -102,10 +108,10 @@ class Policy:
     def action_dim(self):
         return self.sizes[-1] // 2 if self.head == "tanh_gaussian" else self.sizes[-1]
 
-    def act(self, student_obs):
-        """Deterministic actions for student observations (batch, dim) or (dim,), as the C++
-        MlpStudentPolicy computes them (in float64 here)."""
-        x = (np.asarray(student_obs, dtype=np.float64) - self.mean) * self.inv_std
+    def act(self, obs):
+        """Deterministic actions for observations of its view (batch, dim) or (dim,), as the C++
+        NetAction computes them (in float64 here)."""
+        x = (np.asarray(obs, dtype=np.float64) - self.mean) * self.inv_std
         for w, b, act in self.layers:
             x = x @ w.T.astype(np.float64) + b
             if act == "relu":
@@ -118,7 +124,7 @@ class Policy:
 
     def __repr__(self):
         acts = "/".join(a for _, _, a in self.layers)
-        return f"Policy({self.task}, {self.num_options} options, {self.head}, sizes {self.sizes}, {acts})"
+        return f"Policy({self.task}, {self.num_options} options, {self.head}, {self.view} view, sizes {self.sizes}, {acts})"
 
 
 def main(argv=None):
@@ -134,7 +140,7 @@ def main(argv=None):
         return 1
     print(p)
     if args.trace is not None:
-        obs = np.load(f"{args.trace}/student_obs.npy", mmap_mode="r")
+        obs = np.load(f"{args.trace}/{p.view}_obs.npy", mmap_mode="r")
         act = np.load(f"{args.trace}/action.npy", mmap_mode="r")
         diff = np.abs(p.act(obs) - act).max()
         print(f"{len(obs)} steps, largest |numpy - C++| action difference {diff:.2e}")

@@ -11,6 +11,7 @@
 #include "io/files.h"
 #include "io/npy.h"
 #include "perturbation.h"
+#include "policy/learned_teacher.h"
 #include "policy/noisy_policy.h"
 #include "tasks.h"
 
@@ -181,14 +182,18 @@ nlohmann::json RunEvaluateJob(EvaluateJob job) {
   eo.options = job.options;
   eo.models_dir = job.models;
   std::unique_ptr<Env> env = MakeEnv(job.task, eo);
-  std::unique_ptr<Teacher> teacher = MakeTeacher(job.task, env->num_options());
+  std::unique_ptr<Teacher> teacher = MakeRunTeacher(job.teacher, job.task, *env);
   auto* mujoco_env = dynamic_cast<MujocoEnv*>(env.get());
   const Perturbation perturbation = job.perturb.empty() ? Perturbation() : ParsePerturbation(job.perturb, job.task);
   if (perturbation.ChangesModel()) {
     if (!mujoco_env) throw std::runtime_error("--perturb: task " + job.task + " has no MuJoCo model");
     perturbation.Apply(mujoco_env->mutable_model());
   }
-  std::unique_ptr<Policy> policy = MakeNamedPolicy(job.policy, *env, *teacher);
+  // A policy.bin trained on the teacher's view evaluates as a teacher does (what it reads, its noise).
+  std::unique_ptr<Teacher> learned;
+  if (!named && student.view == View::kTeacher) learned = std::make_unique<LearnedTeacher>(LoadLearnedTeacher(job.policy, job.task, *env));
+  const Teacher& acting_teacher = learned ? *learned : *teacher;
+  std::unique_ptr<Policy> policy = learned ? std::make_unique<TeacherPolicy>(*learned) : MakeNamedPolicy(job.policy, *env, *teacher);
   if (!policy) {
     if (student.num_options != env->num_options() || student.net.input_dim() != env->student_obs_dim() ||
         MlpStudentPolicy(student).action_dim() != env->action_dim()) {
@@ -200,8 +205,8 @@ nlohmann::json RunEvaluateJob(EvaluateJob job) {
   // Observation noise: the same policy behind a wrapper that perturbs the view it reads.
   std::unique_ptr<Policy> noisy;
   if (perturbation.obs_noise > 0.0) {
-    if (job.policy == "teacher") {
-      noisy = std::make_unique<NoisyTeacherPolicy>(*teacher, perturbation.obs_noise);
+    if (job.policy == "teacher" || learned) {
+      noisy = std::make_unique<NoisyTeacherPolicy>(acting_teacher, perturbation.obs_noise);
     } else {
       noisy = std::make_unique<NoisyStudentPolicy>(dynamic_cast<StudentPolicy&>(*policy), perturbation.obs_noise);
     }
@@ -241,6 +246,7 @@ nlohmann::json RunEvaluateJob(EvaluateJob job) {
   nlohmann::json j = FinalJson(job.task, job.policy, job.seed, std::nullopt, env->num_options(), r);
   j["horizon"] = job.horizon > 0 ? job.horizon : env->eval_horizon();
   j["random_start_steps"] = job.random_start_steps;
+  if (!job.teacher.empty()) j["teacher"] = job.teacher;
   j["perturb"] = nlohmann::json::object();
   for (const auto& [key, value] : perturbation.Changed()) j["perturb"][key] = value;
   if (recorder && job.progress) {

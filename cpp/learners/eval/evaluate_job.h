@@ -19,7 +19,9 @@ namespace critiq {
 
 struct EvaluateJob {
   std::string task;                // empty: the task a policy.bin was trained for
-  std::string policy = "teacher";  // see MakeNamedPolicy
+  std::string policy = "teacher";  // see MakeNamedPolicy; a policy.bin of either view
+  std::string teacher;             // a learned teacher's policy.bin for "teacher" and "searcher"
+                                   // ("" = the task's scripted controller)
   int options = 0;                 // 0: the policy.bin's count, else the task's default
   int episodes = 100;
   uint64_t seed = 0;               // the test seed (contexts and start states)

@@ -6,6 +6,7 @@
 #include <cstdio>
 
 #include "eval/rollout.h"
+#include "policy/learned_teacher.h"
 #include "rng.h"
 
 namespace critiq {
@@ -151,8 +152,8 @@ GroupedEval EvaluateInGroups(WorkerPool& pool, const std::vector<std::unique_ptr
     eo.episodes = episodes / groups + (g < episodes % groups ? 1 : 0);
     eo.seed = Rng::Stream(seed, g).Next();
     if (eo.episodes == 0) return;
-    MlpStudentPolicy policy(net);
-    results[g] = Evaluate(*envs[slot], policy, eo);
+    const std::unique_ptr<Policy> policy = MakeNetPolicy(net);
+    results[g] = Evaluate(*envs[slot], *policy, eo);
   });
   double successes = 0.0, returns = 0.0;
   GroupedEval out;

@@ -25,6 +25,7 @@
 #include "io/critiq_dataset.h"
 #include "io/snapshot_io.h"
 #include "nn/optim.h"
+#include "policy/learned_teacher.h"
 #include "run/run_folder.h"
 #include "run/run_io.h"
 #include "tasks.h"
@@ -55,7 +56,7 @@ class ImitationRun {
     eo.models_dir = c.models_dir;
     env_ = MakeEnv(c.task, eo);
     eval_env_ = MakeEnv(c.task, eo);
-    teacher_ = MakeTeacher(c.task, env_->num_options());
+    teacher_ = MakeRunTeacher(c.teacher, c.task, *env_);
     env_->set_horizon(c.horizon > 0 ? c.horizon : env_->eval_horizon());
     obs_dim_ = env_->student_obs_dim();
     act_dim_ = env_->action_dim();
@@ -133,7 +134,7 @@ class ImitationRun {
     for (int k = 0; k < c_.demos; ++k) {
       CheckStop();
       env_->Reset(NextEpisodeSeed());
-      LabelTeacherRollout(*env_, *teacher_, c_.demo_noise, st_.rng, &st_.data, &st_.queries, &st_.env_steps);
+      TeacherRolloutKept(/*keep_failed=*/true);
     }
     ImitationRow row;
     row.time_rollout_s = Since(t0);
@@ -144,6 +145,18 @@ class ImitationRun {
                                          /*welsch_scale=*/0.f, /*discount=*/1.f, st_.rng);
     row.time_train_s = Since(t0);
     FinishRow(row);
+  }
+
+  // One labelled teacher rollout from the env's current state (LabelTeacherRollout), counted, so
+  // that the metrics say how many failed (a learned teacher fails from some states): their labels
+  // are the teacher's actions all the same and stay with keep_failed (demonstrations, the
+  // threshold gate's queries), the band gate drops them. Returns whether it succeeded.
+  bool TeacherRolloutKept(bool keep_failed) {
+    const bool ok = LabelTeacherRollout(*env_, *teacher_, c_.demo_noise, st_.rng, &st_.data, &st_.queries,
+                                        &st_.env_steps, keep_failed);
+    ++st_.teacher_rollouts;
+    if (!ok) ++st_.teacher_failed;
+    return ok;
   }
 
   // The student from the task's initial states (DAgger: the teacher acts with chance beta).
@@ -264,7 +277,7 @@ class ImitationRun {
         const ConstMap episode(student_states_.data() + first * obs_dim_, obs_dim_, n);
         for (int start : RolloutStarts(critical, episode, nobs, c_.support_radius, c_.query_starts)) {
           env_->Restore(snapshots_[e][start]);
-          LabelTeacherRollout(*env_, *teacher_, c_.demo_noise, st_.rng, &st_.data, &st_.queries, &st_.env_steps);
+          TeacherRolloutKept(/*keep_failed=*/true);
         }
       }
       first += n;
@@ -347,15 +360,11 @@ class ImitationRun {
           CheckStop();
           const auto& [e, t] = bank[static_cast<size_t>(st_.rng.Uniform() * static_cast<double>(bank.size()))];
           env_->Restore(snapshots_[e][t]);
-          if (LabelTeacherRollout(*env_, *teacher_, c_.demo_noise, st_.rng, &st_.data, &st_.queries, &st_.env_steps,
-                                  /*keep_failed=*/false)) {
-            break;
-          }
+          if (TeacherRolloutKept(/*keep_failed=*/false)) break;
           ++failed;
         }
       }
     }
-    // Not in the metrics yet (a new column is a new checkpoint version): the log line says it.
     if (failed > 0) Log("%d teacher rollouts from critical states failed (not kept)", failed);
     row->time_query_s = Since(t0);
   }
@@ -391,6 +400,8 @@ class ImitationRun {
     row.wall_time_s = st_.elapsed_s + Since(t_start_);
     row.env_steps = st_.env_steps;
     row.teacher_queries = st_.queries;
+    row.teacher_rollouts = st_.teacher_rollouts;
+    row.teacher_failed = st_.teacher_failed;
     row.dataset_size = st_.data.size();
     st_.best.Offer(c_, row, res_.rows, acting);
     res_.rows.push_back(row);
@@ -436,6 +447,8 @@ class ImitationRun {
       j["best_iteration"] = res_.best_iteration;
       if (!selection.empty()) j["selection"] = selection;
       j["teacher_queries"] = res_.teacher_queries;
+      j["teacher_rollouts"] = st_.teacher_rollouts;
+      j["teacher_failed"] = st_.teacher_failed;
       j["dataset_size"] = res_.dataset_size;
       j["train_env_steps"] = st_.env_steps;
       j["train_wall_time_s"] = st_.elapsed_s + Since(t_start_);

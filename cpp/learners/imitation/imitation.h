@@ -42,8 +42,8 @@ struct ImitationResult {
 ImitationResult TrainImitation(const ImitationConfig& c, const std::string& out_dir, const RunOptions& run = {});
 
 // DIR/checkpoint.bin's format version (2: the weight average; 3: select_top's candidates; 4: the
-// pairs' steps to go; other versions are refused by name).
-constexpr uint32_t kImitationCheckpointVersion = 4;
+// pairs' steps to go; 5: the teacher rollouts' counts; other versions are refused by name).
+constexpr uint32_t kImitationCheckpointVersion = 5;
 
 // DIR/checkpoint.bin's payload and the config at its start (errors name the file).
 std::string ImitationCheckpointPayload(const std::string& path);

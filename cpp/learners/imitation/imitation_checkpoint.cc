@@ -21,6 +21,8 @@ std::string ImitationPayload(const ImitationConfig& c, const ImitationState& s, 
   w.Put(s.env_steps);
   w.Put(s.queries);
   w.Put(s.live_episodes);
+  w.Put(s.teacher_rollouts);
+  w.Put(s.teacher_failed);
   w.Put(elapsed_s);
   s.data.Put(w);
   student.norm.Put(w);
@@ -58,6 +60,8 @@ void LoadImitationPayload(const std::string& payload, const std::string& source,
   s.env_steps = r.Get<int64_t>();
   s.queries = r.Get<int64_t>();
   s.live_episodes = r.Get<int64_t>();
+  s.teacher_rollouts = r.Get<int64_t>();
+  s.teacher_failed = r.Get<int64_t>();
   s.elapsed_s = r.Get<double>();
   s.data.Get(r);
   student.norm.Get(r, obs_dim);

@@ -28,6 +28,7 @@ struct ImitationState {
   Rng rng;                       // the run's generator
   uint64_t episode_counter = 0;  // training episodes so far (their seeds' stream)
   int64_t env_steps = 0, queries = 0;
+  int64_t teacher_rollouts = 0, teacher_failed = 0;  // labelled teacher rollouts, and the failed
   int64_t live_episodes = 0;     // episodes live.bin counts
   double elapsed_s = 0.0;        // wall time of earlier processes of this run
   Dataset data;

@@ -70,6 +70,10 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
     j["gate_run"] = 8;
     j["gate_rollouts"] = 2;
     j["disc_label"] = 1.0;
+    j["version"] = 10;
+  }
+  if (j.is_object() && j["version"] == 10) {
+    j["teacher"] = "";  // 10 -> 11: the task's scripted teacher
     j["version"] = kImitationConfigVersion;
   }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {

@@ -1,5 +1,5 @@
 // BC's, DAgger's and CritiQ's settings, declared once (settings.h): the struct, the flags of
-// critiq_train, config.json (version 5; versions 1 to 4 migrate) and validation.
+// critiq_train, config.json (version 11; versions 1 to 10 migrate) and validation.
 #pragma once
 
 #include <cstdint>
@@ -32,6 +32,9 @@ CRITIQ_ENUM_NAMES(CritiqGate, {CritiqGate::kThreshold, "threshold"}, {CritiqGate
   X(std::string, models_dir, "", "models directory (empty: $CRITIQ_MODELS_DIR, else beside the binary, else the source)", \
     Any().Flag("models"))                                                                         \
   /* Data. */                                                                                      \
+  X(std::string, teacher, "",                                                                      \
+    "policy.bin of a learned teacher (retry_train --method sac --view teacher) for the "           \
+    "demonstrations and queries, in place of the task's scripted controller", Any())               \
   X(int, demos, 30, "teacher demonstrations for BC (the start of every method)", AtLeast(1))      \
   X(int, iterations, 10, "DAgger / CritiQ iterations after BC", AtLeast(0))                       \
   X(int, rollouts, 20, "student episodes per iteration", AtLeast(1))                              \
@@ -122,10 +125,11 @@ struct ImitationConfig {
   CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-constexpr int kImitationConfigVersion = 10;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
+constexpr int kImitationConfigVersion = 11;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
                                              // 5: select_top, select_episodes; 6: welsch_scale;
                                              // 7: label_discount; 8: label_baseline_steps;
-                                             // 9: save_states; 10: gate, gate_*, disc_label
+                                             // 9: save_states; 10: gate, gate_*, disc_label;
+                                             // 11: teacher
 
 const FieldTable<ImitationConfig>& ImitationFields();
 const std::vector<Preset<ImitationConfig>>& ImitationPresets();

@@ -13,6 +13,8 @@ namespace critiq {
   X(double, wall_time_s, "wall_time_s", "%.3f", "wall time since the start") \
   X(int64_t, env_steps, "env_steps", "%d", "env steps so far, the teacher's included") \
   X(int64_t, teacher_queries, "teacher_queries", "%d", "teacher labels so far, demonstrations included") \
+  X(int64_t, teacher_rollouts, "teacher_rollouts", "%d", "teacher rollouts so far, demonstrations included") \
+  X(int64_t, teacher_failed, "teacher_failed", "%d", "of them, those that failed (labels kept but by the band gate)") \
   X(int64_t, dataset_size, "dataset_size", "%d", "aggregated pairs") \
   X(int, critical_states, "critical_states", "%d", "this iteration's") \
   X(double, train_success, "train/success", "%.4f", "this iteration's student rollouts") \

@@ -22,13 +22,18 @@ void StartEpisode(Lane& l, const CollectContext& cx) {
   l.ep_return = 0.0;
   l.ep_length = 0;
   l.burst_left = 0;
+  // Random starts: drawn from the lane's stream only when asked for, so other runs keep their numbers.
+  if (!from_bank && cx.settings.start_burst_steps > 0) {
+    l.burst_left = l.rng.UniformInt(cx.settings.start_burst_steps + 1);
+  }
 }
 
 }  // namespace
 
 void Collect(Lane& l, int steps, const CollectContext& cx) {
   Env& env = *l.env;
-  const int d = env.student_obs_dim(), na = env.action_dim();
+  const View view = cx.settings.view;
+  const int d = env.obs_dim(view), na = env.action_dim();
   const int cap = steps + l.ring.n();  // every step, plus open entries flushed at an episode end
   l.n = 0;
   l.n_visited = 0;
@@ -53,12 +58,12 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
   };
   for (int t = 0; t < steps; ++t) {
     if (!l.in_episode) StartEpisode(l, cx);
-    env.StudentObservation(&l.sobs);
+    env.Observe(view, &l.obs_now);
     if (cx.bank && l.ep_length % cx.settings.state_stride == 0 && !(l.from_bank && cx.settings.student_from_initial)) {
       if (l.n_visited == static_cast<int>(l.visited.size())) l.visited.emplace_back();
       env.Save(&l.visited[l.n_visited++]);
     }
-    float* a = l.ring.Open(l.sobs.x.data());
+    float* a = l.ring.Open(l.obs_now.data());
     // A burst's chance is drawn from the lane's stream only when burst_prob > 0, so runs without
     // bursts keep their numbers.
     bool random = cx.random;
@@ -72,13 +77,13 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     if (random) {
       for (int i = 0; i < na; ++i) a[i] = static_cast<float>(l.rng.Uniform(-1.0, 1.0));
     } else {
-      cx.norm->Apply(l.sobs.x.data(), l.x.data());
+      cx.norm->Apply(l.obs_now.data(), l.x.data());
       ActTanhGaussian(*cx.actor, l.x.data(), false, cx.settings.log_std_min, cx.settings.log_std_max, l.rng, &l.ws,
                       l.head.data(), a);
     }
     const StepResult sr = env.Step(a);
-    env.StudentObservation(&l.snext);
-    l.ring.Close(static_cast<float>(sr.reward), l.snext.x.data(), sr.terminal(), sr.done(), emit);
+    env.Observe(view, &l.obs_next);
+    l.ring.Close(static_cast<float>(sr.reward), l.obs_next.data(), sr.terminal(), sr.done(), emit);
     l.ep_return += sr.reward;
     ++l.ep_length;
     if (sr.done()) {

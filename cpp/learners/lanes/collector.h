@@ -43,8 +43,8 @@ struct Lane {
   std::vector<EnvSnapshot> visited;
   int n_visited = 0;
   std::vector<EpisodeEnd> ended;
-  // Scratch.
-  StudentObs sobs, snext;
+  // Scratch (the view the settings name).
+  Eigen::VectorXf obs_now, obs_next;
   InferWorkspace ws;
   std::vector<float> x, head;
 };
@@ -59,6 +59,8 @@ struct LaneSettings {
   double burst_prob = 0.0;           // per step: a burst of uniform actions starts
   int burst_steps = 10;              // actions per burst
   float log_std_min = -20.f, log_std_max = 2.f;  // the actor's log std clamp
+  View view = View::kStudent;        // the observation the actor reads and the buffer keeps
+  int start_burst_steps = 0;         // episodes from the initial states open with 0..this random actions
 };
 
 // What the lanes read during a chunk (nothing writes it while they run).

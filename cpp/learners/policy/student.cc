@@ -12,7 +12,7 @@ namespace critiq {
 namespace {
 
 constexpr char kMagic[8] = {'C', 'R', 'Q', 'P', 'O', 'L', '\0', '\1'};
-constexpr uint32_t kVersion = 1;
+constexpr uint32_t kVersion = 2;  // 2: the view
 
 }  // namespace
 
@@ -67,6 +67,7 @@ void SaveStudent(const std::string& path, const StudentNet& s) {
   w.Put(static_cast<uint32_t>(s.task.size()));
   w.PutArray(s.task.data(), s.task.size());
   w.Put(static_cast<uint32_t>(s.head));
+  w.Put(static_cast<uint32_t>(s.view));
   w.Put(static_cast<int32_t>(s.num_options));
   w.Put(static_cast<int32_t>(s.norm.mean.size()));
   w.PutArray(s.norm.mean.data(), s.norm.mean.size());
@@ -82,7 +83,7 @@ StudentNet LoadStudent(const std::string& path) {
   BinaryReader r(in, "'" + path + "': ");
   r.set_truncated_message("truncated policy file");
   r.ExpectMagic(kMagic, "not a policy file");
-  r.ExpectVersion(kVersion, kVersion);
+  const uint32_t version = r.ExpectVersion(kVersion, 1);
   const auto name_len = r.Get<uint32_t>();
   if (name_len > 64) r.Fail("corrupt policy file (task name)");
   StudentNet s;
@@ -91,6 +92,11 @@ StudentNet LoadStudent(const std::string& path) {
   const auto head = r.Get<uint32_t>();
   if (head > 1) r.Fail("corrupt policy file (head " + std::to_string(head) + ")");
   s.head = static_cast<PolicyHead>(head);
+  if (version >= 2) {
+    const auto view = r.Get<uint32_t>();
+    if (view > 1) r.Fail("corrupt policy file (view " + std::to_string(view) + ")");
+    s.view = static_cast<View>(view);
+  }
   const auto options = r.Get<int32_t>(), dim = r.Get<int32_t>();
   if (dim <= 0 || dim > 100000 || options < 0 || options > 64) r.Fail("corrupt policy file (shapes)");
   s.num_options = options;

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <string>
 
+#include "core/enum_names.h"
 #include "nn/mlp.h"
 #include "policy/policy.h"
 
@@ -38,18 +39,33 @@ enum class PolicyHead : uint32_t {
   kTanhGaussian = 1,  // output (2A) is [mean, log_std]; the deterministic action is tanh(mean)
 };
 
+CRITIQ_ENUM_NAMES(View, {View::kStudent, "student"}, {View::kTeacher, "teacher"});
+
 struct StudentNet {
   std::string task;  // the task it was trained for
   int num_options = 0;
   PolicyHead head = PolicyHead::kDirect;
+  View view = View::kStudent;  // the observation it reads (kTeacher: a learned teacher)
   Normalizer norm;
   Mlp net;  // normalised student observation -> action (tanh output)
 };
 
-// policy.bin: magic "CRQPOL\0\1", uint32 version, task name, uint32 head, options, mean, inv_std,
-// then the Mlp format. Loading refuses a bad magic, version, truncation or inconsistent shapes, naming the file.
+// policy.bin: magic "CRQPOL\0\1", uint32 version (2), task name, uint32 head, uint32 view, options,
+// mean, inv_std, then the Mlp format (version 1 has no view: a student's). Loading refuses a bad magic, version, truncation or inconsistent shapes, naming the file.
 void SaveStudent(const std::string& path, const StudentNet& s);
 StudentNet LoadStudent(const std::string& path);
+
+inline int NetActionDim(const StudentNet& s) {
+  return s.head == PolicyHead::kTanhGaussian ? s.net.output_dim() / 2 : s.net.output_dim();
+}
+// The network's deterministic action at a raw observation of its view; x and y are scratch of
+// the input and output sizes.
+inline void NetAction(const StudentNet& s, const float* obs, float* x, float* y, InferWorkspace* ws, float* action) {
+  s.norm.Apply(obs, x);
+  s.net.Infer(x, y, ws);
+  const int n = NetActionDim(s);
+  for (int i = 0; i < n; ++i) action[i] = s.head == PolicyHead::kTanhGaussian ? std::tanh(y[i]) : y[i];
+}
 
 // Deterministic student: the network's action at the (normalised) student observation.
 class MlpStudentPolicy : public StudentPolicy {
@@ -57,16 +73,9 @@ class MlpStudentPolicy : public StudentPolicy {
   explicit MlpStudentPolicy(const StudentNet& s)
       : s_(s), ws_(s.net.MakeWorkspace()), x_(s.net.input_dim()), y_(s.net.output_dim()) {}
   void ActStudent(const StudentObs& obs, Rng&, float* action) override {
-    s_.norm.Apply(obs.x.data(), x_.data());
-    s_.net.Infer(x_.data(), y_.data(), &ws_);
-    const int n = action_dim();
-    for (int i = 0; i < n; ++i) {
-      action[i] = s_.head == PolicyHead::kTanhGaussian ? std::tanh(y_[i]) : y_[i];
-    }
+    NetAction(s_, obs.x.data(), x_.data(), y_.data(), &ws_, action);
   }
-  int action_dim() const {
-    return s_.head == PolicyHead::kTanhGaussian ? s_.net.output_dim() / 2 : s_.net.output_dim();
-  }
+  int action_dim() const { return NetActionDim(s_); }
 
  private:
   const StudentNet& s_;

@@ -21,6 +21,7 @@
 #include "io/live_file.h"
 #include "lanes/collector.h"
 #include "lanes/state_bank.h"
+#include "policy/learned_teacher.h"
 #include "rl/head_start.h"
 #include "rl/retry_checkpoint.h"
 #include "rl/round_book.h"
@@ -80,10 +81,10 @@ class RetryRun {
     slot_env_.resize(run.threads);  // one per worker thread (teacher rollouts, validation)
     for (auto& e : slot_env_) e = MakeEnv(c.task, eo);
     Env& env0 = *slot_env_[0];
-    obs_dim_ = env0.student_obs_dim();
+    obs_dim_ = env0.obs_dim(c.view);
     act_dim_ = env0.action_dim();
     num_options_ = env0.num_options();
-    if (retry_) teacher_ = MakeTeacher(c.task, num_options_);
+    if (retry_) teacher_ = MakeRunTeacher(c.teacher, c.task, env0);
     s_ = NewRunState(c, eo, obs_dim_, act_dim_, num_options_);
     // The head start (a resumed run's actor and normaliser come from its checkpoint instead).
     head_start_ = std::make_unique<HeadStart>(c_, obs_dim_, act_dim_, num_options_);
@@ -219,7 +220,7 @@ class RetryRun {
   // the best round's actor.
   void ValidationPhase(RetryRow* row) {
     const auto t0 = Clock::now();
-    const StudentNet current = ActorStudent(s_, c_.task, num_options_, nullptr);
+    const StudentNet current = ActorStudent(s_, c_.task, num_options_, c_.view, nullptr);
     const GroupedEval v = EvaluateInGroups(pool_, slot_env_, current, c_.val_episodes, kEvalGroups, val_seed_);
     row->val_success = v.success_rate;
     row->val_return = v.mean_return;
@@ -326,13 +327,13 @@ class RetryRun {
   RetryResult Finish() {
     RetryResult res;
     res.config = c_;
-    res.student = ActorStudent(s_, c_.task, num_options_, &s_.best_params);
+    res.student = ActorStudent(s_, c_.task, num_options_, c_.view, &s_.best_params);
     {
-      MlpStudentPolicy policy(res.student);
+      const std::unique_ptr<Policy> policy = MakeNetPolicy(res.student);
       EvalOptions test;
       test.episodes = c_.eval_episodes;
       test.seed = c_.eval_seed;
-      res.test = Evaluate(*slot_env_[0], policy, test);
+      res.test = Evaluate(*slot_env_[0], *policy, test);
     }
     res.best_round = s_.best_round;
     res.rows = s_.rows;

@@ -149,6 +149,12 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
   }
   if (j["version"].is_number_integer() && j["version"].get<int>() == 7) {
     j["bank_dataset"] = "";  // version 7's bank began with the teacher episodes alone
+    j["version"] = 8;
+  }
+  if (j["version"].is_number_integer() && j["version"].get<int>() == 8) {
+    j["view"] = "student";  // version 8 trained students, from the scripted teacher,
+    j["teacher"] = "";      // from the task's initial states
+    j["start_burst_steps"] = 0;
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
@@ -174,8 +180,12 @@ RetryConfig Resolve(RetryConfig c) {
 }
 
 LaneSettings LaneSettingsOf(const RetryConfig& c) {
-  return {c.reset_share, c.bank_sampling == BankSampling::kByLevel, c.zero_velocities, c.state_stride,
-          c.student_from_initial, c.burst_prob, c.burst_steps, c.sac.log_std_min, c.sac.log_std_max};
+  return {c.reset_share,    c.bank_sampling == BankSampling::kByLevel,
+          c.zero_velocities, c.state_stride,
+          c.student_from_initial, c.burst_prob,
+          c.burst_steps,    c.sac.log_std_min,
+          c.sac.log_std_max, c.view,
+          c.start_burst_steps};
 }
 
 int64_t UpdatesDue(const RetryConfig& c, int64_t steps) {
@@ -196,6 +206,14 @@ void Validate(const RetryConfig& c) {
   if (c.init_bc_steps > 0 && c.bc_dataset.empty()) fail("init_bc_steps needs bc_dataset");
   if (c.bc_label_weights && c.bc_dataset.empty()) fail("bc_label_weights needs bc_dataset");
   if (!c.bank_dataset.empty() && c.method != RetryMethod::kRetry) fail("bank_dataset needs method retry (SAC has no bank)");
+  if (!c.teacher.empty() && c.method != RetryMethod::kRetry) fail("teacher needs method retry (SAC has no teacher)");
+  if (c.view == View::kTeacher && c.method != RetryMethod::kSac) {
+    fail("view teacher trains a teacher, by method sac (ReTRy's teacher would see what its actor sees)");
+  }
+  if (c.view == View::kTeacher && c.critic_context) fail("critic_context adds nothing to view teacher: the actor sees the context");
+  if (c.view == View::kTeacher && (!c.init_policy.empty() || !c.bc_dataset.empty())) {
+    fail("init_policy and bc_dataset are a student's: not with view teacher");
+  }
   const RetryConfig r = Resolve(c);
   if (r.rounds > r.steps) fail("rounds must be in 1..steps, got " + std::to_string(r.rounds));
   if (UpdatesDue(r, r.steps) == 0) {

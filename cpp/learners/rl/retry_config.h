@@ -1,5 +1,5 @@
 // ReTRy's and SAC's settings, declared once (settings.h): the struct, the flags of retry_train,
-// config.json (version 8; versions 1-7 load through MigrateRetryConfig) and validation.
+// config.json (version 9; versions 1-8 load through MigrateRetryConfig) and validation.
 #pragma once
 
 #include <cstdint>
@@ -49,10 +49,19 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
   X(int64_t, buffer, 1000000, "replay capacity (transitions)", In(1, 1e8))                         \
   X(bool, normalize, true, "fit the observation normaliser on the warm-up data, then fix it", Any()) \
   X(float, norm_min_std, 0.05f, "floor on each fitted observation std", Above(0))                  \
+  X(View, view, View::kStudent,                                                                    \
+    "the actor's observation: student (the student's view) or teacher (the teacher's, context "   \
+    "included: a learned teacher for --teacher; method sac)", Any())                             \
+  X(int, start_burst_steps, 0,                                                                     \
+    "each episode from the task's initial states starts with uniform random actions, as many as "  \
+    "drawn from 0 to this (random starts: the states a student may leave; 0: none)", In(0, 100000)) \
   X(bool, critic_context, false,                                                                   \
     "asymmetric critics: they also see the hidden context (one-hot), the actor never does; "      \
     "training only, the saved student acts on its own observation", Any())                        \
   /* ReTRy. */                                                                                     \
+  X(std::string, teacher, "",                                                                      \
+    "policy.bin of a learned teacher (retry_train --method sac --view teacher) for the bank, in "  \
+    "place of the task's scripted controller (retry only)", Any())                                \
   X(int, teacher_episodes, 200, "initial bank: teacher episodes from the task's initial states", AtLeast(0)) \
   X(int, teacher_rollouts, 300, "per round: teacher rollouts from sampled student states", AtLeast(0)) \
   X(int64_t, bank_size, 50000, "D_teacher capacity (states)", In(1, 1e7))                         \
@@ -124,11 +133,11 @@ struct RetryConfig {
   SacConfig sac;  // networks and update settings (config.json: "sac": {...}; flags as they are)
 };
 
-constexpr int kRetryConfigVersion = 8;  // 2: settings declared once, threads out of the config;
+constexpr int kRetryConfigVersion = 9;  // 2: settings declared once, threads out of the config;
                                         // 3: the head start (init_policy, bc_*), critic_hidden,
                                         // stop_success; 4: critic_context, bc_pre_tanh;
                                         // 5: best_ties; 6: bc_label_weights; 7: burst_*;
-                                        // 8: bank_dataset
+                                        // 8: bank_dataset; 9: view, teacher, start_burst_steps
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();
@@ -136,7 +145,7 @@ const std::vector<Preset<RetryConfig>>& RetryPresets();
 void ApplyPreset(const std::string& name, RetryConfig* c);
 
 nlohmann::json ToJson(const RetryConfig& c);
-// Versions 1 (no "version" key: written before settings were declared once) to 7 -> the current
+// Versions 1 (no "version" key: written before settings were declared once) to 8 -> the current
 // one (the settings added since, at the values that reproduce those runs).
 nlohmann::json MigrateRetryConfig(nlohmann::json j);
 // Migrates, then reads every setting; throws std::invalid_argument naming what is wrong.

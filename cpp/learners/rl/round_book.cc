@@ -108,8 +108,10 @@ Mlp WeightsOnly(const Mlp& src) {
   return m;
 }
 
-StudentNet ActorStudent(const RunState& s, const std::string& task, int num_options, const std::vector<float>* params) {
+StudentNet ActorStudent(const RunState& s, const std::string& task, int num_options, View view,
+                        const std::vector<float>* params) {
   StudentNet out;
+  out.view = view;
   out.task = task;
   out.num_options = num_options;
   out.head = PolicyHead::kTanhGaussian;

@@ -36,7 +36,8 @@ LiveCounters RoundCounters(const RunState& s, int64_t steps, int64_t updates, do
 Mlp WeightsOnly(const Mlp& src);
 
 // The student (policy.bin) of the actor's current weights, or of `params` (the best round's).
-StudentNet ActorStudent(const RunState& s, const std::string& task, int num_options, const std::vector<float>* params);
+StudentNet ActorStudent(const RunState& s, const std::string& task, int num_options, View view,
+                        const std::vector<float>* params);
 
 // The stop rule: validation at `target` in `current` and the `rounds` - 1 rows before it
 // (target <= 0: never).

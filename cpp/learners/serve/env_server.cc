@@ -18,6 +18,7 @@
 
 #include "core/stop_signal.h"
 #include "eval/evaluation.h"
+#include "policy/learned_teacher.h"
 #include "tasks.h"
 
 namespace critiq {
@@ -133,7 +134,7 @@ EnvServer::EnvServer(const EnvServerOptions& o) : opt_(o), pool_(std::max(1, std
     if (o.horizon == -1) envs_.back()->set_horizon(envs_.back()->eval_horizon());
   }
   Env& e = *envs_[0];
-  teacher_ = MakeTeacher(o.task, e.num_options());
+  teacher_ = MakeRunTeacher(o.teacher, o.task, e);
   snaps_.resize(o.num_envs);
   sobs_.resize(o.num_envs);
   tobs_.resize(o.num_envs);

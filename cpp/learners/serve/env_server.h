@@ -24,6 +24,7 @@ struct EnvServerOptions {
   int threads = 1;        // threads stepping the environments (results do not depend on it)
   std::string file;       // the shared-memory file to create (it must not exist)
   std::string models;     // models directory ("" = the default)
+  std::string teacher;    // the expert: a learned teacher's policy.bin ("" = the scripted one)
   int spin_us = 50;       // how long to spin on the request word before sleeping on its futex
   pid_t parent = 0;       // exit once this process is gone (0: the parent process at start)
 };

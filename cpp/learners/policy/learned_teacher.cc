@@ -1,0 +1,77 @@
+// Learned teachers.
+#include "policy/learned_teacher.h"
+
+#include <algorithm>
+#include <stdexcept>
+#include <vector>
+
+#include "tasks.h"
+
+namespace critiq {
+namespace {
+
+// The teacher-view network as a Policy (TeacherPolicy over its own LearnedTeacher).
+class NetTeacherPolicy : public Policy {
+ public:
+  explicit NetTeacherPolicy(const StudentNet& net) : teacher_(net), policy_(teacher_) {}
+  void Act(const Env& env, Rng& rng, float* action) override { policy_.Act(env, rng, action); }
+
+ private:
+  LearnedTeacher teacher_;
+  TeacherPolicy policy_;
+};
+
+// The student-view network, owning its copy (MlpStudentPolicy keeps a reference).
+class NetStudentPolicy : public StudentPolicy {
+ public:
+  explicit NetStudentPolicy(const StudentNet& net) : net_(net), policy_(net_) {}
+  void ActStudent(const StudentObs& obs, Rng& rng, float* action) override { policy_.ActStudent(obs, rng, action); }
+
+ private:
+  StudentNet net_;
+  MlpStudentPolicy policy_;
+};
+
+}  // namespace
+
+void LearnedTeacher::Act(const TeacherObs& obs, float* action) const {
+  thread_local InferWorkspace ws;
+  thread_local std::vector<float> x, y;
+  const auto& sizes = net_.net.sizes();
+  if (ws.a.size() < static_cast<size_t>(*std::max_element(sizes.begin(), sizes.end()))) ws = net_.net.MakeWorkspace();
+  x.resize(net_.net.input_dim());
+  y.resize(net_.net.output_dim());
+  NetAction(net_, obs.x.data(), x.data(), y.data(), &ws, action);
+}
+
+StudentNet LoadLearnedTeacher(const std::string& path, const std::string& task, const Env& env) {
+  StudentNet net = LoadStudent(path);
+  auto refuse = [&](const std::string& why) {
+    throw std::invalid_argument("teacher '" + path + "' " + why);
+  };
+  if (net.view != View::kTeacher) {
+    refuse("is a student (trained on the student's view); a teacher is trained with retry_train --method sac --view teacher");
+  }
+  if (net.task != task) refuse("was trained on " + net.task + ", not " + task);
+  if (net.num_options != env.num_options()) {
+    refuse("was trained with " + std::to_string(net.num_options) + " options, not " +
+           std::to_string(env.num_options()));
+  }
+  if (net.net.input_dim() != env.teacher_obs_dim() || NetActionDim(net) != env.action_dim()) {
+    refuse("does not fit this task's teacher observation (" + std::to_string(env.teacher_obs_dim()) +
+           ") and action (" + std::to_string(env.action_dim()) + ")");
+  }
+  return net;
+}
+
+std::unique_ptr<Teacher> MakeRunTeacher(const std::string& policy_path, const std::string& task, const Env& env) {
+  if (policy_path.empty()) return MakeTeacher(task, env.num_options());
+  return std::make_unique<LearnedTeacher>(LoadLearnedTeacher(policy_path, task, env));
+}
+
+std::unique_ptr<Policy> MakeNetPolicy(const StudentNet& net) {
+  if (net.view == View::kTeacher) return std::make_unique<NetTeacherPolicy>(net);
+  return std::make_unique<NetStudentPolicy>(net);
+}
+
+}  // namespace critiq
