@@ -60,7 +60,7 @@ void CoinSearch::UpdateTried() {
   }
 }
 
-bool CoinSearch::Succeeded() const { return Distance(context_) < kOpen; }
+bool CoinSearch::SucceededFor(int context) const { return Distance(context) < kOpen; }
 
 double CoinSearch::Reward(const StepResult& r) const { return -0.1 + (r.success ? 10.0 : 0.0); }
 

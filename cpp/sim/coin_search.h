@@ -42,7 +42,7 @@ class CoinSearch : public Env {
   void SaveSim(std::vector<double>* out) const override;
   bool RestoreSim(const std::vector<double>& in) override;
   void UpdateTried() override;
-  bool Succeeded() const override;
+  bool SucceededFor(int context) const override;
   bool Failed() const override { return false; }
   double Reward(const StepResult& r) const override;
 

@@ -121,10 +121,10 @@ void DrawerSearch::UpdateTried() {
   }
 }
 
-bool DrawerSearch::Succeeded() const {
-  if (opening(context_) <= kOpened) return false;
+bool DrawerSearch::SucceededFor(int context) const {
+  if (opening(context) <= kOpened) return false;
   for (int i = 0; i < num_options_; ++i) {
-    if (i != context_ && opening(i) > kClosed) return false;
+    if (i != context && opening(i) > kClosed) return false;
   }
   return true;
 }

@@ -49,7 +49,7 @@ class DrawerSearch : public MujocoEnv {
   void ResetState(Rng& rng) override;
   void ApplyAction(const float* a) override;
   void UpdateTried() override;
-  bool Succeeded() const override;
+  bool SucceededFor(int context) const override;
   bool Failed() const override;
   double Reward(const StepResult& r) const override;
 

@@ -58,7 +58,7 @@ StepResult Env::Step(const float* action) {
     r.failure = true;
   } else {
     UpdateTried();
-    r.success = Succeeded();
+    r.success = SucceededFor(context_);
     r.failure = !r.success && Failed();
   }
   r.truncated = !r.terminal() && steps_ >= horizon_;

@@ -99,6 +99,13 @@ class Env {
   // Cheap: copies arrays into `snap` (reusing its storage); no allocation once sized.
   void Save(EnvSnapshot* snap) const;
   void Restore(const EnvSnapshot& snap);
+  // Hindsight: whether the current state would be a success had the hidden context been
+  // `context`, and what the last step `r` would have been worth then (its other events alike).
+  bool SucceedsFor(int context) const { return SucceededFor(context); }
+  double RewardIfSucceeded(StepResult r) const {
+    r.success = true;
+    return Reward(r);
+  }
   // Zeroes velocities (the authors' resets kept positions, controls, context and flags).
   virtual void ZeroVelocities() = 0;
 
@@ -116,7 +123,7 @@ class Env {
   virtual void SaveSim(std::vector<double>* out) const = 0;
   virtual bool RestoreSim(const std::vector<double>& in) = 0;  // false: size mismatch
   virtual void UpdateTried() = 0;                // set tried_[i] once option i has been tried
-  virtual bool Succeeded() const = 0;
+  virtual bool SucceededFor(int context) const = 0;  // the state solves the task for that context
   virtual bool Failed() const = 0;
   virtual double Reward(const StepResult& r) const = 0;
 

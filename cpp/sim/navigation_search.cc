@@ -96,7 +96,7 @@ void NavigationSearch::UpdateTried() {
   }
 }
 
-bool NavigationSearch::Succeeded() const { return DistanceToRoom(context_) < kReach; }
+bool NavigationSearch::SucceededFor(int context) const { return DistanceToRoom(context) < kReach; }
 
 bool NavigationSearch::Failed() const {
   const mjData* d = data_.get();

@@ -45,7 +45,7 @@ class NavigationSearch : public MujocoEnv {
   void BeforeSubstep() override;
   bool SubstepCollision() const override { return data_->ncon > 0; }
   void UpdateTried() override;
-  bool Succeeded() const override;
+  bool SucceededFor(int context) const override;
   bool Failed() const override;
   double Reward(const StepResult& r) const override;
 

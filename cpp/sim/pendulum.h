@@ -46,7 +46,7 @@ class Pendulum : public Env {
   void SaveSim(std::vector<double>* out) const override;
   bool RestoreSim(const std::vector<double>& in) override;
   void UpdateTried() override {}
-  bool Succeeded() const override { return false; }
+  bool SucceededFor(int) const override { return false; }
   bool Failed() const override { return false; }
   double Reward(const StepResult&) const override { return -cost_; }
 

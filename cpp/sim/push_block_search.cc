@@ -116,7 +116,7 @@ void PushBlockSearch::UpdateTried() {
   }
 }
 
-bool PushBlockSearch::Succeeded() const { return BlockToTarget(context_) < kReach; }
+bool PushBlockSearch::SucceededFor(int context) const { return BlockToTarget(context) < kReach; }
 
 bool PushBlockSearch::Failed() const {
   const double z = data_->xpos[3 * block_body_ + 2];

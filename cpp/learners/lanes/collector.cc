@@ -22,10 +22,23 @@ void StartEpisode(Lane& l, const CollectContext& cx) {
   l.ep_return = 0.0;
   l.ep_length = 0;
   l.burst_left = 0;
+  if (cx.settings.hindsight) {
+    l.hs_obs.clear();
+    l.hs_act.clear();
+    l.hs_reward.clear();
+    l.hs_done.assign(l.env->num_options(), 0);
+    l.hs_done[l.env->context()] = 1;
+  }
   // Random starts: drawn from the lane's stream only when asked for, so other runs keep their numbers.
   if (!from_bank && cx.settings.start_burst_steps > 0) {
     l.burst_left = l.rng.UniformInt(cx.settings.start_burst_steps + 1);
   }
+}
+
+// The teacher's view `x` (features, then the one-hot) as if the context were `option`.
+void SwapContext(float* x, int dim, int num_options, int option) {
+  float* onehot = x + dim - num_options;
+  for (int i = 0; i < num_options; ++i) onehot[i] = i == option ? 1.0f : 0.0f;
 }
 
 }  // namespace
@@ -34,19 +47,22 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
   Env& env = *l.env;
   const View view = cx.settings.view;
   const int d = env.obs_dim(view), na = env.action_dim();
-  const int cap = steps + l.ring.n();  // every step, plus open entries flushed at an episode end
   l.n = 0;
   l.n_visited = 0;
   l.ended.clear();
-  l.obs.resize(static_cast<size_t>(cap) * d);
-  l.next_obs.resize(static_cast<size_t>(cap) * d);
-  l.act.resize(static_cast<size_t>(cap) * na);
-  l.reward.resize(cap);
-  l.terminal.resize(cap);
-  l.steps.resize(cap);
-  l.context.resize(cap);
-  // Every transition emitted belongs to the episode in progress (the ring empties at its end).
-  auto emit = [&](const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
+  auto reserve = [&](int cap) {
+    if (static_cast<int>(l.reward.size()) >= cap) return;
+    l.obs.resize(static_cast<size_t>(cap) * d);
+    l.next_obs.resize(static_cast<size_t>(cap) * d);
+    l.act.resize(static_cast<size_t>(cap) * na);
+    l.reward.resize(cap);
+    l.terminal.resize(cap);
+    l.steps.resize(cap);
+    l.context.resize(cap);
+  };
+  reserve(steps + l.ring.n());  // every step, plus open entries flushed at an episode end
+  auto emit_as = [&](int context, const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
+    if (l.n == static_cast<int>(l.reward.size())) reserve(2 * l.n + 16);  // hindsight's extra episodes
     const size_t t = static_cast<size_t>(l.n++);
     std::memcpy(&l.obs[t * d], o, sizeof(float) * d);
     std::memcpy(&l.act[t * na], a, sizeof(float) * na);
@@ -54,7 +70,33 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     l.reward[t] = r;
     l.terminal[t] = terminal ? 1 : 0;
     l.steps[t] = static_cast<uint8_t>(k);
-    l.context[t] = env.context();
+    l.context[t] = context;
+  };
+  // Every transition the lane's ring emits belongs to the episode in progress (it empties at its end).
+  auto emit = [&](const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
+    emit_as(env.context(), o, a, r, o2, terminal, k);
+  };
+  // Hindsight: the episode so far as option j's, ending with this step's success for j.
+  const int num_options = env.num_options();
+  std::vector<float> ho, ho2;
+  auto relabel = [&](int j, float last_reward) {
+    const int len = static_cast<int>(l.hs_reward.size());
+    NStepRing ring(l.ring.n(), d, na, l.ring.gamma());
+    ho.resize(d);
+    ho2.resize(d);
+    for (int t = 0; t < len; ++t) {
+      const bool last = t == len - 1;
+      std::memcpy(ho.data(), &l.hs_obs[static_cast<size_t>(t) * d], sizeof(float) * d);
+      SwapContext(ho.data(), d, num_options, j);
+      std::memcpy(ring.Open(ho.data()), &l.hs_act[static_cast<size_t>(t) * na], sizeof(float) * na);
+      const float* next = last ? l.obs_next.data() : &l.hs_obs[static_cast<size_t>(t + 1) * d];
+      std::memcpy(ho2.data(), next, sizeof(float) * d);
+      SwapContext(ho2.data(), d, num_options, j);
+      ring.Close(last ? last_reward : l.hs_reward[t], ho2.data(), last, last,
+                 [&](const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
+                   emit_as(j, o, a, r, o2, terminal, k);
+                 });
+    }
   };
   for (int t = 0; t < steps; ++t) {
     if (!l.in_episode) StartEpisode(l, cx);
@@ -81,8 +123,22 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
       ActTanhGaussian(*cx.actor, l.x.data(), false, cx.settings.log_std_min, cx.settings.log_std_max, l.rng, &l.ws,
                       l.head.data(), a);
     }
+    if (cx.settings.hindsight) {
+      l.hs_obs.insert(l.hs_obs.end(), l.obs_now.data(), l.obs_now.data() + d);
+      l.hs_act.insert(l.hs_act.end(), a, a + na);
+    }
     const StepResult sr = env.Step(a);
     env.Observe(view, &l.obs_next);
+    if (cx.settings.hindsight) {
+      l.hs_reward.push_back(static_cast<float>(sr.reward));
+      if (!sr.failure && !sr.diverged) {
+        for (int j = 0; j < num_options; ++j) {
+          if (l.hs_done[j] || !env.SucceedsFor(j)) continue;
+          l.hs_done[j] = 1;
+          relabel(j, static_cast<float>(env.RewardIfSucceeded(sr)));
+        }
+      }
+    }
     l.ring.Close(static_cast<float>(sr.reward), l.obs_next.data(), sr.terminal(), sr.done(), emit);
     l.ep_return += sr.reward;
     ++l.ep_length;

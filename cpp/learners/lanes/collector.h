@@ -43,6 +43,10 @@ struct Lane {
   std::vector<EnvSnapshot> visited;
   int n_visited = 0;
   std::vector<EpisodeEnd> ended;
+  // Hindsight (LaneSettings::hindsight): the episode so far, one step per entry, in the
+  // teacher's view, and the options it has been relabelled to (the episode's own context marked).
+  std::vector<float> hs_obs, hs_act, hs_reward;
+  std::vector<uint8_t> hs_done;
   // Scratch (the view the settings name).
   Eigen::VectorXf obs_now, obs_next;
   InferWorkspace ws;
@@ -61,6 +65,10 @@ struct LaneSettings {
   float log_std_min = -20.f, log_std_max = 2.f;  // the actor's log std clamp
   View view = View::kStudent;        // the observation the actor reads and the buffer keeps
   int start_burst_steps = 0;         // episodes from the initial states open with 0..this random actions
+  // View teacher: when an episode reaches another option's success (Env::SucceedsFor), its steps
+  // so far also enter the buffer as that option's episode (the one-hot swapped, ending there
+  // with the success's reward): every option is learnt from the others' exploration.
+  bool hindsight = false;
 };
 
 // What the lanes read during a chunk (nothing writes it while they run).

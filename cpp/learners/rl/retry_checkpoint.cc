@@ -100,6 +100,16 @@ std::string CheckpointPayload(const RetryConfig& c, const RunState& s, double el
   std::vector<int32_t> bursts;
   for (const Lane& l : s.lanes) bursts.push_back(l.burst_left);
   w.PutVec(bursts);
+  // Hindsight's episodes so far: a lane count (0 without hindsight), then each lane's.
+  const bool hindsight = !s.lanes.empty() && !s.lanes[0].hs_done.empty();
+  w.Put(static_cast<uint32_t>(hindsight ? s.lanes.size() : 0));
+  for (size_t i = 0; hindsight && i < s.lanes.size(); ++i) {
+    const Lane& l = s.lanes[i];
+    w.PutVec(l.hs_obs);
+    w.PutVec(l.hs_act);
+    w.PutVec(l.hs_reward);
+    w.PutVec(l.hs_done);
+  }
   w.PutMagic(kCkptEnd);
   w.Check("the checkpoint");
   return out.str();
@@ -115,6 +125,10 @@ std::string ReadCheckpointPayload(const std::string& path) {
   if (f.version <= 3 && f.payload.size() >= sizeof(Magic)) {
     // Versions 2 and 3 had no random bursts: an empty burst list (a uint64 0) before the end.
     f.payload.insert(f.payload.size() - sizeof(Magic), sizeof(uint64_t), '\0');
+  }
+  if (f.version <= 4 && f.payload.size() >= sizeof(Magic)) {
+    // Versions 2 to 4 had no hindsight: a lane count of 0 before the end.
+    f.payload.insert(f.payload.size() - sizeof(Magic), sizeof(uint32_t), '\0');
   }
   return std::move(f.payload);
 }
@@ -178,6 +192,21 @@ void LoadState(const std::string& payload, const std::string& source, RunState* 
   r.GetVec(&bursts, 1 << 20);
   if (!bursts.empty() && bursts.size() != s->lanes.size()) r.Fail("burst count");
   for (size_t i = 0; i < s->lanes.size(); ++i) s->lanes[i].burst_left = bursts.empty() ? 0 : bursts[i];
+  const auto hindsight_lanes = r.Get<uint32_t>();
+  if (hindsight_lanes != 0 && hindsight_lanes != s->lanes.size()) r.Fail("hindsight lane count");
+  for (uint32_t i = 0; i < hindsight_lanes; ++i) {
+    Lane& l = s->lanes[i];
+    r.GetVec(&l.hs_obs, 1ull << 30);
+    r.GetVec(&l.hs_act, 1ull << 30);
+    r.GetVec(&l.hs_reward, 1ull << 28);
+    r.GetVec(&l.hs_done, 1 << 10);
+    const size_t n = l.hs_reward.size();
+    if (l.hs_done.size() != static_cast<size_t>(l.env->num_options()) ||
+        l.hs_obs.size() != n * static_cast<size_t>(l.env->teacher_obs_dim()) ||
+        l.hs_act.size() != n * static_cast<size_t>(l.env->action_dim())) {
+      r.Fail("hindsight episode of lane " + std::to_string(i));
+    }
+  }
   r.ExpectEnd(kCkptEnd);
   if (s->best_params.size() != static_cast<size_t>(s->agent->actor().NumParams())) r.Fail("best actor size");
 }

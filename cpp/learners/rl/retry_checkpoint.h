@@ -64,9 +64,10 @@ struct RunState {
 RunState NewRunState(const RetryConfig& c, const EnvOptions& eo, int obs_dim, int act_dim, int num_options);
 
 // checkpoint.bin: a framed file (binary_io.h) of this magic and version holding the payload.
-// Versions: 2 n-step rings, bank_replace; 3 the round in progress; 4 the lanes' random bursts.
+// Versions: 2 n-step rings, bank_replace; 3 the round in progress; 4 the lanes' random bursts;
+// 5 the lanes' hindsight episodes.
 inline constexpr Magic kRetryCheckpointMagic = {'C', 'R', 'Q', 'C', 'K', 'P', 'T', '\1'};
-inline constexpr uint32_t kRetryCheckpointVersion = 4;
+inline constexpr uint32_t kRetryCheckpointVersion = 5;
 std::string CheckpointPayload(const RetryConfig& c, const RunState& s, double elapsed_s);
 // Reads and checks the whole file; returns its payload (missing, foreign, truncated, corrupt
 // and other-version files are refused by name).

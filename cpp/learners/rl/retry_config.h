@@ -55,6 +55,9 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
   X(int, start_burst_steps, 0,                                                                     \
     "each episode from the task's initial states starts with uniform random actions, as many as "  \
     "drawn from 0 to this (random starts: the states a student may leave; 0: none)", In(0, 100000)) \
+  X(bool, hindsight, false,                                                                        \
+    "view teacher: an episode that reaches another option's success also trains as that option's " \
+    "episode up to there (hindsight relabelling of the context)", Any())                           \
   X(bool, critic_context, false,                                                                   \
     "asymmetric critics: they also see the hidden context (one-hot), the actor never does; "      \
     "training only, the saved student acts on its own observation", Any())                        \
@@ -137,7 +140,8 @@ constexpr int kRetryConfigVersion = 9;  // 2: settings declared once, threads ou
                                         // 3: the head start (init_policy, bc_*), critic_hidden,
                                         // stop_success; 4: critic_context, bc_pre_tanh;
                                         // 5: best_ties; 6: bc_label_weights; 7: burst_*;
-                                        // 8: bank_dataset; 9: view, teacher, start_burst_steps
+                                        // 8: bank_dataset; 9: view, teacher, start_burst_steps,
+                                        // hindsight
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();

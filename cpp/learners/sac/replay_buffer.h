@@ -105,6 +105,7 @@ class NStepRing {
   }
   int open() const { return count_; }  // steps whose transition is not complete yet
   int n() const { return n_; }
+  float gamma() const { return gamma_; }
 
   void SaveTo(std::ostream& out) const;
   void LoadFrom(std::istream& in, const std::string& source);

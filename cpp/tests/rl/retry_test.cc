@@ -11,7 +11,9 @@
 #include <sstream>
 
 #include "imitation/imitation.h"
+#include "eval/evaluation.h"
 #include "io/npy.h"
+#include "policy/learned_teacher.h"
 #include "policy/student.h"
 #include "rl/retry.h"
 #include "test_util.h"
@@ -199,10 +201,13 @@ TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
   // "by_level" samples the banks by level, whose counts a resumed run rebuilds.
   // "context": asymmetric critics, whose contexts come back from the checkpoint's buffer.
   // "bursts": random bursts, which a checkpoint may cut in the middle (7 steps, 3 lanes).
-  for (const std::string method : {"retry", "sac", "nstep", "by_level", "context", "bursts"}) {
+  // "teacher": a learned teacher's SAC (the teacher's view, random starts, hindsight episodes
+  // that a checkpoint cuts in the middle).
+  for (const std::string method : {"retry", "sac", "nstep", "by_level", "context", "bursts", "teacher"}) {
     const fs::path full = FreshDir("critiq_retry_full_" + method);
     const fs::path cut = FreshDir("critiq_retry_cut_" + method);
-    RetryConfig c = CoinConfig(method == "sac" ? "sac" : "retry");
+    RetryConfig c = CoinConfig(method == "sac" || method == "teacher" ? "sac" : "retry");
+    if (method == "teacher") c.view = View::kTeacher, c.start_burst_steps = 5, c.hindsight = true;
     if (method == "nstep") c.n_step = 3;
     if (method == "by_level") c.bank_sampling = BankSampling::kByLevel;
     if (method == "context") c.critic_context = true;
@@ -533,6 +538,45 @@ TEST(RetryTest, RandomBurstsChangeTheRunAndVersion6ReadsWithout) {
   EXPECT_EQ(ToJson(old), ToJson(CoinConfig("retry")));
 }
 
+// A learned teacher's settings: they change the run, SAC alone trains on the teacher's view,
+// hindsight needs it, and a version-8 config reads as a student's run from the scripted teacher.
+TEST(RetryTest, TeacherViewSettingsAreCheckedAndVersion8ReadsWithout) {
+  RetryConfig c = CoinConfig("sac");
+  const RetryResult student = TrainRetry(c, "", Quiet());
+  c.view = View::kTeacher;
+  const RetryResult teacher = TrainRetry(c, "", Quiet());
+  EXPECT_EQ(teacher.student.view, View::kTeacher);
+  EXPECT_EQ(student.student.view, View::kStudent);
+  c.hindsight = true;
+  const RetryResult hindsight = TrainRetry(c, "", Quiet());
+  c.start_burst_steps = 10;
+  const RetryResult bursts = TrainRetry(c, "", Quiet());
+  EXPECT_NE(student.rows.back().loss_critic, teacher.rows.back().loss_critic);
+  EXPECT_NE(teacher.rows.back().loss_critic, hindsight.rows.back().loss_critic);
+  EXPECT_NE(hindsight.rows.back().loss_critic, bursts.rows.back().loss_critic);
+  auto refusal = [](RetryConfig bad) -> std::string {
+    try {
+      Validate(bad);
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "";
+  };
+  RetryConfig retry_teacher = CoinConfig("retry");
+  retry_teacher.view = View::kTeacher;
+  EXPECT_NE(refusal(retry_teacher).find("view teacher trains a teacher, by method sac"), std::string::npos);
+  RetryConfig hindsight_student = CoinConfig("sac");
+  hindsight_student.hindsight = true;
+  EXPECT_NE(refusal(hindsight_student).find("view teacher only"), std::string::npos);
+  RetryConfig sac_with_teacher = CoinConfig("sac");
+  sac_with_teacher.teacher = "teacher.bin";
+  EXPECT_NE(refusal(sac_with_teacher).find("teacher needs method retry"), std::string::npos);
+  nlohmann::json j = ToJson(CoinConfig("retry"));
+  j["version"] = 8;
+  for (const char* k : {"view", "teacher", "start_burst_steps", "hindsight"}) j.erase(k);
+  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(CoinConfig("retry")));
+}
+
 // --bank-dataset: critiq_train's saved states (--save-states) join the initial bank after the
 // teacher episodes and change the run; a dataset without states (before the run folder gets a
 // file) or of another option count, and SAC, are refused by name; a version-7 config reads
@@ -798,6 +842,52 @@ TEST_P(RetryCoinSeeds, RetryLearnsToSearchThreeBoxes) {
 }
 
 INSTANTIATE_TEST_SUITE_P(RetrySlow, RetryCoinSeeds, ::testing::Values(0, 1, 2));
+
+// Learned teachers on Coin Search: SAC on the teacher's view with hindsight episodes learns a
+// teacher on every seed, from the task's starts and from random ones (plain SAC, without
+// hindsight, left one box it never found on seeds 2 and 4 of 0-4 here: 0.32 and 0.61), and a
+// CritiQ student taught by it learns the whole search. Here: teachers 1.00 on seeds 0, 1, 2
+// (1.00 from random starts), their CritiQ students 1.00.
+TEST(RetrySlow, LearnedTeacherTeachesCritiqTheSearch) {
+  for (uint64_t seed = 0; seed < 3; ++seed) {
+    RetryConfig c = CoinLearning("sac", seed);
+    c.view = View::kTeacher;
+    c.hindsight = true;
+    c.steps = 30000;
+    c.rounds = 3;
+    c.warmup = 5000;
+    c.n_step = 5;
+    const fs::path dir = FreshDir("learned_teacher_" + std::to_string(seed));
+    const RetryResult teacher = TrainRetry(c, dir.string(), Quiet());
+    Report("teacher", seed, teacher);
+    EXPECT_GE(teacher.test.success_rate, 0.95) << "seed " << seed;
+    EXPECT_EQ(teacher.test.exploration_level, 1) << "it goes to the coin's box";
+    std::unique_ptr<Env> env = MakeEnv("coin", {});
+    const std::unique_ptr<Policy> policy = MakeNetPolicy(LoadStudent((dir / "policy.bin").string()));
+    EvalOptions random_starts;
+    random_starts.episodes = 100;
+    random_starts.seed = 12345;
+    random_starts.random_start_steps = 10;
+    const EvalResult from_anywhere = Evaluate(*env, *policy, random_starts);
+    std::printf("teacher seed %llu from random starts: %.2f\n", static_cast<unsigned long long>(seed),
+                from_anywhere.success_rate);
+    EXPECT_GE(from_anywhere.success_rate, 0.9) << "seed " << seed;
+
+    ImitationConfig ic;
+    ApplyPreset("coin-small", &ic);
+    ic.seed = seed;
+    ic.teacher = (dir / "policy.bin").string();
+    const ImitationResult student = TrainImitation(ic, "", Quiet());
+    std::printf("critiq from it, seed %llu: %.2f, exploration %d, %lld of %lld teacher rollouts failed\n",
+                static_cast<unsigned long long>(seed), student.test.success_rate, student.test.exploration_level,
+                static_cast<long long>(student.rows.back().teacher_failed),
+                static_cast<long long>(student.rows.back().teacher_rollouts));
+    EXPECT_GE(student.test.success_rate, 0.9) << "seed " << seed;
+    EXPECT_EQ(student.test.exploration_level, 3);
+    EXPECT_GT(student.rows.back().teacher_rollouts, 0);
+    fs::remove_all(dir);
+  }
+}
 
 // With five boxes the last level (four boxes tried) is a sliver of the bank; drawing the level
 // first lets the student learn it (docs/results.md). A statistic over five seeds, since a seed
