@@ -7,12 +7,20 @@ else()
   set(CRITIQ_TEST_TIMEOUT 300)
 endif()
 
+# Each build's tests keep their temporary folders (fixed names under the temporary directory) in
+# its own TMPDIR, so that two builds' suites running at once (sanitize.sh beside a Release ctest)
+# cannot read each other's files.
+set(CRITIQ_TEST_TMP ${CMAKE_BINARY_DIR}/test-tmp)
+file(MAKE_DIRECTORY ${CRITIQ_TEST_TMP})
+set(CRITIQ_TEST_ENV "TMPDIR=${CRITIQ_TEST_TMP}")
+
 # critiq_test(FOLDER NAME): FOLDER/NAME.cc, the tests of one module (the folders mirror cpp/).
 function(critiq_test folder name)
   add_executable(${name} ${folder}/${name}.cc)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE critiq_learners GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT ${CRITIQ_TEST_TIMEOUT} ${ARGN})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30
+                       PROPERTIES TIMEOUT ${CRITIQ_TEST_TIMEOUT} ENVIRONMENT ${CRITIQ_TEST_ENV} ${ARGN})
 endfunction()
 
 critiq_test(sim env_test)
@@ -62,11 +70,11 @@ foreach(test sac/sac_test rl/retry_test)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE critiq_learners GTest::gtest_main)
   gtest_discover_tests(${name} TEST_FILTER "-*Slow*:*Experiment*" DISCOVERY_TIMEOUT 30
-                       PROPERTIES TIMEOUT ${CRITIQ_TEST_TIMEOUT})
+                       PROPERTIES TIMEOUT ${CRITIQ_TEST_TIMEOUT} ENVIRONMENT ${CRITIQ_TEST_ENV})
   gtest_discover_tests(${name} TEST_FILTER "*Slow*" DISCOVERY_TIMEOUT 30
-                       PROPERTIES TIMEOUT 1200 LABELS slow)
+                       PROPERTIES TIMEOUT 1200 LABELS slow ENVIRONMENT ${CRITIQ_TEST_ENV})
   gtest_discover_tests(${name} TEST_FILTER "*Experiment*" DISCOVERY_TIMEOUT 30
-                       PROPERTIES TIMEOUT 1200 LABELS experiment)
+                       PROPERTIES TIMEOUT 1200 LABELS experiment ENVIRONMENT ${CRITIQ_TEST_ENV})
 endforeach()
 add_test(NAME bench_sac_smoke COMMAND bench_sac --steps 300 --seconds 0.05)
 set_tests_properties(bench_sac_smoke PROPERTIES TIMEOUT 60)
@@ -82,4 +90,4 @@ critiq_test(run stop_signal_test)
 
 # cmake --install: the installed tree runs with the source tree hidden (needs root, else skipped).
 add_test(NAME install_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/apps/install_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR})
-set_tests_properties(install_test PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77)
+set_tests_properties(install_test PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77 ENVIRONMENT ${CRITIQ_TEST_ENV})

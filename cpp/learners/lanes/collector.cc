@@ -10,13 +10,26 @@ namespace {
 
 void StartEpisode(Lane& l, const CollectContext& cx) {
   const bool from_bank = cx.bank && !cx.bank->items.empty() && l.rng.Uniform() >= cx.settings.reset_share;
+  // Drawn from the lane's stream only when asked for, so other runs keep their numbers.
+  const bool switched = !from_bank && cx.solved && cx.settings.switch_share > 0 && !cx.solved->items.empty() &&
+                        l.rng.Uniform() < cx.settings.switch_share;
   if (from_bank) {
     l.env->Restore(cx.bank->Sample(l.rng, cx.settings.by_level));
     if (cx.settings.zero_velocities) l.env->ZeroVelocities();
+  } else if (switched) {
+    // The solved option is the snapshot's context; the episode's is one of the others, its
+    // step count from 0.
+    EnvSnapshot snap = cx.solved->Sample(l.rng, /*by_level=*/false);
+    const int n = l.env->num_options();
+    const int other = n > 1 ? l.rng.UniformInt(n - 1) : 0;
+    snap.context = n > 1 ? (other >= snap.context ? other + 1 : other) : snap.context;
+    snap.steps = 0;
+    snap.done = false;
+    l.env->Restore(snap);
   } else {
     l.env->Reset(l.rng.Next());
   }
-  l.from_bank = from_bank;
+  l.from_bank = from_bank || switched;
   l.start_tried = l.env->num_tried();
   l.in_episode = true;
   l.ep_return = 0.0;
@@ -28,6 +41,9 @@ void StartEpisode(Lane& l, const CollectContext& cx) {
     l.hs_reward.clear();
     l.hs_done.assign(l.env->num_options(), 0);
     l.hs_done[l.env->context()] = 1;
+    for (int j = 0; j < l.env->num_options(); ++j) {
+      if (l.env->SucceedsFor(j)) l.hs_done[j] = 1;  // a switched start's solved option
+    }
   }
   // Random starts: drawn from the lane's stream only when asked for, so other runs keep their numbers.
   if (!from_bank && cx.settings.start_burst_steps > 0) {
@@ -75,6 +91,14 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
   // Every transition the lane's ring emits belongs to the episode in progress (it empties at its end).
   auto emit = [&](const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
     emit_as(env.context(), o, a, r, o2, terminal, k);
+  };
+  // A state in which option j was just solved, for switch_share's starts (with j as its context).
+  auto offer_solved = [&](int j) {
+    if (!cx.solved || cx.settings.switch_share <= 0) return;
+    if (l.n_visited == static_cast<int>(l.visited.size())) l.visited.emplace_back();
+    EnvSnapshot& snap = l.visited[l.n_visited++];
+    env.Save(&snap);
+    snap.context = j;
   };
   // Hindsight: the episode so far as option j's, ending with this step's success for j.
   const int num_options = env.num_options();
@@ -136,9 +160,11 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
           if (l.hs_done[j] || !env.SucceedsFor(j)) continue;
           l.hs_done[j] = 1;
           relabel(j, static_cast<float>(env.RewardIfSucceeded(sr)));
+          offer_solved(j);
         }
       }
     }
+    if (sr.success) offer_solved(env.context());
     l.ring.Close(static_cast<float>(sr.reward), l.obs_next.data(), sr.terminal(), sr.done(), emit);
     l.ep_return += sr.reward;
     ++l.ep_length;

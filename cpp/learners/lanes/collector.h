@@ -69,6 +69,10 @@ struct LaneSettings {
   // so far also enter the buffer as that option's episode (the one-hot swapped, ending there
   // with the success's reward): every option is learnt from the others' exploration.
   bool hindsight = false;
+  // View teacher: the share of episodes that start from a state in which an option was just
+  // solved (CollectContext::solved), with the context drawn among the others: what a teacher
+  // meets when it takes over from a student who chose wrong.
+  double switch_share = 0.0;
 };
 
 // What the lanes read during a chunk (nothing writes it while they run).
@@ -79,6 +83,7 @@ struct CollectContext {
   const StateBank* bank = nullptr;  // ReTRy's D_teacher: episodes may start from it, and
                                     // visited states are offered to D_student; null for SAC
   bool random = false;              // warm-up: uniform actions
+  const StateBank* solved = nullptr;  // switch_share's states; the lanes offer theirs as `visited`
 };
 
 // Steps the lane `steps` times, starting episodes as needed.

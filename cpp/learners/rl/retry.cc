@@ -194,8 +194,14 @@ class RetryRun {
       }
       rollout_actor_.CopyFrom(s_.agent->actor());
       // A head start acts with its actor from the first step.
-      const CollectContext cx{LaneSettingsOf(c_), &rollout_actor_, &s_.norm, retry_ ? &s_.bank : nullptr,
-                              random && !head_start_->active()};
+      // A learned teacher's switched starts draw from D_student, which then holds its solved states.
+      const bool switching = c_.view == View::kTeacher && c_.switch_share > 0;
+      const CollectContext cx{LaneSettingsOf(c_),
+                              &rollout_actor_,
+                              &s_.norm,
+                              retry_ ? &s_.bank : nullptr,
+                              random && !head_start_->active(),
+                              switching ? &s_.student : nullptr};
       auto collect = [&](int i, int) { Collect(s_.lanes[i], lane_steps[i], cx); };
       pool_.Launch(c_.lanes, collect);
       updater_->Run(p->pending, p->row.round, &s_, &p->sums, folder_.ResumeHint());

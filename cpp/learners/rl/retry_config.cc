@@ -156,6 +156,7 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
     j["teacher"] = "";      // from the task's initial states
     j["start_burst_steps"] = 0;
     j["hindsight"] = false;
+    j["switch_share"] = 0.0;
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
@@ -186,7 +187,8 @@ LaneSettings LaneSettingsOf(const RetryConfig& c) {
           c.student_from_initial, c.burst_prob,
           c.burst_steps,    c.sac.log_std_min,
           c.sac.log_std_max, c.view,
-          c.start_burst_steps, c.hindsight};
+          c.start_burst_steps, c.hindsight,
+          c.switch_share};
 }
 
 int64_t UpdatesDue(const RetryConfig& c, int64_t steps) {
@@ -211,6 +213,7 @@ void Validate(const RetryConfig& c) {
   if (c.view == View::kTeacher && c.method != RetryMethod::kSac) {
     fail("view teacher trains a teacher, by method sac (ReTRy's teacher would see what its actor sees)");
   }
+  if (c.switch_share > 0 && c.view != View::kTeacher) fail("switch_share starts a teacher's episodes: view teacher only");
   if (c.hindsight && c.view != View::kTeacher) fail("hindsight relabels the context the actor sees: view teacher only");
   if (c.view == View::kTeacher && c.critic_context) fail("critic_context adds nothing to view teacher: the actor sees the context");
   if (c.view == View::kTeacher && (!c.init_policy.empty() || !c.bc_dataset.empty())) {

@@ -58,6 +58,9 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
   X(bool, hindsight, false,                                                                        \
     "view teacher: an episode that reaches another option's success also trains as that option's " \
     "episode up to there (hindsight relabelling of the context)", Any())                           \
+  X(double, switch_share, 0.0,                                                                     \
+    "view teacher: share of episodes that start where an episode just solved an option, with "     \
+    "another context (the states a student's wrong choice leaves; 0: none)", In(0, 1))            \
   X(bool, critic_context, false,                                                                   \
     "asymmetric critics: they also see the hidden context (one-hot), the actor never does; "      \
     "training only, the saved student acts on its own observation", Any())                        \
@@ -141,7 +144,7 @@ constexpr int kRetryConfigVersion = 9;  // 2: settings declared once, threads ou
                                         // stop_success; 4: critic_context, bc_pre_tanh;
                                         // 5: best_ties; 6: bc_label_weights; 7: burst_*;
                                         // 8: bank_dataset; 9: view, teacher, start_burst_steps,
-                                        // hindsight
+                                        // hindsight, switch_share
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();

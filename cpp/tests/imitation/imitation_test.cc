@@ -533,7 +533,7 @@ TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
   std::ifstream csv(dir / "metrics.csv");
   std::string header;
   std::getline(csv, header);
-  EXPECT_EQ(header.rfind("iteration,wall_time_s,env_steps,teacher_queries,dataset_size", 0), 0u);
+  EXPECT_EQ(header.rfind("iteration,wall_time_s,env_steps,teacher_queries,teacher_rollouts,teacher_failed,dataset_size", 0), 0u);
   fs::remove_all(dir);
 }
 

@@ -118,3 +118,62 @@ TEST(Collector, EpisodesStartFromTheBankAtOneMinusResetShareAndOfferVisitedState
 
 }  // namespace
 }  // namespace critiq
+
+namespace critiq {
+namespace {
+
+// A learned teacher's lanes (view teacher): the buffer holds the teacher's view; an episode that
+// reaches another box also enters as that box's episode (hindsight: the one-hot swapped, the last
+// step terminal with the success reward) and offers its solved state; switched starts take such a
+// state with another context and a step count of 0.
+TEST(Collector, HindsightRelabelsAnotherOptionsSuccessAndSwitchedStartsTakeAnotherContext) {
+  LaneSetup s(1, 5);
+  s.c.view = View::kTeacher;
+  s.c.hindsight = true;
+  s.c.switch_share = 1.0;
+  StateBank solved;
+  solved.capacity = 100;
+  CollectContext cx = s.Context(nullptr, /*random=*/true);
+  cx.settings = LaneSettingsOf(s.c);
+  cx.solved = &solved;
+  const int d = s.lane.env->teacher_obs_dim(), n = s.lane.env->num_options(), f = d - n;
+  int relabelled = 0, offered = 0;
+  Rng offer_rng(3);
+  for (int chunk = 0; chunk < 200 && (relabelled == 0 || offered == 0); ++chunk) {
+    Collect(s.lane, 60, cx);
+    for (int t = 0; t < s.lane.n; ++t) {
+      const float* o = &s.lane.obs[static_cast<size_t>(t) * d];
+      int hot = -1;
+      for (int i = 0; i < n; ++i) {
+        if (o[f + i] == 1.0f) hot = i;
+      }
+      ASSERT_EQ(hot, s.lane.context[t]) << "the view's one-hot is the transition's context";
+      if (s.lane.terminal[t] && s.lane.reward[t] > 5.f && hot != s.lane.env->context()) ++relabelled;
+    }
+    for (int k = 0; k < s.lane.n_visited; ++k) {
+      const EnvSnapshot& st = s.lane.visited[k];
+      ASSERT_TRUE(s.lane.env->num_options() == n);
+      ++offered;
+      solved.Offer(st, offer_rng);
+    }
+  }
+  EXPECT_GT(relabelled, 0) << "no relabelled success in 12,000 random steps";
+  ASSERT_GT(offered, 0);
+  // Every offered state solves the option that is its context.
+  std::unique_ptr<Env> probe = MakeEnv("coin", {});
+  for (const EnvSnapshot& st : solved.items) {
+    probe->Restore(st);
+    EXPECT_TRUE(probe->SucceedsFor(st.context));
+  }
+  // A switched start: every episode now starts from one, in another context, at step 0.
+  s.lane.in_episode = false;
+  Collect(s.lane, 1, cx);
+  EXPECT_TRUE(s.lane.from_bank);
+  EXPECT_LE(s.lane.env->steps(), 1);
+  bool solved_other = false;
+  for (int j = 0; j < n; ++j) solved_other |= j != s.lane.env->context() && s.lane.hs_done[j];
+  EXPECT_TRUE(solved_other) << "the start's solved option is marked done for hindsight";
+}
+
+}  // namespace
+}  // namespace critiq

@@ -207,7 +207,7 @@ TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
     const fs::path full = FreshDir("critiq_retry_full_" + method);
     const fs::path cut = FreshDir("critiq_retry_cut_" + method);
     RetryConfig c = CoinConfig(method == "sac" || method == "teacher" ? "sac" : "retry");
-    if (method == "teacher") c.view = View::kTeacher, c.start_burst_steps = 5, c.hindsight = true;
+    if (method == "teacher") c.view = View::kTeacher, c.start_burst_steps = 5, c.hindsight = true, c.switch_share = 0.3;
     if (method == "nstep") c.n_step = 3;
     if (method == "by_level") c.bank_sampling = BankSampling::kByLevel;
     if (method == "context") c.critic_context = true;
@@ -551,9 +551,12 @@ TEST(RetryTest, TeacherViewSettingsAreCheckedAndVersion8ReadsWithout) {
   const RetryResult hindsight = TrainRetry(c, "", Quiet());
   c.start_burst_steps = 10;
   const RetryResult bursts = TrainRetry(c, "", Quiet());
+  c.switch_share = 0.5;
+  const RetryResult switched = TrainRetry(c, "", Quiet());
   EXPECT_NE(student.rows.back().loss_critic, teacher.rows.back().loss_critic);
   EXPECT_NE(teacher.rows.back().loss_critic, hindsight.rows.back().loss_critic);
   EXPECT_NE(hindsight.rows.back().loss_critic, bursts.rows.back().loss_critic);
+  EXPECT_NE(bursts.rows.back().loss_critic, switched.rows.back().loss_critic);
   auto refusal = [](RetryConfig bad) -> std::string {
     try {
       Validate(bad);
@@ -568,12 +571,16 @@ TEST(RetryTest, TeacherViewSettingsAreCheckedAndVersion8ReadsWithout) {
   RetryConfig hindsight_student = CoinConfig("sac");
   hindsight_student.hindsight = true;
   EXPECT_NE(refusal(hindsight_student).find("view teacher only"), std::string::npos);
+  RetryConfig switch_student = CoinConfig("sac");
+  switch_student.switch_share = 0.5;
+  EXPECT_NE(refusal(switch_student).find("switch_share starts a teacher's episodes: view teacher only"),
+            std::string::npos);
   RetryConfig sac_with_teacher = CoinConfig("sac");
   sac_with_teacher.teacher = "teacher.bin";
   EXPECT_NE(refusal(sac_with_teacher).find("teacher needs method retry"), std::string::npos);
   nlohmann::json j = ToJson(CoinConfig("retry"));
   j["version"] = 8;
-  for (const char* k : {"view", "teacher", "start_burst_steps", "hindsight"}) j.erase(k);
+  for (const char* k : {"view", "teacher", "start_burst_steps", "hindsight", "switch_share"}) j.erase(k);
   EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(CoinConfig("retry")));
 }
 
