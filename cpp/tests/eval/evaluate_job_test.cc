@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "policy/learned_teacher.h"
 #include "tasks.h"
 
 namespace critiq {
@@ -151,6 +152,59 @@ INSTANTIATE_TEST_SUITE_P(DefaultAndLarger, SearcherCeiling,
                          [](const auto& info) {
                            return std::string(info.param.task) + std::to_string(info.param.options);
                          });
+
+}  // namespace
+}  // namespace critiq
+
+namespace critiq {
+namespace {
+
+// --teacher: a learned teacher's policy.bin is the teacher of --policy teacher and searcher (named
+// in final.json); a student's file is refused by name, and a teacher-view policy.bin given as
+// --policy acts on the teacher's view, as the same network behind MakeNetPolicy does.
+TEST(EvaluateJob, LearnedTeacherStandsInForTheScriptedOne) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "critiq_evaluate_learned_teacher";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  std::unique_ptr<Env> env = MakeEnv("coin", {});
+  Rng rng(4);
+  StudentNet net;
+  net.task = "coin";
+  net.num_options = env->num_options();
+  net.head = PolicyHead::kTanhGaussian;
+  net.view = View::kTeacher;
+  net.norm = Normalizer::Identity(env->teacher_obs_dim());
+  net.net = Mlp({env->teacher_obs_dim(), 8, 2 * env->action_dim()}, Activation::kRelu, Activation::kNone, rng);
+  const std::string teacher = (dir / "teacher.bin").string(), student = (dir / "student.bin").string();
+  SaveStudent(teacher, net);
+  StudentNet as_student = net;
+  as_student.view = View::kStudent;
+  SaveStudent(student, as_student);
+
+  EvaluateJob job;
+  job.task = "coin";
+  job.episodes = 20;
+  job.seed = 12345;
+  job.progress = false;
+  job.policy = teacher;
+  const nlohmann::json own = RunEvaluateJob(job);
+  EvalOptions eo;
+  eo.episodes = 20;
+  eo.seed = 12345;
+  const EvalResult same = Evaluate(*env, *MakeNetPolicy(net), eo);
+  EXPECT_EQ(own["mean_return"].get<double>(), same.mean_return);
+  job.policy = "searcher";
+  job.teacher = teacher;
+  EXPECT_EQ(RunEvaluateJob(job)["teacher"], teacher);
+  job.teacher = student;
+  try {
+    RunEvaluateJob(job);
+    FAIL() << "a student's policy.bin was taken as the teacher";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("student.bin' is a student"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
+}
 
 }  // namespace
 }  // namespace critiq
