@@ -59,7 +59,8 @@ class Policy:
             raise PolicyFileError(f"'{path}': not a policy file")
         version = r.u32()
         if version not in (1, 2):
-            raise PolicyFileError(f"'{path}': unsupported policy file version {version} (this reader reads 1 and 2)")
+            raise PolicyFileError(f"'{path}': unsupported policy file version {version} "
+                                  "(this reader reads 1 and 2)")
         n = r.u32()
         if n > 64:
             raise PolicyFileError(f"'{path}': corrupt policy file (task name)")

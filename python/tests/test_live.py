@@ -52,10 +52,16 @@ def test_trace_npy_matches_the_evaluation_and_the_numpy_policy_matches_cpp(tmp_p
     for binary, args in (("critiq_train", ["--task", "drawer", "--method", "bc", "--demos", "3", "--bc-steps", "50",
                                            "--val-episodes", "1", "--eval-episodes", "1"]),
                          ("retry_train", ["--task", "push", "--method", "sac", "--steps", "1500", "--rounds", "1",
-                                          "--warmup", "500", "--val-episodes", "1", "--eval-episodes", "1"])):
+                                          "--warmup", "500", "--val-episodes", "1", "--eval-episodes", "1"]),
+                         # A learned teacher's: it reads the teacher's view, and so does the numpy reader.
+                         ("retry_train", ["--task", "coin", "--method", "sac", "--view", "teacher", "--hindsight",
+                                          "--steps", "1500", "--rounds", "1", "--warmup", "500", "--val-episodes", "1",
+                                          "--eval-episodes", "1"])):
+        view = "teacher" if "--view" in args else "student"
+        binary = binary if view == "student" else "retry_train_teacher"
         run = tmp_path / binary
-        subprocess.run([os.path.join(BUILD, binary), *args, "--out", str(run), "--quiet"], check=True,
-                       stdout=subprocess.DEVNULL)
+        cmd = [os.path.join(BUILD, binary.removesuffix("_teacher")), *args, "--out", str(run), "--quiet"]
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         trace, ev = tmp_path / f"{binary}_trace", tmp_path / f"{binary}_eval"
         subprocess.run([os.path.join(BUILD, "evaluate"), "--policy", str(run / "policy.bin"), "--episodes", "4",
                         "--seed", "9", "--trace", str(trace), "--trace-episodes", "4", "--out", str(ev), "--quiet"],
@@ -71,7 +77,8 @@ def test_trace_npy_matches_the_evaluation_and_the_numpy_policy_matches_cpp(tmp_p
         assert list(np.unique(arr["episode"])) == [0, 1, 2, 3]
         # The numpy forward pass reproduces the C++ actions on the observations they were taken at.
         p = policy.Policy(str(run / "policy.bin"))
-        assert np.abs(p.act(arr["student_obs"]) - arr["action"]).max() < 1e-6, binary
+        assert p.view == view
+        assert np.abs(p.act(arr[f"{view}_obs"]) - arr["action"]).max() < 1e-6, binary
 
 
 def test_torn_and_truncated_live_files(tmp_path):
