@@ -90,4 +90,5 @@ critiq_test(run stop_signal_test)
 
 # cmake --install: the installed tree runs with the source tree hidden (needs root, else skipped).
 add_test(NAME install_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/apps/install_test.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR})
-set_tests_properties(install_test PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77 ENVIRONMENT ${CRITIQ_TEST_ENV})
+# (Its own mktemp folder, outside the source tree it hides: not the build's TMPDIR.)
+set_tests_properties(install_test PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77)
