@@ -108,6 +108,15 @@ class Env {
   }
   // Zeroes velocities (the authors' resets kept positions, controls, context and flags).
   virtual void ZeroVelocities() = 0;
+  // Shaping: a potential (minus metres to go) of a state in either view `x` (its features come
+  // first) had the context been `context`; it rises as the state nears that option's success.
+  // Learned teachers' rewards add its rise (retry_train --shaping). 0 for tasks without one
+  // (TaskSpec::has_potential).
+  virtual double Potential(const float* x, int context) const {
+    (void)x;
+    (void)context;
+    return 0.0;
+  }
 
  protected:
   Env(int num_options, int horizon);

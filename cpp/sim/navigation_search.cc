@@ -96,6 +96,10 @@ void NavigationSearch::UpdateTried() {
   }
 }
 
+double NavigationSearch::Potential(const float* x, int context) const {
+  return -std::hypot(x[2 + 2 * context], x[3 + 2 * context]);
+}
+
 bool NavigationSearch::SucceededFor(int context) const { return DistanceToRoom(context) < kReach; }
 
 bool NavigationSearch::Failed() const {

@@ -7,7 +7,8 @@
 // Student observation (2 + 3N): f, then [2+2N+i] visited_i = 1 once within 1 m of room i.
 // Success: within 1 m of the goal room. Failure: base roll or pitch > 0.5 rad.
 // Reward: -0.1 per step, -1 per step in collision, -0.1 when ||a|| < 0.25, +10 success,
-//   -50 failure. Horizon 400 (500 in evaluation).
+//   -50 failure. Horizon 400 (500 in evaluation). Potential (shaping): minus the base's distance to
+//   the room's centre.
 #pragma once
 
 #include <vector>
@@ -36,6 +37,8 @@ class NavigationSearch : public MujocoEnv {
 
   // Room i's centre (world xy): the authors' four, then two more.
   static void RoomXY(int i, double* xy);
+  // Minus the base's distance to room `context`'s centre (no wall stands between).
+  double Potential(const float* x, int context) const override;
 
  protected:
   int feature_dim() const override { return 2 + 2 * num_options_; }

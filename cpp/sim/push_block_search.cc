@@ -123,6 +123,11 @@ bool PushBlockSearch::Failed() const {
   return std::abs(z - (kTableTop + kBlockHalf)) > 0.2;
 }
 
+double PushBlockSearch::Potential(const float* x, int context) const {
+  const float* spot = x + 4 + 2 * context;  // target minus block
+  return -(std::hypot(spot[0], spot[1]) + 0.2 * std::hypot(x[2], x[3]));
+}
+
 double PushBlockSearch::Reward(const StepResult& r) const {
   return -0.1 + (r.success ? 20.0 : 0.0) - (r.failure ? 20.0 : 0.0);
 }

@@ -8,7 +8,8 @@
 // Teacher observation (4 + 3N): f, then [4+2N+j] goal one-hot.
 // Student observation (4 + 3N): f, then [4+2N+j] visited_j = 1 once the block came within 0.06 m.
 // Success: block within 0.06 m (xy) of the goal spot. Failure: block z off by > 0.2 m (fell).
-// Reward: -0.1 per step, +20 success, -20 failure. Horizon 150 in training and evaluation
+// Reward: -0.1 per step, +20 success, -20 failure. Potential (shaping): minus the block's distance
+// to the spot and 0.2 x the end effector's to the block. Horizon 150 in training and evaluation
 // (TASKS.md: 100; here an exhaustive search of three spots takes 120-160 steps).
 #pragma once
 
@@ -40,6 +41,9 @@ class PushBlockSearch : public MujocoEnv {
 
   // Target j's xy (world).
   static void TargetXY(int n, int j, double* xy);
+  // Minus the block's distance to spot `context` and 0.2 x the end effector's to the block (the
+  // authors' push teacher's reward weighed the two so).
+  double Potential(const float* x, int context) const override;
 
  protected:
   int feature_dim() const override { return 4 + 2 * num_options_; }

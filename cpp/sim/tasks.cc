@@ -47,6 +47,12 @@ TaskSpec WithRetryBudget(TaskSpec t, int64_t steps, double stop_success) {
   return WithRetryStop(std::move(t), stop_success);
 }
 
+// A task whose Env::Potential says how far a state is from an option's success.
+TaskSpec WithPotential(TaskSpec t) {
+  t.has_potential = true;
+  return t;
+}
+
 }  // namespace
 
 const std::vector<TaskSpec>& Tasks() {
@@ -56,16 +62,16 @@ const std::vector<TaskSpec>& Tasks() {
       WithRetryStop(Entry<DrawerSearch, DrawerTeacher>(
                         "drawer", "Drawer Search: open the drawer that holds the object", 600000),
                     0.95),
-      WithRetryStop(Entry<PushBlockSearch, PushTeacher>(
-                        "push", "Push Block Search: push the block onto the goal spot", 600000),
-                    0.95),
+      WithPotential(WithRetryStop(Entry<PushBlockSearch, PushTeacher>(
+                                      "push", "Push Block Search: push the block onto the goal spot", 600000),
+                                  0.95)),
       // Discount 0.995: the rooms lie 100-200 steps apart, and at 0.99 a goal two rooms away is
       // worth less than the step costs on the way. ReTRy gets 2,000,000 steps and ends once
       // validation has held 0.95 for 3 rounds: two seeds first reach 0.95 at 740k-820k steps, one
       // only after 1.5M (docs/experiments/2026-12-17-nav-discount.md); SAC keeps 1,000,000.
-      WithRetryBudget(Entry<NavigationSearch, NavTeacher>(
-                          "nav", "Navigation Search: drive into the room with the item", 1000000, 0.995f),
-                      2000000, 0.95),
+      WithPotential(WithRetryBudget(Entry<NavigationSearch, NavTeacher>(
+                                        "nav", "Navigation Search: drive into the room with the item", 1000000, 0.995f),
+                                    2000000, 0.95)),
       Entry<CoinSearch, CoinTeacher>("coin", "Coin Search: open the box with the coin (no physics)", 150000),
       Entry<Pendulum, PendulumTeacher>("pendulum", "Pendulum-v1: swing up (no hidden options, no success)",
                                      20000),

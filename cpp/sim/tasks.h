@@ -28,6 +28,7 @@ struct TaskSpec {
   double retry_stop_success = 0.0;
   bool searches = true;     // has hidden options the student must search (not Pendulum)
   bool has_success = true;  // episodes can succeed (ReTRy's bank needs successful teachers)
+  bool has_potential = false;  // Env::Potential is the task's (retry_train --shaping)
   std::function<std::unique_ptr<Env>(const EnvOptions&)> make_env;
   std::function<std::unique_ptr<Teacher>(int num_options)> make_teacher;
 

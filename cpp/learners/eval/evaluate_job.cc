@@ -191,9 +191,13 @@ nlohmann::json RunEvaluateJob(EvaluateJob job) {
   }
   // A policy.bin trained on the teacher's view evaluates as a teacher does (what it reads, its noise).
   std::unique_ptr<Teacher> learned;
-  if (!named && student.view == View::kTeacher) learned = std::make_unique<LearnedTeacher>(LoadLearnedTeacher(job.policy, job.task, *env));
+  if (!named && student.view == View::kTeacher) {
+    CheckLearnedTeacher(student, job.policy, job.task, *env);
+    learned = std::make_unique<LearnedTeacher>(std::move(student));
+  }
   const Teacher& acting_teacher = learned ? *learned : *teacher;
-  std::unique_ptr<Policy> policy = learned ? std::make_unique<TeacherPolicy>(*learned) : MakeNamedPolicy(job.policy, *env, *teacher);
+  std::unique_ptr<Policy> policy =
+      learned ? std::make_unique<TeacherPolicy>(*learned) : MakeNamedPolicy(job.policy, *env, *teacher);
   if (!policy) {
     if (student.num_options != env->num_options() || student.net.input_dim() != env->student_obs_dim() ||
         MlpStudentPolicy(student).action_dim() != env->action_dim()) {

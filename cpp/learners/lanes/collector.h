@@ -73,6 +73,11 @@ struct LaneSettings {
   // solved (CollectContext::solved), with the context drawn among the others: what a teacher
   // meets when it takes over from a student who chose wrong.
   double switch_share = 0.0;
+  // View teacher: potential-based shaping (Ng, Harada and Russell 1999), which leaves the best
+  // policy as it is: each step's reward in the buffer gains this x (gamma x Potential(next) -
+  // Potential(now)) for the transition's context, the next state's potential 0 when it ends the
+  // episode (Env::Potential; 0: none). Episode returns stay the task's.
+  double shaping = 0.0;
 };
 
 // What the lanes read during a chunk (nothing writes it while they run).

@@ -10,35 +10,34 @@
 namespace critiq {
 namespace {
 
-// The teacher-view network as a Policy (TeacherPolicy over its own LearnedTeacher).
+// The teacher-view network as a Policy (what LearnedTeacher computes, over a borrowed net).
 class NetTeacherPolicy : public Policy {
  public:
-  explicit NetTeacherPolicy(const StudentNet& net) : teacher_(net), policy_(teacher_) {}
-  void Act(const Env& env, Rng& rng, float* action) override { policy_.Act(env, rng, action); }
+  explicit NetTeacherPolicy(const StudentNet& net)
+      : net_(net), ws_(net.net.MakeWorkspace()), x_(net.net.input_dim()), y_(net.net.output_dim()) {}
+  void Act(const Env& env, Rng&, float* action) override {
+    env.TeacherObservation(&obs_);
+    NetAction(net_, obs_.x.data(), x_.data(), y_.data(), &ws_, action);
+  }
 
  private:
-  LearnedTeacher teacher_;
-  TeacherPolicy policy_;
-};
-
-// The student-view network, owning its copy (MlpStudentPolicy keeps a reference).
-class NetStudentPolicy : public StudentPolicy {
- public:
-  explicit NetStudentPolicy(const StudentNet& net) : net_(net), policy_(net_) {}
-  void ActStudent(const StudentObs& obs, Rng& rng, float* action) override { policy_.ActStudent(obs, rng, action); }
-
- private:
-  StudentNet net_;
-  MlpStudentPolicy policy_;
+  const StudentNet& net_;
+  InferWorkspace ws_;
+  Eigen::VectorXf x_, y_;
+  TeacherObs obs_;
 };
 
 }  // namespace
 
+LearnedTeacher::LearnedTeacher(StudentNet net) : net_(std::move(net)) {
+  const auto& sizes = net_.net.sizes();
+  width_ = *std::max_element(sizes.begin(), sizes.end());
+}
+
 void LearnedTeacher::Act(const TeacherObs& obs, float* action) const {
   thread_local InferWorkspace ws;
   thread_local std::vector<float> x, y;
-  const auto& sizes = net_.net.sizes();
-  if (ws.a.size() < static_cast<size_t>(*std::max_element(sizes.begin(), sizes.end()))) ws = net_.net.MakeWorkspace();
+  if (ws.a.size() < static_cast<size_t>(width_)) ws = net_.net.MakeWorkspace();
   x.resize(net_.net.input_dim());
   y.resize(net_.net.output_dim());
   NetAction(net_, obs.x.data(), x.data(), y.data(), &ws, action);
@@ -46,6 +45,11 @@ void LearnedTeacher::Act(const TeacherObs& obs, float* action) const {
 
 StudentNet LoadLearnedTeacher(const std::string& path, const std::string& task, const Env& env) {
   StudentNet net = LoadStudent(path);
+  CheckLearnedTeacher(net, path, task, env);
+  return net;
+}
+
+void CheckLearnedTeacher(const StudentNet& net, const std::string& path, const std::string& task, const Env& env) {
   auto refuse = [&](const std::string& why) {
     throw std::invalid_argument("teacher '" + path + "' " + why);
   };
@@ -61,7 +65,6 @@ StudentNet LoadLearnedTeacher(const std::string& path, const std::string& task, 
     refuse("does not fit this task's teacher observation (" + std::to_string(env.teacher_obs_dim()) +
            ") and action (" + std::to_string(env.action_dim()) + ")");
   }
-  return net;
 }
 
 std::unique_ptr<Teacher> MakeRunTeacher(const std::string& policy_path, const std::string& task, const Env& env) {
@@ -71,7 +74,7 @@ std::unique_ptr<Teacher> MakeRunTeacher(const std::string& policy_path, const st
 
 std::unique_ptr<Policy> MakeNetPolicy(const StudentNet& net) {
   if (net.view == View::kTeacher) return std::make_unique<NetTeacherPolicy>(net);
-  return std::make_unique<NetStudentPolicy>(net);
+  return std::make_unique<MlpStudentPolicy>(net);
 }
 
 }  // namespace critiq

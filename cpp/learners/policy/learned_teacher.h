@@ -14,13 +14,14 @@ namespace critiq {
 
 class LearnedTeacher : public Teacher {
  public:
-  explicit LearnedTeacher(StudentNet net) : net_(std::move(net)) {}
+  explicit LearnedTeacher(StudentNet net);
   // Thread-safe (the scratch is per thread), as rollouts on worker threads need.
   void Act(const TeacherObs& obs, float* action) const override;
   const StudentNet& net() const { return net_; }
 
  private:
   StudentNet net_;
+  int width_;  // the widest layer: the size of a workspace that fits
 };
 
 // The run's teacher: the task's scripted controller when `policy_path` is empty, else the learned
@@ -30,8 +31,11 @@ std::unique_ptr<Teacher> MakeRunTeacher(const std::string& policy_path, const st
 
 // Reads a learned teacher's policy.bin and checks it as MakeRunTeacher does.
 StudentNet LoadLearnedTeacher(const std::string& path, const std::string& task, const Env& env);
+// Those checks on a network already read from `path` (throws std::invalid_argument naming it).
+void CheckLearnedTeacher(const StudentNet& net, const std::string& path, const std::string& task, const Env& env);
 
-// A trained network as a policy on the view it was trained on.
+// A trained network as a policy on the view it was trained on; `net` must outlive it.
 std::unique_ptr<Policy> MakeNetPolicy(const StudentNet& net);
+std::unique_ptr<Policy> MakeNetPolicy(StudentNet&& net) = delete;  // it would outlive a temporary
 
 }  // namespace critiq

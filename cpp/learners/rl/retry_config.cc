@@ -157,6 +157,10 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
     j["start_burst_steps"] = 0;
     j["hindsight"] = false;
     j["switch_share"] = 0.0;
+    j["version"] = 9;
+  }
+  if (j["version"].is_number_integer() && j["version"].get<int>() == 9) {
+    j["shaping"] = 0.0;  // version 9's teachers learnt from the task's reward alone
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
@@ -188,7 +192,7 @@ LaneSettings LaneSettingsOf(const RetryConfig& c) {
           c.burst_steps,    c.sac.log_std_min,
           c.sac.log_std_max, c.view,
           c.start_burst_steps, c.hindsight,
-          c.switch_share};
+          c.switch_share,   c.shaping};
 }
 
 int64_t UpdatesDue(const RetryConfig& c, int64_t steps) {
@@ -215,6 +219,8 @@ void Validate(const RetryConfig& c) {
   }
   if (c.switch_share > 0 && c.view != View::kTeacher) fail("switch_share starts a teacher's episodes: view teacher only");
   if (c.hindsight && c.view != View::kTeacher) fail("hindsight relabels the context the actor sees: view teacher only");
+  if (c.shaping > 0 && c.view != View::kTeacher) fail("shaping rewards nearing the hidden goal: view teacher only");
+  if (c.shaping > 0 && !task.has_potential) fail("shaping: " + c.task + " has no potential (push and nav have)");
   if (c.view == View::kTeacher && c.critic_context) fail("critic_context adds nothing to view teacher: the actor sees the context");
   if (c.view == View::kTeacher && (!c.init_policy.empty() || !c.bc_dataset.empty())) {
     fail("init_policy and bc_dataset are a student's: not with view teacher");

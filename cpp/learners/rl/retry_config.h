@@ -1,5 +1,5 @@
 // ReTRy's and SAC's settings, declared once (settings.h): the struct, the flags of retry_train,
-// config.json (version 9; versions 1-8 load through MigrateRetryConfig) and validation.
+// config.json (version 10; versions 1-9 load through MigrateRetryConfig) and validation.
 #pragma once
 
 #include <cstdint>
@@ -61,6 +61,10 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
   X(double, switch_share, 0.0,                                                                     \
     "view teacher: share of episodes that start where an episode just solved an option, with "     \
     "another context (the states a student's wrong choice leaves; 0: none)", In(0, 1))            \
+  X(double, shaping, 0.0,                                                                          \
+    "view teacher: potential-based reward shaping, this many reward units per metre the state "    \
+    "comes nearer the goal (push: the block to the spot, plus 0.2 x the end effector to the "      \
+    "block; nav: the base to the room; leaves the best policy as it is; 0: none)", In(0, 1e4))     \
   X(bool, critic_context, false,                                                                   \
     "asymmetric critics: they also see the hidden context (one-hot), the actor never does; "      \
     "training only, the saved student acts on its own observation", Any())                        \
@@ -139,12 +143,12 @@ struct RetryConfig {
   SacConfig sac;  // networks and update settings (config.json: "sac": {...}; flags as they are)
 };
 
-constexpr int kRetryConfigVersion = 9;  // 2: settings declared once, threads out of the config;
+constexpr int kRetryConfigVersion = 10;  // 2: settings declared once, threads out of the config;
                                         // 3: the head start (init_policy, bc_*), critic_hidden,
                                         // stop_success; 4: critic_context, bc_pre_tanh;
                                         // 5: best_ties; 6: bc_label_weights; 7: burst_*;
                                         // 8: bank_dataset; 9: view, teacher, start_burst_steps,
-                                        // hindsight, switch_share
+                                        // hindsight, switch_share; 10: shaping
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();
@@ -152,7 +156,7 @@ const std::vector<Preset<RetryConfig>>& RetryPresets();
 void ApplyPreset(const std::string& name, RetryConfig* c);
 
 nlohmann::json ToJson(const RetryConfig& c);
-// Versions 1 (no "version" key: written before settings were declared once) to 8 -> the current
+// Versions 1 (no "version" key: written before settings were declared once) to 9 -> the current
 // one (the settings added since, at the values that reproduce those runs).
 nlohmann::json MigrateRetryConfig(nlohmann::json j);
 // Migrates, then reads every setting; throws std::invalid_argument naming what is wrong.

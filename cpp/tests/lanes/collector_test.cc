@@ -5,6 +5,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
 #include "eval/rollout.h"
 #include "rl/retry_config.h"
 #include "sac/sac.h"
@@ -173,6 +177,78 @@ TEST(Collector, HindsightRelabelsAnotherOptionsSuccessAndSwitchedStartsTakeAnoth
   bool solved_other = false;
   for (int j = 0; j < n; ++j) solved_other |= j != s.lane.env->context() && s.lane.hs_done[j];
   EXPECT_TRUE(solved_other) << "the start's solved option is marked done for hindsight";
+}
+
+}  // namespace
+}  // namespace critiq
+
+namespace critiq {
+namespace {
+
+// Shaping (LaneSettings::shaping): on the same random episodes, each transition's reward gains
+// shaping x (gamma x the next state's potential, 0 when the step ends the episode, minus this
+// state's) for its context, and the episodes' returns stay the task's. The push potential rises
+// along the scripted teacher's push onto the spot.
+TEST(Collector, ShapingAddsThePotentialsRiseAndLeavesTheTasksReturns) {
+  RetryConfig c;
+  c.task = "push";
+  c.method = RetryMethod::kSac;
+  c.view = View::kTeacher;
+  c.n_step = 1;
+  c = Resolve(c);
+  auto lane = [&](double shaping) {
+    Lane l;
+    l.env = MakeEnv(c.task, {});
+    const int d = l.env->teacher_obs_dim(), na = l.env->action_dim();
+    l.rng = Rng::Stream(4, 7);
+    l.ring = NStepRing(1, d, na, c.sac.gamma);
+    l.x.resize(d);
+    l.head.resize(2 * na);
+    RetryConfig cs = c;
+    cs.shaping = shaping;
+    CollectContext cx;
+    cx.settings = LaneSettingsOf(cs);
+    cx.random = true;
+    Collect(l, 400, cx);  // random actions: the actor and normaliser are never read
+    return l;
+  };
+  const Lane plain = lane(0.0), shaped = lane(100.0);
+  ASSERT_EQ(plain.n, shaped.n);
+  EXPECT_EQ(plain.obs, shaped.obs);
+  ASSERT_EQ(plain.ended.size(), shaped.ended.size());
+  ASSERT_FALSE(plain.ended.empty());
+  for (size_t e = 0; e < plain.ended.size(); ++e) EXPECT_EQ(plain.ended[e].ret, shaped.ended[e].ret);
+  const Env& env = *plain.env;
+  const int d = env.teacher_obs_dim();
+  int moved = 0;
+  for (int t = 0; t < plain.n; ++t) {
+    const float* o = &plain.obs[static_cast<size_t>(t) * d];
+    const float* o2 = &plain.next_obs[static_cast<size_t>(t) * d];
+    const int k = plain.context[t];
+    const double next = plain.terminal[t] ? 0.0 : c.sac.gamma * env.Potential(o2, k);
+    const double want = plain.reward[t] + 100.0 * (next - env.Potential(o, k));
+    ASSERT_NEAR(shaped.reward[t], want, 1e-4 * std::max(1.0, std::abs(want))) << "step " << t;
+    moved += std::abs(shaped.reward[t] - plain.reward[t]) > 1e-3;
+  }
+  EXPECT_GT(moved, plain.n / 2) << "the random pushes move the end effector nearly every step";
+
+  auto push = MakeEnv("push", {});
+  auto teacher = MakeTeacher("push", push->num_options());
+  push->ResetWithContext(11, 2);
+  TeacherObs obs;
+  push->TeacherObservation(&obs);
+  const double start = push->Potential(obs.x.data(), 2);
+  std::vector<float> a(push->action_dim());
+  StepResult r;
+  while (!r.done()) {
+    push->TeacherObservation(&obs);
+    teacher->Act(obs, a.data());
+    r = push->Step(a.data());
+  }
+  ASSERT_TRUE(r.success);
+  push->TeacherObservation(&obs);
+  EXPECT_GT(push->Potential(obs.x.data(), 2), start + 0.15) << "the block went about 0.2 m to the spot";
+  EXPECT_LT(push->Potential(obs.x.data(), 0), push->Potential(obs.x.data(), 2)) << "further from the other spots";
 }
 
 }  // namespace

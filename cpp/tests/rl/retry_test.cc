@@ -584,6 +584,36 @@ TEST(RetryTest, TeacherViewSettingsAreCheckedAndVersion8ReadsWithout) {
   EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(CoinConfig("retry")));
 }
 
+// Shaping: teacher view only, on a task with a potential, it changes the run; a version-9
+// config reads without.
+TEST(RetryTest, ShapingIsATeachersOnTasksWithAPotentialAndVersion9ReadsWithout) {
+  auto refusal = [](RetryConfig bad) -> std::string {
+    try {
+      Validate(bad);
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "";
+  };
+  RetryConfig student = CoinConfig("sac");
+  student.shaping = 10;
+  EXPECT_NE(refusal(student).find("shaping rewards nearing the hidden goal: view teacher only"), std::string::npos);
+  RetryConfig coin = CoinConfig("sac");
+  coin.view = View::kTeacher;
+  coin.shaping = 10;
+  EXPECT_NE(refusal(coin).find("shaping: coin has no potential (push and nav have)"), std::string::npos);
+  RetryConfig push;
+  push.task = "push";
+  push.method = RetryMethod::kSac;
+  push.view = View::kTeacher;
+  push.shaping = 100;
+  EXPECT_EQ(refusal(push), "");
+  nlohmann::json j = ToJson(CoinConfig("retry"));
+  j["version"] = 9;
+  j.erase("shaping");
+  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(CoinConfig("retry")));
+}
+
 // --bank-dataset: critiq_train's saved states (--save-states) join the initial bank after the
 // teacher episodes and change the run; a dataset without states (before the run folder gets a
 // file) or of another option count, and SAC, are refused by name; a version-7 config reads
@@ -870,7 +900,8 @@ TEST(RetrySlow, LearnedTeacherTeachesCritiqTheSearch) {
     EXPECT_GE(teacher.test.success_rate, 0.95) << "seed " << seed;
     EXPECT_EQ(teacher.test.exploration_level, 1) << "it goes to the coin's box";
     std::unique_ptr<Env> env = MakeEnv("coin", {});
-    const std::unique_ptr<Policy> policy = MakeNetPolicy(LoadStudent((dir / "policy.bin").string()));
+    const StudentNet net = LoadStudent((dir / "policy.bin").string());
+    const std::unique_ptr<Policy> policy = MakeNetPolicy(net);
     EvalOptions random_starts;
     random_starts.episodes = 100;
     random_starts.seed = 12345;
