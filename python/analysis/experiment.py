@@ -7,7 +7,11 @@ and realizable-ceiling rows, the robustness evaluations, then the markdown and f
 (critiq-experiment takes the same arguments.)
 
 A row is a method or a variant of one ([variants]: a method plus flags under a name of its own,
-METHOD-LABEL, or a grid of them, one row per point; expand_variants). Run folders live in
+METHOD-LABEL, or a grid of them, one row per point; expand_variants). A variant may learn from a
+learned teacher: `teacher = "sac-teacher"` names a row of method sac trained on the teacher's view
+(`--view teacher`), and each of its runs takes that row's run of the same task and seed
+(`--teacher .../<task>__sac-teacher__<seed>/policy.bin`, for a head start's CritiQ stage too);
+the teachers' runs go first, and a run whose teacher failed is not started. Run folders live in
 results/<name>/<task>__<row>__<seed>/. A folder is skipped only when its
 config.json equals the config the binary would write for what the file asks now (the binary's
 --print-config); a different one is refused, naming the settings that differ, unless
@@ -41,7 +45,7 @@ except ImportError:  # Python < 3.11
 
 from critiq_retry import BUILD_HELP, ROOT, build_dir, local_backend, progress, ray_backend, report, runs
 from critiq_retry.policy import Policy
-from critiq_retry.runs import HYBRID, METHODS, RunError, base_method, merge_flags, run_name
+from critiq_retry.runs import HYBRID, METHODS, SEPARATOR, RunError, base_method, merge_flags, run_name
 
 # The preset of a task's head start (critiq+retry) when the experiment's head_start names none;
 # which presets are head starts, and whether each starts ReTRy's actor from the CritiQ student
@@ -50,7 +54,8 @@ DEFAULT_HEAD_START = "head-start"
 KEYS = {"name", "description", "tasks", "methods", "seeds", "test_seed", "threads", "jobs", "report",
         "figures", "flags", "task_flags", "head_start", "head_start_critiq_flags", "ceiling", "robustness",
         "paper", "variants"}
-VARIANT_KEYS = {"method", "flags", "task_flags", "head_start_critiq_flags", "grid", "tasks", "about", "baseline"}
+VARIANT_KEYS = {"method", "flags", "task_flags", "head_start_critiq_flags", "grid", "tasks", "about", "baseline",
+                "teacher"}
 
 
 class ExperimentError(RunError):
@@ -78,6 +83,19 @@ def load(path, build=None, check_presets=True):
         if v.get("baseline") and v["baseline"] not in e["methods"] and v["baseline"] not in e["rows"]:
             raise ExperimentError(f"{path}: variants.{v['variant']}: baseline '{v['baseline']}' is not a row of "
                                   "the experiment")
+    for name, v in e["rows"].items():  # a learned teacher is a sac row the file runs on the variant's tasks
+        t = v.get("teacher")
+        if not t:
+            continue
+        where = f"{path}: variants.{v['variant']}: teacher '{t}'"
+        if t not in e["methods"] and t not in e["rows"]:
+            raise ExperimentError(f"{where} is not a row of the experiment")
+        if base_method(t) != "sac" or e["rows"].get(t, {}).get("teacher"):
+            raise ExperimentError(f"{where}: a teacher is a row of method sac (with --view teacher), "
+                                  "itself without a teacher")
+        missing = [x for x in v["tasks"] if x not in row_tasks(e, t)]
+        if missing:
+            raise ExperimentError(f"{where} does not run on {', '.join(missing)}")
     for m in e["methods"]:
         if m not in METHODS and m not in e.get("variants", {}):
             raise ExperimentError(f"{path}: unknown method '{m}' (expected {', '.join(METHODS)}, or a variant "
@@ -137,7 +155,7 @@ def expand_variants(path, e):
         if base_method(name) != method or name == method:
             raise ExperimentError(f"{where}: a variant's name is its method's, a dash and a label "
                                   f"({method}-LABEL, letters, digits, '.', '_', '=' or '-')")
-        for key in ("flags", "head_start_critiq_flags", "about", "baseline"):
+        for key in ("flags", "head_start_critiq_flags", "about", "baseline", "teacher"):
             if not isinstance(v.get(key, ""), str):
                 raise ExperimentError(f"{where}: {key}: expected a string")
         if v.get("head_start_critiq_flags") and method not in HYBRID:
@@ -177,7 +195,8 @@ def expand_variants(path, e):
             rows[row] = {"method": method, "flags": fill(v.get("flags", "")), "tasks": list(tasks),
                          "task_flags": {t: fill(x) for t, x in task_flags.items()},
                          "critiq_flags": fill(v.get("head_start_critiq_flags", "")), "about": v.get("about", ""),
-                         "baseline": v.get("baseline", ""), "variant": name, "point": point}
+                         "baseline": v.get("baseline", ""), "teacher": v.get("teacher", ""), "variant": name,
+                         "point": point}
             names.append(row)
         if grid:
             rows[name] = {"points": names}
@@ -232,28 +251,45 @@ def train_command(build, e, task, row, seed, folder=""):
     return runs.train_command(build, task, method, seed, e["test_seed"], flags, preset, folder)
 
 
+def teacher_of(e, row):
+    """The row whose runs are `row`'s learned teacher (a variant's `teacher`), else None."""
+    return e.get("rows", {}).get(row, {}).get("teacher") or None
+
+
+def teacher_folder(e, task, row, seed, folder):
+    """The run folder of `row`'s learned teacher for this task and seed, beside `folder`."""
+    return os.path.join(os.path.dirname(folder), run_name(task, teacher_of(e, row), seed))
+
+
 def run_stages(build, e, task, row, seed, folder):
     """[(folder, command without --out)] of one run: its own, or a head start's CritiQ then ReTRy
-    (the CritiQ stage: the critiq method's flags, then head_start_critiq_flags, then a variant's)."""
+    (the CritiQ stage: the critiq method's flags, then head_start_critiq_flags, then a variant's),
+    each with --teacher when the row learns from a learned teacher."""
     stages = []
+    learned = (["--teacher", os.path.join(teacher_folder(e, task, row, seed, folder), runs.POLICY)]
+               if teacher_of(e, row) else [])
     if (base_method(row) or row) in HYBRID:
         hs = e["head_start_critiq_flags"]
         critiq = merge_flags(train_command(build, e, task, "critiq", seed),
                              shlex.split(hs.get(task, "") if isinstance(hs, dict) else hs),
-                             shlex.split(e.get("rows", {}).get(row, {}).get("critiq_flags", "")))
+                             shlex.split(e.get("rows", {}).get(row, {}).get("critiq_flags", "")), learned)
         stages.append((os.path.join(folder, runs.HEAD_START_STAGE), critiq))
-    return stages + [(folder, train_command(build, e, task, row, seed, folder))]
+    return stages + [(folder, merge_flags(train_command(build, e, task, row, seed, folder), learned))]
 
 
 def portable(config, name):
     """A config with the paths into its run folder (a head start's init_policy and bc_dataset)
-    written from the folder's name on, so that a folder moved to another machine or checkout
+    written from the folder's name on, and a learned teacher's policy.bin in a run folder beside
+    it as ../<that folder>/policy.bin, so that a folder moved to another machine or checkout
     compares equal."""
     out = dict(config)
     for key in ("init_policy", "bc_dataset"):
         value = out.get(key)
         if isinstance(value, str) and f"/{name}/" in value:
             out[key] = name + "/" + value.split(f"/{name}/", 1)[1]
+    value = out.get("teacher")
+    if isinstance(value, str) and SEPARATOR in os.path.basename(os.path.dirname(value)):
+        out["teacher"] = os.path.join("..", os.path.basename(os.path.dirname(value)), os.path.basename(value))
     return out
 
 
@@ -347,6 +383,29 @@ def plan_runs(e, build, root, overwrite):
                 # Resumed from its checkpoint or (re)started, as runs.launch_command decides when it runs.
                 todo.append((name, folder, runs.staged_command(stages, e["threads"])))
     return todo, skipped, refused, damaged
+
+
+def by_teacher(e, todo):
+    """(the runs of rows that are other rows' learned teachers, the rest), both in todo's order:
+    the teachers run first."""
+    teachers = {teacher_of(e, row) for row in e["rows"]} - {None}
+    first = [item for item in todo if item[0].split(SEPARATOR)[1] in teachers]
+    return first, [item for item in todo if item not in first]
+
+
+def ready(e, todo):
+    """(the runs whose learned teacher, if any, has finished; [(name, teacher folder)] of those
+    whose teacher has not)."""
+    go, waiting = [], []
+    for item in todo:
+        task, row, seed = item[0].split(SEPARATOR)
+        if teacher_of(e, row):
+            teacher = teacher_folder(e, task, row, seed, item[1])
+            if not runs.finished(teacher) or damage(teacher):
+                waiting.append((item[0], teacher))
+                continue
+        go.append(item)
+    return go, waiting
 
 
 def plan_sweep(items, command, overwrite):
@@ -522,7 +581,12 @@ def main(argv=None):
             held = set_aside(root, damaged)
             todo = [item for item in todo if item[1] not in held]
             sys.stderr.write(f"experiment {e['name']}: {len(todo)} runs to do, {skipped} done\n")
-            failed += run_all(todo, jobs, "runs", args.backend, args.address)
+            first, then = by_teacher(e, todo)
+            failed += run_all(first, jobs, "teachers' runs", args.backend, args.address) if first else []
+            then, waiting = ready(e, then)
+            for name, teacher in waiting:
+                sys.stderr.write(f"runs: {name} not started: its teacher's run {shown_path(teacher)} has not finished\n")
+            failed += [name for name, _ in waiting] + run_all(then, jobs, "runs", args.backend, args.address)
         if not args.report_only and not args.runs_only:
             failed += run_all(evaluation_jobs(e, args.build, root), jobs, "evaluations", args.backend, args.address)
         if not args.runs_only:

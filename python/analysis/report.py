@@ -513,7 +513,8 @@ def variants_table(e):
     for r in ordered(rows):
         v = rows[r]
         flags = " ".join(filter(None, [v["flags"]] + [f"{t}: {x}" for t, x in v["task_flags"].items()]
-                                + ([f"CritiQ stage: {v['critiq_flags']}"] if v["critiq_flags"] else [])))
+                                + ([f"CritiQ stage: {v['critiq_flags']}"] if v["critiq_flags"] else [])
+                                + ([f"--teacher {v['teacher']}'s run"] if v.get("teacher") else [])))
         tasks = "all" if v["tasks"] == list(e["tasks"]) else ", ".join(v["tasks"])
         lines.append(f"| {r} | {v['method']} | `{flags}` | {tasks} | {v['about']} |" if flags else
                      f"| {r} | {v['method']} | (none) | {tasks} | {v['about']} |")

@@ -610,3 +610,64 @@ def test_a_variants_effect_is_its_success_minus_its_baselines_seed_by_seed(tmp_p
     bad.write_text(path.read_text().replace("drawer = [4, 5]", "drawer = [1]"))
     with pytest.raises(experiment.ExperimentError, match="ceiling.options.drawer: expected a list of option counts"):
         experiment.load(str(bad), check_presets=False)
+
+
+LEARNED = """
+name = "learned"
+tasks = ["coin"]
+methods = ["bc-learned", "sac-teacher"]
+seeds = [0]
+jobs = 2
+report = "{report}"
+figures = "{figures}"
+[variants.sac-teacher]
+method = "sac"
+flags = "--preset coin-small --view teacher --hindsight --steps 3000 --warmup 1000 --rounds 1 --eval-episodes 5 --val-episodes 2"
+about = "a learned coin teacher"
+[variants.bc-learned]
+method = "bc"
+flags = "--demos 3 --bc-steps 40 --val-episodes 2 --eval-episodes 5"
+teacher = "sac-teacher"
+about = "BC from it"
+"""
+
+
+@needs_build
+def test_a_variant_learns_from_a_learned_teachers_run_which_goes_first(tmp_path):
+    path = tmp_path / "l.toml"
+    path.write_text(LEARNED.format(report=tmp_path / "r.md", figures=tmp_path / "f"))
+    e = experiment.load(str(path))
+    stages = experiment.run_stages(BUILD, e, "coin", "bc-learned", 0, str(tmp_path / "runs" / "coin__bc-learned__0"))
+    cmd = stages[-1][1]
+    assert cmd[cmd.index("--teacher") + 1] == str(tmp_path / "runs" / "coin__sac-teacher__0" / "policy.bin")
+    assert "--teacher" not in experiment.run_stages(BUILD, e, "coin", "sac-teacher", 0, "F")[-1][1]
+    out = tmp_path / "runs"
+    r = run(path, out, "--runs-only")
+    assert r.returncode == 0, r.stderr
+    # The teacher ran first, though the file lists it second; the student read its policy.bin.
+    assert r.stderr.index("teachers' runs: 1/1 done") < r.stderr.index("runs: 1/1 done, 0 failed, ")
+    config = json.load(open(out / "coin__bc-learned__0" / "config.json"))
+    assert config["teacher"] == str(out / "coin__sac-teacher__0" / "policy.bin")
+    assert "| bc-learned | bc | `--demos 3 --bc-steps 40 --val-episodes 2 --eval-episodes 5 --teacher sac-teacher's run` |" \
+        in report.variants_table(e)
+    # The folders moved elsewhere still hold what the file asks (the teacher's path compared as
+    # the folder beside it).
+    moved = tmp_path / "moved"
+    shutil.copytree(out, moved)
+    assert "0 runs to do, 2 done" in run(path, moved, "--runs-only").stderr
+    # A student whose teacher's run has not finished is held back, naming that run.
+    os.remove(moved / "coin__sac-teacher__0" / "final.json")
+    item = ("coin__bc-learned__0", str(moved / "coin__bc-learned__0"), ["cmd"])
+    assert experiment.ready(e, [item]) == ([], [(item[0], str(moved / "coin__sac-teacher__0"))])
+    there = ("coin__bc-learned__0", str(out / "coin__bc-learned__0"), ["cmd"])
+    assert experiment.ready(e, [there]) == ([there], [])
+    # Refused by name: a teacher that is no row of the experiment, or not a teacher-less sac row.
+    head = LEARNED.format(report=tmp_path / "r.md", figures=tmp_path / "f")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(head.replace('teacher = "sac-teacher"', 'teacher = "sac-other"'))
+    with pytest.raises(experiment.ExperimentError, match="teacher 'sac-other' is not a row of the experiment"):
+        experiment.load(str(bad))
+    bad.write_text(head.replace('methods = ["bc-learned", "sac-teacher"]', 'methods = ["bc-learned", "sac-teacher", "bc-t"]')
+                   + '[variants.bc-t]\nmethod = "bc"\nteacher = "bc-learned"\n')
+    with pytest.raises(experiment.ExperimentError, match="a teacher is a row of method sac"):
+        experiment.load(str(bad))
