@@ -28,6 +28,7 @@ const std::vector<Key>& Keys() {
       {"block_friction", &Perturbation::block_friction, 1.0, {"push"}},
       {"actuator_gain", &Perturbation::actuator_gain, 1.0, {"drawer", "push"}},
       {"obs_noise", &Perturbation::obs_noise, 0.0, {}},
+      {"random_starts", &Perturbation::random_starts, 0.0, {}},
   };
   return kKeys;
 }
@@ -158,6 +159,9 @@ Perturbation ParsePerturbation(const std::string& spec, const std::string& task)
     if (v < 0.0 || (name == "block_mass" && v == 0.0)) {
       throw std::runtime_error(where + name + " must be " +
                                (name == "block_mass" ? "> 0" : ">= 0") + ", got " + value);
+    }
+    if (name == "random_starts" && (v != std::floor(v) || v > 100000)) {
+      throw std::runtime_error(where + "random_starts must be a whole number of steps up to 100000, got " + value);
     }
     p.*(key->field) = v;
   }

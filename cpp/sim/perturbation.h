@@ -26,6 +26,10 @@ struct Perturbation {
   // Standard deviation (absolute units) of Gaussian noise added to the observation features a
   // policy sees, teacher or student; the trailing option flags stay exact (every task).
   double obs_noise = 0.0;
+  // Uniform random actions (a whole number of steps) before the policy acts: each episode
+  // starts where they leave it, not at the task's own start (every task; a learned teacher must
+  // recover from anywhere). The same as evaluate --random-start-steps.
+  double random_starts = 0.0;
 
   // The keys whose values differ from the defaults, in the order of PerturbationKeys().
   std::vector<std::pair<std::string, double>> Changed() const;
@@ -42,7 +46,7 @@ std::vector<std::string> PerturbationKeys(const std::string& task);
 
 // Parses "KEY=VALUE,KEY=VALUE" for `task`. Throws std::runtime_error with one line on an
 // unknown key, a key that does not apply to the task, a repeated key, or a value that is not a
-// finite number >= 0 (block_mass > 0).
+// finite number >= 0 (block_mass > 0; random_starts a whole number up to 100000).
 Perturbation ParsePerturbation(const std::string& spec, const std::string& task);
 
 // Adds N(0, std^2) noise to x[0 .. num_features) (an observation's features, not its flags).

@@ -216,6 +216,10 @@ nlohmann::json RunEvaluateJob(EvaluateJob job) {
     }
   }
 
+  if (perturbation.random_starts > 0) {
+    if (job.random_start_steps > 0) throw std::runtime_error("--random-start-steps and --perturb random_starts: give one");
+    job.random_start_steps = static_cast<int>(perturbation.random_starts);
+  }
   EvalOptions opt;
   opt.episodes = job.episodes;
   opt.seed = job.seed;

@@ -102,11 +102,9 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
   };
   // The reward the buffer keeps for a step from o to o2 (the view's) as option `context`'s.
   const double shaping = cx.settings.shaping;
-  const double gamma = l.ring.gamma();
-  auto shaped = [&](double r, const float* o, const float* o2, bool terminal, int context) {
+  auto shaped = [&](double r, const float* o, const float* o2, int context) {
     if (shaping == 0) return static_cast<float>(r);
-    const double next = terminal ? 0.0 : gamma * env.Potential(o2, context);
-    return static_cast<float>(r + shaping * (next - env.Potential(o, context)));
+    return static_cast<float>(r + shaping * (env.Potential(o2, context) - env.Potential(o, context)));
   };
   // Hindsight: the episode so far as option j's, ending with this step's success for j.
   const int num_options = env.num_options();
@@ -124,7 +122,7 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
       const float* next = last ? l.obs_next.data() : &l.hs_obs[static_cast<size_t>(t + 1) * d];
       std::memcpy(ho2.data(), next, sizeof(float) * d);
       SwapContext(ho2.data(), d, num_options, j);
-      ring.Close(shaped(last ? last_reward : l.hs_reward[t], ho.data(), ho2.data(), last, j), ho2.data(), last, last,
+      ring.Close(shaped(last ? last_reward : l.hs_reward[t], ho.data(), ho2.data(), j), ho2.data(), last, last,
                  [&](const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
                    emit_as(j, o, a, r, o2, terminal, k);
                  });
@@ -173,7 +171,7 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
       }
     }
     if (sr.success) offer_solved(env.context());
-    l.ring.Close(shaped(sr.reward, l.obs_now.data(), l.obs_next.data(), sr.terminal(), env.context()),
+    l.ring.Close(shaped(sr.reward, l.obs_now.data(), l.obs_next.data(), env.context()),
                  l.obs_next.data(), sr.terminal(), sr.done(), emit);
     l.ep_return += sr.reward;
     ++l.ep_length;

@@ -73,10 +73,11 @@ struct LaneSettings {
   // solved (CollectContext::solved), with the context drawn among the others: what a teacher
   // meets when it takes over from a student who chose wrong.
   double switch_share = 0.0;
-  // View teacher: potential-based shaping (Ng, Harada and Russell 1999), which leaves the best
-  // policy as it is: each step's reward in the buffer gains this x (gamma x Potential(next) -
-  // Potential(now)) for the transition's context, the next state's potential 0 when it ends the
-  // episode (Env::Potential; 0: none). Episode returns stay the task's.
+  // View teacher: shaping by the task's potential (Env::Potential): each step's reward in the
+  // buffer gains this x (Potential(next) - Potential(now)) for the transition's context, so an
+  // episode's shaped return is its own plus this x the distance it closed (a potential-based
+  // shaping, Ng, Harada and Russell 1999, undiscounted: no reward for staying far; 0: none).
+  // Episode returns stay the task's.
   double shaping = 0.0;
 };
 

@@ -62,9 +62,9 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
     "view teacher: share of episodes that start where an episode just solved an option, with "     \
     "another context (the states a student's wrong choice leaves; 0: none)", In(0, 1))            \
   X(double, shaping, 0.0,                                                                          \
-    "view teacher: potential-based reward shaping, this many reward units per metre the state "    \
-    "comes nearer the goal (push: the block to the spot, plus 0.2 x the end effector to the "      \
-    "block; nav: the base to the room; leaves the best policy as it is; 0: none)", In(0, 1e4))     \
+    "view teacher: reward shaping, this many reward units per metre a step brings the state "     \
+    "nearer the goal (push: the block to the spot, plus 0.2 x the end effector to the block; nav: " \
+    "the base to the room); an episode gains it for the distance it closed (0: none)", In(0, 1e4)) \
   X(bool, critic_context, false,                                                                   \
     "asymmetric critics: they also see the hidden context (one-hot), the actor never does; "      \
     "training only, the saved student acts on its own observation", Any())                        \

@@ -120,6 +120,33 @@ TEST(EvaluateJob, WritesFinalJsonAndTraceAndRefusesToOverwrite) {
   fs::remove_all(dir);
 }
 
+// --perturb random_starts=K starts every episode K uniform random actions in, as
+// --random-start-steps K does (the same episodes, recorded as both); both at once are refused.
+TEST(EvaluateJob, RandomStartsAsAPerturbationAreRandomStartSteps) {
+  EvaluateJob job;
+  job.task = "drawer";
+  job.episodes = 4;
+  job.seed = 3;
+  job.progress = false;
+  const nlohmann::json plain = RunEvaluateJob(job);
+  job.random_start_steps = 20;
+  const nlohmann::json steps = RunEvaluateJob(job);
+  job.random_start_steps = 0;
+  job.perturb = "random_starts=20";
+  const nlohmann::json perturbed = RunEvaluateJob(job);
+  EXPECT_NE(plain["mean_return"], steps["mean_return"]);
+  EXPECT_EQ(perturbed["mean_return"], steps["mean_return"]);
+  EXPECT_EQ(perturbed["random_start_steps"], 20);
+  EXPECT_EQ(perturbed["perturb"]["random_starts"], 20.0);
+  job.random_start_steps = 20;
+  try {
+    RunEvaluateJob(job);
+    FAIL() << "expected a refusal";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), "--random-start-steps and --perturb random_starts: give one");
+  }
+}
+
 
 // The horizon rule (env.h HorizonRule, docs/tasks.md): the searcher in its best order (measured
 // with python/analysis/horizons.py on seed 12345) succeeds in >= 99% of the episodes of another

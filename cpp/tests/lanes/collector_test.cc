@@ -186,8 +186,8 @@ namespace critiq {
 namespace {
 
 // Shaping (LaneSettings::shaping): on the same random episodes, each transition's reward gains
-// shaping x (gamma x the next state's potential, 0 when the step ends the episode, minus this
-// state's) for its context, and the episodes' returns stay the task's. The push potential rises
+// shaping x (the next state's potential minus this state's) for its context, and the episodes'
+// returns stay the task's. The push potential rises
 // along the scripted teacher's push onto the spot.
 TEST(Collector, ShapingAddsThePotentialsRiseAndLeavesTheTasksReturns) {
   RetryConfig c;
@@ -225,8 +225,7 @@ TEST(Collector, ShapingAddsThePotentialsRiseAndLeavesTheTasksReturns) {
     const float* o = &plain.obs[static_cast<size_t>(t) * d];
     const float* o2 = &plain.next_obs[static_cast<size_t>(t) * d];
     const int k = plain.context[t];
-    const double next = plain.terminal[t] ? 0.0 : c.sac.gamma * env.Potential(o2, k);
-    const double want = plain.reward[t] + 100.0 * (next - env.Potential(o, k));
+    const double want = plain.reward[t] + 100.0 * (env.Potential(o2, k) - env.Potential(o, k));
     ASSERT_NEAR(shaped.reward[t], want, 1e-4 * std::max(1.0, std::abs(want))) << "step " << t;
     moved += std::abs(shaped.reward[t] - plain.reward[t]) > 1e-3;
   }

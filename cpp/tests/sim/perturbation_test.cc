@@ -36,6 +36,9 @@ TEST(PerturbationTest, ParsesGoodSpecs) {
   EXPECT_FALSE(ParsePerturbation("obs_noise=0.05", "nav").ChangesModel());
   EXPECT_EQ(ParsePerturbation("obs_noise=0.05", "coin").obs_noise, 0.05);
   EXPECT_TRUE(Perturbation().Changed().empty());
+  const Perturbation r = ParsePerturbation("random_starts=10", "nav");
+  EXPECT_EQ(r.random_starts, 10.0);
+  EXPECT_FALSE(r.ChangesModel());
 }
 
 void ExpectBad(const std::string& spec, const std::string& task, const std::string& needle) {
@@ -62,6 +65,8 @@ TEST(PerturbationTest, RejectsBadSpecs) {
   ExpectBad("drawer_friction=-1", "drawer", "drawer_friction must be >= 0");
   ExpectBad("obs_noise=-0.1", "drawer", "obs_noise must be >= 0");
   ExpectBad("block_mass=0", "push", "block_mass must be > 0");
+  ExpectBad("random_starts=2.5", "drawer", "random_starts must be a whole number of steps up to 100000, got 2.5");
+  ExpectBad("random_starts=1e6", "coin", "random_starts must be a whole number");
   ExpectBad("", "drawer", "expected KEY=VALUE");
   ExpectBad("drawer_friction", "drawer", "expected KEY=VALUE");
   ExpectBad("drawer_friction=", "drawer", "expected KEY=VALUE");
