@@ -41,4 +41,16 @@ done
 "$b/critiq_train" --task coin --method critiq --save-states $small_imit --out "$out/coin__critiq-states" $q
 "$b/retry_train" --task coin --method retry --bank-dataset "$out/coin__critiq-states/dataset" $small_rl \
   --out "$out/coin__retry-bank" $q
+# A learned teacher (the teacher's view, hindsight, switched starts, random starts) and the
+# learners and evaluations that take it.
+"$b/retry_train" --task coin --method sac --view teacher --hindsight --switch-share 0.3 --start-burst-steps 5 \
+  --steps 6000 --rounds 3 --warmup 1000 --val-episodes 4 --eval-episodes 5 --out "$out/coin__teacher" $q
+"$b/critiq_train" --task coin --method critiq --teacher "$out/coin__teacher/policy.bin" $small_imit \
+  --out "$out/coin__critiq-learned" $q
+"$b/retry_train" --task coin --method retry --teacher "$out/coin__teacher/policy.bin" $small_rl \
+  --out "$out/coin__retry-learned" $q
+"$b/evaluate" --policy "$out/coin__teacher/policy.bin" --episodes 20 --random-start-steps 5 \
+  --out "$out/coin__teacher-eval" $q >/dev/null
+"$b/evaluate" --task coin --policy searcher --teacher "$out/coin__teacher/policy.bin" --episodes 20 \
+  --out "$out/coin__searcher-learned" $q >/dev/null
 echo "compare_runs: wrote $(ls "$out" | wc -l) run folders to $out"

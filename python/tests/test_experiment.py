@@ -629,6 +629,10 @@ method = "bc"
 flags = "--demos 3 --bc-steps 40 --val-episodes 2 --eval-episodes 5"
 teacher = "sac-teacher"
 about = "BC from it"
+[robustness]
+episodes = 5
+methods = ["sac-teacher"]
+perturb = {{ coin = ["random_starts=3"] }}
 """
 
 
@@ -650,6 +654,12 @@ def test_a_variant_learns_from_a_learned_teachers_run_which_goes_first(tmp_path)
     assert config["teacher"] == str(out / "coin__sac-teacher__0" / "policy.bin")
     assert "| bc-learned | bc | `--demos 3 --bc-steps 40 --val-episodes 2 --eval-episodes 5 --teacher sac-teacher's run` |" \
         in report.variants_table(e)
+    # The report: the teacher's row, and the teacher from random starts.
+    r = run(path, out)
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "r.md").read_text()
+    assert "| sac-teacher | 1 | " in text and "random_starts_3" in text
+    assert json.load(open(out / "coin__sac-teacher__0" / "robust" / "random_starts_3" / "final.json"))["random_start_steps"] == 3
     # The folders moved elsewhere still hold what the file asks (the teacher's path compared as
     # the folder beside it).
     moved = tmp_path / "moved"
