@@ -8,6 +8,7 @@
 #include "cli.h"
 #include "core/stop_signal.h"
 #include "imitation/imitation.h"
+#include "policy/learned_teacher.h"
 
 int main(int argc, char** argv) {
   using namespace critiq;
@@ -35,6 +36,7 @@ int main(int argc, char** argv) {
       Validate(c);
       if (print_config) return PrintConfig(ToJson(c));
       Validate(run);
+      CheckRunTeacherFile(c.teacher, c.task, c.options, c.models_dir);  // before the folder is made
       if (PrepareRunDir(out, ToJson(c), overwrite) && !quiet) {
         std::fprintf(stderr, "'%s' holds this run, stopped before its first checkpoint: starting it over\n", out.c_str());
       }

@@ -72,6 +72,15 @@ std::unique_ptr<Teacher> MakeRunTeacher(const std::string& policy_path, const st
   return std::make_unique<LearnedTeacher>(LoadLearnedTeacher(policy_path, task, env));
 }
 
+void CheckRunTeacherFile(const std::string& policy_path, const std::string& task, int options,
+                         const std::string& models_dir) {
+  if (policy_path.empty()) return;
+  EnvOptions eo;
+  eo.options = options;
+  eo.models_dir = models_dir;
+  LoadLearnedTeacher(policy_path, task, *MakeEnv(task, eo));
+}
+
 std::unique_ptr<Policy> MakeNetPolicy(const StudentNet& net) {
   if (net.view == View::kTeacher) return std::make_unique<NetTeacherPolicy>(net);
   return std::make_unique<MlpStudentPolicy>(net);

@@ -29,6 +29,11 @@ class LearnedTeacher : public Teacher {
 // another option count (or whose shapes do not fit `env`) is refused, naming the file and why.
 std::unique_ptr<Teacher> MakeRunTeacher(const std::string& policy_path, const std::string& task, const Env& env);
 
+// Refuses, before a run makes its folder, a teacher file MakeRunTeacher would refuse (an empty
+// path passes): the task built with `options` (and `models_dir`) to check its shapes.
+void CheckRunTeacherFile(const std::string& policy_path, const std::string& task, int options,
+                         const std::string& models_dir);
+
 // Reads a learned teacher's policy.bin and checks it as MakeRunTeacher does.
 StudentNet LoadLearnedTeacher(const std::string& path, const std::string& task, const Env& env);
 // Those checks on a network already read from `path` (throws std::invalid_argument naming it).

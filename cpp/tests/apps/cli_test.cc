@@ -159,6 +159,17 @@ TEST(CliTest, RetryBudgetWithoutUpdatesIsRefused) {
   EXPECT_FALSE(fs::exists(dir));
 }
 
+// A --teacher file the run would refuse is refused before the run makes its folder.
+TEST(CliTest, BadTeacherFileIsRefusedBeforeTheFolderIsMade) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / "critiq_cli_bad_teacher";
+  fs::remove_all(dir);
+  ExpectError("critiq_train --task coin --method critiq --teacher /nonexistent/policy.bin --out " + dir.string(),
+              "cannot read policy file");
+  ExpectError("retry_train --task coin --method retry --teacher /etc/hostname --out " + dir.string(), "bad magic");
+  EXPECT_FALSE(fs::exists(dir));
+}
+
 nlohmann::json ReadJson(const std::filesystem::path& path) {
   std::ifstream in(path);
   return nlohmann::json::parse(in);
