@@ -45,7 +45,7 @@ except ImportError:  # Python < 3.11
 
 from critiq_retry import BUILD_HELP, ROOT, build_dir, local_backend, progress, ray_backend, report, runs
 from critiq_retry.policy import Policy
-from critiq_retry.runs import HYBRID, METHODS, SEPARATOR, RunError, base_method, merge_flags, run_name
+from critiq_retry.runs import HYBRID, METHODS, RunError, base_method, merge_flags, run_name
 
 # The preset of a task's head start (critiq+retry) when the experiment's head_start names none;
 # which presets are head starts, and whether each starts ReTRy's actor from the CritiQ student
@@ -288,7 +288,7 @@ def portable(config, name):
         if isinstance(value, str) and f"/{name}/" in value:
             out[key] = name + "/" + value.split(f"/{name}/", 1)[1]
     value = out.get("teacher")
-    if isinstance(value, str) and SEPARATOR in os.path.basename(os.path.dirname(value)):
+    if isinstance(value, str) and runs.parse_run_name(os.path.basename(os.path.dirname(value))):
         out["teacher"] = os.path.join("..", os.path.basename(os.path.dirname(value)), os.path.basename(value))
     return out
 
@@ -389,8 +389,10 @@ def by_teacher(e, todo):
     """(the runs of rows that are other rows' learned teachers, the rest), both in todo's order:
     the teachers run first."""
     teachers = {teacher_of(e, row) for row in e["rows"]} - {None}
-    first = [item for item in todo if item[0].split(SEPARATOR)[1] in teachers]
-    return first, [item for item in todo if item not in first]
+    first, then = [], []
+    for item in todo:
+        (first if runs.parse_run_name(item[0])[1] in teachers else then).append(item)
+    return first, then
 
 
 def ready(e, todo):
@@ -398,7 +400,7 @@ def ready(e, todo):
     whose teacher has not)."""
     go, waiting = [], []
     for item in todo:
-        task, row, seed = item[0].split(SEPARATOR)
+        task, row, seed = runs.parse_run_name(item[0])
         if teacher_of(e, row):
             teacher = teacher_folder(e, task, row, seed, item[1])
             if not runs.finished(teacher) or damage(teacher):
