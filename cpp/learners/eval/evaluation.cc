@@ -6,7 +6,6 @@
 #include <cstdio>
 
 #include "eval/rollout.h"
-#include "policy/learned_teacher.h"
 #include "rng.h"
 
 namespace critiq {
@@ -144,15 +143,16 @@ nlohmann::json EvalToJson(const EvalResult& r) {
   return j;
 }
 
-GroupedEval EvaluateInGroups(WorkerPool& pool, const std::vector<std::unique_ptr<Env>>& envs, const StudentNet& net,
-                             int episodes, int groups, uint64_t seed) {
+GroupedEval EvaluateInGroups(WorkerPool& pool, const std::vector<std::unique_ptr<Env>>& envs,
+                             const std::function<std::unique_ptr<Policy>()>& make_policy, int episodes, int groups,
+                             uint64_t seed) {
   std::vector<EvalResult> results(groups);
   pool.Run(groups, [&](int g, int slot) {
     EvalOptions eo;
     eo.episodes = episodes / groups + (g < episodes % groups ? 1 : 0);
     eo.seed = Rng::Stream(seed, g).Next();
     if (eo.episodes == 0) return;
-    const std::unique_ptr<Policy> policy = MakeNetPolicy(net);
+    const std::unique_ptr<Policy> policy = make_policy();
     results[g] = Evaluate(*envs[slot], *policy, eo);
   });
   double successes = 0.0, returns = 0.0;

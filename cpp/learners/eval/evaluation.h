@@ -58,15 +58,17 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& options);
 // The fields of final.json that every binary writes.
 nlohmann::json EvalToJson(const EvalResult& r);
 
-// A student on `episodes` episodes split into `groups` seed streams of `seed` (stream g gets the
-// g-th share), run side by side on `pool`, one of `envs` per worker slot: the streams' success
-// rate and mean return over all episodes, and the highest exploration level.
+// A policy on `episodes` episodes split into `groups` seed streams of `seed` (stream g gets the
+// g-th share), run side by side on `pool`, one of `envs` per worker slot and a policy from
+// `make_policy` per stream: the streams' success rate and mean return over all episodes, and the
+// highest exploration level.
 struct GroupedEval {
   double success_rate = 0.0, mean_return = 0.0;
   int exploration_level = 0;
 };
-GroupedEval EvaluateInGroups(WorkerPool& pool, const std::vector<std::unique_ptr<Env>>& envs, const StudentNet& net,
-                             int episodes, int groups, uint64_t seed);
+GroupedEval EvaluateInGroups(WorkerPool& pool, const std::vector<std::unique_ptr<Env>>& envs,
+                             const std::function<std::unique_ptr<Policy>()>& make_policy, int episodes, int groups,
+                             uint64_t seed);
 
 // The fields of final.json every binary writes: what ran and its test evaluation. Training runs
 // give eval_seed (the test seed beside the training seed); evaluate, whose seed is the test

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <limits>
 #include <memory>
+#include <numeric>
 #include <optional>
 #include <stdexcept>
 
@@ -222,15 +223,29 @@ class RetryRun {
     }
   }
 
-  // Validation on the task's own initial states (seed streams distinct from the test's); keeps
-  // the best round's actor.
+  // Validation on the task's own initial states (seed streams distinct from the test's), and
+  // with --validate-searcher the actor as the realizable searcher from the same states (the
+  // round's success: the lower of the two); keeps the best round's actor.
   void ValidationPhase(RetryRow* row) {
     const auto t0 = Clock::now();
     const StudentNet current = ActorStudent(s_, c_.task, num_options_, c_.view, nullptr);
-    const GroupedEval v = EvaluateInGroups(pool_, slot_env_, current, c_.val_episodes, kEvalGroups, val_seed_);
+    const GroupedEval v = EvaluateInGroups(
+        pool_, slot_env_, [&] { return MakeNetPolicy(current); }, c_.val_episodes, kEvalGroups, val_seed_);
     row->val_success = v.success_rate;
     row->val_return = v.mean_return;
     row->val_exploration_level = std::max(row->val_exploration_level, v.exploration_level);
+    if (c_.validate_searcher) {
+      const LearnedTeacher teacher(current);
+      std::vector<int> order(num_options_);
+      std::iota(order.begin(), order.end(), 0);
+      const GroupedEval searcher = EvaluateInGroups(
+          pool_, slot_env_, [&] { return std::make_unique<SearcherPolicy>(teacher, order); }, c_.val_episodes,
+          kEvalGroups, val_seed_);
+      Log("round %d validation: %.2f from the initial states, %.2f as the searcher", row->round, v.success_rate,
+          searcher.success_rate);
+      row->val_success = std::min(v.success_rate, searcher.success_rate);
+      row->val_exploration_level = std::max(row->val_exploration_level, searcher.exploration_level);
+    }
     row->time_eval_s = Since(t0);
     if (run_.save_rounds && !out_dir_.empty()) {
       char name[32];

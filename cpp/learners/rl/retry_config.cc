@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <string>
+#include <utility>
 
 namespace critiq {
 
@@ -161,6 +163,10 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
   }
   if (j["version"].is_number_integer() && j["version"].get<int>() == 9) {
     j["shaping"] = 0.0;  // version 9's teachers learnt from the task's reward alone
+    j["version"] = 10;
+  }
+  if (j["version"].is_number_integer() && j["version"].get<int>() == 10) {
+    j["validate_searcher"] = false;  // version 10 validated from the task's initial states alone
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
@@ -212,16 +218,28 @@ void Validate(const RetryConfig& c) {
   if (c.bc_weight > 0 && c.bc_dataset.empty()) fail("bc_weight needs bc_dataset");
   if (c.init_bc_steps > 0 && c.bc_dataset.empty()) fail("init_bc_steps needs bc_dataset");
   if (c.bc_label_weights && c.bc_dataset.empty()) fail("bc_label_weights needs bc_dataset");
-  if (!c.bank_dataset.empty() && c.method != RetryMethod::kRetry) fail("bank_dataset needs method retry (SAC has no bank)");
-  if (!c.teacher.empty() && c.method != RetryMethod::kRetry) fail("teacher needs method retry (SAC has no teacher)");
+  if (c.method != RetryMethod::kRetry) {
+    if (!c.bank_dataset.empty()) fail("bank_dataset needs method retry (SAC has no bank)");
+    if (!c.teacher.empty()) fail("teacher needs method retry (SAC has no teacher)");
+  }
   if (c.view == View::kTeacher && c.method != RetryMethod::kSac) {
     fail("view teacher trains a teacher, by method sac (ReTRy's teacher would see what its actor sees)");
   }
-  if (c.switch_share > 0 && c.view != View::kTeacher) fail("switch_share starts a teacher's episodes: view teacher only");
-  if (c.hindsight && c.view != View::kTeacher) fail("hindsight relabels the context the actor sees: view teacher only");
-  if (c.shaping > 0 && c.view != View::kTeacher) fail("shaping rewards nearing the hidden goal: view teacher only");
+  if (c.view != View::kTeacher) {
+    const std::pair<bool, const char*> teacher_only[] = {
+        {c.switch_share > 0, "switch_share starts a teacher's episodes"},
+        {c.hindsight, "hindsight relabels the context the actor sees"},
+        {c.shaping > 0, "shaping rewards nearing the hidden goal"},
+        {c.validate_searcher, "validate_searcher runs the actor as a teacher"}};
+    for (const auto& [set, why] : teacher_only) {
+      if (set) fail(std::string(why) + ": view teacher only");
+    }
+  }
   if (c.shaping > 0 && !task.has_potential) fail("shaping: " + c.task + " has no potential (push and nav have)");
-  if (c.view == View::kTeacher && c.critic_context) fail("critic_context adds nothing to view teacher: the actor sees the context");
+  if (c.validate_searcher && !task.searches) fail("validate_searcher: " + c.task + " has no options to search");
+  if (c.view == View::kTeacher && c.critic_context) {
+    fail("critic_context adds nothing to view teacher: the actor sees the context");
+  }
   if (c.view == View::kTeacher && (!c.init_policy.empty() || !c.bc_dataset.empty())) {
     fail("init_policy and bc_dataset are a student's: not with view teacher");
   }

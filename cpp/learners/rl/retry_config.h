@@ -127,6 +127,11 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
     "presets set it), else uniformly", Any().Negation("bc-uniform-pairs"))                                     \
   /* Evaluation. */                                                                                \
   X(int, val_episodes, 30, "validation episodes per round (picks the best round)", AtLeast(1))    \
+  X(bool, validate_searcher, false,                                                                \
+    "view teacher: validation also runs the actor as the realizable searcher (told the first "     \
+    "option not yet tried, so it must go on from wrong ones, as CritiQ's and ReTRy's teacher "    \
+    "rollouts from a student's states must); the round's validation success is the lower of the " \
+    "two, for the best round and stop-success", Any())                                             \
   X(BestTies, best_ties, BestTies::kReturn,                                                       \
     "among the rounds at the best validation success, the test takes the one with the highest "    \
     "validation return (return) or the latest (latest: the most RL)", Any())                       \
@@ -143,12 +148,13 @@ struct RetryConfig {
   SacConfig sac;  // networks and update settings (config.json: "sac": {...}; flags as they are)
 };
 
-constexpr int kRetryConfigVersion = 10;  // 2: settings declared once, threads out of the config;
+constexpr int kRetryConfigVersion = 11;  // 2: settings declared once, threads out of the config;
                                         // 3: the head start (init_policy, bc_*), critic_hidden,
                                         // stop_success; 4: critic_context, bc_pre_tanh;
                                         // 5: best_ties; 6: bc_label_weights; 7: burst_*;
                                         // 8: bank_dataset; 9: view, teacher, start_burst_steps,
-                                        // hindsight, switch_share; 10: shaping
+                                        // hindsight, switch_share; 10: shaping;
+                                        // 11: validate_searcher
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();
@@ -156,7 +162,7 @@ const std::vector<Preset<RetryConfig>>& RetryPresets();
 void ApplyPreset(const std::string& name, RetryConfig* c);
 
 nlohmann::json ToJson(const RetryConfig& c);
-// Versions 1 (no "version" key: written before settings were declared once) to 9 -> the current
+// Versions 1 (no "version" key: written before settings were declared once) to 10 -> the current
 // one (the settings added since, at the values that reproduce those runs).
 nlohmann::json MigrateRetryConfig(nlohmann::json j);
 // Migrates, then reads every setting; throws std::invalid_argument naming what is wrong.

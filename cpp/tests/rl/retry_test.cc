@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <numeric>
 #include <sstream>
 
 #include "imitation/imitation.h"
@@ -34,6 +35,16 @@ RunOptions Quiet() {
   RunOptions r;
   r.progress = false;
   return r;
+}
+
+// What Validate says of a config it refuses ("" when it takes it).
+std::string Refusal(const RetryConfig& bad) {
+  try {
+    Validate(bad);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
 }
 
 using testutil::FreshDir;
@@ -557,27 +568,19 @@ TEST(RetryTest, TeacherViewSettingsAreCheckedAndVersion8ReadsWithout) {
   EXPECT_NE(teacher.rows.back().loss_critic, hindsight.rows.back().loss_critic);
   EXPECT_NE(hindsight.rows.back().loss_critic, bursts.rows.back().loss_critic);
   EXPECT_NE(bursts.rows.back().loss_critic, switched.rows.back().loss_critic);
-  auto refusal = [](RetryConfig bad) -> std::string {
-    try {
-      Validate(bad);
-    } catch (const std::invalid_argument& e) {
-      return e.what();
-    }
-    return "";
-  };
   RetryConfig retry_teacher = CoinConfig("retry");
   retry_teacher.view = View::kTeacher;
-  EXPECT_NE(refusal(retry_teacher).find("view teacher trains a teacher, by method sac"), std::string::npos);
+  EXPECT_NE(Refusal(retry_teacher).find("view teacher trains a teacher, by method sac"), std::string::npos);
   RetryConfig hindsight_student = CoinConfig("sac");
   hindsight_student.hindsight = true;
-  EXPECT_NE(refusal(hindsight_student).find("view teacher only"), std::string::npos);
+  EXPECT_NE(Refusal(hindsight_student).find("view teacher only"), std::string::npos);
   RetryConfig switch_student = CoinConfig("sac");
   switch_student.switch_share = 0.5;
-  EXPECT_NE(refusal(switch_student).find("switch_share starts a teacher's episodes: view teacher only"),
+  EXPECT_NE(Refusal(switch_student).find("switch_share starts a teacher's episodes: view teacher only"),
             std::string::npos);
   RetryConfig sac_with_teacher = CoinConfig("sac");
   sac_with_teacher.teacher = "teacher.bin";
-  EXPECT_NE(refusal(sac_with_teacher).find("teacher needs method retry"), std::string::npos);
+  EXPECT_NE(Refusal(sac_with_teacher).find("teacher needs method retry"), std::string::npos);
   nlohmann::json j = ToJson(CoinConfig("retry"));
   j["version"] = 8;
   for (const char* k : {"view", "teacher", "start_burst_steps", "hindsight", "switch_share"}) j.erase(k);
@@ -587,27 +590,19 @@ TEST(RetryTest, TeacherViewSettingsAreCheckedAndVersion8ReadsWithout) {
 // Shaping: teacher view only, on a task with a potential, it changes the run; a version-9
 // config reads without.
 TEST(RetryTest, ShapingIsATeachersOnTasksWithAPotentialAndVersion9ReadsWithout) {
-  auto refusal = [](RetryConfig bad) -> std::string {
-    try {
-      Validate(bad);
-    } catch (const std::invalid_argument& e) {
-      return e.what();
-    }
-    return "";
-  };
   RetryConfig student = CoinConfig("sac");
   student.shaping = 10;
-  EXPECT_NE(refusal(student).find("shaping rewards nearing the hidden goal: view teacher only"), std::string::npos);
+  EXPECT_NE(Refusal(student).find("shaping rewards nearing the hidden goal: view teacher only"), std::string::npos);
   RetryConfig coin = CoinConfig("sac");
   coin.view = View::kTeacher;
   coin.shaping = 10;
-  EXPECT_NE(refusal(coin).find("shaping: coin has no potential (push and nav have)"), std::string::npos);
+  EXPECT_NE(Refusal(coin).find("shaping: coin has no potential (push and nav have)"), std::string::npos);
   RetryConfig push;
   push.task = "push";
   push.method = RetryMethod::kSac;
   push.view = View::kTeacher;
   push.shaping = 100;
-  EXPECT_EQ(refusal(push), "");
+  EXPECT_EQ(Refusal(push), "");
   nlohmann::json j = ToJson(CoinConfig("retry"));
   j["version"] = 9;
   j.erase("shaping");
@@ -864,6 +859,74 @@ void Report(const char* what, uint64_t seed, const RetryResult& r) {
               static_cast<unsigned long long>(seed), r.test.success_rate, r.test.exploration_level);
   for (int k : r.test.successes_by_tried) std::printf(" %d", k);
   std::printf("\n");
+}
+
+// --validate-searcher: training is unchanged (every round's actor the same bytes), and each
+// round's validation success is the lower of the actor's from the task's initial states and
+// its success as the realizable searcher on the same episodes (recomputed here from the saved
+// round's actor: four seed streams of the run's validation seed); the student's view and a
+// task without options are refused; a version-10 config reads without.
+TEST(RetryTest, ValidateSearcherTakesTheLowerOfTheTwoSuccesses) {
+  RetryConfig c = CoinLearning("sac", 0);  // the slow test's coin teacher, trained for longer there
+  c.view = View::kTeacher;
+  c.hindsight = true;
+  c.switch_share = 0.3;
+  c.steps = 10000;
+  c.rounds = 2;
+  c.warmup = 5000;
+  c.n_step = 5;
+  RunOptions run = Quiet();
+  run.save_rounds = true;
+  const fs::path plain = FreshDir("critiq_validate_plain"), searched = FreshDir("critiq_validate_searcher");
+  const RetryResult a = TrainRetry(c, plain.string(), run);
+  c.validate_searcher = true;
+  const RetryResult b = TrainRetry(c, searched.string(), run);
+  ASSERT_EQ(a.rows.size(), b.rows.size());
+  EnvOptions eo;
+  eo.options = c.options;
+  eo.horizon = c.horizon;
+  std::vector<std::unique_ptr<Env>> envs;
+  envs.push_back(MakeEnv("coin", eo));
+  WorkerPool pool(1);
+  std::vector<int> order(envs[0]->num_options());
+  std::iota(order.begin(), order.end(), 0);
+  const uint64_t val_seed = Rng::Stream(c.seed, 0x5EED).Next();
+  bool differ = false;
+  for (size_t k = 0; k < a.rows.size(); ++k) {
+    char name[32];
+    std::snprintf(name, sizeof name, "round_%03zu.bin", k + 1);
+    ASSERT_EQ(ReadAll(plain / "rounds" / name), ReadAll(searched / "rounds" / name)) << name;
+    const StudentNet net = LoadStudent((plain / "rounds" / name).string());
+    const LearnedTeacher teacher(net);
+    const GroupedEval initial =
+        EvaluateInGroups(pool, envs, [&] { return MakeNetPolicy(net); }, c.val_episodes, 4, val_seed);
+    const GroupedEval searcher = EvaluateInGroups(
+        pool, envs, [&] { return std::make_unique<SearcherPolicy>(teacher, order); },
+        c.val_episodes, 4, val_seed);
+    std::printf("round %zu: %.2f from the initial states, %.2f as the searcher\n", k + 1, initial.success_rate,
+                searcher.success_rate);
+    EXPECT_EQ(a.rows[k].val_success, initial.success_rate) << name;
+    EXPECT_EQ(b.rows[k].val_success, std::min(initial.success_rate, searcher.success_rate)) << name;
+    differ = differ || initial.success_rate != searcher.success_rate;
+  }
+  EXPECT_TRUE(differ) << "the two validations never differed: the test shows nothing";
+  fs::remove_all(plain);
+  fs::remove_all(searched);
+
+  RetryConfig student = CoinConfig("sac");
+  student.validate_searcher = true;
+  EXPECT_NE(Refusal(student).find("validate_searcher runs the actor as a teacher: view teacher only"),
+            std::string::npos);
+  RetryConfig pendulum;
+  pendulum.task = "pendulum";
+  pendulum.method = RetryMethod::kSac;
+  pendulum.view = View::kTeacher;
+  pendulum.validate_searcher = true;
+  EXPECT_NE(Refusal(pendulum).find("validate_searcher: pendulum has no options to search"), std::string::npos);
+  nlohmann::json j = ToJson(CoinConfig("retry"));
+  j["version"] = 10;
+  j.erase("validate_searcher");
+  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(CoinConfig("retry")));
 }
 
 class RetryCoinSeeds : public ::testing::TestWithParam<uint64_t> {};
