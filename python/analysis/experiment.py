@@ -316,6 +316,41 @@ def damage(folder):
     return runs.damage(folder, Policy)
 
 
+def file_hash(path):
+    """The sha256 of a file's bytes, as hex."""
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def record_teacher(e, name, folder):
+    """Writes, in a finished run of a row with a learned teacher, the hash of the teacher's
+    policy.bin it learnt from (teachers' runs go first, so it is the one the run read)."""
+    task, row, seed = runs.parse_run_name(name)
+    if teacher_of(e, row) and runs.finished(folder):
+        teacher = os.path.join(teacher_folder(e, task, row, seed, folder), runs.POLICY)
+        runs.write_atomic(os.path.join(folder, runs.TEACHER_RECORD), file_hash(teacher) + "\n")
+
+
+def teacher_changed(e, name, folder, redone):
+    """Why a finished run of a row with a learned teacher no longer holds what the file asks,
+    else None: its teacher's run is to be redone (a name in `redone`), or its policy.bin is not
+    the one the run's record says it learnt from. A run without a record is not checked."""
+    task, row, seed = runs.parse_run_name(name)
+    if not teacher_of(e, row):
+        return None
+    teacher = teacher_folder(e, task, row, seed, folder)
+    shown = os.path.join("..", os.path.basename(teacher), runs.POLICY)
+    if os.path.basename(teacher) in redone:
+        return f"teacher: its run {os.path.basename(teacher)} is to be redone"
+    record = os.path.join(folder, runs.TEACHER_RECORD)
+    if not os.path.exists(record):
+        return None
+    with open(record) as f:
+        learnt = f.read().strip()
+    now = file_hash(os.path.join(teacher, runs.POLICY)) if os.path.exists(os.path.join(teacher, runs.POLICY)) else "none"
+    return None if now == learnt else f"teacher: {shown} is not the policy.bin this run learnt from"
+
+
 def shown_path(path):
     """A path as the runner's lines show it: from the current folder when it is under it."""
     rel = os.path.relpath(path)
@@ -343,7 +378,7 @@ def plan_runs(e, build, root, overwrite):
     """(todo, skipped, refused, damaged): what to run, how many are done, the folders that
     differ, and the (folder, what is wrong) of those that are finished but not whole (damage),
     which are in todo as fresh starts once set_aside has moved them. Moves nothing itself."""
-    todo, skipped, refused, damaged = [], 0, [], []
+    todo, skipped, refused, damaged, from_teachers = [], 0, [], [], []
     for method in e["methods"]:  # in the file's order: it says what runs first
         for task in row_tasks(e, method):
             for seed in e["seeds"]:
@@ -375,13 +410,28 @@ def plan_runs(e, build, root, overwrite):
                     refused.append(f"{name}: {'; '.join(diff)}")
                     continue
                 if not diff and runs.finished(folder):
-                    skipped += 1
+                    if teacher_of(e, method):  # checked once every run to redo is known
+                        from_teachers.append((name, folder, stages))
+                    else:
+                        skipped += 1
                     continue
                 if diff:  # --overwrite: from the first stage that differs on (those before it stay)
                     for stage, _ in stages[first_differing:]:
                         runs.clear_run(stage)
                 # Resumed from its checkpoint or (re)started, as runs.launch_command decides when it runs.
                 todo.append((name, folder, runs.staged_command(stages, e["threads"])))
+    # Finished runs from a learned teacher whose teacher changed: redone from their first stage.
+    redone = {item[0] for item in todo}
+    for name, folder, stages in from_teachers:
+        why = teacher_changed(e, name, folder, redone)
+        if why is None:
+            skipped += 1
+        elif not overwrite:
+            refused.append(f"{name}: {why}")
+        else:
+            for stage, _ in stages:
+                runs.clear_run(stage)
+            todo.append((name, folder, runs.staged_command(stages, e["threads"])))
     return todo, skipped, refused, damaged
 
 
@@ -398,12 +448,14 @@ def by_teacher(e, todo):
 def ready(e, todo):
     """(the runs whose learned teacher, if any, has finished; [(name, teacher folder)] of those
     whose teacher has not)."""
-    go, waiting = [], []
+    go, waiting, whole = [], [], {}
     for item in todo:
         task, row, seed = runs.parse_run_name(item[0])
         if teacher_of(e, row):
             teacher = teacher_folder(e, task, row, seed, item[1])
-            if not runs.finished(teacher) or damage(teacher):
+            if teacher not in whole:  # each teacher checked once, however many runs learn from it
+                whole[teacher] = runs.finished(teacher) and not damage(teacher)
+            if not whole[teacher]:
                 waiting.append((item[0], teacher))
                 continue
         go.append(item)
@@ -493,9 +545,10 @@ def evaluation_jobs(e, build, root):
     return [(label, folder, runs.evaluate_command(build, args, folder)) for label, folder, args in todo]
 
 
-def run_all(todo, jobs, what, backend="local", address=None):
+def run_all(todo, jobs, what, backend="local", address=None, after=None):
     """Runs `todo` ((name, folder, command) items) to their end on the backend; returns the names
-    that failed. Training runs start as runs.launch_command says, so a rerun or retry resumes them."""
+    that failed. Training runs start as runs.launch_command says, so a rerun or retry resumes them.
+    `after(name, folder)`, if given, is called for each training run that finished whole."""
     started, done, failed = time.time(), [0], []
 
     def finish(item, returncode, tail):
@@ -514,6 +567,8 @@ def run_all(todo, jobs, what, backend="local", address=None):
         elif not runs.is_training(cmd):
             runs.write_atomic(os.path.join(folder, runs.RECORD),
                               json.dumps(evaluation_record(cmd[1:cmd.index("--out")], folder)))
+        elif after is not None:
+            after(name, folder)
         sys.stderr.write(f"{what}: {done[0]}/{len(todo)} done, {len(failed)} failed, "
                          f"{(time.time() - started) / 60:.1f} min ({name})\n")
 
@@ -588,7 +643,8 @@ def main(argv=None):
             then, waiting = ready(e, then)
             for name, teacher in waiting:
                 sys.stderr.write(f"runs: {name} not started: its teacher's run {shown_path(teacher)} has not finished\n")
-            failed += [name for name, _ in waiting] + run_all(then, jobs, "runs", args.backend, args.address)
+            failed += [name for name, _ in waiting] + run_all(then, jobs, "runs", args.backend, args.address,
+                                                              after=lambda name, folder: record_teacher(e, name, folder))
         if not args.report_only and not args.runs_only:
             failed += run_all(evaluation_jobs(e, args.build, root), jobs, "evaluations", args.backend, args.address)
         if not args.runs_only:

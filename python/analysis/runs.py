@@ -67,7 +67,8 @@ LOCK = ".lock"  # held by a running trainer
 ROBUST = "robust"  # RUN/robust/<label>/: the policy under changed dynamics
 REEVAL = "reeval"  # RUN/reeval/: the policy evaluated again, unchanged
 RECORD = "command.json"  # an evaluation's arguments, beside its final.json
-RUN_FILES = (CONFIG, METRICS, FINAL, POLICY, CHECKPOINT, PROGRESS, LOG)
+TEACHER_RECORD = "teacher.sha256"  # a finished run from a learned teacher: its policy.bin's hash
+RUN_FILES = (CONFIG, METRICS, FINAL, POLICY, CHECKPOINT, PROGRESS, LOG, TEACHER_RECORD)
 DAMAGED = ".damaged"  # RESULTS/.damaged/<name>.<time>/: damaged run folders set aside, never deleted
 # What a whole final.json has: an evaluation's (evaluate), and a training run's (the trainers add
 # to the evaluate fields). Its dataset/ and live.bin are not asked of a finished run: results/ keeps

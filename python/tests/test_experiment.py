@@ -665,6 +665,24 @@ def test_a_variant_learns_from_a_learned_teachers_run_which_goes_first(tmp_path)
     moved = tmp_path / "moved"
     shutil.copytree(out, moved)
     assert "0 runs to do, 2 done" in run(path, moved, "--runs-only").stderr
+    # The student's folder records the teacher's policy.bin it learnt from; a teacher changed since
+    # (here: another policy.bin in its place) makes the student's run refused by name, and redone
+    # with --overwrite; so does a teacher's run that is itself to be redone.
+    record = (out / "coin__bc-learned__0" / "teacher.sha256").read_text().strip()
+    assert record == experiment.file_hash(out / "coin__sac-teacher__0" / "policy.bin")
+    changed = tmp_path / "changed"
+    shutil.copytree(out, changed)
+    shutil.copy(changed / "coin__bc-learned__0" / "policy.bin", changed / "coin__sac-teacher__0" / "policy.bin")
+    todo, skipped, refused, _ = experiment.plan_runs(e, BUILD, str(changed), False)
+    assert (todo, skipped) == ([], 1)
+    assert refused == ["coin__bc-learned__0: teacher: ../coin__sac-teacher__0/policy.bin is not the policy.bin "
+                       "this run learnt from"]
+    todo, skipped, refused, _ = experiment.plan_runs(e, BUILD, str(changed), True)
+    assert [item[0] for item in todo] == ["coin__bc-learned__0"] and refused == []
+    assert not (changed / "coin__bc-learned__0" / "final.json").exists()
+    assert not (changed / "coin__bc-learned__0" / "teacher.sha256").exists()
+    assert experiment.teacher_changed(e, "coin__bc-learned__0", str(out / "coin__bc-learned__0"),
+                                      {"coin__sac-teacher__0"}) == "teacher: its run coin__sac-teacher__0 is to be redone"
     # A student whose teacher's run has not finished is held back, naming that run.
     os.remove(moved / "coin__sac-teacher__0" / "final.json")
     item = ("coin__bc-learned__0", str(moved / "coin__bc-learned__0"), ["cmd"])
