@@ -49,13 +49,16 @@ export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 export LSAN_OPTIONS=suppressions=$PWD/scripts/lsan.supp:print_suppressions=0
 clean_tree=0
 if [ $# -eq 0 ] && git diff --quiet HEAD -- "${STAMPED_PATHS[@]}" 2>/dev/null; then clean_tree=1; fi
+# What is tested, taken now: a commit made while the suite runs must not be stamped as tested.
+tested=$(tested_hash)
+tested_commit=$(git rev-parse HEAD)
 (cd build-asan && ctest --output-on-failure -j "$(nproc)" -LE "slow|experiment" "$@" | tee ctest.log)
 echo "sanitize: the fast suite is clean under ASan + UBSan"
 if [ "$clean_tree" = 1 ]; then
   {
     echo "# scripts/sanitize.sh's last whole clean run (see that script): what it tested, when, where"
-    echo "tested $(tested_hash)"
-    echo "commit $(git rev-parse HEAD)"
+    echo "tested $tested"
+    echo "commit $tested_commit"
     echo "date $(date -u +%Y-%m-%dT%H:%MZ)"
     echo "compiler $(clang++ --version | head -1)"
     echo "result $(grep -E 'tests passed' build-asan/ctest.log | tail -1)"

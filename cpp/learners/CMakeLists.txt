@@ -2,7 +2,7 @@
 # and its files include only from those folders (checked at build time: check_layers.cmake):
 #   core       settings tables, enum names, the worker pool, stop signals
 #   io         framed binary files, atomic writes, JSON files, .npy, live.bin, snapshots
-#   nn         the Eigen MLP, its dense kernels, losses and optimisers
+#   nn         the Eigen MLP and GRU, the dense kernels, losses and optimisers
 #   policy     the policy interface, the student network and policy.bin
 #   eval       the episode loop, evaluation, evaluate's jobs
 #   run        run folders, run options, metrics tables
@@ -49,7 +49,7 @@ endfunction()
 critiq_layer(core core SOURCES core/stop_signal.cc
              LINK critiq_sim nlohmann_json::nlohmann_json Threads::Threads)
 critiq_layer(io io SOURCES io/binary_io.cc io/files.cc io/npy.cc io/live_file.cc io/critiq_dataset.cc DEPS core)
-critiq_layer(nn nn SOURCES nn/mlp.cc nn/activations.cc nn/dense_kernels.cc nn/optim.cc DEPS io core)
+critiq_layer(nn nn SOURCES nn/mlp.cc nn/gru.cc nn/activations.cc nn/dense_kernels.cc nn/optim.cc DEPS io core)
 critiq_layer(policy policy SOURCES policy/student.cc policy/learned_teacher.cc DEPS nn io core)
 critiq_layer(eval eval SOURCES eval/rollout.cc eval/evaluation.cc DEPS policy nn io core)
 # build/evaluate's job (policies by name, traces, frames): its own library, so that only what

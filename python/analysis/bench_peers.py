@@ -5,6 +5,10 @@ critics, batch 256, one update per env step, one thread each, the same steps and
         [--repeats 3] [--build build] [--peer python/analysis/peers/rltools_sac.py]
     critiq-bench-peers --native [--repeats 5]
 
+--gru IN,HIDDEN puts PyTorch's nn.GRU (peers/torch_gru.py, under --torch-python, a Python with
+torch) beside `bench_mlp --gru IN,HIDDEN`: training steps/s through --seq-len steps of
+--gru-batch sequences, and one-step inference calls/s, one thread each, alternating.
+
 --native puts RLtools' own C++ benchmark (peers/rltools_native.py: its Pendulum SAC in BENCHMARK
 mode, built from its headers with OpenBLAS, -Ofast -march=native: 10,000 steps, batch 100, 100
 warm-up steps, 64 x 64) beside `bench_sac --steps 10000 --warmup 100 --batch 100`, the same
@@ -54,9 +58,16 @@ def main(argv=None):
     p.add_argument("--peer", default=PEER, help="the peer script (prints one JSON line)")
     p.add_argument("--native", action="store_true",
                    help="RLtools' native C++ benchmark at its shapes (batch 100, 10,000 steps), not its Python package")
+    p.add_argument("--gru", help="INPUT,HIDDEN: our GRU layer beside PyTorch's nn.GRU (not SAC)")
+    p.add_argument("--seq-len", type=int, default=16, help="--gru: steps per sequence, backpropagated through")
+    p.add_argument("--gru-batch", type=int, default=32, help="--gru: sequences per batch")
+    p.add_argument("--seconds", type=float, default=2.0, help="--gru: time per measurement (median of 5)")
+    p.add_argument("--torch-python", default=sys.executable, help="--gru: a Python with torch")
     args = p.parse_args(argv)
     if args.native:
         return native(args)
+    if args.gru:
+        return gru(args)
     if args.steps < 2 or args.repeats < 1 or args.hidden < 1 or not 0 <= args.warmup < args.steps:
         p.error("--steps >= 2, --repeats >= 1, --hidden >= 1 and 0 <= --warmup < --steps")
     if not os.path.isfile(os.path.join(args.build, "bench_sac")):
@@ -96,6 +107,50 @@ def main(argv=None):
                       "hidden": args.hidden, "ours_env_steps_per_s": med_a,
                       "peer_env_steps_per_s": med_b, "ratio": med_ratio,
                       "repeats": [{"ours": a, "peer": b, "ratio": r} for a, b, r in rows]}))
+    return 0
+
+
+def gru(args):
+    """--gru: bench_mlp's GRU beside torch's nn.GRU on the same shapes, alternating."""
+    try:
+        inp, hidden = (int(v) for v in args.gru.split(","))
+    except ValueError:
+        sys.stderr.write(f"error: --gru '{args.gru}' must be INPUT,HIDDEN\n")
+        return 2
+    if not os.path.isfile(os.path.join(args.build, "bench_mlp")):
+        sys.stderr.write(f"error: no bench_mlp in {args.build} (scripts/build.sh builds it)\n")
+        return 1
+    shape = ["--gru", args.gru, "--seq-len", str(args.seq_len), "--gru-batch", str(args.gru_batch),
+             "--seconds", str(args.seconds)]
+    script = os.path.join(os.path.dirname(PEER), "torch_gru.py")
+    env = dict(os.environ, **ONE_THREAD)
+    try:
+        print(f"GRU {inp}-{hidden}: training through {args.seq_len} steps of {args.gru_batch} sequences (MSE on "
+              "every output, Adam), and one step of one sample; one thread each", flush=True)
+        print("| repeat | ours train steps/s | torch train steps/s | ours / torch | ours infer/s | torch infer/s "
+              "| ours / torch |")
+        print("|---|---|---|---|---|---|---|")
+        rows = []
+        for k in range(args.repeats):
+            runs_ = [lambda: last_json([os.path.join(args.build, "bench_mlp")] + shape, env=env)["gru_results"][0],
+                     lambda: last_json([args.torch_python, script] + shape, env=env)]
+            got = [None, None]
+            for i in ((0, 1) if k % 2 == 0 else (1, 0)):
+                got[i] = runs_[i]()
+            a, b = got
+            rows.append((a, b))
+            print(f"| {k} | {a['train_steps_per_s']:.0f} | {b['train_steps_per_s']:.0f} | "
+                  f"{a['train_steps_per_s'] / b['train_steps_per_s']:.2f} | {a['infer_calls_per_s']:.0f} | "
+                  f"{b['infer_calls_per_s']:.0f} | {a['infer_calls_per_s'] / b['infer_calls_per_s']:.2f} |", flush=True)
+    except (RuntimeError, OSError) as e:
+        sys.stderr.write(f"bench_peers: {e}\n")
+        return 1
+    train = statistics.median(a["train_steps_per_s"] / b["train_steps_per_s"] for a, b in rows)
+    infer = statistics.median(a["infer_calls_per_s"] / b["infer_calls_per_s"] for a, b in rows)
+    print(f"| median | | | {train:.2f} | | | {infer:.2f} |")
+    print(json.dumps({"bench": "gru_vs_torch", "input": inp, "hidden": hidden, "seq_len": args.seq_len,
+                      "gru_batch": args.gru_batch, "train_ratio": train, "infer_ratio": infer,
+                      "torch": rows[0][1].get("torch"), "repeats": [{"ours": a, "torch": b} for a, b in rows]}))
     return 0
 
 

@@ -1,4 +1,4 @@
-// Adam and SGD steps over an Mlp's parameter blocks, and Adam's checkpoint format.
+// Adam and SGD steps over a network's parameter blocks, and Adam's checkpoint format.
 #include "nn/optim.h"
 
 #include <cmath>
@@ -17,7 +17,8 @@ constexpr uint32_t kAdamVersion = 1;
 
 using ArrayMap = Eigen::Map<Eigen::ArrayXf>;
 
-void CheckSize(const Mlp& net, size_t state_size, const char* who) {
+template <class Net>
+void CheckSize(const Net& net, size_t state_size, const char* who) {
   if (static_cast<int64_t>(state_size) != net.NumParams()) {
     throw std::invalid_argument(std::string(who) + ": built for " + std::to_string(state_size) +
                                 " parameters, the network " + net.Describe() + " has " +
@@ -29,8 +30,14 @@ void CheckSize(const Mlp& net, size_t state_size, const char* who) {
 
 Adam::Adam(const Mlp& net, const AdamConfig& config)
     : config_(config), m_(net.NumParams(), 0.f), v_(net.NumParams(), 0.f) {}
+Adam::Adam(const Gru& net, const AdamConfig& config)
+    : config_(config), m_(net.NumParams(), 0.f), v_(net.NumParams(), 0.f) {}
 
-void Adam::Step(Mlp& net) {
+void Adam::Step(Mlp& net) { StepNet(net); }
+void Adam::Step(Gru& net) { StepNet(net); }
+
+template <class Net>
+void Adam::StepNet(Net& net) {
   CheckSize(net, m_.size(), "Adam::Step");
   ++step_;
   // Bias corrections in double, as torch does them in Python floats.
@@ -87,8 +94,14 @@ void Adam::LoadFrom(std::istream& in, const std::string& source) {
 
 Sgd::Sgd(const Mlp& net, const SgdConfig& config)
     : config_(config), velocity_(config.momentum != 0.f ? net.NumParams() : 0, 0.f) {}
+Sgd::Sgd(const Gru& net, const SgdConfig& config)
+    : config_(config), velocity_(config.momentum != 0.f ? net.NumParams() : 0, 0.f) {}
 
-void Sgd::Step(Mlp& net) {
+void Sgd::Step(Mlp& net) { StepNet(net); }
+void Sgd::Step(Gru& net) { StepNet(net); }
+
+template <class Net>
+void Sgd::StepNet(Net& net) {
   const bool momentum = config_.momentum != 0.f;
   if (momentum) CheckSize(net, velocity_.size(), "Sgd::Step");
   ++step_;

@@ -1,4 +1,5 @@
-// Optimisers over an Mlp's accumulated gradients: Adam and SGD with momentum, as torch.optim.
+// Optimisers over a network's accumulated gradients (an Mlp's or a Gru's): Adam and SGD with
+// momentum, as torch.optim.
 #pragma once
 
 #include <cstdint>
@@ -6,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "nn/gru.h"
 #include "nn/mlp.h"
 
 namespace critiq {
@@ -21,9 +23,11 @@ struct AdamConfig {
 class Adam {
  public:
   explicit Adam(const Mlp& net, const AdamConfig& config = {});
+  explicit Adam(const Gru& net, const AdamConfig& config = {});
 
   // One update from net's accumulated gradients (which it leaves as they are).
   void Step(Mlp& net);
+  void Step(Gru& net);
 
   const AdamConfig& config() const { return config_; }
   void set_lr(float lr) { config_.lr = lr; }
@@ -37,6 +41,9 @@ class Adam {
   void LoadFrom(std::istream& in, const std::string& source = "<stream>");
 
  private:
+  template <class Net>
+  void StepNet(Net& net);
+
   AdamConfig config_;
   int64_t step_ = 0;
   std::vector<float> m_;  // (NumParams) first moments, in Mlp::GetParams() order
@@ -52,14 +59,19 @@ struct SgdConfig {
 class Sgd {
  public:
   explicit Sgd(const Mlp& net, const SgdConfig& config = {});
+  explicit Sgd(const Gru& net, const SgdConfig& config = {});
 
   void Step(Mlp& net);
+  void Step(Gru& net);
 
   const SgdConfig& config() const { return config_; }
   void set_lr(float lr) { config_.lr = lr; }
   int64_t step_count() const { return step_; }
 
  private:
+  template <class Net>
+  void StepNet(Net& net);
+
   SgdConfig config_;
   int64_t step_ = 0;
   std::vector<float> velocity_;  // (NumParams) momentum buffer, in Mlp::GetParams() order
