@@ -45,8 +45,8 @@ const Eigen::MatrixXf& Gru::Forward(const Eigen::MatrixXf& x, const Eigen::Matri
   gates_.colwise() += b_ih_;
   h_.resize(H, x.cols());
   hn_.resize(H, x.cols());
-  Eigen::MatrixXf& gh = dgh_;  // W_hh h_prev + b_hh of one step (Backward reuses the buffer)
-  gh.resize(3 * H, batch_);
+  gh_.resize(3 * H, batch_);
+  Eigen::MatrixXf& gh = gh_;
   for (int t = 0; t < steps_; ++t) {
     const int c0 = t * batch_;
     const auto prev = t == 0 ? h0_.leftCols(batch_) : h_.middleCols(c0 - batch_, batch_);
@@ -73,7 +73,7 @@ const Eigen::MatrixXf& Gru::Backward(const Eigen::MatrixXf& dh) {
   }
   const int H = hidden_;
   dgi_.resize(3 * H, h_.cols());
-  dgh_.resize(3 * H, batch_);
+  dgh_.resize(3 * H, h_.cols());
   dnext_ = Eigen::MatrixXf::Zero(H, batch_);  // d loss / d h_t through the steps after t
   for (int t = steps_ - 1; t >= 0; --t) {
     const int c0 = t * batch_;
@@ -88,14 +88,20 @@ const Eigen::MatrixXf& Gru::Backward(const Eigen::MatrixXf& dh) {
     di.bottomRows(H) = carry * (1.f - z) * (1.f - n.square());         // n's pre-activation
     di.middleRows(H, H) = carry * (prev.array() - n) * z * (1.f - z);  // z's
     di.topRows(H) = di.bottomRows(H) * hn * r * (1.f - r);             // r's
-    dgh_.topRows(2 * H) = dgi_.middleCols(c0, batch_).topRows(2 * H);
-    dgh_.bottomRows(H) = (di.bottomRows(H) * r).matrix();
+    auto dgh = dgh_.middleCols(c0, batch_);
+    dgh.topRows(2 * H) = dgi_.middleCols(c0, batch_).topRows(2 * H);
+    dgh.bottomRows(H) = (di.bottomRows(H) * r).matrix();
     carry *= z;  // h_prev's direct path; W_hh's is added below
-    dw_hh_.noalias() += dgh_ * prev.transpose();
-    db_hh_ += dgh_.rowwise().sum();
-    dnext_.noalias() += w_hh_.transpose() * dgh_;
+    dnext_.noalias() += w_hh_.transpose() * dgh;
   }
   dh0_ = dnext_;
+  // The recurrent weights' gradients over every step at once: dgh (3H, T B) times the steps'
+  // previous states (h0, then h_0 .. h_{T-2}).
+  hprev_.resize(hidden_, h_.cols());
+  hprev_.leftCols(batch_) = h0_;
+  hprev_.rightCols(h_.cols() - batch_) = h_.leftCols(h_.cols() - batch_);
+  dw_hh_.noalias() += dgh_ * hprev_.transpose();
+  db_hh_ += dgh_.rowwise().sum();
   dw_ih_.noalias() += dgi_ * x_.transpose();
   db_ih_ += dgi_.rowwise().sum();
   dx_.noalias() = w_ih_.transpose() * dgi_;

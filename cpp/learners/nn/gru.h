@@ -79,8 +79,9 @@ class Gru {
   Eigen::MatrixXf hn_;       // (H, T B) W_hn h_prev + b_hn, before r multiplies it
   // Backward's buffers.
   Eigen::MatrixXf dgi_;      // (3H, T B) d loss / d (W_ih x + b_ih)
-  Eigen::MatrixXf dgh_;      // (3H, B) d loss / d (W_hh h_prev + b_hh) of one step (Forward:
-                             // W_hh h_prev + b_hh)
+  Eigen::MatrixXf gh_;       // (3H, B) Forward's W_hh h_prev + b_hh of one step
+  Eigen::MatrixXf dgh_;      // (3H, T B) d loss / d (W_hh h_prev + b_hh)
+  Eigen::MatrixXf hprev_;    // (H, T B) each step's previous state
   Eigen::MatrixXf dx_, dh0_, dnext_;
 };
 
