@@ -492,13 +492,19 @@ def plan_sweep(items, command, overwrite):
     return todo, skipped, refused, damaged
 
 def evaluation_record(args, folder):
-    """An evaluation's arguments as its command.json keeps them: a --policy file as a path from the
-    evaluation's folder, so a clone of the results elsewhere still matches its records."""
+    """An evaluation's arguments as its command.json keeps them: a --policy or --teacher file as a
+    path from the evaluation's folder, so a clone of the results elsewhere still matches its records."""
     out = list(args)
     for i in range(len(out) - 1):
-        if out[i] == "--policy" and os.path.isfile(out[i + 1]):
+        if out[i] in ("--policy", "--teacher") and os.path.isfile(out[i + 1]):
             out[i + 1] = os.path.relpath(out[i + 1], folder)
     return out
+
+
+# In [robustness] perturb: a learned teacher's run evaluated as the realizable searcher (told the
+# first option not yet tried: `evaluate --task T --policy searcher --teacher RUN/policy.bin`), so
+# that it must go on from wrong options as CritiQ's and ReTRy's teacher rollouts ask of it.
+SEARCHER = "searcher"
 
 
 def evaluation_jobs(e, build, root):
@@ -524,8 +530,12 @@ def evaluation_jobs(e, build, root):
                     if not runs.finished(run) or damage(run):
                         continue
                     folder = os.path.join(run, runs.ROBUST, runs.robust_label(spec))
-                    args = ["--policy", os.path.join(run, runs.POLICY), "--episodes",
-                            str(rob.get("episodes", 50)), "--seed", str(e["test_seed"]), "--perturb", spec]
+                    common = ["--episodes", str(rob.get("episodes", 50)), "--seed", str(e["test_seed"])]
+                    if spec == SEARCHER:  # a learned teacher as the realizable searcher, not a perturbation
+                        args = ["--task", task, "--policy", "searcher", "--teacher", os.path.join(run, runs.POLICY)]
+                        args += common
+                    else:
+                        args = ["--policy", os.path.join(run, runs.POLICY)] + common + ["--perturb", spec]
                     jobs.append((f"{run_name(task, method, seed)} {spec}", folder, args))
     todo, damaged = [], []
     for label, folder, args in jobs:

@@ -66,7 +66,9 @@ def robustness_table(runs):
         labels = sorted({lab for r in runs if r["task"] == t for lab in r["robust"]})
         if not labels:
             continue
-        lines += [f"**{t}** (success, mean over seeds; nominal = the test episodes unchanged)", "",
+        note = ("; searcher = a learned teacher told the first option not yet tried, so it must go on from "
+                "wrong ones (`evaluate --policy searcher --teacher RUN/policy.bin`)") if "searcher" in labels else ""
+        lines += [f"**{t}** (success, mean over seeds; nominal = the test episodes unchanged{note})", "",
                   "| method | seeds | nominal | " + " | ".join(labels) + " |",
                   "|---|---|---|" + "---|" * len(labels)]
         for m in ordered({r["method"] for r in runs if r["task"] == t}):
@@ -603,7 +605,7 @@ def main(argv=None, check=None):
     md, summary = table(runs)
     robust = robustness_table(runs)
     if robust:
-        md += "\n## Success under changed dynamics\n\n" + robust
+        md += "\n## Success under changed dynamics and starts\n\n" + robust
     try:
         write_atomic(os.path.join(out, "results.md"), md + "".join(f"\n- skipped: {w}" for w in warnings))
         written = figures(runs, summary, out)

@@ -54,3 +54,29 @@ def test_native_runs_rltools_own_benchmark_beside_bench_sac_at_its_shapes(monkey
     assert calls == [shapes, "peer", "peer", shapes, shapes, "peer"]
     out = json.loads(capsys.readouterr().out.splitlines()[-1])
     assert out["bench"] == "sac_vs_rltools_native" and out["ratio"] == 2.5 and out["batch"] == 100
+
+
+@needs("bench_mlp")
+def test_gru_runs_bench_mlp_beside_torchs_gru_on_the_same_shapes(tmp_path):
+    """--gru: bench_mlp --gru and peers/torch_gru.py (under --torch-python) with the same shape
+    flags, one thread each; the ratios of the two rates. A stand-in Python checks what it got."""
+    fake = tmp_path / "python"
+    fake.write_text("#!/usr/bin/env bash\n"
+                    "[[ \"$1\" == */peers/torch_gru.py ]] || exit 3\n"
+                    "shift\n"
+                    "[ \"$*\" = '--gru 4,8 --seq-len 3 --gru-batch 2 --seconds 0.01' ] || exit 4\n"
+                    "[ \"$OMP_NUM_THREADS\" = 1 ] || exit 5\n"
+                    "echo '{\"net\": \"torch gru 4-8\", \"train_steps_per_s\": 100.0, \"infer_calls_per_s\": 1000.0}'\n")
+    fake.chmod(0o755)
+    r = subprocess.run([*SCRIPT, "--gru", "4,8", "--seq-len", "3", "--gru-batch", "2", "--seconds", "0.01",
+                        "--repeats", "2", "--torch-python", str(fake), "--build", BUILD],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.splitlines()[-1])
+    assert out["bench"] == "gru_vs_torch" and len(out["repeats"]) == 2
+    for rep in out["repeats"]:
+        assert rep["ours"]["net"] == "gru 4-8" and rep["ours"]["params"] == 3 * 8 * (4 + 8 + 2)
+    ours = sorted(rep["ours"]["train_steps_per_s"] / 100.0 for rep in out["repeats"])
+    assert out["train_ratio"] == pytest.approx(sum(ours) / 2)
+    r = subprocess.run([*SCRIPT, "--gru", "4", "--build", BUILD], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--gru '4' must be INPUT,HIDDEN" in r.stderr

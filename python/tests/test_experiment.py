@@ -632,7 +632,7 @@ about = "BC from it"
 [robustness]
 episodes = 5
 methods = ["sac-teacher"]
-perturb = {{ coin = ["random_starts=3"] }}
+perturb = {{ coin = ["random_starts=3", "searcher"] }}
 """
 
 
@@ -658,8 +658,13 @@ def test_a_variant_learns_from_a_learned_teachers_run_which_goes_first(tmp_path)
     r = run(path, out)
     assert r.returncode == 0, r.stderr
     text = (tmp_path / "r.md").read_text()
-    assert "| sac-teacher | 1 | " in text and "random_starts_3" in text
+    assert "| sac-teacher | 1 | " in text and "random_starts_3" in text and "| searcher |" in text
     assert json.load(open(out / "coin__sac-teacher__0" / "robust" / "random_starts_3" / "final.json"))["random_start_steps"] == 3
+    # The teacher as the realizable searcher: evaluate's searcher with the run's policy.bin as its teacher.
+    searcher = json.load(open(out / "coin__sac-teacher__0" / "robust" / "searcher" / "final.json"))
+    assert searcher["policy"].startswith("searcher")
+    assert json.load(open(out / "coin__sac-teacher__0" / "robust" / "searcher" / "command.json"))[:6] == \
+        ["--task", "coin", "--policy", "searcher", "--teacher", os.path.join("..", "..", "policy.bin")]
     # The folders moved elsewhere still hold what the file asks (the teacher's path compared as
     # the folder beside it).
     moved = tmp_path / "moved"
