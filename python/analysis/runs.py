@@ -609,8 +609,14 @@ def logged_machines(folder):
 def begin_job(folder, cmd):
     """(command, folder it writes) of what one job runs now, or None when it is a training run
     that has finished. A training run starts as launch_command says (so a rerun or a retried
-    task resumes it); an evaluation runs as it is."""
+    task resumes it); an evaluation runs as it is. A training run's folder that a live trainer
+    holds (another runner's, or one started by hand) raises OSError before anything in it is
+    cleared or started."""
     os.makedirs(folder, exist_ok=True)
+    if is_training(cmd):
+        pid = holder(folder)
+        if pid is not None:
+            raise OSError(f"'{folder}' is in use by a running trainer (pid {pid}): not started, nothing in it changed")
     c = launch_command(folder, cmd) if is_training(cmd) else cmd
     return None if c is None else (c, command_folder(c, folder))
 

@@ -204,3 +204,22 @@ def test_a_damaged_folder_is_moved_aside_unless_a_trainer_holds_it(tmp_path, cap
     again = copy_run(root, "drawer__bc__1")
     moved = runs.set_aside(str(root), str(again))
     assert moved != m.group(1) and os.path.isdir(moved) and not again.exists()
+
+
+def test_a_folder_a_live_trainer_holds_is_neither_cleared_nor_started(tmp_path):
+    """begin_job refuses a training run's folder held by a live trainer (a second runner, or a
+    trainer started by hand) before launch_command could clear or resume it; released, it goes on."""
+    folder = tmp_path / "drawer__bc__0"
+    folder.mkdir()
+    (folder / "config.json").write_text("{}")  # a run killed before its first checkpoint: would be cleared
+    cmd = [os.path.join(BUILD, "critiq_train"), "--task", "drawer", "--method", "bc", "--out", str(folder),
+           "--threads", "1"]
+    with open(folder / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        lock.write("4242\n")
+        lock.flush()
+        with pytest.raises(OSError, match="in use by a running trainer \\(pid 4242\\): not started"):
+            runs.begin_job(str(folder), cmd)
+        assert (folder / "config.json").read_text() == "{}"
+    assert runs.begin_job(str(folder), cmd) == (cmd, str(folder))
+    assert not (folder / "config.json").exists()
