@@ -347,7 +347,8 @@ def teacher_changed(e, name, folder, redone):
         return None
     with open(record) as f:
         learnt = f.read().strip()
-    now = file_hash(os.path.join(teacher, runs.POLICY)) if os.path.exists(os.path.join(teacher, runs.POLICY)) else "none"
+    policy = os.path.join(teacher, runs.POLICY)
+    now = file_hash(policy) if os.path.exists(policy) else "none"
     return None if now == learnt else f"teacher: {shown} is not the policy.bin this run learnt from"
 
 
