@@ -27,12 +27,15 @@ build/retry_train --preset coin-small --method retry --eval-episodes 5 --val-epi
 build/critiq_train --preset coin-small --method critiq --rollouts 5 --train-steps 100 --bc-steps 100 \
   --disc-steps 100 --eval-episodes 5 --val-episodes 5 --stop-after-checkpoints 2 --out "$seeds/imit_small" \
   --quiet >/dev/null
+build/critiq_train --preset coin-small --method bc --memory gru --gru-hidden 8 --hidden 16 --bc-steps 20 \
+  --eval-episodes 2 --val-episodes 2 --out "$seeds/gru" --quiet >/dev/null
 build/retry_train --task push --method sac --steps 1000 --rounds 1 --warmup 500 --val-episodes 1 \
   --eval-episodes 1 --out "$seeds/push" --quiet >/dev/null
 mkdir -p fuzz-corpus
 for t in $targets; do mkdir -p "fuzz-corpus/$t"; done
 cp "$seeds/imit/policy.bin" fuzz-corpus/policy/imitation.bin
 cp "$seeds/push/policy.bin" fuzz-corpus/policy/sac.bin
+cp "$seeds/gru/policy.bin" fuzz-corpus/policy/gru.bin
 cp "$seeds/imit/config.json" fuzz-corpus/config/imitation.json
 cp "$seeds/rl/config.json" fuzz-corpus/config/retry.json
 cp "$seeds/rl/checkpoint.bin" fuzz-corpus/checkpoint/coin.bin

@@ -10,9 +10,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string path = FuzzInputFile(data, size, "policy.bin");
   try {
     const StudentNet s = LoadStudent(path);
-    MlpStudentPolicy policy(s);
+    StudentNetPolicy policy(s);
     StudentObs obs;
-    obs.x = Eigen::VectorXf::Zero(s.net.input_dim());
+    obs.x = Eigen::VectorXf::Zero(NetObsDim(s));
     std::vector<float> action(policy.action_dim());
     Rng rng(1);
     policy.ActStudent(obs, rng, action.data());

@@ -26,8 +26,6 @@ class CoinSearch : public Env {
   explicit CoinSearch(const EnvOptions& opt);
   const char* name() const override { return "coin"; }
   int action_dim() const override { return 2; }
-  int teacher_obs_dim() const override { return 2 + num_options_; }
-  int student_obs_dim() const override { return 2 + num_options_; }
   int eval_horizon() const override { return kHorizons.Eval(num_options_); }
   void ZeroVelocities() override {}
 

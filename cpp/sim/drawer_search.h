@@ -37,8 +37,6 @@ class DrawerSearch : public MujocoEnv {
   explicit DrawerSearch(const EnvOptions& opt);
   const char* name() const override { return "drawer"; }
   int action_dim() const override { return 4; }
-  int teacher_obs_dim() const override { return 4 + 5 * num_options_; }
-  int student_obs_dim() const override { return 4 + 5 * num_options_; }
   int eval_horizon() const override { return kHorizons.Eval(num_options_); }
 
   double opening(int i) const;

@@ -69,9 +69,10 @@ StepResult Env::Step(const float* action) {
 
 void Env::Observe(View view, Eigen::VectorXf* x) const {
   const int f = feature_dim();
-  x->resize(f + num_options_);
+  const int flags = view == View::kTeacher || student_flags_ ? num_options_ : 0;
+  x->resize(f + flags);
   Features(x->data());
-  for (int i = 0; i < num_options_; ++i) {
+  for (int i = 0; i < flags; ++i) {
     const bool on = view == View::kTeacher ? i == context_ : tried_[i] != 0;
     (*x)[f + i] = on ? 1.0f : 0.0f;
   }

@@ -35,6 +35,9 @@ struct EnvOptions {
   int options = 0;         // number of options (drawers, targets, rooms); 0 = task default
   int horizon = 0;         // steps before truncation; 0 = the task's training horizon
   std::string models_dir;  // where the MJCF files are; empty = DefaultModelsDir()
+  // The student view ends with the tried flags (the hand-written memory); false: its features
+  // alone (a student that must remember by itself, policy/student.h Memory).
+  bool student_flags = true;
 };
 
 struct StepResult {
@@ -68,11 +71,14 @@ class Env {
 
   virtual const char* name() const = 0;
   virtual int action_dim() const = 0;
-  virtual int teacher_obs_dim() const = 0;
-  virtual int student_obs_dim() const = 0;
+  // Both views: the features, then the N flags (the student's only with student_flags).
+  int teacher_obs_dim() const { return feature_dim() + num_options_; }
+  int student_obs_dim() const { return feature_dim() + (student_flags_ ? num_options_ : 0); }
   virtual int eval_horizon() const = 0;  // the horizon evaluation uses (TASKS.md)
 
   int num_options() const { return num_options_; }
+  bool student_flags() const { return student_flags_; }
+  void set_student_flags(bool on) { student_flags_ = on; }
   int horizon() const { return horizon_; }
   void set_horizon(int h) { horizon_ = h; }
 
@@ -86,7 +92,8 @@ class Env {
 
   void TeacherObservation(TeacherObs* obs) const { Observe(View::kTeacher, &obs->x); }
   void StudentObservation(StudentObs* obs) const { Observe(View::kStudent, &obs->x); }
-  // Either view into `x` (resized): the features, then the context one-hot or the tried flags.
+  // Either view into `x` (resized): the features, then the context one-hot or the tried flags
+  // (none for the student without student_flags).
   void Observe(View view, Eigen::VectorXf* x) const;
   int obs_dim(View view) const { return view == View::kTeacher ? teacher_obs_dim() : student_obs_dim(); }
 
@@ -138,6 +145,7 @@ class Env {
 
   int num_options_;
   int horizon_;
+  bool student_flags_ = true;
   int context_ = 0;
   std::vector<uint8_t> tried_;
   int steps_ = 0;

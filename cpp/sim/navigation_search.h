@@ -31,8 +31,6 @@ class NavigationSearch : public MujocoEnv {
   explicit NavigationSearch(const EnvOptions& opt);
   const char* name() const override { return "nav"; }
   int action_dim() const override { return 2; }
-  int teacher_obs_dim() const override { return 2 + 3 * num_options_; }
-  int student_obs_dim() const override { return 2 + 3 * num_options_; }
   int eval_horizon() const override { return kHorizons.Eval(num_options_); }
 
   // Room i's centre (world xy): the authors' four, then two more.

@@ -27,8 +27,6 @@ class Pendulum : public Env {
   explicit Pendulum(const EnvOptions& opt);
   const char* name() const override { return "pendulum"; }
   int action_dim() const override { return 1; }
-  int teacher_obs_dim() const override { return 3; }
-  int student_obs_dim() const override { return 3; }
   int eval_horizon() const override { return kHorizons.Eval(num_options_); }
   void ZeroVelocities() override { thdot_ = 0.0; }
 

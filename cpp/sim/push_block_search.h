@@ -35,8 +35,6 @@ class PushBlockSearch : public MujocoEnv {
   explicit PushBlockSearch(const EnvOptions& opt);
   const char* name() const override { return "push"; }
   int action_dim() const override { return 3; }
-  int teacher_obs_dim() const override { return 4 + 3 * num_options_; }
-  int student_obs_dim() const override { return 4 + 3 * num_options_; }
   int eval_horizon() const override { return kHorizons.Eval(num_options_); }
 
   // Target j's xy (world).

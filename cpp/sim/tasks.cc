@@ -117,7 +117,9 @@ const std::vector<std::string>& SearchTaskNames() {
 }
 
 std::unique_ptr<Env> MakeEnv(const std::string& task, const EnvOptions& options) {
-  return FindTask(task).make_env(options);
+  std::unique_ptr<Env> env = FindTask(task).make_env(options);
+  env->set_student_flags(options.student_flags);
+  return env;
 }
 
 std::unique_ptr<Teacher> MakeTeacher(const std::string& task, int num_options) {

@@ -50,6 +50,8 @@ critiq_test(lanes collector_test)
 critiq_test(eval evaluate_job_test)
 # Learned teachers: policy.bin's view, the network as a Teacher, the refusals.
 critiq_test(policy learned_teacher_test)
+# Students by memory (flags, gru, none): policy.bin, the recurrent state, BC on sequences.
+critiq_test(policy student_test)
 # The environment server (its Python client: python/tests/test_envs.py).
 critiq_test(serve env_server_test)
 target_link_libraries(env_server_test PRIVATE critiq_serve)

@@ -1,6 +1,7 @@
-"""A numpy reader of policy.bin (student.h: magic CRQPOL, version 2, task, head, view, options,
-the observation normaliser, then the MLP file format of mlp.h) and its forward pass, so that Python
-gets the C++ student's actions without the binaries.
+"""A numpy reader of policy.bin (student.h: magic CRQPOL, version 3, task, head, view, memory,
+options, the observation normaliser, with memory gru the GRU format of gru.h, then the MLP file
+format of mlp.h) and its forward pass, so that Python gets the C++ student's actions without the
+binaries (a GRU student's step by step, its state zeroed at each episode's start).
 
     critiq-policy RUN/policy.bin [TRACE_DIR]
 
@@ -18,6 +19,8 @@ MLP_MAGIC = b"CRQMLP\x00\x01"
 ACTIVATIONS = {0: "none", 1: "relu", 2: "tanh"}
 HEADS = {0: "direct", 1: "tanh_gaussian"}
 VIEWS = {0: "student", 1: "teacher"}  # the observation the network reads (env.h View)
+MEMORIES = {0: "flags", 1: "gru", 2: "none"}  # what a student remembers (student.h Memory)
+GRU_MAGIC = b"CRQGRU\x00\x01"
 
 
 class PolicyFileError(ValueError):
@@ -50,7 +53,9 @@ class _Reader:
 
 class Policy:
     """A trained network: task, head, view ("student", or "teacher" for a learned teacher),
-    num_options, mean, inv_std, layers [(W (out, in), b, activation)]."""
+    memory ("flags", "gru": a GRU over the features first, "none"), num_options, mean, inv_std,
+    gru (w_ih (3H, in), w_hh (3H, H), b_ih, b_hh; gates r, z, n as torch's) or None, layers
+    [(W (out, in), b, activation)]."""
 
     def __init__(self, path):
         with open(path, "rb") as f:
@@ -58,9 +63,9 @@ class Policy:
         if r.take(8) != POLICY_MAGIC:
             raise PolicyFileError(f"'{path}': not a policy file")
         version = r.u32()
-        if version not in (1, 2):
+        if version not in (1, 2, 3):
             raise PolicyFileError(f"'{path}': unsupported policy file version {version} "
-                                  "(this reader reads 1 and 2)")
+                                  "(this reader reads 1 to 3)")
         n = r.u32()
         if n > 64:
             raise PolicyFileError(f"'{path}': corrupt policy file (task name)")
@@ -74,10 +79,27 @@ class Policy:
         self.view = VIEWS.get(r.u32()) if version >= 2 else "student"
         if self.view is None:
             raise PolicyFileError(f"'{path}': corrupt policy file (view)")
+        self.memory = MEMORIES.get(r.u32()) if version >= 3 else "flags"
+        if self.memory is None:
+            raise PolicyFileError(f"'{path}': corrupt policy file (memory)")
         self.num_options, dim = r.i32(), r.i32()
         if not 0 < dim <= 100000:
             raise PolicyFileError(f"'{path}': corrupt policy file (shapes)")
         self.mean, self.inv_std = r.f32(dim), r.f32(dim)
+        self.gru = None
+        net_in = dim
+        if self.memory == "gru":
+            if r.take(8) != GRU_MAGIC or r.u32() != 1:
+                raise PolicyFileError(f"'{path}': not a critiq GRU after the normaliser")
+            n_in, hidden = r.u32(), r.u32()
+            if n_in != dim or not 0 < hidden <= 1 << 16:
+                raise PolicyFileError(f"'{path}': corrupt GRU header (sizes {n_in}, {hidden})")
+            if r.u64() != 3 * hidden * (n_in + hidden + 2):
+                raise PolicyFileError(f"'{path}': corrupt GRU header")
+            w_ih = r.f32(3 * hidden * n_in).reshape(n_in, 3 * hidden).T  # column-major (3H, in)
+            w_hh = r.f32(3 * hidden * hidden).reshape(hidden, 3 * hidden).T
+            self.gru = (w_ih, w_hh, r.f32(3 * hidden), r.f32(3 * hidden))
+            net_in = hidden
         if r.take(8) != MLP_MAGIC or r.u32() != 1:
             raise PolicyFileError(f"'{path}': not a critiq MLP after the header")
         layers = r.u32()
@@ -93,8 +115,9 @@ class Policy:
         params = r.u64()
         if params != sum(sizes[i] * sizes[i + 1] + sizes[i + 1] for i in range(len(sizes) - 1)):
             raise PolicyFileError(f"'{path}': corrupt MLP header")
-        if sizes[0] != dim:
-            raise PolicyFileError(f"'{path}': the network reads {sizes[0]} inputs, the normaliser has {dim}")
+        if sizes[0] != net_in:
+            raise PolicyFileError(f"'{path}': the network reads {sizes[0]} inputs, "
+                                  f"{'the GRU state has' if self.gru is not None else 'the normaliser has'} {net_in}")
         self.layers = []
         for i in range(len(sizes) - 1):
             fan_in, fan_out = sizes[i], sizes[i + 1]
@@ -109,10 +132,34 @@ class Policy:
     def action_dim(self):
         return self.sizes[-1] // 2 if self.head == "tanh_gaussian" else self.sizes[-1]
 
-    def act(self, obs):
+    def act(self, obs, episode=None):
         """Deterministic actions for observations of its view (batch, dim) or (dim,), as the C++
-        NetAction computes them (in float64 here)."""
+        NetAction computes them (in float64 here). A GRU student reads (steps, dim) in step order
+        with `episode` (steps,) each step's episode number: its state is zeroed where it changes."""
         x = (np.asarray(obs, dtype=np.float64) - self.mean) * self.inv_std
+        if self.gru is not None:
+            x = self._gru_states(np.atleast_2d(x), episode)
+        return self._head(x)
+
+    def _gru_states(self, x, episode):
+        w_ih, w_hh, b_ih, b_hh = (a.astype(np.float64) for a in self.gru)
+        hidden = w_hh.shape[1]
+        episode = np.zeros(len(x), dtype=np.int64) if episode is None else np.asarray(episode)
+        gi = x @ w_ih.T + b_ih
+        out = np.empty((len(x), hidden))
+        h = np.zeros(hidden)
+        for t in range(len(x)):
+            if t == 0 or episode[t] != episode[t - 1]:
+                h = np.zeros(hidden)
+            gh = w_hh @ h + b_hh
+            r = 1.0 / (1.0 + np.exp(-(gi[t, :hidden] + gh[:hidden])))
+            z = 1.0 / (1.0 + np.exp(-(gi[t, hidden:2 * hidden] + gh[hidden:2 * hidden])))
+            n = np.tanh(gi[t, 2 * hidden:] + r * gh[2 * hidden:])
+            h = (1.0 - z) * n + z * h
+            out[t] = h
+        return out
+
+    def _head(self, x):
         for w, b, act in self.layers:
             x = x @ w.T.astype(np.float64) + b
             if act == "relu":
@@ -125,7 +172,9 @@ class Policy:
 
     def __repr__(self):
         acts = "/".join(a for _, _, a in self.layers)
-        return f"Policy({self.task}, {self.num_options} options, {self.head}, {self.view} view, sizes {self.sizes}, {acts})"
+        gru = f", gru {self.gru[1].shape[1]}" if self.gru is not None else ""
+        return (f"Policy({self.task}, {self.num_options} options, {self.head}, {self.view} view, memory {self.memory}"
+                f"{gru}, sizes {self.sizes}, {acts})")
 
 
 def main(argv=None):
@@ -143,7 +192,8 @@ def main(argv=None):
     if args.trace is not None:
         obs = np.load(f"{args.trace}/{p.view}_obs.npy", mmap_mode="r")
         act = np.load(f"{args.trace}/action.npy", mmap_mode="r")
-        diff = np.abs(p.act(obs) - act).max()
+        episode = np.load(f"{args.trace}/episode.npy") if p.gru is not None else None
+        diff = np.abs(p.act(obs, episode) - act).max()
         print(f"{len(obs)} steps, largest |numpy - C++| action difference {diff:.2e}")
     return 0
 

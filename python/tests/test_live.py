@@ -56,11 +56,17 @@ def test_trace_npy_matches_the_evaluation_and_the_numpy_policy_matches_cpp(tmp_p
                          # A learned teacher's: it reads the teacher's view, and so does the numpy reader.
                          ("retry_train", ["--task", "coin", "--method", "sac", "--view", "teacher", "--hindsight",
                                           "--steps", "1500", "--rounds", "1", "--warmup", "500", "--val-episodes", "1",
-                                          "--eval-episodes", "1"])):
+                                          "--eval-episodes", "1"]),
+                         # A GRU student without flags: its state goes on through each episode.
+                         ("critiq_train", ["--task", "drawer", "--method", "bc", "--memory", "gru", "--gru-hidden", "16",
+                                           "--demos", "3", "--bc-steps", "20", "--val-episodes", "1",
+                                           "--eval-episodes", "1"])):
         view = "teacher" if "--view" in args else "student"
         binary = binary if view == "student" else "retry_train_teacher"
+        binary = binary if "--memory" not in args else "critiq_train_gru"
         run = tmp_path / binary
-        cmd = [os.path.join(BUILD, binary.removesuffix("_teacher")), *args, "--out", str(run), "--quiet"]
+        cmd = [os.path.join(BUILD, binary.removesuffix("_teacher").removesuffix("_gru")), *args, "--out", str(run),
+               "--quiet"]
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         trace, ev = tmp_path / f"{binary}_trace", tmp_path / f"{binary}_eval"
         subprocess.run([os.path.join(BUILD, "evaluate"), "--policy", str(run / "policy.bin"), "--episodes", "4",
@@ -78,7 +84,14 @@ def test_trace_npy_matches_the_evaluation_and_the_numpy_policy_matches_cpp(tmp_p
         # The numpy forward pass reproduces the C++ actions on the observations they were taken at.
         p = policy.Policy(str(run / "policy.bin"))
         assert p.view == view
-        assert np.abs(p.act(arr[f"{view}_obs"]) - arr["action"]).max() < 1e-6, binary
+        if binary == "critiq_train_gru":
+            assert p.memory == "gru" and arr["student_obs"].shape[1] == len(p.mean) == arr["teacher_obs"].shape[1] - 3
+            acts = p.act(arr["student_obs"], arr["episode"])
+            # The state matters: fed as one episode, the later episodes' actions differ.
+            assert np.abs(p.act(arr["student_obs"]) - arr["action"]).max() > 1e-3
+        else:
+            acts = p.act(arr[f"{view}_obs"])
+        assert np.abs(acts - arr["action"]).max() < 1e-6, binary
 
 
 def test_torn_and_truncated_live_files(tmp_path):

@@ -181,6 +181,7 @@ nlohmann::json RunEvaluateJob(EvaluateJob job) {
   EnvOptions eo;
   eo.options = job.options;
   eo.models_dir = job.models;
+  eo.student_flags = named || HasFlags(student.memory);
   std::unique_ptr<Env> env = MakeEnv(job.task, eo);
   std::unique_ptr<Teacher> teacher = MakeRunTeacher(job.teacher, job.task, *env);
   auto* mujoco_env = dynamic_cast<MujocoEnv*>(env.get());
@@ -199,12 +200,12 @@ nlohmann::json RunEvaluateJob(EvaluateJob job) {
   std::unique_ptr<Policy> policy =
       learned ? std::make_unique<TeacherPolicy>(*learned) : MakeNamedPolicy(job.policy, *env, *teacher);
   if (!policy) {
-    if (student.num_options != env->num_options() || student.net.input_dim() != env->student_obs_dim() ||
-        MlpStudentPolicy(student).action_dim() != env->action_dim()) {
+    if (student.num_options != env->num_options() || NetObsDim(student) != env->student_obs_dim() ||
+        StudentNetPolicy(student).action_dim() != env->action_dim()) {
       throw std::runtime_error("'" + job.policy + "' was trained with " + std::to_string(student.num_options) +
                                " options; its shapes do not fit this task's " + std::to_string(env->num_options()));
     }
-    policy = std::make_unique<MlpStudentPolicy>(student);
+    policy = std::make_unique<StudentNetPolicy>(student);
   }
   // Observation noise: the same policy behind a wrapper that perturbs the view it reads.
   std::unique_ptr<Policy> noisy;

@@ -41,6 +41,7 @@ EvalResult Evaluate(Env& env, Policy& policy, const EvalOptions& opt) {
   for (int ep = 0; ep < opt.episodes; ++ep) {
     const uint64_t seed = EpisodeSeed(opt.seed, ep);
     env.Reset(seed);
+    policy.Reset();
     if (opt.on_reset) opt.on_reset(ep, env);
     Rng rng = Rng::Stream(seed, 2);  // the policy's and the perturbation's randomness
     std::vector<int>& order = orders[ep];  // options in the order this episode tried them

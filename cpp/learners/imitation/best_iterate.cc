@@ -14,13 +14,13 @@ void BestIterate::Offer(const ImitationConfig& c, const ImitationRow& row, const
                         const StudentNet& acting) {
   if (row.val_success >= val_success) {  // ties go to the later iterate (more data)
     val_success = row.val_success;
-    params = acting.net.GetParams();
+    params = acting.GetParams();
     iteration = row.iteration;
   }
   if (c.select_top == 0) return;
   auto at = std::find_if(top.begin(), top.end(),
                          [&](const Candidate& k) { return row.val_success >= rows[k.iteration].val_success; });
-  top.insert(at, Candidate{row.iteration, acting.net.GetParams()});
+  top.insert(at, Candidate{row.iteration, acting.GetParams()});
   if (static_cast<int>(top.size()) > c.select_top) top.pop_back();
 }
 
@@ -36,8 +36,8 @@ nlohmann::json BestIterate::Select(const ImitationConfig& c, Env& env, const Stu
   eo.seed = Rng::Stream(c.seed, 0x5E1EC7).Next();
   double best = -1.0;
   for (const Candidate& cand : top) {
-    s.net.SetParams(cand.params);
-    MlpStudentPolicy policy(s);
+    s.SetParams(cand.params);
+    StudentNetPolicy policy(s);
     const EvalResult e = Evaluate(env, policy, eo);
     const double val = rows[cand.iteration].val_success;
     const double successes = val * c.val_episodes + e.success_rate * c.select_episodes;

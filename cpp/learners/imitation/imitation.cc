@@ -54,6 +54,7 @@ class ImitationRun {
     EnvOptions eo;
     eo.options = c.options;
     eo.models_dir = c.models_dir;
+    eo.student_flags = HasFlags(c.memory);
     env_ = MakeEnv(c.task, eo);
     eval_env_ = MakeEnv(c.task, eo);
     teacher_ = MakeRunTeacher(c.teacher, c.task, *env_);
@@ -138,7 +139,7 @@ class ImitationRun {
     }
     ImitationRow row;
     row.time_rollout_s = Since(t0);
-    res_.student.norm = Normalizer::Fit(st_.data.Obs(), env_->num_options());
+    res_.student.norm = Normalizer::Fit(st_.data.Obs(), env_->student_flags() ? env_->num_options() : 0);
     trainer_->Build(st_.rng, c_.task, env_->num_options());
     t0 = Clock::now();
     row.loss_imitation = trainer_->Train(st_.data, student_states_, c_.bc_steps, /*adversarial=*/false,
@@ -162,7 +163,7 @@ class ImitationRun {
   // The student from the task's initial states (DAgger: the teacher acts with chance beta).
   void StudentRollouts(ImitationRow* row) {
     const auto t0 = Clock::now();
-    MlpStudentPolicy policy(trainer_->Acting());
+    StudentNetPolicy policy(trainer_->Acting());
     const bool mix = c_.method == ImitationMethod::kDagger && c_.beta > 0.0;
     const bool keep_snapshots = c_.method == ImitationMethod::kCritiq && c_.query == CritiqQuery::kRollout;
     episodes_.assign(c_.rollouts, {});
@@ -173,6 +174,7 @@ class ImitationRun {
     for (int e = 0; e < c_.rollouts; ++e) {
       CheckStop();
       env_->Reset(NextEpisodeSeed());
+      policy.Reset();
       const StepResult sr = Rollout(
           *env_, a_.data(),
           [&](const Env& env, float* action) {
@@ -388,7 +390,7 @@ class ImitationRun {
     const auto te = Clock::now();
     const StudentNet& acting = trainer_->Acting();
     {
-      MlpStudentPolicy policy(acting);
+      StudentNetPolicy policy(acting);
       EvalOptions eo;
       eo.episodes = c_.val_episodes;
       eo.seed = val_seed_;
@@ -425,10 +427,10 @@ class ImitationRun {
     const nlohmann::json selection = st_.best.Select(c_, *eval_env_, res_.student, res_.rows, log);
     res_.best_iteration = st_.best.iteration;
     StudentNet& s = res_.student;
-    s.net.SetParams(st_.best.params);
+    s.SetParams(st_.best.params);
     res_.teacher_queries = st_.queries;
     res_.dataset_size = st_.data.size();
-    MlpStudentPolicy policy(s);
+    StudentNetPolicy policy(s);
     EvalOptions test;
     test.episodes = c_.eval_episodes;
     test.seed = c_.eval_seed;

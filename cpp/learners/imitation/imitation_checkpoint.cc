@@ -26,6 +26,10 @@ std::string ImitationPayload(const ImitationConfig& c, const ImitationState& s, 
   w.Put(elapsed_s);
   s.data.Put(w);
   student.norm.Put(w);
+  if (student.memory == Memory::kGru) {
+    student.gru.SaveTo(out);
+    trainer.gru_adam().SaveTo(out);
+  }
   student.net.SaveTo(out);
   trainer.adam().SaveTo(out);
   trainer.disc().SaveTo(out);
@@ -67,6 +71,14 @@ void LoadImitationPayload(const std::string& payload, const std::string& source,
   student.norm.Get(r, obs_dim);
   Rng scratch(0);
   trainer.Build(scratch, c.task, num_options);
+  if (student.memory == Memory::kGru) {
+    const Gru gru = Gru::LoadFrom(in, source);
+    if (gru.input_dim() != student.gru.input_dim() || gru.hidden_dim() != student.gru.hidden_dim()) {
+      r.Fail("GRU shape " + gru.Describe() + ", the config's " + student.gru.Describe());
+    }
+    student.gru.SetParams(gru.GetParams());
+    trainer.gru_adam().LoadFrom(in, source);
+  }
   student.net.LoadWeightsFrom(in, source);
   trainer.adam().LoadFrom(in, source);
   trainer.disc().LoadFrom(in, source);
@@ -84,7 +96,7 @@ void LoadImitationPayload(const std::string& payload, const std::string& source,
   }
   r.GetVec(&rows, 1 << 20);
   r.ExpectEnd(kCkptEnd);
-  if (s.best.params.size() != static_cast<size_t>(student.net.NumParams())) r.Fail("best student size");
+  if (s.best.params.size() != static_cast<size_t>(student.NumParams())) r.Fail("best student size");
   if (trainer.average().size() != (c.ema > 0.f ? s.best.params.size() : 0)) r.Fail("weight average size");
   if (rows.empty() || rows.back().iteration >= iterations ||
       rows.back().iteration != static_cast<int>(rows.size()) - 1) {

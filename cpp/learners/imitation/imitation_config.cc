@@ -74,6 +74,13 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
   }
   if (j.is_object() && j["version"] == 10) {
     j["teacher"] = "";  // 10 -> 11: the task's scripted teacher
+    j["version"] = 11;
+  }
+  if (j.is_object() && j["version"] == 11) {
+    j["memory"] = "flags";  // 11 -> 12: the flag student
+    j["gru_hidden"] = 64;
+    j["bptt"] = 0;
+    j["seq_batch"] = 8;
     j["version"] = kImitationConfigVersion;
   }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {
@@ -104,6 +111,16 @@ void Validate(const ImitationConfig& c) {
   CheckFields(ImitationFields(), c);
   if (c.method == ImitationMethod::kCritiq && c.gate == CritiqGate::kBand && c.query != CritiqQuery::kRollout) {
     throw std::invalid_argument("gate band needs query rollout (the authors' gate rolls the teacher out)");
+  }
+  if (c.memory == Memory::kGru) {
+    if (c.method != ImitationMethod::kBc) {
+      throw std::invalid_argument("memory gru: only bc trains a GRU student so far (dagger and critiq on sequences are "
+                                  "not built)");
+    }
+    if (c.welsch_scale > 0.f || c.label_discount < 1.f) {
+      throw std::invalid_argument("memory gru: the sequence loss is the mean squared error (welsch_scale 0, "
+                                  "label_discount 1)");
+    }
   }
   FindTask(c.task).ResolveOptions(c.options);
 }

@@ -9,6 +9,7 @@
 
 #include "core/settings.h"
 #include "nn/mlp.h"
+#include "policy/student.h"
 #include "tasks.h"
 
 namespace critiq {
@@ -73,6 +74,16 @@ CRITIQ_ENUM_NAMES(CritiqGate, {CritiqGate::kThreshold, "threshold"}, {CritiqGate
   X(std::vector<int>, hidden, (std::vector<int>{256, 256, 256}),                                   \
     "student hidden sizes (the authors' BC network: 3 x 256, tanh out)", In(1, 65536))            \
   X(Activation, activation, Activation::kRelu, "student hidden activation", Any())               \
+  X(Memory, memory, Memory::kFlags,                                                                \
+    "what the student remembers of its episode: flags (the task's tried flags end its "           \
+    "observation), gru (no flags: a GRU over the features, its state read by the hidden layers; "  \
+    "bc only so far), none (no flags and no memory: the control)", Any())                          \
+  X(int, gru_hidden, 64, "memory gru: the GRU's state size", In(1, 4096))                        \
+  X(int, bptt, 0,                                                                                  \
+    "memory gru: gradients flow back through windows of this many steps, the state carried on "   \
+    "from window to window (0: the whole sequence)", AtLeast(0))                                   \
+  X(int, seq_batch, 8, "memory gru: teacher rollouts (whole, from their first step) per gradient step", \
+    In(1, 4096))                                                                                   \
   X(float, lr, 1e-3f, "student Adam learning rate", Above(0))                                     \
   X(float, welsch_scale, -1.f,                                                                     \
     "scale s of the student's Welsch loss s^2 (1 - exp(-|a - a_label|^2 / s^2)) per pair: where "   \
@@ -125,11 +136,11 @@ struct ImitationConfig {
   CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-constexpr int kImitationConfigVersion = 11;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
+constexpr int kImitationConfigVersion = 12;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
                                              // 5: select_top, select_episodes; 6: welsch_scale;
                                              // 7: label_discount; 8: label_baseline_steps;
                                              // 9: save_states; 10: gate, gate_*, disc_label;
-                                             // 11: teacher
+                                             // 11: teacher; 12: memory, gru_hidden, bptt, seq_batch
 
 const FieldTable<ImitationConfig>& ImitationFields();
 const std::vector<Preset<ImitationConfig>>& ImitationPresets();

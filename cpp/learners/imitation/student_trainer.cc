@@ -39,17 +39,24 @@ void StudentTrainer::Build(Rng& rng, const std::string& task, int num_options) {
   StudentNet& s = *student_;
   s.task = task;
   s.num_options = num_options;
-  std::vector<int> sizes = {obs_dim_};
+  s.memory = c_.memory;
+  if (s.memory == Memory::kGru) s.gru = Gru(obs_dim_, c_.gru_hidden, rng);
+  std::vector<int> sizes = {s.memory == Memory::kGru ? c_.gru_hidden : obs_dim_};
   sizes.insert(sizes.end(), c_.hidden.begin(), c_.hidden.end());
   sizes.push_back(act_dim_);
   s.net = Mlp(sizes, c_.activation, Activation::kTanh, rng);
   adam_cfg_.lr = c_.lr;
   adam_ = std::make_unique<Adam>(s.net, adam_cfg_);
+  if (s.memory == Memory::kGru) gru_adam_ = std::make_unique<Adam>(s.gru, adam_cfg_);
   disc_.emplace(obs_dim_, act_dim_, c_.disc_hidden, c_.disc_lr, rng, c_.gate == CritiqGate::kBand ? c_.gate_window : 1);
-  average_ = c_.ema > 0.f ? s.net.GetParams() : std::vector<float>();
+  average_ = c_.ema > 0.f ? s.GetParams() : std::vector<float>();
 }
 
 void StudentTrainer::Reinit(Rng& rng) {
+  if (student_->memory == Memory::kGru) {
+    student_->gru.Init(rng);
+    gru_adam_ = std::make_unique<Adam>(student_->gru, adam_cfg_);
+  }
   student_->net.Init(rng);
   adam_ = std::make_unique<Adam>(student_->net, adam_cfg_);
 }
@@ -57,20 +64,23 @@ void StudentTrainer::Reinit(Rng& rng) {
 const StudentNet& StudentTrainer::Acting() {
   if (c_.ema <= 0.f) return *student_;
   acting_ = *student_;
-  acting_.net.SetParams(average_);
+  acting_.SetParams(average_);
   return acting_;
 }
 
 // average += (1 - ema) (weights - average), after every gradient step.
 void StudentTrainer::UpdateAverage() {
   const float w = 1.f - c_.ema;
-  Mlp& net = student_->net;
   float* avg = average_.data();
-  for (int b = 0; b < net.num_param_blocks(); ++b) {
-    const ParamBlock block = net.param_block(b);
-    for (int64_t i = 0; i < block.size; ++i) avg[i] += w * (block.param[i] - avg[i]);
-    avg += block.size;
-  }
+  auto update = [&](auto& net) {
+    for (int b = 0; b < net.num_param_blocks(); ++b) {
+      const ParamBlock block = net.param_block(b);
+      for (int64_t i = 0; i < block.size; ++i) avg[i] += w * (block.param[i] - avg[i]);
+      avg += block.size;
+    }
+  };
+  if (student_->memory == Memory::kGru) update(student_->gru);
+  update(student_->net);
 }
 
 std::vector<float> StudentTrainer::LabelWeights(const CritiqDataset& data, const ConstMap& nobs, float discount,
@@ -124,6 +134,7 @@ double StudentTrainer::Train(const CritiqDataset& data, const Eigen::MatrixXf& s
   const Eigen::MatrixXf norm_obs = s.norm.Apply(Obs(data));
   const ConstMap nobs(norm_obs.data(), obs_dim_, data.size());
   const ConstMap acts = Act(data);
+  if (s.memory == Memory::kGru) return TrainSequences(data, nobs, steps, rng);
   std::vector<float> weight;
   if (discount < 1.f) weight = LabelWeights(data, nobs, discount, rng);
   const int batch = static_cast<int>(std::min<int64_t>(c_.batch, data.size()));
@@ -157,6 +168,78 @@ double StudentTrainer::Train(const CritiqDataset& data, const Eigen::MatrixXf& s
   Gather(acts, idx_, &yb_);
   // The mean squared error whatever the training loss: the aliasing error the figures compare.
   return static_cast<double>(MseLoss(s.net.Forward(xb_), yb_, &dpred_));
+}
+
+double StudentTrainer::TrainSequences(const CritiqDataset& data, const ConstMap& nobs, int steps, Rng& rng) {
+  // The teacher rollouts: consecutive pairs, the last of each with 0 steps to go.
+  std::vector<std::pair<int64_t, int>> seqs;
+  for (int64_t i = 0, first = 0; i < data.size(); ++i) {
+    if (data.steps_to_go[i] == 0) {
+      seqs.emplace_back(first, static_cast<int>(i + 1 - first));
+      first = i + 1;
+    }
+  }
+  const ConstMap acts = Act(data);
+  std::vector<std::pair<int64_t, int>> pick(c_.seq_batch);
+  for (int step = 0; step < steps; ++step) {
+    if (step % 64 == 0) check_stop_();
+    SampleIndices(rng, static_cast<int64_t>(seqs.size()), c_.seq_batch, &idx_);
+    for (int b = 0; b < c_.seq_batch; ++b) pick[b] = seqs[idx_[b]];
+    student_->gru.ZeroGrad();
+    student_->net.ZeroGrad();
+    SequenceLoss(nobs, acts, pick, /*grads=*/true);
+    gru_adam_->Step(student_->gru);
+    adam_->Step(student_->net);
+    if (c_.ema > 0.f) UpdateAverage();
+  }
+  const int n = static_cast<int>(std::min<size_t>(64, seqs.size()));
+  SampleIndices(rng, static_cast<int64_t>(seqs.size()), n, &idx_);
+  pick.resize(n);
+  for (int b = 0; b < n; ++b) pick[b] = seqs[idx_[b]];
+  return SequenceLoss(nobs, acts, pick, /*grads=*/false);
+}
+
+double StudentTrainer::SequenceLoss(const ConstMap& nobs, const ConstMap& acts,
+                                    const std::vector<std::pair<int64_t, int>>& pick, bool grads) {
+  StudentNet& s = *student_;
+  const int batch = static_cast<int>(pick.size());
+  int steps = 0;
+  int64_t valid = 0;
+  for (const auto& [first, len] : pick) {
+    steps = std::max(steps, len);
+    valid += len;
+  }
+  // Time-major: step t of sequence b is column t * batch + b; steps past a sequence's end are
+  // zeros and carry no loss.
+  seq_x_.setZero(obs_dim_, int64_t{steps} * batch);
+  seq_y_.setZero(act_dim_, int64_t{steps} * batch);
+  for (int b = 0; b < batch; ++b) {
+    const auto& [first, len] = pick[b];
+    for (int t = 0; t < len; ++t) {
+      seq_x_.col(int64_t{t} * batch + b) = nobs.col(first + t);
+      seq_y_.col(int64_t{t} * batch + b) = acts.col(first + t);
+    }
+  }
+  const int window = c_.bptt > 0 ? std::min(c_.bptt, steps) : steps;
+  const float scale = 2.f / static_cast<float>(valid * act_dim_);
+  seq_h_.setZero(s.gru.hidden_dim(), batch);
+  double loss = 0.0;
+  for (int w0 = 0; w0 < steps; w0 += window) {
+    const int len = std::min(window, steps - w0);
+    const Eigen::MatrixXf x = seq_x_.middleCols(int64_t{w0} * batch, int64_t{len} * batch);
+    const Eigen::MatrixXf& h = s.gru.Forward(x, seq_h_, len);
+    dpred_ = s.net.Forward(h) - seq_y_.middleCols(int64_t{w0} * batch, int64_t{len} * batch);
+    for (int b = 0; b < batch; ++b) {
+      for (int t = std::max(0, pick[b].second - w0); t < len; ++t) dpred_.col(int64_t{t} * batch + b).setZero();
+    }
+    loss += dpred_.squaredNorm();
+    seq_h_ = h.rightCols(batch);
+    if (grads) {
+      dpred_ *= scale;
+      s.gru.Backward(s.net.Backward(dpred_));
+    }
+  }
+  return loss / static_cast<double>(valid * act_dim_);
 }
 
 }  // namespace critiq

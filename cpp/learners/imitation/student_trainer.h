@@ -50,9 +50,18 @@ class StudentTrainer {
 
   Discriminator& disc() { return *disc_; }
   Adam& adam() { return *adam_; }
-  std::vector<float>& average() { return average_; }  // ema > 0: in Mlp::GetParams() order
+  Adam& gru_adam() { return *gru_adam_; }  // memory gru: the GRU's optimiser
+  std::vector<float>& average() { return average_; }  // ema > 0: in StudentNet::GetParams() order
 
  private:
+  // Memory gru: `steps` steps of the mean squared error over seq_batch of the data's teacher
+  // rollouts drawn whole, back through windows of bptt steps. Returns the loss floor over up to
+  // 64 of them.
+  double TrainSequences(const CritiqDataset& data, const ConstMap& nobs, int steps, Rng& rng);
+  // The loss on sequences `pick` (their first pair and length): with `grads`, the gradients are
+  // added into the student's.
+  double SequenceLoss(const ConstMap& nobs, const ConstMap& acts, const std::vector<std::pair<int64_t, int>>& pick,
+                      bool grads);
   std::vector<float> MeanStepsToGo(const CritiqDataset& data, const ConstMap& nobs, Rng& run_rng);
   void UpdateAverage();
 
@@ -61,11 +70,12 @@ class StudentTrainer {
   StudentNet* student_;
   std::function<void()> check_stop_;
   AdamConfig adam_cfg_;
-  std::unique_ptr<Adam> adam_;
+  std::unique_ptr<Adam> adam_, gru_adam_;
   std::optional<Discriminator> disc_;
   std::vector<float> average_;
   StudentNet acting_;  // ema > 0: the student with the average's weights
   Eigen::MatrixXf xb_, yb_, sb_, dpred_;
+  Eigen::MatrixXf seq_x_, seq_y_, seq_h_;  // memory gru: a batch of sequences, time-major
   std::vector<int> idx_, sidx_;
 };
 

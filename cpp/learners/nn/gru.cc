@@ -4,9 +4,21 @@
 
 #include <algorithm>
 #include <cmath>
+#include <istream>
+#include <ostream>
 #include <stdexcept>
 
+#include "io/binary_io.h"
+
 namespace critiq {
+namespace {
+
+constexpr char kGruMagic[8] = {'C', 'R', 'Q', 'G', 'R', 'U', '\0', '\1'};
+constexpr uint32_t kGruVersion = 1;
+constexpr uint32_t kMaxGruWidth = 1u << 16;  // only a corrupt header asks for more
+
+}  // namespace
+
 Gru::Gru(int input_dim, int hidden_dim) : input_(input_dim), hidden_(hidden_dim) {
   if (input_dim < 1 || hidden_dim < 1) {
     throw std::invalid_argument("Gru: sizes must be >= 1, got " + std::to_string(input_dim) + " and " +
@@ -173,6 +185,45 @@ std::vector<float> Gru::GetGrads() const {
   g.reserve(NumParams());
   for (const auto* m : {&dw_ih_, &dw_hh_}) g.insert(g.end(), m->data(), m->data() + m->size());
   for (const auto* v : {&db_ih_, &db_hh_}) g.insert(g.end(), v->data(), v->data() + v->size());
+  return g;
+}
+
+void Gru::SaveTo(std::ostream& out) const {
+  BinaryWriter w(out);
+  w.PutMagic(kGruMagic);
+  w.Put(kGruVersion);
+  w.Put(static_cast<uint32_t>(input_));
+  w.Put(static_cast<uint32_t>(hidden_));
+  w.Put(static_cast<uint64_t>(NumParams()));
+  const std::vector<float> p = GetParams();
+  w.PutArray(p.data(), p.size());
+  w.Check(Describe());
+}
+
+Gru Gru::LoadFrom(std::istream& in, const std::string& source) {
+  BinaryReader r(in, "cannot load GRU from '" + source + "': ");
+  r.set_truncated_message("truncated");
+  r.ExpectMagic(kGruMagic, "not a critiq GRU");
+  r.ExpectVersion(kGruVersion, kGruVersion);
+  const auto input = r.Get<uint32_t>(), hidden = r.Get<uint32_t>();
+  if (input < 1 || hidden < 1 || input > kMaxGruWidth || hidden > kMaxGruWidth) {
+    r.Fail("corrupt header: sizes " + std::to_string(input) + " and " + std::to_string(hidden));
+  }
+  Gru g(static_cast<int>(input), static_cast<int>(hidden));
+  const auto count = r.Get<uint64_t>();
+  if (count != static_cast<uint64_t>(g.NumParams())) {
+    r.Fail("corrupt header: " + std::to_string(count) + " parameters, but the sizes need " +
+           std::to_string(g.NumParams()));
+  }
+  if (count > r.Remaining() / sizeof(float)) {
+    r.Fail("truncated: the header promises " + std::to_string(count) + " parameters");
+  }
+  std::vector<float> p(count);
+  r.GetArray(p.data(), p.size());
+  for (float v : p) {
+    if (!std::isfinite(v)) r.Fail("non-finite parameter (a diverged network?)");
+  }
+  g.SetParams(p);
   return g;
 }
 

@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <iosfwd>
 #include <string>
 #include <vector>
 
@@ -62,6 +63,13 @@ class Gru {
   std::vector<float> GetParams() const;
   void SetParams(const std::vector<float>& params);  // size must be NumParams()
   std::vector<float> GetGrads() const;
+
+  // The file format: magic "CRQGRU\0\1", uint32 version (1), uint32 input and hidden sizes,
+  // uint64 parameter count, the parameters in GetParams() order (float32, little endian).
+  // LoadFrom refuses a bad magic or version, absurd sizes, a count that does not match them,
+  // truncation and non-finite values, naming `source`.
+  void SaveTo(std::ostream& out) const;
+  static Gru LoadFrom(std::istream& in, const std::string& source);
 
   const Eigen::MatrixXf& w_ih() const { return w_ih_; }
   const Eigen::MatrixXf& w_hh() const { return w_hh_; }

@@ -83,7 +83,7 @@ void CheckRunTeacherFile(const std::string& policy_path, const std::string& task
 
 std::unique_ptr<Policy> MakeNetPolicy(const StudentNet& net) {
   if (net.view == View::kTeacher) return std::make_unique<NetTeacherPolicy>(net);
-  return std::make_unique<MlpStudentPolicy>(net);
+  return std::make_unique<StudentNetPolicy>(net);
 }
 
 }  // namespace critiq

@@ -25,9 +25,11 @@ class NoisyTeacherPolicy : public Policy {
 class NoisyStudentPolicy : public Policy {
  public:
   NoisyStudentPolicy(StudentPolicy& student, double std) : student_(student), std_(std) {}
+  void Reset() override { student_.Reset(); }
   void Act(const Env& env, Rng& rng, float* action) override {
     env.StudentObservation(&obs_);
-    AddObservationNoise(std_, env.student_obs_dim() - env.num_options(), rng, obs_.x.data());
+    // The features: both views' (the student's flags, when it has them, stay clean).
+    AddObservationNoise(std_, env.teacher_obs_dim() - env.num_options(), rng, obs_.x.data());
     student_.ActStudent(obs_, rng, action);
   }
 

@@ -13,6 +13,8 @@ namespace critiq {
 class Policy {
  public:
   virtual ~Policy() = default;
+  // At the start of every episode, before its first Act (a recurrent student forgets).
+  virtual void Reset() {}
   virtual void Act(const Env& env, Rng& rng, float* action) = 0;
 };
 

@@ -12,7 +12,7 @@ namespace critiq {
 namespace {
 
 constexpr char kMagic[8] = {'C', 'R', 'Q', 'P', 'O', 'L', '\0', '\1'};
-constexpr uint32_t kVersion = 2;  // 2: the view
+constexpr uint32_t kVersion = 3;  // 2: the view; 3: the memory
 
 }  // namespace
 
@@ -59,6 +59,29 @@ void Normalizer::Get(BinaryReader& r, int dim) {
   inv_std = Eigen::Map<Eigen::VectorXf>(s.data(), dim);
 }
 
+int64_t StudentNet::NumParams() const {
+  return (memory == Memory::kGru ? gru.NumParams() : 0) + net.NumParams();
+}
+
+std::vector<float> StudentNet::GetParams() const {
+  if (memory != Memory::kGru) return net.GetParams();
+  std::vector<float> p = gru.GetParams();
+  const std::vector<float> m = net.GetParams();
+  p.insert(p.end(), m.begin(), m.end());
+  return p;
+}
+
+void StudentNet::SetParams(const std::vector<float>& params) {
+  if (memory != Memory::kGru) return net.SetParams(params);
+  if (static_cast<int64_t>(params.size()) != NumParams()) {
+    throw std::invalid_argument("StudentNet::SetParams: " + std::to_string(params.size()) + " values for " +
+                                std::to_string(NumParams()) + " parameters");
+  }
+  const auto split = params.begin() + gru.NumParams();
+  gru.SetParams(std::vector<float>(params.begin(), split));
+  net.SetParams(std::vector<float>(split, params.end()));
+}
+
 void SaveStudent(const std::string& path, const StudentNet& s) {
   std::ostringstream out;
   BinaryWriter w(out);
@@ -68,10 +91,12 @@ void SaveStudent(const std::string& path, const StudentNet& s) {
   w.PutArray(s.task.data(), s.task.size());
   w.Put(static_cast<uint32_t>(s.head));
   w.Put(static_cast<uint32_t>(s.view));
+  w.Put(static_cast<uint32_t>(s.memory));
   w.Put(static_cast<int32_t>(s.num_options));
   w.Put(static_cast<int32_t>(s.norm.mean.size()));
   w.PutArray(s.norm.mean.data(), s.norm.mean.size());
   w.PutArray(s.norm.inv_std.data(), s.norm.inv_std.size());
+  if (s.memory == Memory::kGru) s.gru.SaveTo(out);
   s.net.SaveTo(out);
   w.Check("policy file '" + path + "'");
   WriteFileAtomic(path, out.str());
@@ -97,6 +122,12 @@ StudentNet LoadStudent(const std::string& path) {
     if (view > 1) r.Fail("corrupt policy file (view " + std::to_string(view) + ")");
     s.view = static_cast<View>(view);
   }
+  if (version >= 3) {
+    const auto memory = r.Get<uint32_t>();
+    if (memory > 2) r.Fail("corrupt policy file (memory " + std::to_string(memory) + ")");
+    s.memory = static_cast<Memory>(memory);
+    if (s.memory != Memory::kFlags && s.view == View::kTeacher) r.Fail("a teacher-view network has no memory setting");
+  }
   const auto options = r.Get<int32_t>(), dim = r.Get<int32_t>();
   if (dim <= 0 || dim > 100000 || options < 0 || options > 64) r.Fail("corrupt policy file (shapes)");
   s.num_options = options;
@@ -105,13 +136,21 @@ StudentNet LoadStudent(const std::string& path) {
   r.GetArray(s.norm.mean.data(), dim);
   r.GetArray(s.norm.inv_std.data(), dim);
   if (!s.norm.mean.allFinite() || !s.norm.inv_std.allFinite()) r.Fail("corrupt policy file (non-finite normaliser)");
+  if (s.memory == Memory::kGru) {
+    s.gru = Gru::LoadFrom(in, path);
+    if (s.gru.input_dim() != dim) {
+      r.Fail("GRU input " + std::to_string(s.gru.input_dim()) + " does not match the normaliser's " +
+             std::to_string(dim));
+    }
+  }
   s.net = Mlp::LoadFrom(in, path);
   if (s.head == PolicyHead::kTanhGaussian && s.net.output_dim() % 2 != 0) {
     r.Fail("a tanh-Gaussian head needs an even output size");
   }
-  if (s.net.input_dim() != dim) {
-    r.Fail("network input " + std::to_string(s.net.input_dim()) + " does not match the normaliser's " +
-           std::to_string(dim));
+  const int net_in = s.memory == Memory::kGru ? s.gru.hidden_dim() : dim;
+  if (s.net.input_dim() != net_in) {
+    r.Fail("network input " + std::to_string(s.net.input_dim()) + " does not match the " +
+           (s.memory == Memory::kGru ? "GRU's state " : "normaliser's ") + std::to_string(net_in));
   }
   r.ExpectEof("the network");
   return s;

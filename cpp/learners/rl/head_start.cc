@@ -73,6 +73,9 @@ void HeadStart::CopyPolicy(SacAgent* agent, Normalizer* norm, bool* norm_fitted)
   auto fail = [&](const std::string& what) { throw std::invalid_argument("init_policy '" + path + "': " + what); };
   const Mlp& net = st.net;
   if (st.task != c_.task) fail("trained for task " + st.task + ", this run is " + c_.task);
+  if (st.memory != Memory::kFlags) {
+    fail(std::string("a student with memory ") + NameOf(st.memory) + " (ReTRy's actor reads the flags)");
+  }
   if (st.num_options != num_options_) {
     fail("trained with " + std::to_string(st.num_options) + " options, this run has " + std::to_string(num_options_));
   }

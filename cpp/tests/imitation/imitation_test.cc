@@ -12,6 +12,8 @@
 #include <vector>
 
 #include "imitation/imitation.h"
+#include "imitation/imitation_checkpoint.h"
+#include "imitation/student_trainer.h"
 #include "io/npy.h"
 #include "policy/student.h"
 #include "tasks.h"
@@ -80,6 +82,7 @@ OldConfig CoinConfigAsVersion(int version) {
     c.disc_label = 1.f;
     absent.insert(absent.end(), {"gate", "gate_window", "gate_band", "gate_run", "gate_rollouts", "disc_label"});
   }
+  if (version < 12) absent.insert(absent.end(), {"memory", "gru_hidden", "bptt", "seq_batch"});
   nlohmann::json j = ToJson(c);
   j["version"] = version;
   for (const std::string& k : absent) j.erase(k);
@@ -535,6 +538,100 @@ TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
   std::getline(csv, header);
   EXPECT_EQ(header.rfind("iteration,wall_time_s,env_steps,teacher_queries,teacher_rollouts,teacher_failed,dataset_size", 0), 0u);
   fs::remove_all(dir);
+}
+
+// BC of a GRU student without flags (memory gru): the run folder's policy.bin holds the GRU and
+// the run is deterministic; windows of bptt steps train it too; its checkpoint payload (the GRU
+// and its optimiser beside the Mlp's) reads back to the same bytes; the methods that do not train
+// on sequences yet are refused.
+TEST(ImitationTest, GruBcRunsAndItsCheckpointRoundTripsAndVersion11ReadsWithoutIt) {
+  namespace fs = std::filesystem;
+  const fs::path dir = testutil::FreshDir("critiq_gru_bc");
+  ImitationConfig c = ShortCoinConfig("bc", 0);
+  c.memory = Memory::kGru;
+  c.gru_hidden = 16;
+  c.bc_steps = 200;
+  c.ema = 0.99f;
+  c = Resolve(c);
+  const ImitationResult a = TrainImitation(c, dir.string(), Quiet());
+  const ImitationResult again = TrainImitation(c, "", Quiet());
+  EXPECT_EQ(again.student.GetParams(), a.student.GetParams());
+  const StudentNet loaded = LoadStudent((dir / "policy.bin").string());
+  EXPECT_EQ(loaded.memory, Memory::kGru);
+  EXPECT_EQ(loaded.gru.hidden_dim(), 16);
+  EXPECT_EQ(loaded.norm.mean.size(), 2) << "no flags";
+  EXPECT_EQ(loaded.GetParams(), a.student.GetParams());
+  EXPECT_LT(a.rows[0].loss_imitation, 0.5);
+  c.bptt = 4;
+  const ImitationResult windows = TrainImitation(c, "", Quiet());
+  EXPECT_NE(windows.student.GetParams(), a.student.GetParams());
+  EXPECT_LT(windows.rows[0].loss_imitation, 0.5);
+
+  // The payload of a trained GRU student, loaded into a fresh trainer and written again.
+  ImitationState st(0);
+  st.data.obs_dim = 2;
+  st.data.act_dim = 2;
+  st.data.num_options = 3;
+  const float x[2] = {0.f, 0.f};
+  st.data.Add(x, x);
+  st.data.EndRollout(0);
+  StudentNet student;
+  student.norm = Normalizer::Identity(2);
+  StudentTrainer trainer(c, 2, 2, &student, [] {});
+  Rng rng(3);
+  trainer.Build(rng, "coin", 3);
+  trainer.Train(st.data, Eigen::MatrixXf(), 5, false, 0.f, 1.f, rng);
+  st.best.params = student.GetParams();
+  ImitationRow row;
+  const std::vector<ImitationRow> rows = {row};
+  const std::string payload = ImitationPayload(c, st, 1.0, student, trainer, rows);
+  ImitationState st2(0);
+  st2.data.obs_dim = 2;
+  st2.data.act_dim = 2;
+  st2.data.num_options = 3;
+  StudentNet student2;
+  StudentTrainer trainer2(c, 2, 2, &student2, [] {});
+  std::vector<ImitationRow> rows2;
+  LoadImitationPayload(payload, "test", c, 2, 3, 1, &st2, &student2, &trainer2, &rows2);
+  EXPECT_EQ(student2.GetParams(), student.GetParams());
+  EXPECT_EQ(ImitationPayload(c, st2, 1.0, student2, trainer2, rows2), payload);
+
+  ExpectReadsAsItsRuns(11);
+  for (const char* method : {"dagger", "critiq"}) {
+    ImitationConfig bad = CoinConfig(method);
+    bad.memory = Memory::kGru;
+    try {
+      Validate(Resolve(bad));
+      ADD_FAILURE() << method;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("only bc trains a GRU student"), std::string::npos) << e.what();
+    }
+  }
+  fs::remove_all(dir);
+}
+
+// CritiQ with no memory (no flags, a plain Mlp): a run cut at a checkpoint resumes to the same
+// bytes, and its student reads the features alone.
+TEST(ImitationTest, NoMemoryCritiqResumesBitForBit) {
+  namespace fs = std::filesystem;
+  using testutil::ReadAll;
+  const fs::path whole = testutil::FreshDir("critiq_none_whole"), cut = testutil::FreshDir("critiq_none_cut");
+  ImitationConfig c = ShortCoinConfig("critiq", 3);
+  c.memory = Memory::kNone;
+  c = Resolve(c);
+  TrainImitation(c, whole.string(), Quiet());
+  RunOptions stop = Quiet();
+  stop.stop_after_checkpoints = 2;
+  EXPECT_TRUE(TrainImitation(c, cut.string(), stop).stopped);
+  RunOptions resume = Quiet();
+  resume.resume = true;
+  TrainImitation(ImitationConfig(), cut.string(), resume);
+  EXPECT_EQ(ReadAll(whole / "policy.bin"), ReadAll(cut / "policy.bin"));
+  EXPECT_EQ(testutil::FinalWithoutTimes(whole), testutil::FinalWithoutTimes(cut));
+  const StudentNet s = LoadStudent((whole / "policy.bin").string());
+  EXPECT_EQ(s.memory, Memory::kNone);
+  EXPECT_EQ(s.norm.mean.size(), 2);
+  for (const fs::path& p : {whole, cut}) fs::remove_all(p);
 }
 
 TEST(ImitationTest, BadConfigIsRefusedByName) {

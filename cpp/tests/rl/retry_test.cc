@@ -293,7 +293,7 @@ TEST(RetryTest, HeadStartActorActsAsTheStudentUntilItMoves) {
   ASSERT_EQ(r.student.head, PolicyHead::kTanhGaussian);
   EXPECT_EQ(r.student.norm.mean, student.norm.mean);
   EXPECT_EQ(r.student.norm.inv_std, student.norm.inv_std);
-  MlpStudentPolicy ours(r.student), theirs(student);
+  StudentNetPolicy ours(r.student), theirs(student);
   Rng rng(3);
   StudentObs obs;
   obs.x.resize(student.net.input_dim());
@@ -323,7 +323,7 @@ TEST(RetryTest, HeadStartFitsAnActorOfAnySizeToTheDataset) {
   const RetryResult r = TrainRetry(c, "", Quiet());
   const NpyMatrix obs = ReadNpyMatrix(c.bc_dataset + "/student_obs.npy");
   const NpyMatrix act = ReadNpyMatrix(c.bc_dataset + "/teacher_action.npy");
-  MlpStudentPolicy policy(r.student);
+  StudentNetPolicy policy(r.student);
   StudentObs o;
   o.x.resize(obs.cols);
   std::vector<float> a(act.cols);
@@ -376,7 +376,7 @@ TEST(RetryTest, HeadStartDrawsTheDatasetsPairsByTheirLabelWeights) {
   auto action_at_k = [&](bool weighted) {
     c.bc_label_weights = weighted;
     const RetryResult r = TrainRetry(c, "", Quiet());
-    MlpStudentPolicy policy(r.student);
+    StudentNetPolicy policy(r.student);
     StudentObs o;
     o.x = Eigen::Map<const Eigen::VectorXf>(obs.data.data() + k * obs.cols, obs.cols);
     std::vector<float> a(act.cols);
