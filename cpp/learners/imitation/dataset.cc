@@ -14,6 +14,10 @@ void Dataset::Put(BinaryWriter& w) const {
   w.PutVec(act);
   w.PutVec(iteration);
   w.PutVec(steps_to_go);
+  if (sequences) {
+    w.PutVec(sequence_start);
+    w.PutVec(labelled);
+  }
   if (!keep_states) return;
   w.Put(static_cast<uint64_t>(states.size()));
   for (const EnvSnapshot& st : states) PutSnapshot(w, st);
@@ -29,6 +33,14 @@ void Dataset::Get(BinaryReader& r) {
     r.Fail("dataset shape (" + std::to_string(obs.size()) + " observation, " + std::to_string(act.size()) +
            " action, " + std::to_string(iteration.size()) + " iteration and " +
            std::to_string(steps_to_go.size()) + " steps-to-go values)");
+  }
+  if (sequences) {
+    r.GetVec(&sequence_start, 1ull << 32);
+    r.GetVec(&labelled, 1ull << 32);
+    if (sequence_start.size() != iteration.size() || labelled.size() != iteration.size()) {
+      r.Fail("dataset sequence markers (" + std::to_string(sequence_start.size()) + " and " +
+             std::to_string(labelled.size()) + " for " + std::to_string(iteration.size()) + " pairs)");
+    }
   }
   if (!keep_states) return;
   const auto n = r.Get<uint64_t>();

@@ -20,12 +20,12 @@ namespace critiq {
 // single label); with save_states, the simulator state at each pair of a successful rollout.
 struct Dataset : CritiqDataset {
   int32_t current_iteration = 0;
-  void Add(const float* s, const float* a) {
-    obs.insert(obs.end(), s, s + obs_dim);
-    act.insert(act.end(), a, a + act_dim);
-    iteration.push_back(current_iteration);
-    steps_to_go.push_back(0);
-  }
+  void Add(const float* s, const float* a) { AddPair(s, a, true); }
+  // With sequences: the next pair added starts a sequence (a demonstration, a student episode,
+  // a student's history before a teacher rollout).
+  void BeginSequence() { starts_next_ = true; }
+  // With sequences: a pair of a student's history that carries no label (its own action).
+  void AddContext(const float* s, const float* a) { AddPair(s, a, false); }
   // The pairs from `first` on are one teacher rollout's, in step order, to its end.
   void EndRollout(int64_t first) {
     for (int64_t i = first; i < size(); ++i) steps_to_go[i] = static_cast<int32_t>(size() - 1 - i);
@@ -36,6 +36,10 @@ struct Dataset : CritiqDataset {
     act.resize(static_cast<size_t>(first) * act_dim);
     iteration.resize(first);
     steps_to_go.resize(first);
+    if (sequences) {
+      sequence_start.resize(first);
+      labelled.resize(first);
+    }
   }
   // The states of the pairs from `first` on, one per pair.
   void AddStates(int64_t first, std::vector<EnvSnapshot>* s) {
@@ -44,12 +48,26 @@ struct Dataset : CritiqDataset {
       state_pair.push_back(first + static_cast<int64_t>(k));
     }
   }
-  // In the checkpoint: the pairs, then with keep_states the states (Get checks the shapes).
-  // In the checkpoint: the pairs, then with keep_states the states (Get checks the shapes).
+  // In the checkpoint: the pairs, with sequences their two markers, then with keep_states the
+  // states (Get checks the shapes).
   void Put(BinaryWriter& w) const;
   void Get(BinaryReader& r);
   ConstMap Obs() const { return {obs.data(), obs_dim, size()}; }
   ConstMap Act() const { return {act.data(), act_dim, size()}; }
+
+ private:
+  void AddPair(const float* s, const float* a, bool label) {
+    obs.insert(obs.end(), s, s + obs_dim);
+    act.insert(act.end(), a, a + act_dim);
+    iteration.push_back(current_iteration);
+    steps_to_go.push_back(0);
+    if (sequences) {
+      sequence_start.push_back(starts_next_ || size() == 1 ? 1 : 0);
+      labelled.push_back(label ? 1 : 0);
+      starts_next_ = false;
+    }
+  }
+  bool starts_next_ = false;
 };
 
 // The teacher from the env's state to the episode's end, every step labelled with its action

@@ -65,6 +65,7 @@ class ImitationRun {
     st_.data.obs_dim = obs_dim_;
     st_.data.act_dim = act_dim_;
     st_.data.keep_states = c.save_states;
+    st_.data.sequences = c.memory == Memory::kGru;
     st_.data.num_options = env_->num_options();
     trainer_ = std::make_unique<StudentTrainer>(c_, obs_dim_, act_dim_, &res_.student, [this] { CheckStop(); });
     a_.resize(act_dim_);
@@ -135,6 +136,7 @@ class ImitationRun {
     for (int k = 0; k < c_.demos; ++k) {
       CheckStop();
       env_->Reset(NextEpisodeSeed());
+      st_.data.BeginSequence();
       TeacherRolloutKept(/*keep_failed=*/true);
     }
     ImitationRow row;
@@ -214,6 +216,7 @@ class ImitationRun {
     TeacherObs tobs;
     for (const auto& ep : episodes_) {
       CheckStop();
+      st_.data.BeginSequence();  // a recurrent student's episode is one sequence
       for (const auto& v : ep) {
         tobs.x = v.teacher;
         teacher_->Act(tobs, a_teacher_.data());
@@ -230,8 +233,22 @@ class ImitationRun {
   void QueryCriticalStates(ImitationRow* row) {
     if (c_.gate == CritiqGate::kBand) return QueryBand(row);
     const auto td = Clock::now();
-    const Eigen::MatrixXf norm_obs = res_.student.norm.Apply(st_.data.Obs());
-    const ConstMap nobs(norm_obs.data(), obs_dim_, st_.data.size());
+    // The teacher's pairs (a recurrent student's history pairs carry no label and are left out).
+    Eigen::MatrixXf norm_obs = res_.student.norm.Apply(st_.data.Obs());
+    Eigen::MatrixXf labelled_act;
+    if (st_.data.sequences) {
+      std::vector<int> keep;
+      for (int64_t i = 0; i < st_.data.size(); ++i) {
+        if (st_.data.labelled[i]) keep.push_back(static_cast<int>(i));
+      }
+      Eigen::MatrixXf kept;
+      Gather(ConstMap(norm_obs.data(), obs_dim_, st_.data.size()), keep, &kept);
+      Gather(st_.data.Act(), keep, &labelled_act);
+      norm_obs = std::move(kept);
+    }
+    const ConstMap nobs(norm_obs.data(), obs_dim_, norm_obs.cols());
+    const ConstMap teacher_act = st_.data.sequences ? ConstMap(labelled_act.data(), act_dim_, labelled_act.cols())
+                                                    : st_.data.Act();
     const int64_t visits = student_states_.cols();
     Eigen::MatrixXf student_actions(act_dim_, visits);
     int64_t k = 0;
@@ -240,20 +257,19 @@ class ImitationRun {
     }
     const ConstMap ss(student_states_.data(), obs_dim_, visits);
     const ConstMap sa(student_actions.data(), act_dim_, visits);
-    row->loss_discriminator = trainer_->disc().Train(nobs, st_.data.Act(), ss, sa, c_.disc_steps, c_.batch, st_.rng);
+    row->loss_discriminator = trainer_->disc().Train(nobs, teacher_act, ss, sa, c_.disc_steps, c_.batch, st_.rng);
     Eigen::MatrixXf z(obs_dim_ + act_dim_, visits);
     z.topRows(obs_dim_) = ss;
     z.bottomRows(act_dim_) = sa;
     const Eigen::MatrixXf g_student = trainer_->disc().Score(z);
     row->disc_student_mean = g_student.mean();
     {
-      const int n = static_cast<int>(std::min<int64_t>(4096, st_.data.size()));
-      SampleIndices(st_.rng, st_.data.size(), n, &idx_);
-      const ConstMap acts = st_.data.Act();
+      const int n = static_cast<int>(std::min<int64_t>(4096, nobs.cols()));
+      SampleIndices(st_.rng, nobs.cols(), n, &idx_);
       Eigen::MatrixXf zt(obs_dim_ + act_dim_, n);
       for (int i = 0; i < n; ++i) {
         zt.col(i).head(obs_dim_) = nobs.col(idx_[i]);
-        zt.col(i).tail(act_dim_) = acts.col(idx_[i]);
+        zt.col(i).tail(act_dim_) = teacher_act.col(idx_[i]);
       }
       row->disc_teacher_mean = trainer_->disc().MeanScore(zt);
     }
@@ -278,6 +294,11 @@ class ImitationRun {
       } else {
         const ConstMap episode(student_states_.data() + first * obs_dim_, obs_dim_, n);
         for (int start : RolloutStarts(critical, episode, nobs, c_.support_radius, c_.query_starts)) {
+          if (st_.data.sequences) {
+            // A recurrent student's sequence: its own episode up to the start, then the teacher's.
+            st_.data.BeginSequence();
+            for (int t = 0; t < start; ++t) st_.data.AddContext(ep[t].student.data(), ep[t].action.data());
+          }
           env_->Restore(snapshots_[e][start]);
           TeacherRolloutKept(/*keep_failed=*/true);
         }

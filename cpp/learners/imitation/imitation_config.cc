@@ -94,7 +94,8 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
 ImitationConfig Resolve(ImitationConfig c) {
   // Only -1 means "the recommended": any other value outside a field's range stays, for
   // Validate to refuse by name.
-  const bool critiq = c.method == ImitationMethod::kCritiq;
+  // A recurrent student's loss is the mean squared error on its sequences (no label weights).
+  const bool critiq = c.method == ImitationMethod::kCritiq && c.memory != Memory::kGru;
   auto recommend = [](auto& field, auto value) {
     if (field == -1) field = value;
   };
@@ -113,13 +114,16 @@ void Validate(const ImitationConfig& c) {
     throw std::invalid_argument("gate band needs query rollout (the authors' gate rolls the teacher out)");
   }
   if (c.memory == Memory::kGru) {
-    if (c.method != ImitationMethod::kBc) {
-      throw std::invalid_argument("memory gru: only bc trains a GRU student so far (dagger and critiq on sequences are "
-                                  "not built)");
-    }
     if (c.welsch_scale > 0.f || c.label_discount < 1.f) {
       throw std::invalid_argument("memory gru: the sequence loss is the mean squared error (welsch_scale 0, "
                                   "label_discount 1)");
+    }
+    if (c.method == ImitationMethod::kCritiq && (c.gate != CritiqGate::kThreshold || c.query != CritiqQuery::kRollout)) {
+      throw std::invalid_argument("memory gru: critiq needs gate threshold and query rollout (the teacher's rollout "
+                                  "continues the student's history)");
+    }
+    if (c.method == ImitationMethod::kCritiq && c.lambda > 0.f) {
+      throw std::invalid_argument("memory gru: critiq has no adversarial term for a GRU student yet (give lambda 0)");
     }
   }
   FindTask(c.task).ResolveOptions(c.options);

@@ -76,13 +76,14 @@ CRITIQ_ENUM_NAMES(CritiqGate, {CritiqGate::kThreshold, "threshold"}, {CritiqGate
   X(Activation, activation, Activation::kRelu, "student hidden activation", Any())               \
   X(Memory, memory, Memory::kFlags,                                                                \
     "what the student remembers of its episode: flags (the task's tried flags end its "           \
-    "observation), gru (no flags: a GRU over the features, its state read by the hidden layers; "  \
-    "bc only so far), none (no flags and no memory: the control)", Any())                          \
+    "observation), gru (no flags: a GRU over the features, its state read by the hidden layers, "  \
+    "trained on sequences; critiq: with lambda 0, its teacher rollouts continue the student's "    \
+    "episode), none (no flags and no memory: the control)", Any())                                 \
   X(int, gru_hidden, 64, "memory gru: the GRU's state size", In(1, 4096))                        \
   X(int, bptt, 0,                                                                                  \
     "memory gru: gradients flow back through windows of this many steps, the state carried on "   \
     "from window to window (0: the whole sequence)", AtLeast(0))                                   \
-  X(int, seq_batch, 8, "memory gru: teacher rollouts (whole, from their first step) per gradient step", \
+  X(int, seq_batch, 8, "memory gru: sequences (whole, from their first step) per gradient step",  \
     In(1, 4096))                                                                                   \
   X(float, lr, 1e-3f, "student Adam learning rate", Above(0))                                     \
   X(float, welsch_scale, -1.f,                                                                     \

@@ -171,13 +171,10 @@ double StudentTrainer::Train(const CritiqDataset& data, const Eigen::MatrixXf& s
 }
 
 double StudentTrainer::TrainSequences(const CritiqDataset& data, const ConstMap& nobs, int steps, Rng& rng) {
-  // The teacher rollouts: consecutive pairs, the last of each with 0 steps to go.
-  std::vector<std::pair<int64_t, int>> seqs;
-  for (int64_t i = 0, first = 0; i < data.size(); ++i) {
-    if (data.steps_to_go[i] == 0) {
-      seqs.emplace_back(first, static_cast<int>(i + 1 - first));
-      first = i + 1;
-    }
+  std::vector<std::pair<int64_t, int>> seqs;  // each sequence's first pair and length
+  for (int64_t i = 0; i < data.size(); ++i) {
+    if (data.sequence_start[i] || seqs.empty()) seqs.emplace_back(i, 0);
+    ++seqs.back().second;
   }
   const ConstMap acts = Act(data);
   std::vector<std::pair<int64_t, int>> pick(c_.seq_batch);
@@ -187,7 +184,7 @@ double StudentTrainer::TrainSequences(const CritiqDataset& data, const ConstMap&
     for (int b = 0; b < c_.seq_batch; ++b) pick[b] = seqs[idx_[b]];
     student_->gru.ZeroGrad();
     student_->net.ZeroGrad();
-    SequenceLoss(nobs, acts, pick, /*grads=*/true);
+    SequenceLoss(data, nobs, acts, pick, /*grads=*/true);
     gru_adam_->Step(student_->gru);
     adam_->Step(student_->net);
     if (c_.ema > 0.f) UpdateAverage();
@@ -196,50 +193,61 @@ double StudentTrainer::TrainSequences(const CritiqDataset& data, const ConstMap&
   SampleIndices(rng, static_cast<int64_t>(seqs.size()), n, &idx_);
   pick.resize(n);
   for (int b = 0; b < n; ++b) pick[b] = seqs[idx_[b]];
-  return SequenceLoss(nobs, acts, pick, /*grads=*/false);
+  return SequenceLoss(data, nobs, acts, pick, /*grads=*/false);
 }
 
-double StudentTrainer::SequenceLoss(const ConstMap& nobs, const ConstMap& acts,
+double StudentTrainer::SequenceLoss(const CritiqDataset& data, const ConstMap& nobs, const ConstMap& acts,
                                     const std::vector<std::pair<int64_t, int>>& pick, bool grads) {
   StudentNet& s = *student_;
   const int batch = static_cast<int>(pick.size());
   int steps = 0;
-  int64_t valid = 0;
+  int64_t labels = 0;
   for (const auto& [first, len] : pick) {
     steps = std::max(steps, len);
-    valid += len;
+    for (int t = 0; t < len; ++t) labels += data.labelled[first + t];
   }
+  if (labels == 0) return 0.0;
   // Time-major: step t of sequence b is column t * batch + b; steps past a sequence's end are
   // zeros and carry no loss.
   seq_x_.setZero(obs_dim_, int64_t{steps} * batch);
-  seq_y_.setZero(act_dim_, int64_t{steps} * batch);
   for (int b = 0; b < batch; ++b) {
     const auto& [first, len] = pick[b];
-    for (int t = 0; t < len; ++t) {
-      seq_x_.col(int64_t{t} * batch + b) = nobs.col(first + t);
-      seq_y_.col(int64_t{t} * batch + b) = acts.col(first + t);
-    }
+    for (int t = 0; t < len; ++t) seq_x_.col(int64_t{t} * batch + b) = nobs.col(first + t);
   }
   const int window = c_.bptt > 0 ? std::min(c_.bptt, steps) : steps;
-  const float scale = 2.f / static_cast<float>(valid * act_dim_);
+  const float scale = 2.f / static_cast<float>(labels * act_dim_);
   seq_h_.setZero(s.gru.hidden_dim(), batch);
   double loss = 0.0;
+  std::vector<int> cols;  // the window's labelled columns: the Mlp runs on these alone
   for (int w0 = 0; w0 < steps; w0 += window) {
     const int len = std::min(window, steps - w0);
+    cols.clear();
+    for (int t = 0; t < len; ++t) {
+      for (int b = 0; b < batch; ++b) {
+        const auto& [first, n] = pick[b];
+        if (w0 + t < n && data.labelled[first + w0 + t]) cols.push_back(t * batch + b);
+      }
+    }
     const Eigen::MatrixXf x = seq_x_.middleCols(int64_t{w0} * batch, int64_t{len} * batch);
     const Eigen::MatrixXf& h = s.gru.Forward(x, seq_h_, len);
-    dpred_ = s.net.Forward(h) - seq_y_.middleCols(int64_t{w0} * batch, int64_t{len} * batch);
-    for (int b = 0; b < batch; ++b) {
-      for (int t = std::max(0, pick[b].second - w0); t < len; ++t) dpred_.col(int64_t{t} * batch + b).setZero();
+    seq_h_ = h.rightCols(batch);
+    if (cols.empty()) continue;
+    Gather(ConstMap(h.data(), h.rows(), h.cols()), cols, &xb_);
+    dpred_ = s.net.Forward(xb_);
+    for (size_t k = 0; k < cols.size(); ++k) {
+      const int t = cols[k] / batch, b = cols[k] % batch;
+      dpred_.col(k) -= acts.col(pick[b].first + w0 + t);
     }
     loss += dpred_.squaredNorm();
-    seq_h_ = h.rightCols(batch);
     if (grads) {
       dpred_ *= scale;
-      s.gru.Backward(s.net.Backward(dpred_));
+      const Eigen::MatrixXf& dsel = s.net.Backward(dpred_);
+      seq_y_.setZero(s.gru.hidden_dim(), int64_t{len} * batch);  // d loss / d h of the window
+      for (size_t k = 0; k < cols.size(); ++k) seq_y_.col(cols[k]) = dsel.col(k);
+      s.gru.Backward(seq_y_);
     }
   }
-  return loss / static_cast<double>(valid * act_dim_);
+  return loss / static_cast<double>(labels * act_dim_);
 }
 
 }  // namespace critiq

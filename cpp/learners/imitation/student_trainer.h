@@ -54,14 +54,14 @@ class StudentTrainer {
   std::vector<float>& average() { return average_; }  // ema > 0: in StudentNet::GetParams() order
 
  private:
-  // Memory gru: `steps` steps of the mean squared error over seq_batch of the data's teacher
-  // rollouts drawn whole, back through windows of bptt steps. Returns the loss floor over up to
-  // 64 of them.
+  // Memory gru: `steps` steps of the mean squared error on the labelled pairs of seq_batch of
+  // the data's sequences (data.sequence_start) drawn whole, the GRU's state from zero at each
+  // one's start, back through windows of bptt steps. Returns the loss floor over up to 64 of them.
   double TrainSequences(const CritiqDataset& data, const ConstMap& nobs, int steps, Rng& rng);
   // The loss on sequences `pick` (their first pair and length): with `grads`, the gradients are
   // added into the student's.
-  double SequenceLoss(const ConstMap& nobs, const ConstMap& acts, const std::vector<std::pair<int64_t, int>>& pick,
-                      bool grads);
+  double SequenceLoss(const CritiqDataset& data, const ConstMap& nobs, const ConstMap& acts,
+                      const std::vector<std::pair<int64_t, int>>& pick, bool grads);
   std::vector<float> MeanStepsToGo(const CritiqDataset& data, const ConstMap& nobs, Rng& run_rng);
   void UpdateAverage();
 
@@ -75,7 +75,7 @@ class StudentTrainer {
   std::vector<float> average_;
   StudentNet acting_;  // ema > 0: the student with the average's weights
   Eigen::MatrixXf xb_, yb_, sb_, dpred_;
-  Eigen::MatrixXf seq_x_, seq_y_, seq_h_;  // memory gru: a batch of sequences, time-major
+  Eigen::MatrixXf seq_x_, seq_y_, seq_h_;  // memory gru: a batch's inputs, d loss / d h, the carried state
   std::vector<int> idx_, sidx_;
 };
 

@@ -18,6 +18,10 @@ void CritiqDataset::Write(const std::string& dir) const {
   WriteNpy(dir + "/iteration.npy", iteration.data(), {size()});
   WriteNpy(dir + "/steps_to_go.npy", steps_to_go.data(), {size()});
   if (!label_weight.empty()) WriteNpy(dir + "/label_weight.npy", label_weight.data(), {size()});
+  if (sequences) {
+    WriteNpy(dir + "/sequence_start.npy", sequence_start.data(), {size()});
+    WriteNpy(dir + "/labelled.npy", labelled.data(), {size()});
+  }
   if (!keep_states) return;
   const auto n = static_cast<int64_t>(states.size());
   const int64_t sim_dim = n ? static_cast<int64_t>(states[0].sim.size()) : 0;

@@ -6,6 +6,11 @@
 //   iteration.npy       int32 (pairs)             the iteration that added it (0: demonstrations)
 //   steps_to_go.npy     int32 (pairs)             a rollout pair's teacher steps to its end, else 0
 //   label_weight.npy    float32 (pairs)           its weight, when the run weighs its labels
+// and for a recurrent student's run (memory gru), whose pairs are sequences:
+//   sequence_start.npy  uint8 (pairs)             1 at each sequence's first pair
+//   labelled.npy        uint8 (pairs)             0 for a pair that only carries the history of
+//                                                 the student's own episode before a teacher
+//                                                 rollout (its action is the student's)
 // and with --save-states a row per state of a successful teacher rollout:
 //   state_pair.npy      int64 (states)            its pair's row above
 //   state_context.npy   int32 (states)            the hidden context
@@ -27,6 +32,8 @@ struct CritiqDataset {
   std::vector<float> obs, act;                // column-major: (obs_dim, pairs), (act_dim, pairs)
   std::vector<int32_t> iteration, steps_to_go;  // (pairs)
   std::vector<float> label_weight;            // (pairs), or empty: not written
+  bool sequences = false;                     // the pairs are sequences: the two below are kept
+  std::vector<uint8_t> sequence_start, labelled;  // (pairs) with sequences, else empty
   bool keep_states = false;                   // write the state_*.npy files
   int num_options = 0;
   std::vector<EnvSnapshot> states;

@@ -569,6 +569,7 @@ TEST(ImitationTest, GruBcRunsAndItsCheckpointRoundTripsAndVersion11ReadsWithoutI
 
   // The payload of a trained GRU student, loaded into a fresh trainer and written again.
   ImitationState st(0);
+  st.data.sequences = true;
   st.data.obs_dim = 2;
   st.data.act_dim = 2;
   st.data.num_options = 3;
@@ -586,6 +587,7 @@ TEST(ImitationTest, GruBcRunsAndItsCheckpointRoundTripsAndVersion11ReadsWithoutI
   const std::vector<ImitationRow> rows = {row};
   const std::string payload = ImitationPayload(c, st, 1.0, student, trainer, rows);
   ImitationState st2(0);
+  st2.data.sequences = true;
   st2.data.obs_dim = 2;
   st2.data.act_dim = 2;
   st2.data.num_options = 3;
@@ -597,17 +599,52 @@ TEST(ImitationTest, GruBcRunsAndItsCheckpointRoundTripsAndVersion11ReadsWithoutI
   EXPECT_EQ(ImitationPayload(c, st2, 1.0, student2, trainer2, rows2), payload);
 
   ExpectReadsAsItsRuns(11);
-  for (const char* method : {"dagger", "critiq"}) {
-    ImitationConfig bad = CoinConfig(method);
+  // CritiQ's teacher rollouts continue the student's history: our gate with rollouts, and no
+  // adversarial term yet.
+  auto refused = [](ImitationConfig bad, const std::string& why) {
     bad.memory = Memory::kGru;
     try {
       Validate(Resolve(bad));
-      ADD_FAILURE() << method;
+      ADD_FAILURE() << why;
     } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find("only bc trains a GRU student"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
     }
-  }
+  };
+  ImitationConfig bad = CoinConfig("critiq");
+  refused(bad, "give lambda 0");
+  bad.lambda = 0.f;
+  EXPECT_NO_THROW(Validate(Resolve([&] {
+    ImitationConfig ok = bad;
+    ok.memory = Memory::kGru;
+    return ok;
+  }())));
+  bad.query = CritiqQuery::kState;
+  refused(bad, "needs gate threshold and query rollout");
+  bad = CoinConfig("bc");
+  bad.label_discount = 0.9f;
+  refused(bad, "the sequence loss is the mean squared error");
   fs::remove_all(dir);
+}
+
+// CritiQ trains a GRU student without flags to search on every seed: each teacher rollout from
+// a critical state continues the student's own episode, so the GRU learns what its history says
+// (which boxes it has opened). The memoryless student of the same features does not.
+TEST(ImitationTest, CritiqTrainsAGruStudentToSearchWithoutFlags) {
+  for (uint64_t seed : {0, 1, 2}) {
+    double success[2];
+    for (Memory memory : {Memory::kGru, Memory::kNone}) {
+      ImitationConfig c = CoinConfig("critiq");
+      c.seed = seed;
+      c.memory = memory;
+      c.lambda = 0.f;
+      const ImitationResult r = TrainImitation(c, "", Quiet());
+      success[memory == Memory::kGru ? 0 : 1] = r.test.success_rate;
+      if (memory == Memory::kGru) EXPECT_EQ(r.test.exploration_level, 3) << "seed " << seed;
+    }
+    // Measured: GRU 0.96 / 1.00 / 0.86, no memory 0.29 / 0.70 / 0.31 (seeds 0 to 2).
+    EXPECT_GE(success[0], 0.75) << "seed " << seed;
+    EXPECT_GE(success[0] - success[1], 0.15) << "seed " << seed;
+  }
 }
 
 // CritiQ with no memory (no flags, a plain Mlp): a run cut at a checkpoint resumes to the same

@@ -176,6 +176,7 @@ Dataset SearcherDemos(int episodes, uint64_t seed) {
   std::unique_ptr<Teacher> teacher = MakeTeacher("coin", 3);
   SearcherPolicy searcher(*teacher, {1, 0, 2});  // up, left, then right: back through the start
   Dataset d;
+  d.sequences = true;
   d.obs_dim = 2;
   d.act_dim = 2;
   d.num_options = 3;
@@ -183,6 +184,7 @@ Dataset SearcherDemos(int episodes, uint64_t seed) {
   Rng rng(0);
   for (int e = 0; e < episodes; ++e) {
     env->Reset(Rng::Stream(seed, e).Next());
+    d.BeginSequence();
     const int64_t first = d.size();
     Rollout(*env, a.data(),
             [&](const Env& en, float* act) {
@@ -211,14 +213,13 @@ TEST(StudentTest, BcTrainsAGruStudentToSearchWithoutFlags) {
       c.memory = memory;
       c.hidden = {64};
       c.gru_hidden = 32;
-      c.lr = 3e-3f;
       c = Resolve(c);
       StudentNet s;
       s.norm = Normalizer::Fit(Eigen::Map<const Eigen::MatrixXf>(demos.obs.data(), 2, demos.size()), 0);
       StudentTrainer trainer(c, 2, 2, &s, [] {});
       Rng rng(seed);
       trainer.Build(rng, "coin", 3);
-      const double loss = trainer.Train(demos, Eigen::MatrixXf(), 3000, false, 0.f, 1.f, rng);
+      const double loss = trainer.Train(demos, Eigen::MatrixXf(), 6000, false, 0.f, 1.f, rng);
       auto env = Coin(false);
       StudentNetPolicy policy(s);
       EvalOptions eo;
@@ -228,7 +229,7 @@ TEST(StudentTest, BcTrainsAGruStudentToSearchWithoutFlags) {
       std::printf("seed %llu memory %s: loss %.4f success %.2f\n", static_cast<unsigned long long>(seed),
                   NameOf(memory), loss, success[memory == Memory::kGru ? 0 : 1]);
     }
-    // Measured: GRU 0.98 / 0.98 / 0.87, none 0.00 / 0.24 / 0.00 (seeds 0 to 2).
+    // Measured: GRU 0.94 / 0.88 / 0.96 (0.91 / 0.90 on seeds 3 and 4), none 0.00 / 0.24 / 0.00.
     EXPECT_GE(success[0], 0.75) << "seed " << seed;
     EXPECT_GE(success[0] - success[1], 0.5) << "seed " << seed;
   }
