@@ -113,6 +113,30 @@ RunOptions Quiet() {
   return r;
 }
 
+// A run of `c` stopped after its second checkpoint and resumed ends as the whole run does:
+// policy.bin, final.json (times aside) and the named files of its dataset, byte for byte. Returns
+// the whole run's folder (the caller removes it; the cut one is gone).
+std::filesystem::path ExpectResumesToTheWholeRun(const ImitationConfig& c, const std::string& name,
+                                                 const std::vector<std::string>& dataset_files) {
+  namespace fs = std::filesystem;
+  using testutil::ReadAll;
+  const fs::path whole = testutil::FreshDir(name + "_whole"), cut = testutil::FreshDir(name + "_cut");
+  TrainImitation(c, whole.string(), Quiet());
+  RunOptions stop = Quiet();
+  stop.stop_after_checkpoints = 2;
+  EXPECT_TRUE(TrainImitation(c, cut.string(), stop).stopped) << name;
+  RunOptions resume = Quiet();
+  resume.resume = true;
+  TrainImitation(ImitationConfig(), cut.string(), resume);
+  EXPECT_EQ(ReadAll(whole / "policy.bin"), ReadAll(cut / "policy.bin")) << name;
+  EXPECT_EQ(testutil::FinalWithoutTimes(whole), testutil::FinalWithoutTimes(cut)) << name;
+  for (const std::string& f : dataset_files) {
+    EXPECT_EQ(ReadAll(whole / "dataset" / f), ReadAll(cut / "dataset" / f)) << name << " " << f;
+  }
+  fs::remove_all(cut);
+  return whole;
+}
+
 // On every seed it uses, with room (README, Reproducibility).
 class ImitationSeeds : public ::testing::TestWithParam<uint64_t> {};
 
@@ -486,24 +510,11 @@ TEST(ImitationTest, TheAuthorsGateLearnsTheSearchWithOneCriticalStatePerEpisode)
 }
 
 TEST(ImitationTest, BandGateResumesToTheSameNumbersAndVersion9ReadsWithoutIt) {
-  namespace fs = std::filesystem;
-  using testutil::ReadAll;
-  const fs::path whole = testutil::FreshDir("critiq_band_whole"), cut = testutil::FreshDir("critiq_band_cut");
   ImitationConfig c = BandConfig(1);
   c.iterations = 3;
   c.val_episodes = 5;
   c.eval_episodes = 10;
-  c = Resolve(c);
-  TrainImitation(c, whole.string(), Quiet());
-  RunOptions stop = Quiet();
-  stop.stop_after_checkpoints = 2;
-  EXPECT_TRUE(TrainImitation(c, cut.string(), stop).stopped);
-  RunOptions resume = Quiet();
-  resume.resume = true;
-  TrainImitation(ImitationConfig(), cut.string(), resume);
-  EXPECT_EQ(ReadAll(whole / "policy.bin"), ReadAll(cut / "policy.bin"));
-  EXPECT_EQ(testutil::FinalWithoutTimes(whole), testutil::FinalWithoutTimes(cut));
-  EXPECT_EQ(ReadAll(whole / "dataset" / "steps_to_go.npy"), ReadAll(cut / "dataset" / "steps_to_go.npy"));
+  std::filesystem::remove_all(ExpectResumesToTheWholeRun(Resolve(c), "critiq_band", {"steps_to_go.npy"}));
   ExpectReadsAsItsRuns(9);
   ImitationConfig bad = BandConfig(0);
   bad.query = CritiqQuery::kState;
@@ -513,7 +524,6 @@ TEST(ImitationTest, BandGateResumesToTheSameNumbersAndVersion9ReadsWithoutIt) {
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("gate band needs query rollout"), std::string::npos) << e.what();
   }
-  for (const fs::path& p : {whole, cut}) fs::remove_all(p);
 }
 
 TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
@@ -639,7 +649,9 @@ TEST(ImitationTest, CritiqTrainsAGruStudentToSearchWithoutFlags) {
       c.lambda = 0.f;
       const ImitationResult r = TrainImitation(c, "", Quiet());
       success[memory == Memory::kGru ? 0 : 1] = r.test.success_rate;
-      if (memory == Memory::kGru) EXPECT_EQ(r.test.exploration_level, 3) << "seed " << seed;
+      if (memory == Memory::kGru) {
+        EXPECT_EQ(r.test.exploration_level, 3) << "seed " << seed;
+      }
     }
     // Measured: GRU 0.96 / 1.00 / 0.86, no memory 0.29 / 0.70 / 0.31 (seeds 0 to 2).
     EXPECT_GE(success[0], 0.75) << "seed " << seed;
@@ -647,28 +659,24 @@ TEST(ImitationTest, CritiqTrainsAGruStudentToSearchWithoutFlags) {
   }
 }
 
-// CritiQ with no memory (no flags, a plain Mlp): a run cut at a checkpoint resumes to the same
-// bytes, and its student reads the features alone.
-TEST(ImitationTest, NoMemoryCritiqResumesBitForBit) {
-  namespace fs = std::filesystem;
-  using testutil::ReadAll;
-  const fs::path whole = testutil::FreshDir("critiq_none_whole"), cut = testutil::FreshDir("critiq_none_cut");
-  ImitationConfig c = ShortCoinConfig("critiq", 3);
-  c.memory = Memory::kNone;
-  c = Resolve(c);
-  TrainImitation(c, whole.string(), Quiet());
-  RunOptions stop = Quiet();
-  stop.stop_after_checkpoints = 2;
-  EXPECT_TRUE(TrainImitation(c, cut.string(), stop).stopped);
-  RunOptions resume = Quiet();
-  resume.resume = true;
-  TrainImitation(ImitationConfig(), cut.string(), resume);
-  EXPECT_EQ(ReadAll(whole / "policy.bin"), ReadAll(cut / "policy.bin"));
-  EXPECT_EQ(testutil::FinalWithoutTimes(whole), testutil::FinalWithoutTimes(cut));
-  const StudentNet s = LoadStudent((whole / "policy.bin").string());
-  EXPECT_EQ(s.memory, Memory::kNone);
-  EXPECT_EQ(s.norm.mean.size(), 2);
-  for (const fs::path& p : {whole, cut}) fs::remove_all(p);
+// CritiQ with no memory (no flags, a plain Mlp) and with a GRU: a run cut at a checkpoint resumes
+// to the same bytes (the GRU's weights and optimiser, the sequence markers), and the student
+// reads the features alone.
+TEST(ImitationTest, CritiqWithoutFlagsResumesBitForBit) {
+  for (Memory memory : {Memory::kNone, Memory::kGru}) {
+    ImitationConfig c = ShortCoinConfig("critiq", 3);
+    c.memory = memory;
+    c.lambda = 0.f;
+    const std::string name = std::string("critiq_memory_") + NameOf(memory);
+    const std::filesystem::path whole = ExpectResumesToTheWholeRun(
+        Resolve(c), name,
+        memory == Memory::kGru ? std::vector<std::string>{"sequence_start.npy", "labelled.npy"}
+                               : std::vector<std::string>{});
+    const StudentNet s = LoadStudent((whole / "policy.bin").string());
+    EXPECT_EQ(s.memory, memory);
+    EXPECT_EQ(s.norm.mean.size(), 2);
+    std::filesystem::remove_all(whole);
+  }
 }
 
 TEST(ImitationTest, BadConfigIsRefusedByName) {
