@@ -94,8 +94,7 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
 ImitationConfig Resolve(ImitationConfig c) {
   // Only -1 means "the recommended": any other value outside a field's range stays, for
   // Validate to refuse by name.
-  // A recurrent student's loss is the mean squared error on its sequences (no label weights).
-  const bool critiq = c.method == ImitationMethod::kCritiq && c.memory != Memory::kGru;
+  const bool critiq = c.method == ImitationMethod::kCritiq;
   auto recommend = [](auto& field, auto value) {
     if (field == -1) field = value;
   };
@@ -114,9 +113,8 @@ void Validate(const ImitationConfig& c) {
     throw std::invalid_argument("gate band needs query rollout (the authors' gate rolls the teacher out)");
   }
   if (c.memory == Memory::kGru) {
-    if (c.welsch_scale > 0.f || c.label_discount < 1.f) {
-      throw std::invalid_argument("memory gru: the sequence loss is the mean squared error (welsch_scale 0, "
-                                  "label_discount 1)");
+    if (c.welsch_scale > 0.f) {
+      throw std::invalid_argument("memory gru: the sequence loss is the (weighted) squared error (welsch_scale 0)");
     }
     if (c.method == ImitationMethod::kCritiq && (c.gate != CritiqGate::kThreshold || c.query != CritiqQuery::kRollout)) {
       throw std::invalid_argument("memory gru: critiq needs gate threshold and query rollout (the teacher's rollout "

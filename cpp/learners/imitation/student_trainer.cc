@@ -98,20 +98,32 @@ std::vector<float> StudentTrainer::LabelWeights(const CritiqDataset& data, const
 
 // The mean steps to go at each pair's observation: a 64 x 64 ReLU net (from fresh weights, its
 // own generator seeded from the run's) regressed on the data's steps to go for
-// label_baseline_steps Adam steps, then evaluated on every pair.
+// label_baseline_steps Adam steps, then evaluated on every pair. With sequences it learns from
+// the labelled pairs alone (a history pair is on no teacher rollout).
 std::vector<float> StudentTrainer::MeanStepsToGo(const CritiqDataset& data, const ConstMap& nobs, Rng& run_rng) {
   Rng rng(run_rng.Next());
   const int64_t n = data.size();
+  std::vector<int> pool;  // with sequences: the labelled pairs
+  if (data.sequences) {
+    for (int64_t i = 0; i < n; ++i) {
+      if (data.labelled[i]) pool.push_back(static_cast<int>(i));
+    }
+  }
+  const int64_t m = data.sequences ? static_cast<int64_t>(pool.size()) : n;
+  if (m == 0) return std::vector<float>(n, 0.f);
   double total = 0.0;
   for (int32_t t : data.steps_to_go) total += t;
-  const float scale = static_cast<float>(std::max(1.0, total / n));  // targets of order 1
+  const float scale = static_cast<float>(std::max(1.0, total / m));  // targets of order 1
   Mlp net({obs_dim_, 64, 64, 1}, Activation::kRelu, Activation::kNone, rng);
   Adam adam(net, adam_cfg_);
-  const int batch = static_cast<int>(std::min<int64_t>(c_.batch, n));
+  const int batch = static_cast<int>(std::min<int64_t>(c_.batch, m));
   Eigen::MatrixXf target(1, batch), d;
   for (int step = 0; step < c_.label_baseline_steps; ++step) {
     if (step % 64 == 0) check_stop_();
-    SampleIndices(rng, n, batch, &idx_);
+    SampleIndices(rng, m, batch, &idx_);
+    if (data.sequences) {
+      for (int& i : idx_) i = pool[i];
+    }
     Gather(nobs, idx_, &xb_);
     for (int k = 0; k < batch; ++k) target(0, k) = data.steps_to_go[idx_[k]] / scale;
     net.ZeroGrad();
@@ -121,9 +133,9 @@ std::vector<float> StudentTrainer::MeanStepsToGo(const CritiqDataset& data, cons
   }
   std::vector<float> mean(n);
   for (int64_t first = 0; first < n; first += 4096) {
-    const int64_t m = std::min<int64_t>(4096, n - first);
-    const Eigen::MatrixXf& pred = net.Forward(nobs.middleCols(first, m));
-    for (int64_t k = 0; k < m; ++k) mean[first + k] = scale * pred(0, k);
+    const int64_t cols = std::min<int64_t>(4096, n - first);
+    const Eigen::MatrixXf& pred = net.Forward(nobs.middleCols(first, cols));
+    for (int64_t k = 0; k < cols; ++k) mean[first + k] = scale * pred(0, k);
   }
   return mean;
 }
@@ -134,9 +146,9 @@ double StudentTrainer::Train(const CritiqDataset& data, const Eigen::MatrixXf& s
   const Eigen::MatrixXf norm_obs = s.norm.Apply(Obs(data));
   const ConstMap nobs(norm_obs.data(), obs_dim_, data.size());
   const ConstMap acts = Act(data);
-  if (s.memory == Memory::kGru) return TrainSequences(data, nobs, steps, rng);
   std::vector<float> weight;
   if (discount < 1.f) weight = LabelWeights(data, nobs, discount, rng);
+  if (s.memory == Memory::kGru) return TrainSequences(data, nobs, weight, steps, rng);
   const int batch = static_cast<int>(std::min<int64_t>(c_.batch, data.size()));
   for (int step = 0; step < steps; ++step) {
     if (step % 64 == 0) check_stop_();
@@ -170,7 +182,8 @@ double StudentTrainer::Train(const CritiqDataset& data, const Eigen::MatrixXf& s
   return static_cast<double>(MseLoss(s.net.Forward(xb_), yb_, &dpred_));
 }
 
-double StudentTrainer::TrainSequences(const CritiqDataset& data, const ConstMap& nobs, int steps, Rng& rng) {
+double StudentTrainer::TrainSequences(const CritiqDataset& data, const ConstMap& nobs, const std::vector<float>& weight,
+                                      int steps, Rng& rng) {
   std::vector<std::pair<int64_t, int>> seqs;  // each sequence's first pair and length
   for (int64_t i = 0; i < data.size(); ++i) {
     if (data.sequence_start[i] || seqs.empty()) seqs.emplace_back(i, 0);
@@ -184,7 +197,7 @@ double StudentTrainer::TrainSequences(const CritiqDataset& data, const ConstMap&
     for (int b = 0; b < c_.seq_batch; ++b) pick[b] = seqs[idx_[b]];
     student_->gru.ZeroGrad();
     student_->net.ZeroGrad();
-    SequenceLoss(data, nobs, acts, pick, /*grads=*/true);
+    SequenceLoss(data, nobs, acts, weight, pick, /*grads=*/true);
     gru_adam_->Step(student_->gru);
     adam_->Step(student_->net);
     if (c_.ema > 0.f) UpdateAverage();
@@ -193,20 +206,29 @@ double StudentTrainer::TrainSequences(const CritiqDataset& data, const ConstMap&
   SampleIndices(rng, static_cast<int64_t>(seqs.size()), n, &idx_);
   pick.resize(n);
   for (int b = 0; b < n; ++b) pick[b] = seqs[idx_[b]];
-  return SequenceLoss(data, nobs, acts, pick, /*grads=*/false);
+  return SequenceLoss(data, nobs, acts, {}, pick, /*grads=*/false);
 }
 
 double StudentTrainer::SequenceLoss(const CritiqDataset& data, const ConstMap& nobs, const ConstMap& acts,
+                                    const std::vector<float>& weight,
                                     const std::vector<std::pair<int64_t, int>>& pick, bool grads) {
   StudentNet& s = *student_;
   const int batch = static_cast<int>(pick.size());
   int steps = 0;
   int64_t labels = 0;
+  double weight_sum = 0.0;
   for (const auto& [first, len] : pick) {
     steps = std::max(steps, len);
-    for (int t = 0; t < len; ++t) labels += data.labelled[first + t];
+    for (int t = 0; t < len; ++t) {
+      labels += data.labelled[first + t];
+      if (!weight.empty() && data.labelled[first + t]) weight_sum += weight[first + t];
+    }
   }
   if (labels == 0) return 0.0;
+  // With label weights each labelled step's gradient is scaled by its weight over the batch's
+  // mean weight (as WeightColumns does for pairs; a batch whose weights are all 0 is left as it is).
+  const bool weighted = !weight.empty() && weight_sum > 0.0;
+  const float mean_weight = weighted ? static_cast<float>(weight_sum / static_cast<double>(labels)) : 1.f;
   // Time-major: step t of sequence b is column t * batch + b; steps past a sequence's end are
   // zeros and carry no loss.
   seq_x_.setZero(obs_dim_, int64_t{steps} * batch);
@@ -241,6 +263,12 @@ double StudentTrainer::SequenceLoss(const CritiqDataset& data, const ConstMap& n
     loss += dpred_.squaredNorm();
     if (grads) {
       dpred_ *= scale;
+      if (weighted) {
+        for (size_t k = 0; k < cols.size(); ++k) {
+          const int t = cols[k] / batch, b = cols[k] % batch;
+          dpred_.col(k) *= weight[pick[b].first + w0 + t] / mean_weight;
+        }
+      }
       const Eigen::MatrixXf& dsel = s.net.Backward(dpred_);
       seq_y_.setZero(s.gru.hidden_dim(), int64_t{len} * batch);  // d loss / d h of the window
       for (size_t k = 0; k < cols.size(); ++k) seq_y_.col(cols[k]) = dsel.col(k);

@@ -56,12 +56,15 @@ class StudentTrainer {
  private:
   // Memory gru: `steps` steps of the mean squared error on the labelled pairs of seq_batch of
   // the data's sequences (data.sequence_start) drawn whole, the GRU's state from zero at each
-  // one's start, back through windows of bptt steps. Returns the loss floor over up to 64 of them.
-  double TrainSequences(const CritiqDataset& data, const ConstMap& nobs, int steps, Rng& rng);
+  // one's start, back through windows of bptt steps; each pair weighted as LabelWeights says
+  // when `weight` is given. Returns the loss floor (unweighted) over up to 64 of them.
+  double TrainSequences(const CritiqDataset& data, const ConstMap& nobs, const std::vector<float>& weight, int steps,
+                        Rng& rng);
   // The loss on sequences `pick` (their first pair and length): with `grads`, the gradients are
   // added into the student's.
   double SequenceLoss(const CritiqDataset& data, const ConstMap& nobs, const ConstMap& acts,
-                      const std::vector<std::pair<int64_t, int>>& pick, bool grads);
+                      const std::vector<float>& weight, const std::vector<std::pair<int64_t, int>>& pick,
+                      bool grads);
   std::vector<float> MeanStepsToGo(const CritiqDataset& data, const ConstMap& nobs, Rng& run_rng);
   void UpdateAverage();
 

@@ -631,8 +631,8 @@ TEST(ImitationTest, GruBcRunsAndItsCheckpointRoundTripsAndVersion11ReadsWithoutI
   bad.query = CritiqQuery::kState;
   refused(bad, "needs gate threshold and query rollout");
   bad = CoinConfig("bc");
-  bad.label_discount = 0.9f;
-  refused(bad, "the sequence loss is the mean squared error");
+  bad.welsch_scale = 1.f;
+  refused(bad, "the sequence loss is the (weighted) squared error");
   fs::remove_all(dir);
 }
 
@@ -653,7 +653,7 @@ TEST(ImitationTest, CritiqTrainsAGruStudentToSearchWithoutFlags) {
         EXPECT_EQ(r.test.exploration_level, 3) << "seed " << seed;
       }
     }
-    // Measured: GRU 0.96 / 1.00 / 0.86, no memory 0.29 / 0.70 / 0.31 (seeds 0 to 2).
+    // Measured: GRU 1.00 / 0.98 / 0.87, no memory 0.29 / 0.70 / 0.31 (seeds 0 to 2).
     EXPECT_GE(success[0], 0.75) << "seed " << seed;
     EXPECT_GE(success[0] - success[1], 0.15) << "seed " << seed;
   }
