@@ -31,7 +31,6 @@ critiq_test(nn mlp_test)
 critiq_test(nn gru_test)
 add_test(NAME bench_mlp_smoke COMMAND bench_mlp --seconds 0.05)
 set_tests_properties(bench_mlp_smoke PROPERTIES TIMEOUT 60)
-critiq_test(imitation imitation_test)
 critiq_test(apps cli_test)
 # Settings tables, the binary file formats, the discriminator and the critical-state test.
 critiq_test(core settings_test)
@@ -50,8 +49,6 @@ critiq_test(lanes collector_test)
 critiq_test(eval evaluate_job_test)
 # Learned teachers: policy.bin's view, the network as a Teacher, the refusals.
 critiq_test(policy learned_teacher_test)
-# Students by memory (flags, gru, none): policy.bin, the recurrent state, BC on sequences.
-critiq_test(policy student_test)
 # The environment server (its Python client: python/tests/test_envs.py).
 critiq_test(serve env_server_test)
 target_link_libraries(env_server_test PRIVATE critiq_serve)
@@ -63,11 +60,13 @@ foreach(name cli_test full_disk_test)
   add_dependencies(${name} evaluate critiq_train bench_sim retry_train)
 endforeach()
 
-# Pendulum, the replay buffer and SAC, ReTRy's banks and loop; the learning checks are labelled slow.
+# Pendulum, the replay buffer and SAC, ReTRy's banks and loop, BC / DAgger / CritiQ, students by
+# memory (flags, gru, none: policy.bin, the recurrent state, training on sequences); the learning
+# checks (suites named *Slow) are labelled slow, which the sanitizers skip.
 critiq_test(sim pendulum_test)
 critiq_test(lanes state_bank_test)
 critiq_test(rl round_book_test)
-foreach(test sac/sac_test rl/retry_test)
+foreach(test sac/sac_test rl/retry_test imitation/imitation_test policy/student_test)
   get_filename_component(name ${test} NAME)
   add_executable(${name} ${test}.cc)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

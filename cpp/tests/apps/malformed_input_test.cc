@@ -120,7 +120,8 @@ void LoadReplayBytes(const Bytes& b) {
 std::vector<Case> Cases() {
   const Files& f = Real();
   const Bytes& P = f.policy;
-  const size_t task_len_at = 12, head_at = 16 + 4, view_at = 24, options_at = 28, dim_at = 32, mean_at = 36;
+  const size_t task_len_at = 12, head_at = 16 + 4, view_at = 24, memory_at = 28, options_at = 32, dim_at = 36,
+               mean_at = 40;
   const size_t m = f.mlp_start;  // MLP: magic 8, version 4, count 4, sizes 3 x 4, acts 8, params 8
   std::vector<Case> c = {
       {"policy.bin", "empty file", "truncated", [] { LoadPolicyBytes(""); }},
@@ -132,6 +133,8 @@ std::vector<Case> Cases() {
        [=] { LoadPolicyBytes(Poke<uint32_t>(P, task_len_at, 0xFFFFFFFFu)); }},
       {"policy.bin", "unknown head", "corrupt policy file (head 7)", [=] { LoadPolicyBytes(Poke<uint32_t>(P, head_at, 7)); }},
       {"policy.bin", "unknown view", "corrupt policy file (view 7)", [=] { LoadPolicyBytes(Poke<uint32_t>(P, view_at, 7)); }},
+      {"policy.bin", "unknown memory", "corrupt policy file (memory 7)",
+       [=] { LoadPolicyBytes(Poke<uint32_t>(P, memory_at, 7)); }},
       {"policy.bin", "negative observation size", "corrupt policy file (shapes)",
        [=] { LoadPolicyBytes(Poke<int32_t>(P, dim_at, -5)); }},
       {"policy.bin", "observation size 2^30", "corrupt policy file (shapes)",

@@ -38,14 +38,15 @@ TEST(LearnedTeacherTest, PolicyFileKeepsTheViewAndReadsVersion1AsAStudent) {
   EXPECT_EQ(back.view, View::kTeacher);
   EXPECT_EQ(back.net.GetParams(), teacher.net.GetParams());
 
-  // Version 1 (no view): the same bytes with version 1 and the view's 4 bytes cut.
+  // Version 1 (no view): the same bytes with version 1 and the view's and the memory's (version
+  // 3's) 4 bytes each cut.
   const StudentNet student = RandomNet(*env, View::kStudent, 2);
   SaveStudent((dir / "v2.bin").string(), student);
   std::string v1 = testutil::ReadAll(dir / "v2.bin");
   const size_t view_at = 8 + 4 + 4 + student.task.size() + 4;
-  ASSERT_EQ(v1[8], 2);
+  ASSERT_EQ(v1[8], 3);
   v1[8] = 1;
-  v1.erase(view_at, 4);
+  v1.erase(view_at, 8);
   std::ofstream(dir / "v1.bin", std::ios::binary) << v1;
   const StudentNet old = LoadStudent((dir / "v1.bin").string());
   EXPECT_EQ(old.view, View::kStudent);

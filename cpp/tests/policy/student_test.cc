@@ -202,7 +202,7 @@ Dataset SearcherDemos(int episodes, uint64_t seed) {
 // BC of the searcher (up, left, then right: the way from left to right crosses the start, where
 // only the episode's history says whether to go up or on): the GRU student learns the search
 // from whole sequences on every seed, which the memoryless student of the same features cannot.
-TEST(StudentTest, BcTrainsAGruStudentToSearchWithoutFlags) {
+TEST(StudentSlow, BcTrainsAGruStudentToSearchWithoutFlags) {
   for (uint64_t seed : {0, 1, 2}) {
     const Dataset demos = SearcherDemos(100, 100 + seed);
     double success[2];
