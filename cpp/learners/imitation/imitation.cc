@@ -42,6 +42,7 @@ double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock:
 struct Visit {
   Eigen::VectorXf student, teacher;
   Eigen::VectorXf action;
+  Eigen::VectorXf memory;  // disc_input memory: the student's GRU state after reading `student`
 };
 
 class ImitationRun {
@@ -191,6 +192,7 @@ class ImitationRun {
             }
             policy.ActStudent(sobs, st_.rng, action);
             v.action = Eigen::Map<Eigen::VectorXf>(action, act_dim_);
+            if (disc_memory_) v.memory = policy.state();
             episodes_[e].push_back(std::move(v));
             if (mix && st_.rng.Uniform() < c_.beta) teacher_->Act(tobs, action);
           },
@@ -233,9 +235,18 @@ class ImitationRun {
   void QueryCriticalStates(ImitationRow* row) {
     if (c_.gate == CritiqGate::kBand) return QueryBand(row);
     const auto td = Clock::now();
-    // The teacher's pairs (a recurrent student's history pairs carry no label and are left out).
+    // The teacher's pairs (a recurrent student's history pairs carry no label and are left out);
+    // with disc_input memory G reads [observation; the acting student's GRU state] (the support
+    // test below reads the observations alone).
     Eigen::MatrixXf norm_obs = res_.student.norm.Apply(st_.data.Obs());
-    Eigen::MatrixXf labelled_act;
+    Eigen::MatrixXf labelled_act, disc_obs;
+    if (disc_memory_) {
+      const Eigen::MatrixXf h = SequenceStates(trainer_->Acting(), ConstMap(norm_obs.data(), obs_dim_, norm_obs.cols()),
+                                               st_.data.sequence_start);
+      disc_obs.resize(obs_dim_ + h.rows(), norm_obs.cols());
+      disc_obs.topRows(obs_dim_) = norm_obs;
+      disc_obs.bottomRows(h.rows()) = h;
+    }
     if (st_.data.sequences) {
       std::vector<int> keep;
       for (int64_t i = 0; i < st_.data.size(); ++i) {
@@ -245,6 +256,10 @@ class ImitationRun {
       Gather(ConstMap(norm_obs.data(), obs_dim_, st_.data.size()), keep, &kept);
       Gather(st_.data.Act(), keep, &labelled_act);
       norm_obs = std::move(kept);
+      if (disc_memory_) {
+        Gather(ConstMap(disc_obs.data(), disc_obs.rows(), disc_obs.cols()), keep, &kept);
+        disc_obs = std::move(kept);
+      }
     }
     const ConstMap nobs(norm_obs.data(), obs_dim_, norm_obs.cols());
     const ConstMap teacher_act = st_.data.sequences ? ConstMap(labelled_act.data(), act_dim_, labelled_act.cols())
@@ -255,20 +270,34 @@ class ImitationRun {
     for (const auto& ep : episodes_) {
       for (const auto& v : ep) student_actions.col(k++) = v.action;
     }
-    const ConstMap ss(student_states_.data(), obs_dim_, visits);
     const ConstMap sa(student_actions.data(), act_dim_, visits);
-    row->loss_discriminator = trainer_->disc().Train(nobs, teacher_act, ss, sa, c_.disc_steps, c_.batch, st_.rng);
-    Eigen::MatrixXf z(obs_dim_ + act_dim_, visits);
-    z.topRows(obs_dim_) = ss;
+    // G's observations: the teacher's (gt) and the student's (gs), dg rows.
+    Eigen::MatrixXf student_disc_obs;
+    if (disc_memory_) {
+      const int hidden = c_.gru_hidden;
+      student_disc_obs.resize(obs_dim_ + hidden, visits);
+      student_disc_obs.topRows(obs_dim_) = student_states_;
+      k = 0;
+      for (const auto& ep : episodes_) {
+        for (const auto& v : ep) student_disc_obs.col(k++).tail(hidden) = v.memory;
+      }
+    }
+    const ConstMap gt = disc_memory_ ? ConstMap(disc_obs.data(), disc_obs.rows(), disc_obs.cols()) : nobs;
+    const ConstMap gs = disc_memory_ ? ConstMap(student_disc_obs.data(), student_disc_obs.rows(), visits)
+                                     : ConstMap(student_states_.data(), obs_dim_, visits);
+    const int dg = static_cast<int>(gt.rows());
+    row->loss_discriminator = trainer_->disc().Train(gt, teacher_act, gs, sa, c_.disc_steps, c_.batch, st_.rng);
+    Eigen::MatrixXf z(dg + act_dim_, visits);
+    z.topRows(dg) = gs;
     z.bottomRows(act_dim_) = sa;
     const Eigen::MatrixXf g_student = trainer_->disc().Score(z);
     row->disc_student_mean = g_student.mean();
     {
-      const int n = static_cast<int>(std::min<int64_t>(4096, nobs.cols()));
-      SampleIndices(st_.rng, nobs.cols(), n, &idx_);
-      Eigen::MatrixXf zt(obs_dim_ + act_dim_, n);
+      const int n = static_cast<int>(std::min<int64_t>(4096, gt.cols()));
+      SampleIndices(st_.rng, gt.cols(), n, &idx_);
+      Eigen::MatrixXf zt(dg + act_dim_, n);
       for (int i = 0; i < n; ++i) {
-        zt.col(i).head(obs_dim_) = nobs.col(idx_[i]);
+        zt.col(i).head(dg) = gt.col(idx_[i]);
         zt.col(i).tail(act_dim_) = teacher_act.col(idx_[i]);
       }
       row->disc_teacher_mean = trainer_->disc().MeanScore(zt);
@@ -508,6 +537,7 @@ class ImitationRun {
   std::vector<std::vector<Visit>> episodes_;
   std::vector<std::vector<EnvSnapshot>> snapshots_;
   Eigen::MatrixXf student_states_;  // (obs_dim, visits) normalised, this iteration's rollouts
+  const bool disc_memory_ = c_.disc_input == DiscInput::kMemory;  // G reads the GRU's state too
   std::vector<int> idx_;
   ImitationResult res_;
 };

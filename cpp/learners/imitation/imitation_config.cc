@@ -81,6 +81,10 @@ ImitationConfig ImitationConfigFromJson(const nlohmann::json& in) {
     j["gru_hidden"] = 64;
     j["bptt"] = 0;
     j["seq_batch"] = 8;
+    j["version"] = 12;
+  }
+  if (j.is_object() && j["version"] == 12) {
+    j["disc_input"] = "observation";  // 12 -> 13: G on the observation
     j["version"] = kImitationConfigVersion;
   }
   if (j.is_object() && j["version"] != kImitationConfigVersion) {
@@ -123,6 +127,9 @@ void Validate(const ImitationConfig& c) {
     if (c.method == ImitationMethod::kCritiq && c.lambda > 0.f) {
       throw std::invalid_argument("memory gru: critiq has no adversarial term for a GRU student yet (give lambda 0)");
     }
+  }
+  if (c.disc_input == DiscInput::kMemory && (c.memory != Memory::kGru || c.gate != CritiqGate::kThreshold)) {
+    throw std::invalid_argument("disc_input memory needs memory gru and gate threshold (G reads the GRU's state)");
   }
   FindTask(c.task).ResolveOptions(c.options);
 }

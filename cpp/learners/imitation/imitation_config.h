@@ -1,5 +1,5 @@
 // BC's, DAgger's and CritiQ's settings, declared once (settings.h): the struct, the flags of
-// critiq_train, config.json (version 11; versions 1 to 10 migrate) and validation.
+// critiq_train, config.json (version 13; versions 1 to 12 migrate) and validation.
 #pragma once
 
 #include <cstdint>
@@ -23,6 +23,10 @@ CRITIQ_ENUM_NAMES(CritiqQuery, {CritiqQuery::kState, "state"}, {CritiqQuery::kRo
 // (docs/experiments/2026-12-22-the-authors-critiq-code.md).
 enum class CritiqGate { kThreshold, kBand };
 CRITIQ_ENUM_NAMES(CritiqGate, {CritiqGate::kThreshold, "threshold"}, {CritiqGate::kBand, "band"});
+// What G sees beside the action: the student's observation, or (memory gru) the observation and
+// the acting student's GRU state after reading it.
+enum class DiscInput { kObservation, kMemory };
+CRITIQ_ENUM_NAMES(DiscInput, {DiscInput::kObservation, "observation"}, {DiscInput::kMemory, "memory"});
 
 // type, name, default, doc, range/choices (the struct's members and the flags, in this order).
 #define CRITIQ_IMITATION_FIELDS(X)                                                                 \
@@ -119,6 +123,11 @@ CRITIQ_ENUM_NAMES(CritiqGate, {CritiqGate::kThreshold, "threshold"}, {CritiqGate
   /* Discriminator G(s, a) = P(the pair came from the teacher). */                                 \
   X(std::vector<int>, disc_hidden, (std::vector<int>{64, 64}), "discriminator hidden sizes", In(1, 65536)) \
   X(float, disc_lr, 1e-3f, "discriminator Adam learning rate", Above(0))                          \
+  X(DiscInput, disc_input, DiscInput::kObservation,                                                \
+    "what G sees beside the action: observation (the student's, normalised), or memory (memory "   \
+    "gru, gate threshold: the observation and the acting student's GRU state after reading it, "    \
+    "the state run over each sequence of the data from its start, so that G tells apart the "      \
+    "states the features alias)", Any())                                                           \
   X(int, disc_steps, 500, "discriminator gradient steps per iteration", AtLeast(0))               \
   X(float, disc_label, 1.f,                                                                        \
     "the label of the teacher's samples in G's cross-entropy, the student's 1 - disc_label (1: "   \
@@ -137,11 +146,12 @@ struct ImitationConfig {
   CRITIQ_IMITATION_FIELDS(CRITIQ_DECLARE_FIELD)
 };
 
-constexpr int kImitationConfigVersion = 12;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
+constexpr int kImitationConfigVersion = 13;  // 2: settings declared once; 3: query_starts, demo_noise; 4: ema;
                                              // 5: select_top, select_episodes; 6: welsch_scale;
                                              // 7: label_discount; 8: label_baseline_steps;
                                              // 9: save_states; 10: gate, gate_*, disc_label;
-                                             // 11: teacher; 12: memory, gru_hidden, bptt, seq_batch
+                                             // 11: teacher; 12: memory, gru_hidden, bptt, seq_batch;
+                                             // 13: disc_input
 
 const FieldTable<ImitationConfig>& ImitationFields();
 const std::vector<Preset<ImitationConfig>>& ImitationPresets();

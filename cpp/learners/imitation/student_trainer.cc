@@ -48,7 +48,8 @@ void StudentTrainer::Build(Rng& rng, const std::string& task, int num_options) {
   adam_cfg_.lr = c_.lr;
   adam_ = std::make_unique<Adam>(s.net, adam_cfg_);
   if (s.memory == Memory::kGru) gru_adam_ = std::make_unique<Adam>(s.gru, adam_cfg_);
-  disc_.emplace(obs_dim_, act_dim_, c_.disc_hidden, c_.disc_lr, rng, c_.gate == CritiqGate::kBand ? c_.gate_window : 1);
+  const int disc_obs = obs_dim_ + (c_.disc_input == DiscInput::kMemory ? c_.gru_hidden : 0);
+  disc_.emplace(disc_obs, act_dim_, c_.disc_hidden, c_.disc_lr, rng, c_.gate == CritiqGate::kBand ? c_.gate_window : 1);
   average_ = c_.ema > 0.f ? s.GetParams() : std::vector<float>();
 }
 
@@ -276,6 +277,21 @@ double StudentTrainer::SequenceLoss(const CritiqDataset& data, const ConstMap& n
     }
   }
   return loss / static_cast<double>(labels * act_dim_);
+}
+
+Eigen::MatrixXf SequenceStates(const StudentNet& s, const ConstMap& nobs, const std::vector<uint8_t>& sequence_start) {
+  const int hidden = s.gru.hidden_dim();
+  Eigen::MatrixXf out(hidden, nobs.cols());
+  Eigen::VectorXf h = Eigen::VectorXf::Zero(hidden);
+  Eigen::VectorXf x(nobs.rows());
+  std::vector<float> ws = s.gru.MakeWorkspace();
+  for (Eigen::Index i = 0; i < nobs.cols(); ++i) {
+    if (sequence_start[i]) h.setZero();
+    x = nobs.col(i);
+    s.gru.Infer(x.data(), h.data(), &ws);
+    out.col(i) = h;
+  }
+  return out;
 }
 
 }  // namespace critiq

@@ -82,6 +82,11 @@ class StudentTrainer {
   std::vector<int> idx_, sidx_;
 };
 
+// Memory gru: the student's GRU state after reading each column of `nobs` (normalised
+// observations of sequences, in order; the state from zero where sequence_start is 1), as
+// StudentNetPolicy carries it through an episode: (gru hidden, columns).
+Eigen::MatrixXf SequenceStates(const StudentNet& s, const ConstMap& nobs, const std::vector<uint8_t>& sequence_start);
+
 // The columns idx of src, into out.
 void Gather(const ConstMap& src, const std::vector<int>& idx, Eigen::MatrixXf* out);
 

@@ -113,6 +113,8 @@ class StudentNetPolicy : public StudentPolicy {
     HeadAction(s_, y_.data(), action);
   }
   int action_dim() const { return NetActionDim(s_); }
+  // Memory gru: the GRU's state after the last ActStudent (zero after Reset).
+  const Eigen::VectorXf& state() const { return h_; }
 
  private:
   const StudentNet& s_;

@@ -83,6 +83,7 @@ OldConfig CoinConfigAsVersion(int version) {
     absent.insert(absent.end(), {"gate", "gate_window", "gate_band", "gate_run", "gate_rollouts", "disc_label"});
   }
   if (version < 12) absent.insert(absent.end(), {"memory", "gru_hidden", "bptt", "seq_batch"});
+  if (version < 13) absent.push_back("disc_input");
   nlohmann::json j = ToJson(c);
   j["version"] = version;
   for (const std::string& k : absent) j.erase(k);
@@ -554,7 +555,7 @@ TEST(ImitationTest, BcIsDeterministicAndRunFolderRoundTrips) {
 // the run is deterministic; windows of bptt steps train it too; its checkpoint payload (the GRU
 // and its optimiser beside the Mlp's) reads back to the same bytes; the methods that do not train
 // on sequences yet are refused.
-TEST(ImitationTest, GruBcRunsAndItsCheckpointRoundTripsAndVersion11ReadsWithoutIt) {
+TEST(ImitationTest, GruBcRunsAndItsCheckpointRoundTripsAndVersions11And12ReadWithoutIt) {
   namespace fs = std::filesystem;
   const fs::path dir = testutil::FreshDir("critiq_gru_bc");
   ImitationConfig c = ShortCoinConfig("bc", 0);
@@ -634,6 +635,44 @@ TEST(ImitationTest, GruBcRunsAndItsCheckpointRoundTripsAndVersion11ReadsWithoutI
   bad.welsch_scale = 1.f;
   refused(bad, "the sequence loss is the (weighted) squared error");
   fs::remove_all(dir);
+
+  // G reads the GRU's state only with a GRU student and our gate (version 12 reads as G on the
+  // observation).
+  ExpectReadsAsItsRuns(12);
+  for (Memory memory : {Memory::kFlags, Memory::kNone}) {
+    ImitationConfig no_gru = CoinConfig("critiq");
+    no_gru.memory = memory;
+    no_gru.disc_input = DiscInput::kMemory;
+    EXPECT_THROW(Validate(Resolve(no_gru)), std::invalid_argument) << NameOf(memory);
+  }
+}
+
+// SequenceStates runs the student's GRU over the data's sequences as StudentNetPolicy carries it
+// through episodes: state from zero at each sequence's first pair, bit for bit.
+TEST(ImitationTest, SequenceStatesAreThePolicysStates) {
+  Rng rng(7);
+  StudentNet s;
+  s.memory = Memory::kGru;
+  s.norm.mean = Eigen::VectorXf::Zero(3);
+  s.norm.inv_std = Eigen::VectorXf::Ones(3);
+  s.gru = Gru(3, 5, rng);
+  s.net = Mlp({5, 8, 2}, Activation::kRelu, Activation::kTanh, rng);
+  const std::vector<uint8_t> starts = {1, 0, 0, 0, 1, 0, 0};
+  Eigen::MatrixXf obs(3, 7);
+  for (Eigen::Index i = 0; i < obs.size(); ++i) obs.data()[i] = static_cast<float>(rng.Normal());
+  const Eigen::MatrixXf h = SequenceStates(s, ConstMap(obs.data(), 3, 7), starts);
+  ASSERT_EQ(h.rows(), 5);
+  ASSERT_EQ(h.cols(), 7);
+  StudentNetPolicy policy(s);
+  StudentObs o;
+  float action[2];
+  for (int i = 0; i < 7; ++i) {
+    if (starts[i]) policy.Reset();
+    o.x = obs.col(i);
+    policy.ActStudent(o, rng, action);
+    for (int k = 0; k < 5; ++k) EXPECT_EQ(policy.state()[k], h(k, i)) << "pair " << i;
+  }
+  EXPECT_GT(h.col(6).norm(), 0.f);  // the states are not trivially zero
 }
 
 // CritiQ trains a GRU student without flags to search on every seed: each teacher rollout from
@@ -683,6 +722,15 @@ TEST(ImitationTest, CritiqWithoutFlagsResumesBitForBit) {
     EXPECT_EQ(s.norm.mean.size(), 2);
     std::filesystem::remove_all(whole);
   }
+  // G on the GRU's state as well: its wider input in the checkpoint, the states recomputed.
+  ImitationConfig c = ShortCoinConfig("critiq", 3);
+  c.memory = Memory::kGru;
+  c.disc_input = DiscInput::kMemory;
+  c.lambda = 0.f;
+  c.bc_steps = 300;
+  c.train_steps = 100;
+  c.label_baseline_steps = 50;
+  std::filesystem::remove_all(ExpectResumesToTheWholeRun(Resolve(c), "critiq_disc_memory", {"labelled.npy"}));
 }
 
 TEST(ImitationTest, BadConfigIsRefusedByName) {
