@@ -248,10 +248,7 @@ class ImitationRun {
       disc_obs.bottomRows(h.rows()) = h;
     }
     if (st_.data.sequences) {
-      std::vector<int> keep;
-      for (int64_t i = 0; i < st_.data.size(); ++i) {
-        if (st_.data.labelled[i]) keep.push_back(static_cast<int>(i));
-      }
+      const std::vector<int> keep = st_.data.LabelledIndices();
       Eigen::MatrixXf kept;
       Gather(ConstMap(norm_obs.data(), obs_dim_, st_.data.size()), keep, &kept);
       Gather(st_.data.Act(), keep, &labelled_act);

@@ -104,12 +104,7 @@ std::vector<float> StudentTrainer::LabelWeights(const CritiqDataset& data, const
 std::vector<float> StudentTrainer::MeanStepsToGo(const CritiqDataset& data, const ConstMap& nobs, Rng& run_rng) {
   Rng rng(run_rng.Next());
   const int64_t n = data.size();
-  std::vector<int> pool;  // with sequences: the labelled pairs
-  if (data.sequences) {
-    for (int64_t i = 0; i < n; ++i) {
-      if (data.labelled[i]) pool.push_back(static_cast<int>(i));
-    }
-  }
+  const std::vector<int> pool = data.sequences ? data.LabelledIndices() : std::vector<int>();
   const int64_t m = data.sequences ? static_cast<int64_t>(pool.size()) : n;
   if (m == 0) return std::vector<float>(n, 0.f);
   double total = 0.0;

@@ -40,6 +40,15 @@ struct CritiqDataset {
   std::vector<int64_t> state_pair;
 
   int64_t size() const { return obs_dim ? static_cast<int64_t>(obs.size()) / obs_dim : 0; }
+  // With sequences: the indices of the labelled pairs, in order (the teacher's; the others carry
+  // only a student's history).
+  std::vector<int> LabelledIndices() const {
+    std::vector<int> idx;
+    for (size_t i = 0; i < labelled.size(); ++i) {
+      if (labelled[i]) idx.push_back(static_cast<int>(i));
+    }
+    return idx;
+  }
   // Writes the files above into `dir` (created; files there are replaced).
   void Write(const std::string& dir) const;
 };
