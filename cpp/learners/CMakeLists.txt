@@ -61,7 +61,7 @@ critiq_layer(imitation imitation SOURCES imitation/imitation_config.cc imitation
              imitation/imitation_checkpoint.cc
              imitation/imitation.cc
              DEPS run eval policy nn io core)
-critiq_layer(sac sac SOURCES sac/replay_buffer.cc sac/sac.cc DEPS nn io core)
+critiq_layer(sac sac SOURCES sac/replay_buffer.cc sac/sequence_replay.cc sac/sac.cc DEPS nn io core)
 critiq_layer(lanes lanes SOURCES lanes/collector.cc DEPS sac policy nn io core)
 critiq_layer(rl rl SOURCES rl/retry_config.cc rl/retry_checkpoint.cc rl/head_start.cc
              rl/round_book.cc rl/updater.cc rl/retry.cc

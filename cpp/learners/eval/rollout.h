@@ -23,14 +23,18 @@ StepResult Rollout(Env& env, float* action, Act&& act, After&& after) {
 }
 
 // The teacher from the env's current state to the episode's end, keeping every stride-th state
-// before a step (reused storage: no allocation once sized).
+// before a step (reused storage: no allocation once sized), and with `features` the features
+// (both views' first teacher_obs_dim() - num_options() values) of every step's observation, in order: what a
+// recurrent student would have read along the way.
 struct TeacherRollout {
   bool success = false;
   int steps = 0;
   std::vector<EnvSnapshot> states;
   int n_states = 0;
+  int stride = 1;               // states[k] is the state before step k * stride
+  std::vector<float> features;  // (feature_dim x steps) when asked for
 };
 
-void RunTeacher(Env& env, const Teacher& teacher, int stride, TeacherRollout* out);
+void RunTeacher(Env& env, const Teacher& teacher, int stride, TeacherRollout* out, bool features = false);
 
 }  // namespace critiq

@@ -1,21 +1,38 @@
 // Student lanes.
 #include "lanes/collector.h"
 
+#include <algorithm>
 #include <cstring>
+#include <stdexcept>
 
 #include "sac/sac.h"
 
 namespace critiq {
 namespace {
 
+// The observation's first n values, normalised, into x.
+void NormalizedFeatures(const Normalizer& norm, const float* obs, int n, float* x) {
+  for (int i = 0; i < n; ++i) x[i] = (obs[i] - norm.mean[i]) * norm.inv_std[i];
+}
+
 void StartEpisode(Lane& l, const CollectContext& cx) {
   const bool from_bank = cx.bank && !cx.bank->items.empty() && l.rng.Uniform() >= cx.settings.reset_share;
   // Drawn from the lane's stream only when asked for, so other runs keep their numbers.
   const bool switched = !from_bank && cx.solved && cx.settings.switch_share > 0 && !cx.solved->items.empty() &&
                         l.rng.Uniform() < cx.settings.switch_share;
+  if (cx.gru) {
+    l.h.setZero(cx.gru->hidden_dim());
+    l.history.clear();
+  }
   if (from_bank) {
-    l.env->Restore(cx.bank->Sample(l.rng, cx.settings.by_level));
+    const size_t j = cx.bank->SampleIndex(l.rng, cx.settings.by_level);
+    l.env->Restore(cx.bank->items[j]);
     if (cx.settings.zero_velocities) l.env->ZeroVelocities();
+    if (cx.gru) {
+      // The student takes the episode up where the state's history left it.
+      l.history = cx.bank->histories.at(j);
+      ReplayHistory(*cx.gru, *cx.norm, l.history, l.h.data(), &l.x, &l.gru_ws);
+    }
   } else if (switched) {
     // The solved option is the snapshot's context; the episode's is one of the others, its
     // step count from 0.
@@ -59,6 +76,18 @@ void SwapContext(float* x, int dim, int num_options, int option) {
 
 }  // namespace
 
+void ReplayHistory(const Gru& gru, const Normalizer& norm, const History& history, float* h, std::vector<float>* x,
+                   std::vector<float>* ws) {
+  const int f = gru.input_dim();
+  if (history.size() % f != 0) throw std::logic_error("ReplayHistory: a history of whole steps");
+  x->resize(std::max<size_t>(x->size(), f));
+  if (ws->size() < static_cast<size_t>(6 * gru.hidden_dim())) *ws = gru.MakeWorkspace();
+  for (size_t t = 0; t < history.size(); t += f) {
+    NormalizedFeatures(norm, &history[t], f, x->data());
+    gru.Infer(x->data(), h, ws);
+  }
+}
+
 void Collect(Lane& l, int steps, const CollectContext& cx) {
   Env& env = *l.env;
   const View view = cx.settings.view;
@@ -66,6 +95,19 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
   l.n = 0;
   l.n_visited = 0;
   l.ended.clear();
+  const Gru* gru = cx.gru;
+  const int f = gru ? gru->input_dim() : 0, hd = gru ? gru->hidden_dim() : 0;
+  if (gru) {
+    l.seq_n = 0;
+    l.seq_obs.resize(static_cast<size_t>(steps) * d);
+    l.seq_state.resize(static_cast<size_t>(steps) * hd);
+    l.seq_first.resize(steps);
+    l.seq_context.resize(steps);
+    l.next_state.clear();
+    if (l.gru_ws.size() < static_cast<size_t>(6 * hd)) l.gru_ws = gru->MakeWorkspace();
+    if (l.h.size() != hd) l.h.setZero(hd);  // a new lane (a resumed one loads its state)
+    l.h_next.resize(hd);
+  }
   auto reserve = [&](int cap) {
     if (static_cast<int>(l.reward.size()) >= cap) return;
     l.obs.resize(static_cast<size_t>(cap) * d);
@@ -87,6 +129,8 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     l.terminal[t] = terminal ? 1 : 0;
     l.steps[t] = static_cast<uint8_t>(k);
     l.context[t] = context;
+    // Every transition of a step ends at that step's next observation: its state is h_next.
+    if (gru) l.next_state.insert(l.next_state.end(), l.h_next.begin(), l.h_next.end());
   };
   // Every transition the lane's ring emits belongs to the episode in progress (it empties at its end).
   auto emit = [&](const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
@@ -133,9 +177,22 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     env.Observe(view, &l.obs_now);
     if (cx.bank && l.ep_length % cx.settings.state_stride == 0 && !(l.from_bank && cx.settings.student_from_initial)) {
       if (l.n_visited == static_cast<int>(l.visited.size())) l.visited.emplace_back();
+      if (gru && l.n_visited >= static_cast<int>(l.visited_history.size())) l.visited_history.resize(l.n_visited + 1);
+      if (gru) l.visited_history[l.n_visited] = l.history;
       env.Save(&l.visited[l.n_visited++]);
     }
     float* a = l.ring.Open(l.obs_now.data());
+    if (gru) {
+      // The window store's step: the observation and the state before it; then the actor reads it.
+      const int k = l.seq_n++;
+      std::memcpy(&l.seq_obs[static_cast<size_t>(k) * d], l.obs_now.data(), sizeof(float) * d);
+      std::memcpy(&l.seq_state[static_cast<size_t>(k) * hd], l.h.data(), sizeof(float) * hd);
+      l.seq_first[k] = l.ep_length == 0 ? 1 : 0;
+      l.seq_context[k] = env.context();
+      NormalizedFeatures(*cx.norm, l.obs_now.data(), f, l.x.data());
+      gru->Infer(l.x.data(), l.h.data(), &l.gru_ws);
+      l.history.insert(l.history.end(), l.obs_now.data(), l.obs_now.data() + f);
+    }
     // A burst's chance is drawn from the lane's stream only when burst_prob > 0, so runs without
     // bursts keep their numbers.
     bool random = cx.random;
@@ -149,9 +206,9 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     if (random) {
       for (int i = 0; i < na; ++i) a[i] = static_cast<float>(l.rng.Uniform(-1.0, 1.0));
     } else {
-      cx.norm->Apply(l.obs_now.data(), l.x.data());
-      ActTanhGaussian(*cx.actor, l.x.data(), false, cx.settings.log_std_min, cx.settings.log_std_max, l.rng, &l.ws,
-                      l.head.data(), a);
+      if (!gru) cx.norm->Apply(l.obs_now.data(), l.x.data());
+      ActTanhGaussian(*cx.actor, gru ? l.h.data() : l.x.data(), false, cx.settings.log_std_min,
+                      cx.settings.log_std_max, l.rng, &l.ws, l.head.data(), a);
     }
     if (cx.settings.hindsight) {
       l.hs_obs.insert(l.hs_obs.end(), l.obs_now.data(), l.obs_now.data() + d);
@@ -159,6 +216,12 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     }
     const StepResult sr = env.Step(a);
     env.Observe(view, &l.obs_next);
+    if (gru) {
+      // The state the actor would act from at the next observation: the critics' targets act there.
+      std::memcpy(l.h_next.data(), l.h.data(), sizeof(float) * hd);
+      NormalizedFeatures(*cx.norm, l.obs_next.data(), f, l.x.data());
+      gru->Infer(l.x.data(), l.h_next.data(), &l.gru_ws);
+    }
     if (cx.settings.hindsight) {
       l.hs_reward.push_back(static_cast<float>(sr.reward));
       if (!sr.failure && !sr.diverged) {

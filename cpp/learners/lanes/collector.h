@@ -47,10 +47,24 @@ struct Lane {
   // teacher's view, and the options it has been relabelled to (the episode's own context marked).
   std::vector<float> hs_obs, hs_act, hs_reward;
   std::vector<uint8_t> hs_done;
+  // A recurrent actor (CollectContext::gru): its state before the current observation, the
+  // features its episode has read (a bank start's history, then its own steps); this chunk's
+  // steps for the window store (observation, the state before it, first of its episode, the
+  // context), each transition's next state (the state after its next_obs) and the histories of
+  // the visited states.
+  Eigen::VectorXf h;
+  History history;
+  int seq_n = 0;
+  std::vector<float> seq_obs, seq_state;
+  std::vector<uint8_t> seq_first;
+  std::vector<int32_t> seq_context;
+  std::vector<float> next_state;
+  std::vector<History> visited_history;
   // Scratch (the view the settings name).
   Eigen::VectorXf obs_now, obs_next;
   InferWorkspace ws;
   std::vector<float> x, head;
+  std::vector<float> gru_ws, h_next;
 };
 
 // The settings a lane's episodes follow (from RetryConfig, retry_config.h).
@@ -90,9 +104,18 @@ struct CollectContext {
                                     // visited states are offered to D_student; null for SAC
   bool random = false;              // warm-up: uniform actions
   const StateBank* solved = nullptr;  // switch_share's states; the lanes offer theirs as `visited`
+  const Gru* gru = nullptr;  // a recurrent actor's GRU, as of the chunk's start (it reads the
+                             // observation's first gru->input_dim() values, normalised; the Mlp
+                             // reads its state); the banks then keep histories
 };
 
 // Steps the lane `steps` times, starting episodes as needed.
 void Collect(Lane& l, int steps, const CollectContext& cx);
+
+// A recurrent actor's state after reading `history` from zero (each step's features normalised
+// as the observation's first values are): where a reset to its state takes up the episode. x and
+// ws are scratch.
+void ReplayHistory(const Gru& gru, const Normalizer& norm, const History& history, float* h, std::vector<float>* x,
+                   std::vector<float>* ws);
 
 }  // namespace critiq

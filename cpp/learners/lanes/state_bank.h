@@ -3,12 +3,13 @@
 // chosen state once full, so it follows the recent offers (D_student always; D_teacher unless
 // bank_replace is "reservoir"). Stored states get steps = 0 and done = false: a reset gets a
 // full horizon. The bank counts its states by level (the number of options already tried) for
-// SampleByLevel and the log.
+// SampleByLevel and the log. A recurrent student's banks keep each state's History beside it.
 #pragma once
 
 #include <algorithm>
 #include <cstdint>
 #include <cstdio>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -24,11 +25,18 @@ inline int TriedLevel(const EnvSnapshot& s) {
   return n;
 }
 
+// What a recurrent student read before a state in its episode: the features of each earlier
+// step, oldest first (steps x features floats; empty at an episode's start). A reset to the state
+// replays them through the actor's GRU for its state there.
+using History = std::vector<float>;
+
 struct StateBank {
   int64_t capacity = 0;
   bool reservoir = true;
+  bool histories_kept = false;  // a recurrent student's: every Offer brings the state's History
   int64_t offered = 0;
   std::vector<EnvSnapshot> items;
+  std::vector<History> histories;    // histories_kept: items[i]'s, else empty
   std::vector<int64_t> level_count;  // states per level; a function of the items alone
 
   void Count(const EnvSnapshot& s, int64_t delta) {
@@ -40,10 +48,15 @@ struct StateBank {
     level_count.clear();
     for (const EnvSnapshot& s : items) Count(s, +1);
   }
-  void Offer(const EnvSnapshot& s, Rng& rng) {
+  // `history`: the state's, given exactly when histories_kept.
+  void Offer(const EnvSnapshot& s, Rng& rng, const History* history = nullptr) {
+    if ((history != nullptr) != histories_kept) {
+      throw std::logic_error("StateBank::Offer: a history exactly when the bank keeps them");
+    }
     EnvSnapshot* slot = nullptr;
     if (static_cast<int64_t>(items.size()) < capacity) {
       items.push_back(s);
+      if (history) histories.push_back(*history);
       slot = &items.back();
     } else {
       const double range = reservoir ? static_cast<double>(offered + 1) : static_cast<double>(capacity);
@@ -51,6 +64,7 @@ struct StateBank {
       if (j < capacity) {
         Count(items[j], -1);
         items[j] = s;
+        if (history) histories[j] = *history;
         slot = &items[j];
       }
     }
@@ -61,13 +75,14 @@ struct StateBank {
       Count(*slot, +1);
     }
   }
-  // The Sample functions need a non-empty bank.
-  const EnvSnapshot& Sample(Rng& rng) const {
-    return items[static_cast<size_t>(rng.Uniform() * static_cast<double>(items.size()))];
+  // The Sample functions need a non-empty bank; the Index ones say which item they drew.
+  size_t SampleIndex(Rng& rng) const {
+    return static_cast<size_t>(rng.Uniform() * static_cast<double>(items.size()));
   }
+  const EnvSnapshot& Sample(Rng& rng) const { return items[SampleIndex(rng)]; }
   // A level drawn uniformly among those the bank holds, then a uniform state of that level (by
   // rejection, so the draws depend on the items alone and a resumed run repeats them).
-  const EnvSnapshot& SampleByLevel(Rng& rng) const {
+  size_t SampleIndexByLevel(Rng& rng) const {
     int present = 0;
     for (int64_t n : level_count) present += n > 0 ? 1 : 0;
     int k = std::min(present - 1, static_cast<int>(rng.Uniform() * present));
@@ -76,13 +91,13 @@ struct StateBank {
       if (level_count[level] > 0 && k-- == 0) break;
     }
     for (;;) {
-      const EnvSnapshot& s = Sample(rng);
-      if (TriedLevel(s) == level) return s;
+      const size_t i = SampleIndex(rng);
+      if (TriedLevel(items[i]) == level) return i;
     }
   }
-  const EnvSnapshot& Sample(Rng& rng, bool by_level) const {
-    return by_level ? SampleByLevel(rng) : Sample(rng);
-  }
+  const EnvSnapshot& SampleByLevel(Rng& rng) const { return items[SampleIndexByLevel(rng)]; }
+  size_t SampleIndex(Rng& rng, bool by_level) const { return by_level ? SampleIndexByLevel(rng) : SampleIndex(rng); }
+  const EnvSnapshot& Sample(Rng& rng, bool by_level) const { return items[SampleIndex(rng, by_level)]; }
   // "0.20/0.40/0.30/0.10": the share of states at each level.
   std::string LevelShares() const {
     std::string out;

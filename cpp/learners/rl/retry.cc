@@ -85,6 +85,11 @@ class RetryRun {
     obs_dim_ = env0.obs_dim(c.view);
     act_dim_ = env0.action_dim();
     num_options_ = env0.num_options();
+    // Memory gru: the lanes' observations keep the flags (the critics read them), while the
+    // student validated and tested reads the features alone.
+    if (c.memory == Memory::kGru) {
+      for (auto& e : slot_env_) e->set_student_flags(false);
+    }
     if (retry_) teacher_ = MakeRunTeacher(c.teacher, c.task, env0);
     s_ = NewRunState(c, eo, obs_dim_, act_dim_, num_options_);
     // The head start (a resumed run's actor and normaliser come from its checkpoint instead).
@@ -100,8 +105,9 @@ class RetryRun {
     // bank is in its checkpoint).
     if (!c.bank_dataset.empty() && !run.resume) bank_states_ = LoadBankDataset(c.bank_dataset);
     val_seed_ = Rng::Stream(c.seed, 0x5EED).Next();
-    s_.best_params = s_.agent->actor().GetParams();
+    s_.best_params = ActorParams(*s_.agent);
     rollout_actor_ = WeightsOnly(s_.agent->actor());
+    if (s_.agent->recurrent()) rollout_gru_ = Gru(s_.agent->actor_gru().input_dim(), s_.agent->actor_gru().hidden_dim());
   }
 
   RunState& state() { return s_; }
@@ -118,7 +124,7 @@ class RetryRun {
       pool_.Run(c_.teacher_episodes, [&](int i, int slot) {
         Env& e = *slot_env_[slot];
         e.Reset(Rng::Stream(c_.seed, 0x7EAC0000ull + i).Next());
-        RunTeacher(e, *teacher_, c_.state_stride, &ro[i]);
+        RunTeacher(e, *teacher_, c_.state_stride, &ro[i], s_.agent->recurrent());
       });
       const int ok = AddSuccessfulRollouts(ro, &s_);
       Log("initial bank: %lld states from %d/%d successful teacher episodes (%.1f s)",
@@ -194,6 +200,7 @@ class RetryRun {
         s_.norm_fitted = true;
       }
       rollout_actor_.CopyFrom(s_.agent->actor());
+      if (s_.agent->recurrent()) rollout_gru_.SetParams(s_.agent->actor_gru().GetParams());
       // A head start acts with its actor from the first step.
       // A learned teacher's switched starts draw from D_student, which then holds its solved states.
       const bool switching = c_.view == View::kTeacher && c_.switch_share > 0;
@@ -202,12 +209,13 @@ class RetryRun {
                               &s_.norm,
                               retry_ ? &s_.bank : nullptr,
                               random && !head_start_->active(),
-                              switching ? &s_.student : nullptr};
+                              switching ? &s_.student : nullptr,
+                              s_.agent->recurrent() ? &rollout_gru_ : nullptr};
       auto collect = [&](int i, int) { Collect(s_.lanes[i], lane_steps[i], cx); };
       pool_.Launch(c_.lanes, collect);
       updater_->Run(p->pending, p->row.round, &s_, &p->sums, folder_.ResumeHint());
       pool_.Wait();
-      for (Lane& l : s_.lanes) MergeLane(l, obs_dim_, act_dim_, &s_, &p->row, &p->sums);
+      for (int i = 0; i < c_.lanes; ++i) MergeLane(s_.lanes[i], i, obs_dim_, act_dim_, &s_, &p->row, &p->sums);
       const int64_t before = s_.env_steps;
       s_.env_steps += total;
       p->remaining -= total;
@@ -258,7 +266,7 @@ class RetryRun {
       s_.best_success = row->val_success;
       s_.best_return = row->val_return;
       s_.best_round = row->round;
-      s_.best_params = s_.agent->actor().GetParams();
+      s_.best_params = ActorParams(*s_.agent);
     }
   }
 
@@ -267,15 +275,21 @@ class RetryRun {
     if (!retry_ || row->round == c_.rounds || s_.student.items.empty() || c_.teacher_rollouts == 0) return;
     const auto t0 = Clock::now();
     std::vector<const EnvSnapshot*> starts(c_.teacher_rollouts);
+    std::vector<const History*> histories;  // a recurrent actor's: the starts' histories
     const bool by_level = c_.bank_sampling == BankSampling::kByLevel;
-    for (auto& p : starts) p = &s_.student.Sample(s_.bank_rng, by_level);
+    const bool recurrent = s_.agent->recurrent();
+    for (auto& p : starts) {
+      const size_t j = s_.student.SampleIndex(s_.bank_rng, by_level);
+      p = &s_.student.items[j];
+      if (recurrent) histories.push_back(&s_.student.histories[j]);
+    }
     std::vector<TeacherRollout> ro(c_.teacher_rollouts);
     pool_.Run(c_.teacher_rollouts, [&](int i, int slot) {
       Env& e = *slot_env_[slot];
       e.Restore(*starts[i]);
-      RunTeacher(e, *teacher_, c_.state_stride, &ro[i]);
+      RunTeacher(e, *teacher_, c_.state_stride, &ro[i], recurrent);
     });
-    const int ok = AddSuccessfulRollouts(ro, &s_);
+    const int ok = AddSuccessfulRollouts(ro, &s_, recurrent ? &histories : nullptr);
     row->teacher_rollouts = c_.teacher_rollouts;
     row->teacher_success = static_cast<double>(ok) / c_.teacher_rollouts;
     row->time_teacher_s = Since(t0);
@@ -413,6 +427,7 @@ class RetryRun {
   RunState s_;
   uint64_t val_seed_ = 0;
   Mlp rollout_actor_;  // the lanes' copy of the actor, refreshed per chunk
+  Gru rollout_gru_;    // ... and of a recurrent actor's GRU
   std::vector<EnvSnapshot> bank_states_;     // bank_dataset's states, until Start offers them
 };
 

@@ -2,9 +2,11 @@
 // banks, the best round so far and the rows, then an end marker.
 #include "rl/retry_checkpoint.h"
 
+#include <algorithm>
 #include <sstream>
 
 #include "io/binary_io.h"
+#include "rl/round_book.h"
 #include "tasks.h"
 
 namespace critiq {
@@ -31,8 +33,15 @@ void GetBank(BinaryReader& r, StateBank* b) {
 RunState NewRunState(const RetryConfig& c, const EnvOptions& eo, int obs_dim, int act_dim, int num_options) {
   RunState s;
   Rng init_rng = Rng::Stream(c.seed, 0x1417);
-  s.agent = std::make_unique<SacAgent>(obs_dim, act_dim, c.sac, init_rng, c.critic_context ? num_options : 0);
-  s.buffer = ReplayBuffer(obs_dim, act_dim, c.buffer);
+  // Memory gru: the actor's GRU reads the features (the observation without its trailing flags).
+  const bool gru = c.memory == Memory::kGru;
+  const ActorMemory memory{gru ? obs_dim - num_options : 0, gru ? c.gru_hidden : 0};
+  s.agent = std::make_unique<SacAgent>(obs_dim, act_dim, c.sac, init_rng, c.critic_context ? num_options : 0, memory);
+  s.buffer = ReplayBuffer(obs_dim, act_dim, c.buffer, memory.hidden);
+  if (gru) {
+    s.seqs = SequenceReplay(obs_dim, memory.hidden, c.lanes, std::max<int64_t>(1, c.seq_buffer / c.lanes));
+    s.bank.histories_kept = s.student.histories_kept = true;
+  }
   s.norm = Normalizer::Identity(obs_dim);
   s.update_rng = Rng::Stream(c.seed, 0x0DA7E);
   s.bank_rng = Rng::Stream(c.seed, 0xBA4C);
@@ -49,6 +58,7 @@ RunState NewRunState(const RetryConfig& c, const EnvOptions& eo, int obs_dim, in
     l.ring = NStepRing(c.n_step, obs_dim, act_dim, c.sac.gamma);
     l.x.resize(obs_dim);
     l.head.resize(2 * act_dim);
+    if (gru) l.h.setZero(memory.hidden);
   }
   return s;
 }
@@ -110,6 +120,19 @@ std::string CheckpointPayload(const RetryConfig& c, const RunState& s, double el
     w.PutVec(l.hs_reward);
     w.PutVec(l.hs_done);
   }
+  // A recurrent actor's: the window store, each lane's state and history, the banks' histories.
+  const bool recurrent = s.agent->recurrent();
+  w.Put(static_cast<uint8_t>(recurrent));
+  if (recurrent) {
+    s.seqs.SaveTo(out);
+    for (const Lane& l : s.lanes) {
+      w.PutVec(std::vector<float>(l.h.data(), l.h.data() + l.h.size()));
+      w.PutVec(l.history);
+    }
+    for (const StateBank* b : {&s.bank, &s.student}) {
+      for (const History& h : b->histories) w.PutVec(h);
+    }
+  }
   w.PutMagic(kCkptEnd);
   w.Check("the checkpoint");
   return out.str();
@@ -129,6 +152,10 @@ std::string ReadCheckpointPayload(const std::string& path) {
   if (f.version <= 4 && f.payload.size() >= sizeof(Magic)) {
     // Versions 2 to 4 had no hindsight: a lane count of 0 before the end.
     f.payload.insert(f.payload.size() - sizeof(Magic), sizeof(uint32_t), '\0');
+  }
+  if (f.version <= 5 && f.payload.size() >= sizeof(Magic)) {
+    // Versions 2 to 5 had no recurrent actor: a 0 byte before the end.
+    f.payload.insert(f.payload.size() - sizeof(Magic), 1, '\0');
   }
   return std::move(f.payload);
 }
@@ -207,8 +234,30 @@ void LoadState(const std::string& payload, const std::string& source, RunState* 
       r.Fail("hindsight episode of lane " + std::to_string(i));
     }
   }
+  const bool recurrent = r.Get<uint8_t>() != 0;
+  if (recurrent != s->agent->recurrent()) {
+    r.Fail(recurrent ? "a recurrent actor's state, for a config without one" : "no recurrent actor's state");
+  }
+  if (recurrent) {
+    s->seqs.LoadFrom(in, source);
+    const size_t hd = s->agent->memory().hidden, f = s->agent->memory().features;
+    std::vector<float> h;
+    for (Lane& l : s->lanes) {
+      r.GetVec(&h, 1 << 20);
+      r.GetVec(&l.history, 1ull << 32);
+      if (h.size() != hd || l.history.size() % f != 0) r.Fail("a lane's recurrent state");
+      l.h = Eigen::Map<const Eigen::VectorXf>(h.data(), static_cast<Eigen::Index>(hd));
+    }
+    for (StateBank* b : {&s->bank, &s->student}) {
+      b->histories.resize(b->items.size());
+      for (History& bh : b->histories) {
+        r.GetVec(&bh, 1ull << 32);
+        if (bh.size() % f != 0) r.Fail("a bank state's history");
+      }
+    }
+  }
   r.ExpectEnd(kCkptEnd);
-  if (s->best_params.size() != static_cast<size_t>(s->agent->actor().NumParams())) r.Fail("best actor size");
+  if (s->best_params.size() != ActorParams(*s->agent).size()) r.Fail("best actor size");
 }
 
 }  // namespace critiq

@@ -16,6 +16,7 @@
 #include "run/run_io.h"
 #include "sac/replay_buffer.h"
 #include "sac/sac.h"
+#include "sac/sequence_replay.h"
 
 namespace critiq {
 
@@ -48,6 +49,7 @@ struct RunState {
   Normalizer norm;
   std::unique_ptr<SacAgent> agent;
   ReplayBuffer buffer;
+  SequenceReplay seqs;  // a recurrent actor's windows (memory gru), else empty
   Rng update_rng, bank_rng;
   std::vector<Lane> lanes;
   StateBank bank, student;  // D_teacher, D_student
@@ -65,9 +67,10 @@ RunState NewRunState(const RetryConfig& c, const EnvOptions& eo, int obs_dim, in
 
 // checkpoint.bin: a framed file (binary_io.h) of this magic and version holding the payload.
 // Versions: 2 n-step rings, bank_replace; 3 the round in progress; 4 the lanes' random bursts;
-// 5 the lanes' hindsight episodes.
+// 5 the lanes' hindsight episodes; 6 a recurrent actor's window store, lane states and histories
+// and the banks' histories.
 inline constexpr Magic kRetryCheckpointMagic = {'C', 'R', 'Q', 'C', 'K', 'P', 'T', '\1'};
-inline constexpr uint32_t kRetryCheckpointVersion = 5;
+inline constexpr uint32_t kRetryCheckpointVersion = 6;
 std::string CheckpointPayload(const RetryConfig& c, const RunState& s, double elapsed_s);
 // Reads and checks the whole file; returns its payload (missing, foreign, truncated, corrupt
 // and other-version files are refused by name).

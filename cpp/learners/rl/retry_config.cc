@@ -167,6 +167,16 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
   }
   if (j["version"].is_number_integer() && j["version"].get<int>() == 10) {
     j["validate_searcher"] = false;  // version 10 validated from the task's initial states alone
+    j["version"] = 11;
+  }
+  if (j["version"].is_number_integer() && j["version"].get<int>() == 11) {
+    // Version 11's actors read the flags; the GRU's settings at their defaults.
+    j["memory"] = "flags";
+    j["gru_hidden"] = 64;
+    j["bptt"] = 16;
+    j["burn_in"] = 8;
+    j["seq_batch"] = 8;
+    j["seq_buffer"] = 300000;
     j["version"] = kRetryConfigVersion;
   }
   if (!j["version"].is_number_integer() || j["version"].get<int>() != kRetryConfigVersion) {
@@ -233,6 +243,17 @@ void Validate(const RetryConfig& c) {
         {c.validate_searcher, "validate_searcher runs the actor as a teacher"}};
     for (const auto& [set, why] : teacher_only) {
       if (set) fail(std::string(why) + ": view teacher only");
+    }
+  }
+  if (c.memory == Memory::kNone) fail("memory none: retry_train's actors have flags or a GRU");
+  if (c.memory == Memory::kGru) {
+    const std::pair<bool, const char*> flag_only[] = {
+        {c.view == View::kTeacher, "view teacher (a teacher sees the context: nothing to remember)"},
+        {!c.init_policy.empty(), "init_policy"},
+        {!c.bc_dataset.empty(), "bc_dataset (the head start's BC terms)"},
+        {!c.bank_dataset.empty(), "bank_dataset (its states have no history to replay)"}};
+    for (const auto& [set, what] : flag_only) {
+      if (set) fail(std::string("memory gru: not with ") + what);
     }
   }
   if (c.shaping > 0 && !task.has_potential) fail("shaping: " + c.task + " has no potential (push and nav have)");

@@ -1,5 +1,5 @@
 // ReTRy's and SAC's settings, declared once (settings.h): the struct, the flags of retry_train,
-// config.json (version 10; versions 1-9 load through MigrateRetryConfig) and validation.
+// config.json (version 12; versions 1-11 load through MigrateRetryConfig) and validation.
 #pragma once
 
 #include <cstdint>
@@ -8,6 +8,7 @@
 
 #include "core/settings.h"
 #include "lanes/collector.h"
+#include "policy/student.h"
 #include "sac/sac.h"
 #include "tasks.h"
 
@@ -68,6 +69,18 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
   X(bool, critic_context, false,                                                                   \
     "asymmetric critics: they also see the hidden context (one-hot), the actor never does; "      \
     "training only, the saved student acts on its own observation", Any())                        \
+  X(Memory, memory, Memory::kFlags,                                                                \
+    "what the actor remembers of its episode: flags (the task's tried flags end its observation) " \
+    "or gru (no flags: a GRU over the features carries the episode; the critics still read the "  \
+    "flags, training only; the actor's updates are on windows of the lanes' steps, and a reset "  \
+    "to a bank state replays the features read before it)", Any())                               \
+  X(int, gru_hidden, 64, "memory gru: the actor's GRU state size", In(1, 4096))                  \
+  X(int, bptt, 16, "memory gru: steps of each window the actor's loss counts", In(1, 4096))       \
+  X(int, burn_in, 8,                                                                               \
+    "memory gru: steps of the episode before each window read without a loss, from the stored "   \
+    "state", In(0, 4096))                                                                         \
+  X(int, seq_batch, 8, "memory gru: windows per actor update", In(1, 1 << 16))                    \
+  X(int64_t, seq_buffer, 300000, "memory gru: the windows' store (steps, over all lanes)", In(1, 1e8)) \
   /* ReTRy. */                                                                                     \
   X(std::string, teacher, "",                                                                      \
     "policy.bin of a learned teacher (retry_train --method sac --view teacher) for the bank, in "  \
@@ -148,13 +161,14 @@ struct RetryConfig {
   SacConfig sac;  // networks and update settings (config.json: "sac": {...}; flags as they are)
 };
 
-constexpr int kRetryConfigVersion = 11;  // 2: settings declared once, threads out of the config;
+constexpr int kRetryConfigVersion = 12;  // 2: settings declared once, threads out of the config;
                                         // 3: the head start (init_policy, bc_*), critic_hidden,
                                         // stop_success; 4: critic_context, bc_pre_tanh;
                                         // 5: best_ties; 6: bc_label_weights; 7: burst_*;
                                         // 8: bank_dataset; 9: view, teacher, start_burst_steps,
                                         // hindsight, switch_share; 10: shaping;
-                                        // 11: validate_searcher
+                                        // 11: validate_searcher; 12: memory, gru_hidden,
+                                        // bptt, burn_in, seq_batch, seq_buffer
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();
@@ -162,7 +176,7 @@ const std::vector<Preset<RetryConfig>>& RetryPresets();
 void ApplyPreset(const std::string& name, RetryConfig* c);
 
 nlohmann::json ToJson(const RetryConfig& c);
-// Versions 1 (no "version" key: written before settings were declared once) to 10 -> the current
+// Versions 1 (no "version" key: written before settings were declared once) to 11 -> the current
 // one (the settings added since, at the values that reproduce those runs).
 nlohmann::json MigrateRetryConfig(nlohmann::json j);
 // Migrates, then reads every setting; throws std::invalid_argument naming what is wrong.

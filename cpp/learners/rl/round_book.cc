@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 namespace critiq {
 namespace {
@@ -16,7 +17,9 @@ bool AllFinite(const float* p, size_t n) {
 
 }  // namespace
 
-void MergeLane(const Lane& l, int obs_dim, int act_dim, RunState* s, RetryRow* row, RoundSums* sums) {
+void MergeLane(const Lane& l, int lane, int obs_dim, int act_dim, RunState* s, RetryRow* row, RoundSums* sums) {
+  const bool recurrent = s->agent->recurrent();
+  const int hd = recurrent ? s->agent->memory().hidden : 0;
   for (int t = 0; t < l.n; ++t) {
     const float* o = &l.obs[static_cast<size_t>(t) * obs_dim];
     const float* o2 = &l.next_obs[static_cast<size_t>(t) * obs_dim];
@@ -25,9 +28,17 @@ void MergeLane(const Lane& l, int obs_dim, int act_dim, RunState* s, RetryRow* r
       ++s->nonfinite_transitions;
       continue;
     }
-    s->buffer.Add(o, a, l.reward[t], o2, l.terminal[t] != 0, l.steps[t], l.context[t]);
+    s->buffer.Add(o, a, l.reward[t], o2, l.terminal[t] != 0, l.steps[t], l.context[t],
+                  recurrent ? &l.next_state[static_cast<size_t>(t) * hd] : nullptr);
   }
-  for (int k = 0; k < l.n_visited; ++k) s->student.Offer(l.visited[k], s->bank_rng);
+  for (int t = 0; recurrent && t < l.seq_n; ++t) {
+    const float* o = &l.seq_obs[static_cast<size_t>(t) * obs_dim];
+    if (!AllFinite(o, obs_dim)) continue;  // counted with its transition
+    s->seqs.Add(lane, o, &l.seq_state[static_cast<size_t>(t) * hd], l.seq_context[t], l.seq_first[t] != 0);
+  }
+  for (int k = 0; k < l.n_visited; ++k) {
+    s->student.Offer(l.visited[k], s->bank_rng, recurrent ? &l.visited_history[k] : nullptr);
+  }
   for (const EpisodeEnd& e : l.ended) {
     ++row->train_episodes;
     sums->ret += e.ret;
@@ -43,13 +54,28 @@ void MergeLane(const Lane& l, int obs_dim, int act_dim, RunState* s, RetryRow* r
   }
 }
 
-int AddSuccessfulRollouts(const std::vector<TeacherRollout>& ro, RunState* s) {
+int AddSuccessfulRollouts(const std::vector<TeacherRollout>& ro, RunState* s, const std::vector<const History*>* starts) {
   int ok = 0;
-  for (const TeacherRollout& r : ro) {
+  History h;
+  for (size_t i = 0; i < ro.size(); ++i) {
+    const TeacherRollout& r = ro[i];
     s->teacher_env_steps += r.steps;
     if (!r.success) continue;
     ++ok;
-    for (int k = 0; k < r.n_states; ++k) s->bank.Offer(r.states[k], s->bank_rng);
+    if (!s->bank.histories_kept) {
+      for (int k = 0; k < r.n_states; ++k) s->bank.Offer(r.states[k], s->bank_rng);
+      continue;
+    }
+    if (r.steps == 0 || r.features.size() % r.steps != 0) {
+      throw std::logic_error("AddSuccessfulRollouts: a recurrent actor's bank needs the rollouts' features");
+    }
+    const size_t f = r.features.size() / r.steps;
+    for (int k = 0; k < r.n_states; ++k) {
+      h = starts ? *(*starts)[i] : History();
+      const auto before = r.features.begin() + static_cast<std::ptrdiff_t>(static_cast<size_t>(k) * r.stride * f);
+      h.insert(h.end(), r.features.begin(), before);
+      s->bank.Offer(r.states[k], s->bank_rng, &h);
+    }
   }
   return ok;
 }
@@ -108,6 +134,13 @@ Mlp WeightsOnly(const Mlp& src) {
   return m;
 }
 
+std::vector<float> ActorParams(const SacAgent& agent) {
+  std::vector<float> p = agent.recurrent() ? agent.actor_gru().GetParams() : std::vector<float>();
+  const std::vector<float> mlp = agent.actor().GetParams();
+  p.insert(p.end(), mlp.begin(), mlp.end());
+  return p;
+}
+
 StudentNet ActorStudent(const RunState& s, const std::string& task, int num_options, View view,
                         const std::vector<float>* params) {
   StudentNet out;
@@ -117,7 +150,16 @@ StudentNet ActorStudent(const RunState& s, const std::string& task, int num_opti
   out.head = PolicyHead::kTanhGaussian;
   out.norm = s.norm;
   out.net = WeightsOnly(s.agent->actor());
-  if (params) out.net.SetParams(*params);
+  if (s.agent->recurrent()) {
+    const Gru& g = s.agent->actor_gru();
+    const int f = g.input_dim();
+    out.memory = Memory::kGru;
+    out.norm.mean = s.norm.mean.head(f);
+    out.norm.inv_std = s.norm.inv_std.head(f);
+    out.gru = Gru(f, g.hidden_dim());
+    out.gru.SetParams(g.GetParams());
+  }
+  if (params) out.SetParams(*params);
   return out;
 }
 

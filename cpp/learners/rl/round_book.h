@@ -15,13 +15,17 @@
 
 namespace critiq {
 
-// A lane's chunk into the replay buffer (a transition with a non-finite value is counted, not
-// stored), D_student and the round's episode counts.
-void MergeLane(const Lane& l, int obs_dim, int act_dim, RunState* s, RetryRow* row, RoundSums* sums);
+// Lane `lane`'s chunk into the replay buffer (a transition with a non-finite value is counted,
+// not stored), with a recurrent actor its steps into the window store, D_student and the round's
+// episode counts.
+void MergeLane(const Lane& l, int lane, int obs_dim, int act_dim, RunState* s, RetryRow* row, RoundSums* sums);
 
 // Counts the teacher's steps and offers every state of its successful rollouts to D_teacher, in
-// rollout order; returns how many succeeded.
-int AddSuccessfulRollouts(const std::vector<TeacherRollout>& ro, RunState* s);
+// rollout order; returns how many succeeded. A recurrent actor's bank (histories_kept) gets each
+// state's history: rollout i's start history (`starts`, null: empty ones) and the features of
+// the teacher's steps before it (the rollouts' `features`).
+int AddSuccessfulRollouts(const std::vector<TeacherRollout>& ro, RunState* s,
+                          const std::vector<const History*>* starts = nullptr);
 
 // The row's counters and means at the round's end (the state's steps, the sums' means, the banks'
 // sizes), before its wall time.
@@ -35,7 +39,12 @@ LiveCounters RoundCounters(const RunState& s, int64_t steps, int64_t updates, do
 // A copy of the weights without the training caches.
 Mlp WeightsOnly(const Mlp& src);
 
-// The student (policy.bin) of the actor's current weights, or of `params` (the best round's).
+// The actor's weights in StudentNet::GetParams() order (a recurrent actor's GRU first).
+std::vector<float> ActorParams(const SacAgent& agent);
+
+// The student (policy.bin) of the actor's current weights, or of `params` (the best round's, in
+// ActorParams() order). A recurrent actor's is a memory gru student (the normaliser's feature
+// rows, no flags).
 StudentNet ActorStudent(const RunState& s, const std::string& task, int num_options, View view,
                         const std::vector<float>* params);
 

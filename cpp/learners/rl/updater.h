@@ -1,5 +1,6 @@
-// SAC's gradient steps in a ReTRy or SAC run: minibatches from the replay buffer, normalised as
-// the lanes' observations are, with the head start's extras (head_start.h). An update with a
+// SAC's gradient steps in a ReTRy or SAC run: minibatches from the replay buffer (a recurrent
+// actor's windows from the window store too), normalised as the lanes' observations are, with
+// the head start's extras (head_start.h). An update with a
 // non-finite loss or gradient is skipped and counted; 1,000 in a row stop the run.
 #pragma once
 
@@ -28,6 +29,7 @@ class Updater {
   const RunOptions& run_;
   HeadStart* head_start_;
   TransitionBatch tb_;
+  SequenceBatch sb_;
   int64_t skipped_in_a_row_ = 0;  // not checkpointed: a resumed run counts from 0
 };
 

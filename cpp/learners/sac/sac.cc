@@ -26,6 +26,7 @@ namespace {
 
 constexpr char kMagic[8] = {'C', 'R', 'Q', 'S', 'A', 'C', '\0', '\1'};
 constexpr uint32_t kVersion = 1;
+constexpr uint32_t kRecurrentVersion = 2;  // a recurrent actor's sizes, GRU and its Adam state
 constexpr float kHalfLog2Pi = 0.918938533f;
 constexpr float kLog2 = 0.693147181f;
 
@@ -51,6 +52,17 @@ bool GradsFinite(Mlp& net) {
     if (!((g - g).sum() == 0.f)) return false;
   }
   return true;
+}
+
+bool GradsFinite(const Gru& net) {
+  const std::vector<float> g = net.GetGrads();
+  const Eigen::Map<const Eigen::ArrayXf> a(g.data(), static_cast<Eigen::Index>(g.size()));
+  return (a - a).sum() == 0.f;
+}
+
+bool ParamsFinite(const Gru& net) {
+  const std::vector<float> p = net.GetParams();
+  return Eigen::Map<const Eigen::ArrayXf>(p.data(), static_cast<Eigen::Index>(p.size())).allFinite();
 }
 
 bool ParamsFinite(const Mlp& net) {
@@ -90,6 +102,17 @@ void CriticActionGradient(const Mlp& q, const Eigen::MatrixXf& dq, int act_dim, 
   }
 }
 
+// The actor's GRU, drawn from rng first when the actor is recurrent (a feed-forward agent's
+// draws are as they were).
+Gru MakeActorGru(const ActorMemory& m, int obs_dim, Rng& rng) {
+  if (!m.recurrent()) return Gru();
+  if (m.features < 1 || m.features > obs_dim) {
+    throw std::invalid_argument("SacAgent: a recurrent actor reads 1 to obs_dim features, not " +
+                                std::to_string(m.features));
+  }
+  return Gru(m.features, m.hidden, rng);
+}
+
 }  // namespace
 
 const FieldTable<SacConfig>& SacFields() {
@@ -117,13 +140,16 @@ void ActTanhGaussian(const Mlp& actor, const float* obs, bool deterministic, flo
   }
 }
 
-SacAgent::SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng, int context_dim)
+SacAgent::SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng, int context_dim, ActorMemory memory)
     : obs_dim_(obs_dim),
       act_dim_(act_dim),
       context_dim_(context_dim),
+      memory_(memory),
       config_(config),
       target_entropy_(config.target_entropy_per_dim * act_dim),
-      actor_(Sizes(obs_dim, config.hidden, 2 * act_dim), Activation::kRelu, Activation::kNone, rng),
+      gru_(MakeActorGru(memory, obs_dim, rng)),
+      actor_(Sizes(memory.recurrent() ? memory.hidden : obs_dim, config.hidden, 2 * act_dim), Activation::kRelu,
+             Activation::kNone, rng),
       q1_(Sizes(obs_dim + context_dim + act_dim, CriticHidden(config), 1), Activation::kRelu,
           Activation::kNone, rng),
       q2_(Sizes(obs_dim + context_dim + act_dim, CriticHidden(config), 1), Activation::kRelu,
@@ -139,6 +165,7 @@ SacAgent::SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng, 
     throw std::invalid_argument("SacAgent: gamma 0 (the task's discount) must be resolved first");
   }
   if (context_dim < 0) throw std::invalid_argument("SacAgent: negative context_dim");
+  if (memory.recurrent()) gru_opt_.emplace(gru_, AdamConfig{config.actor_lr});
 }
 
 float SacAgent::alpha() const { return std::exp(log_alpha_); }
@@ -147,6 +174,7 @@ int64_t SacAgent::UpdateMultiplyAddsPerSample() const {
   // One forward = sum over layers of in x out; Mlp::BackwardParams forms dw of every layer and
   // dx of all but the first (twice a forward, less layer 0's in x out); CriticActionGradient is
   // a backward without dw and with only the action columns of layer 0's dx.
+  if (recurrent()) throw std::logic_error("UpdateMultiplyAddsPerSample: a feed-forward actor's count");
   auto forward = [](const Mlp& net) {
     int64_t m = 0;
     for (int i = 0; i < net.num_layers(); ++i) {
@@ -165,20 +193,21 @@ int64_t SacAgent::UpdateMultiplyAddsPerSample() const {
 }
 
 bool SacAgent::AllFinite() const {
+  if (recurrent() && !ParamsFinite(gru_)) return false;
   return ParamsFinite(actor_) && ParamsFinite(q1_) && ParamsFinite(q2_) &&
          ParamsFinite(q1_target_) && ParamsFinite(q2_target_) && std::isfinite(log_alpha_);
 }
 
-void SacAgent::CriticInput(const Eigen::MatrixXf& obs, const TransitionBatch& batch,
+void SacAgent::CriticInput(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& context,
                            const Eigen::MatrixXf& act) {
   const int d = obs_dim_, k = context_dim_, n = static_cast<int>(obs.cols());
   q_in_.resize(d + k + act_dim_, n);
   q_in_.topRows(d) = obs;
   if (k > 0) {
-    if (batch.context.cols() != n) throw std::logic_error("SacAgent: context critics need the batch's contexts");
+    if (context.cols() != n) throw std::logic_error("SacAgent: context critics need the batch's contexts");
     q_in_.middleRows(d, k).setZero();
     for (int b = 0; b < n; ++b) {
-      const int c = static_cast<int>(batch.context(0, b));
+      const int c = static_cast<int>(context(0, b));
       if (c >= 0 && c < k) q_in_(d + c, b) = 1.f;
     }
   }
@@ -258,8 +287,12 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
   dq2_.resize(1, n);
 
   // Soft Bellman target: r + gamma^steps (1 - terminal) (min Q'(s', a') - alpha log pi(a'|s')).
-  SampleFromHead(actor_.Forward(batch.next_obs), rng);
-  CriticInput(batch.next_obs, batch, pi_action_);
+  // A recurrent actor acts from its state after reading next_obs, as it did when it stepped.
+  if (recurrent() && (batch.next_state.rows() != memory_.hidden || batch.next_state.cols() != n)) {
+    throw std::logic_error("SacAgent: a recurrent actor's targets need the batch's next states");
+  }
+  SampleFromHead(actor_.Forward(recurrent() ? batch.next_state : batch.next_obs), rng);
+  CriticInput(batch.next_obs, batch.context, pi_action_);
   const Eigen::MatrixXf& qt1 = q1_target_.Forward(q_in_);
   const Eigen::MatrixXf& qt2 = q2_target_.Forward(q_in_);
   const float gamma = config_.gamma;
@@ -273,7 +306,7 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
   }
 
   // 0.5 x (MSE(Q1) + MSE(Q2)), as SB3.
-  CriticInput(batch.obs, batch, batch.act);
+  CriticInput(batch.obs, batch.context, batch.act);
   double se1 = 0.0, se2 = 0.0, qsum = 0.0;
   {
     const Eigen::MatrixXf& q = q1_.Forward(q_in_);
@@ -300,55 +333,85 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
   return 0.5 * (se1 + se2) / n;
 }
 
-double SacAgent::ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* st) {
-  const int a = act_dim_, n = batch.size();
-  const float inv_n = 1.f / n;
+double SacAgent::ActorLossOnHead(const Eigen::MatrixXf& head, const Eigen::MatrixXf& obs,
+                                 const Eigen::MatrixXf& context, const Eigen::MatrixXf* weight, Rng& rng,
+                                 SacStats* st) {
+  const int a = act_dim_, n = static_cast<int>(head.cols());
   const float alpha = std::exp(log_alpha_);
+  // Each column's share of the mean: 1 / n, or its weight over the weights' sum.
+  const float inv_sum = weight ? 1.f / weight->sum() : 1.f / n;
+  auto share = [&](int b) { return weight ? (*weight)(0, b) * inv_sum : inv_sum; };
   dq1_.resize(1, n);
   dq2_.resize(1, n);
   dhead_.resize(2 * a, n);
 
   // alpha log pi(a|s) - min Q(s, a) with a = tanh(mean + std eps); only d Q / d a is
   // propagated through the critics.
-  const Eigen::MatrixXf& head = actor_.Forward(batch.obs);
   SampleFromHead(head, rng);
-  CriticInput(batch.obs, batch, pi_action_);
+  CriticInput(obs, context, pi_action_);
   double actor_sum = 0.0, logp_sum = 0.0;
   {
     const Eigen::MatrixXf& qa1 = q1_.Forward(q_in_);
     const Eigen::MatrixXf& qa2 = q2_.Forward(q_in_);
     for (int b = 0; b < n; ++b) {
+      const float w = share(b);
       const bool first = qa1(0, b) <= qa2(0, b);
       const float qmin = first ? qa1(0, b) : qa2(0, b);
-      dq1_(0, b) = first ? -inv_n : 0.f;
-      dq2_(0, b) = first ? 0.f : -inv_n;
-      actor_sum += alpha * log_prob_(0, b) - qmin;
-      logp_sum += log_prob_(0, b);
+      dq1_(0, b) = first ? -w : 0.f;
+      dq2_(0, b) = first ? 0.f : -w;
+      if (w == 0.f) continue;  // a window's padding: its terms may be anything
+      // Unweighted, the plain sums over n (a feed-forward agent's numbers as they were).
+      const float k = weight ? w : 1.f;
+      actor_sum += k * (alpha * log_prob_(0, b) - qmin);
+      logp_sum += k * log_prob_(0, b);
     }
   }
   CriticActionGradient(q1_, dq1_, a, &scratch0_, &scratch1_, &da1_);
   CriticActionGradient(q2_, dq2_, a, &scratch0_, &scratch1_, &da2_);
   const float lo = config_.log_std_min, hi = config_.log_std_max;
   for (int b = 0; b < n; ++b) {
+    const float w = share(b);
     for (int i = 0; i < a; ++i) {
       const float act = pi_action_(i, b);
       // d/du of the loss: through Q via tanh' = 1 - a^2, and alpha x d log pi / du = 2 a.
-      const float du = (da1_(i, b) + da2_(i, b)) * (1.f - act * act) + alpha * inv_n * 2.f * act;
+      const float du = (da1_(i, b) + da2_(i, b)) * (1.f - act * act) + alpha * w * 2.f * act;
       dhead_(i, b) = du;
       // log std: u moves by std x eps per unit, and log pi has a -log std term.
       const float raw = head(a + i, b);
       const bool clamped = raw < lo || raw > hi;
-      dhead_(a + i, b) = clamped ? 0.f : du * std_(i, b) * eps_(i, b) - alpha * inv_n;
+      dhead_(a + i, b) = clamped ? 0.f : du * std_(i, b) * eps_(i, b) - alpha * w;
     }
   }
+  mean_log_prob_ = weight ? logp_sum : logp_sum / n;
+  if (st) st->entropy = -mean_log_prob_;
+  return weight ? actor_sum : actor_sum / n;
+}
+
+double SacAgent::ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* st) {
+  if (recurrent()) throw std::logic_error("SacAgent: a recurrent actor's loss is on windows of steps");
+  const double loss = ActorLossOnHead(actor_.Forward(batch.obs), batch.obs, batch.context, nullptr, rng, st);
   actor_.ZeroGrad();
   actor_.BackwardParams(dhead_);
-  mean_log_prob_ = logp_sum / n;
-  if (st) st->entropy = -mean_log_prob_;
-  return actor_sum / n;
+  return loss;
+}
+
+double SacAgent::ActorLossAndGrads(const SequenceBatch& seq, Rng& rng, SacStats* st) {
+  if (!recurrent()) throw std::logic_error("SacAgent: windows of steps are a recurrent actor's");
+  if (seq.obs.rows() != obs_dim_ || seq.h0.rows() != memory_.hidden || seq.batch() != seq.h0.cols() ||
+      seq.weight.cols() != seq.obs.cols() || seq.context.cols() != seq.obs.cols()) {
+    throw std::logic_error("SacAgent: a window batch of the wrong shape");
+  }
+  features_ = seq.obs.topRows(memory_.features);
+  const Eigen::MatrixXf& h = gru_.Forward(features_, seq.h0, seq.steps);
+  const double loss = ActorLossOnHead(actor_.Forward(h), seq.obs, seq.context, &seq.weight, rng, st);
+  actor_.ZeroGrad();
+  gru_.ZeroGrad();
+  gru_.Backward(actor_.Backward(dhead_));
+  return loss;
 }
 
 double SacAgent::AddBcGrads(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& act, float bc_weight, bool pre_tanh) {
+  if (recurrent()) throw std::logic_error("SacAgent: no BC term for a recurrent actor");
   const int a = act_dim_, n = static_cast<int>(obs.cols());
   if (act.rows() != a || act.cols() != n) throw std::invalid_argument("AddBcGrads: action batch shape");
   const Eigen::MatrixXf& head = actor_.Forward(obs);
@@ -373,7 +436,11 @@ double SacAgent::AddBcGrads(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& a
   return se / (static_cast<double>(a) * n);
 }
 
-SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateExtras& extras) {
+SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateExtras& extras,
+                          const SequenceBatch* seq) {
+  if (recurrent() && (seq == nullptr || extras.bc_weight > 0.f)) {
+    throw std::logic_error("SacAgent: a recurrent actor's update needs windows of steps, and has no BC term");
+  }
   SacStats st;
   st.alpha = alpha();
   // 1. Critics.
@@ -388,16 +455,18 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateEx
   if (extras.critics_only) return FinishUpdate(st);
 
   // 2. Actor, against the updated critics (as SB3), with the behaviour-cloning term if asked.
-  st.actor_loss = ActorLossAndGrads(batch, rng, &st);
+  st.actor_loss = recurrent() ? ActorLossAndGrads(*seq, rng, &st) : ActorLossAndGrads(batch, rng, &st);
   if (extras.bc_weight > 0.f) {
     st.bc_loss = AddBcGrads(*extras.bc_obs, *extras.bc_act, extras.bc_weight, extras.bc_pre_tanh);
   }
-  if (!std::isfinite(st.actor_loss) || !std::isfinite(st.bc_loss) || !GradsFinite(actor_)) {
+  if (!std::isfinite(st.actor_loss) || !std::isfinite(st.bc_loss) || !GradsFinite(actor_) ||
+      (recurrent() && !GradsFinite(gru_))) {
     st.skipped = true;
     ++skipped_;
     return st;
   }
   actor_opt_.Step(actor_);
+  if (recurrent()) gru_opt_->Step(gru_);
 
   // 3. Temperature: minimise -log(alpha) (log pi + target entropy), one Adam step (torch's);
   // a learning rate of 0 holds it fixed.
@@ -428,13 +497,19 @@ SacStats SacAgent::FinishUpdate(const SacStats& st) {
 void SacAgent::SaveTo(std::ostream& out) const {
   BinaryWriter w(out);
   w.PutMagic(kMagic);
-  w.Put(kVersion);
+  w.Put(recurrent() ? kRecurrentVersion : kVersion);
   w.Put(static_cast<int32_t>(obs_dim_));
   w.Put(static_cast<int32_t>(act_dim_));
+  if (recurrent()) {
+    w.Put(static_cast<int32_t>(memory_.features));
+    w.Put(static_cast<int32_t>(memory_.hidden));
+    gru_.SaveTo(out);
+  }
   for (const Mlp* net : {&actor_, &q1_, &q2_, &q1_target_, &q2_target_}) net->SaveTo(out);
   actor_opt_.SaveTo(out);
   q1_opt_.SaveTo(out);
   q2_opt_.SaveTo(out);
+  if (recurrent()) gru_opt_->SaveTo(out);
   w.Put(log_alpha_);
   w.Put(alpha_m_);
   w.Put(alpha_v_);
@@ -447,13 +522,26 @@ void SacAgent::SaveTo(std::ostream& out) const {
 void SacAgent::LoadFrom(std::istream& in, const std::string& source) {
   BinaryReader r(in, "cannot load SAC state from '" + source + "': ");
   r.ExpectMagic(kMagic, "not a SAC state");
-  r.ExpectVersion(kVersion, kVersion);
+  const uint32_t version = r.ExpectVersion(kRecurrentVersion, kVersion);
   const auto obs_dim = r.Get<int32_t>(), act_dim = r.Get<int32_t>();
   if (obs_dim != obs_dim_ || act_dim != act_dim_) r.Fail("shape mismatch");
+  const bool recurrent_file = version >= kRecurrentVersion;
+  if (recurrent_file != recurrent()) {
+    r.Fail(recurrent_file ? "it has a recurrent actor, this agent's is feed-forward"
+                          : "it has a feed-forward actor, this agent's is recurrent");
+  }
+  if (recurrent_file) {
+    const auto features = r.Get<int32_t>(), hidden = r.Get<int32_t>();
+    if (features != memory_.features || hidden != memory_.hidden) r.Fail("recurrent actor's shape mismatch");
+    Gru g = Gru::LoadFrom(in, source);
+    if (g.input_dim() != memory_.features || g.hidden_dim() != memory_.hidden) r.Fail("GRU shape mismatch");
+    gru_ = std::move(g);
+  }
   for (Mlp* net : {&actor_, &q1_, &q2_, &q1_target_, &q2_target_}) net->LoadWeightsFrom(in, source);
   actor_opt_.LoadFrom(in, source);
   q1_opt_.LoadFrom(in, source);
   q2_opt_.LoadFrom(in, source);
+  if (recurrent_file) gru_opt_->LoadFrom(in, source);
   log_alpha_ = r.Get<float>();
   alpha_m_ = r.Get<float>();
   alpha_v_ = r.Get<float>();

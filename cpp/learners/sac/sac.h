@@ -8,6 +8,7 @@
 #include <iosfwd>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -15,7 +16,9 @@
 #include "nn/mlp.h"
 #include "nn/optim.h"
 #include "rng.h"
+#include "nn/gru.h"
 #include "sac/replay_buffer.h"
+#include "sac/sequence_replay.h"
 
 namespace critiq {
 
@@ -84,22 +87,40 @@ constexpr float kBcMaxAction = 0.995f;  // teacher actions are clipped to this f
 void ActTanhGaussian(const Mlp& actor, const float* obs, bool deterministic, float log_std_min,
                      float log_std_max, Rng& rng, InferWorkspace* ws, float* head, float* action);
 
+// A recurrent actor: a GRU of `hidden` values reads the first `features` rows of the (normalised)
+// observation, and the actor's Mlp reads the GRU's state. hidden 0: the actor is an Mlp of the
+// observation.
+struct ActorMemory {
+  int features = 0;
+  int hidden = 0;
+  bool recurrent() const { return hidden > 0; }
+};
+
 class SacAgent {
  public:
-  // Networks initialised from `rng` in a fixed order: actor, Q1, Q2 (targets copy Q1, Q2).
-  // context_dim > 0: asymmetric critics, whose input is [obs; one-hot of the batch's context
-  // (context_dim values); action]; the actor sees obs only.
-  SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng, int context_dim = 0);
+  // Networks initialised from `rng` in a fixed order: the actor's GRU (when recurrent), the
+  // actor, Q1, Q2 (targets copy Q1, Q2). context_dim > 0: asymmetric critics, whose input is
+  // [obs; one-hot of the batch's context (context_dim values); action]; the actor sees obs only
+  // (recurrent: the GRU reads its first `features` rows, the critics read all of it).
+  SacAgent(int obs_dim, int act_dim, const SacConfig& config, Rng& rng, int context_dim = 0,
+           ActorMemory memory = {});
 
   // One gradient step of the critics, the actor and the temperature on a batch whose
   // observations are already normalised, then the target update. Allocates nothing once the
   // batch size is fixed. Non-finite losses or gradients skip the step (stats.skipped).
-  SacStats Update(const TransitionBatch& batch, Rng& rng, const UpdateExtras& extras = {});
+  // Recurrent: the critics' targets act from batch.next_state, and the actor's step is on the
+  // windows `seq` (required), back through the GRU; no BC extras.
+  SacStats Update(const TransitionBatch& batch, Rng& rng, const UpdateExtras& extras = {},
+                  const SequenceBatch* seq = nullptr);
 
   // The parts of Update, without applying anything: the loss, with the gradients left in the
   // networks (Q1 and Q2, or the actor). Public for the gradient tests.
   double CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* stats);
   double ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* stats);
+  // Recurrent: the actor's loss on the windows' weighted steps (the weighted mean of alpha log
+  // pi - min Q over them), its gradients left in the actor's Mlp and GRU; the GRU starts each
+  // window from its h0.
+  double ActorLossAndGrads(const SequenceBatch& seq, Rng& rng, SacStats* stats);
   // Adds bc_weight x d(BC term)/d(actor parameters) to the actor's gradients; returns the term
   // before its weight (UpdateExtras says which term).
   double AddBcGrads(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& act, float bc_weight, bool pre_tanh = false);
@@ -108,9 +129,14 @@ class SacAgent {
   // forwards of the actor (next and current observations) and of the critics (two targets, two
   // on the batch, two on the actor's actions), the critics' and the actor's backward passes
   // (weight gradients, and input gradients of every layer but the first), and d Q / d action
-  // through both critics. Two flops each; times the batch for one update's flops.
+  // through both critics. Two flops each; times the batch for one update's flops. Feed-forward
+  // actors only (recurrent: throws std::logic_error).
   int64_t UpdateMultiplyAddsPerSample() const;
 
+  bool recurrent() const { return memory_.recurrent(); }
+  const ActorMemory& memory() const { return memory_; }
+  const Gru& actor_gru() const { return gru_; }  // recurrent: the actor's GRU
+  Gru& mutable_actor_gru() { return gru_; }
   const Mlp& actor() const { return actor_; }
   const Mlp& q1() const { return q1_; }
   const Mlp& q2() const { return q2_; }
@@ -125,7 +151,9 @@ class SacAgent {
   bool AllFinite() const;
 
   // Everything an update depends on: five networks, three Adam states, log(alpha) and its Adam
-  // moments, the counters. Errors are one-line std::runtime_error naming `source`.
+  // moments, the counters; recurrent, the GRU and its Adam state too (format version 2; a
+  // feed-forward agent writes version 1, as before). Errors are one-line std::runtime_error
+  // naming `source`.
   void SaveTo(std::ostream& out) const;
   void LoadFrom(std::istream& in, const std::string& source);
 
@@ -134,17 +162,26 @@ class SacAgent {
   SacStats FinishUpdate(const SacStats& st);
 
   // Writes the critics' input [obs; one-hot context; action] for a batch into q_in_.
-  void CriticInput(const Eigen::MatrixXf& obs, const TransitionBatch& batch, const Eigen::MatrixXf& act);
+  void CriticInput(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& context, const Eigen::MatrixXf& act);
+
+  // The actor's loss on its output `head` (2A, B) at critic inputs obs and context: samples the
+  // actions, forms dhead_ (d loss / d head) and mean_log_prob_. weight (1, B): each column's
+  // share of the mean (null: 1 / B each).
+  double ActorLossOnHead(const Eigen::MatrixXf& head, const Eigen::MatrixXf& obs, const Eigen::MatrixXf& context,
+                         const Eigen::MatrixXf* weight, Rng& rng, SacStats* st);
 
   // Samples a ~ pi(.|x) for the columns of the actor's output `head` (2A, B), with the noise
   // eps, the squashed action and log pi kept for the backward pass.
   void SampleFromHead(const Eigen::MatrixXf& head, Rng& rng);
 
   int obs_dim_, act_dim_, context_dim_;
+  ActorMemory memory_;
   SacConfig config_;
   float target_entropy_;
+  Gru gru_;  // recurrent: (features -> hidden); else empty
   Mlp actor_, q1_, q2_, q1_target_, q2_target_;
   Adam actor_opt_, q1_opt_, q2_opt_;
+  std::optional<Adam> gru_opt_;  // recurrent
   float log_alpha_;
   float alpha_m_ = 0.f, alpha_v_ = 0.f;  // Adam moments of log(alpha)
   int64_t alpha_step_ = 0;
@@ -165,6 +202,7 @@ class SacAgent {
   Eigen::MatrixXf da1_, da2_;  // (A, B) d actor loss / d a through Q1 and Q2
   Eigen::MatrixXf dbc_;        // (2A, B) d BC term / d [mean, log_std]
   Eigen::MatrixXf scratch0_, scratch1_;  // (hidden, B) back-propagation through a critic
+  Eigen::MatrixXf features_;  // recurrent: (features, T B) the GRU's input
 };
 
 }  // namespace critiq

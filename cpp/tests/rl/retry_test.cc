@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <limits>
 #include <numeric>
@@ -214,10 +215,14 @@ TEST(RetryTest, ResumedRunIsBitIdenticalToAnUninterruptedOne) {
   // "bursts": random bursts, which a checkpoint may cut in the middle (7 steps, 3 lanes).
   // "teacher": a learned teacher's SAC (the teacher's view, random starts, hindsight episodes
   // that a checkpoint cuts in the middle).
-  for (const std::string method : {"retry", "sac", "nstep", "by_level", "context", "bursts", "teacher"}) {
+  // "gru" and "sac-gru": a recurrent actor (its window store, the lanes' states and histories,
+  // the banks' histories).
+  for (const std::string method :
+       {"retry", "sac", "nstep", "by_level", "context", "bursts", "teacher", "gru", "sac-gru"}) {
     const fs::path full = FreshDir("critiq_retry_full_" + method);
     const fs::path cut = FreshDir("critiq_retry_cut_" + method);
-    RetryConfig c = CoinConfig(method == "sac" || method == "teacher" ? "sac" : "retry");
+    RetryConfig c = CoinConfig(method == "sac" || method == "teacher" || method == "sac-gru" ? "sac" : "retry");
+    if (method == "gru" || method == "sac-gru") c.memory = Memory::kGru, c.gru_hidden = 16, c.n_step = 3;
     if (method == "teacher") c.view = View::kTeacher, c.start_burst_steps = 5, c.hindsight = true, c.switch_share = 0.3;
     if (method == "nstep") c.n_step = 3;
     if (method == "by_level") c.bank_sampling = BankSampling::kByLevel;
@@ -800,6 +805,47 @@ TEST(RetryTest, RunFolderHasTheEvaluateFieldsAndALoadablePolicy) {
     EXPECT_NE(csv.find(col), std::string::npos) << col;
   }
   fs::remove_all(dir);
+}
+
+// Memory gru: the run's policy.bin is a GRU student of the features alone (no flags), whose
+// success on the test episodes is final.json's; the settings it cannot take are refused, and a
+// version-11 config reads as flags.
+TEST(RetryTest, GruActorSavesAStudentWithoutFlags) {
+  const fs::path dir = FreshDir("critiq_retry_gru");
+  RetryConfig c = CoinConfig("retry");
+  c.memory = Memory::kGru;
+  c.gru_hidden = 16;
+  const RetryResult r = TrainRetry(c, dir.string(), Quiet());
+  const StudentNet s = LoadStudent((dir / "policy.bin").string());
+  EXPECT_EQ(s.memory, Memory::kGru);
+  EXPECT_EQ(s.head, PolicyHead::kTanhGaussian);
+  EXPECT_EQ(s.gru.hidden_dim(), 16);
+  EnvOptions eo;
+  eo.student_flags = false;
+  std::unique_ptr<Env> env = MakeEnv("coin", eo);
+  EXPECT_EQ(s.gru.input_dim(), env->student_obs_dim());
+  EXPECT_EQ(s.GetParams(), r.student.GetParams());
+  const std::unique_ptr<Policy> policy = MakeNetPolicy(s);
+  EvalOptions test;
+  test.episodes = c.eval_episodes;
+  test.seed = c.eval_seed;
+  const EvalResult e = Evaluate(*env, *policy, test);
+  EXPECT_EQ(e.success_rate, r.test.success_rate);
+  EXPECT_EQ(e.mean_return, r.test.mean_return);
+  fs::remove_all(dir);
+
+  for (const auto& [set, needle] : std::vector<std::pair<std::function<void(RetryConfig*)>, std::string>>{
+           {[](RetryConfig* x) { x->memory = Memory::kNone; }, "memory none"},
+           {[](RetryConfig* x) { x->init_policy = "p.bin"; }, "memory gru: not with init_policy"},
+           {[](RetryConfig* x) { x->bank_dataset = "states"; }, "memory gru: not with bank_dataset"}}) {
+    RetryConfig bad = c;
+    set(&bad);
+    EXPECT_NE(Refusal(bad).find(needle), std::string::npos) << Refusal(bad);
+  }
+  nlohmann::json j = ToJson(CoinConfig("retry"));
+  j["version"] = 11;
+  for (const char* k : {"memory", "gru_hidden", "bptt", "burn_in", "seq_batch", "seq_buffer"}) j.erase(k);
+  EXPECT_EQ(ToJson(RetryConfigFromJson(j)), ToJson(CoinConfig("retry")));
 }
 
 // --save-rounds writes each round's actor as validated, the best one as policy.bin, and changes

@@ -1,0 +1,441 @@
+// SAC with a recurrent actor: the window store (episode boundaries, burn-in, the ring's wrap, its
+// checkpoint), the critics' transitions with the actor's next state, finite-difference checks of
+// the actor's gradient back through its GRU, checkpoint round trips, and a cue the actor must
+// remember: what only a recurrent actor learns.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <sstream>
+
+#include "sac/replay_buffer.h"
+#include "sac/sac.h"
+#include "sac/sequence_replay.h"
+
+namespace critiq {
+namespace {
+
+// A step's observation encodes (lane, episode, step): obs = {lane, episode, step}.
+constexpr int kSeqObs = 3, kState = 2;
+
+// Lane l's episode e has 3 + (e + l) % 4 steps; its states are {episode, step}.
+SequenceReplay FilledStore(int capacity, int episodes) {
+  SequenceReplay s(kSeqObs, kState, 2, capacity);
+  for (int lane = 0; lane < 2; ++lane) {
+    for (int e = 0; e < episodes; ++e) {
+      for (int t = 0; t < 3 + (e + lane) % 4; ++t) {
+        const float obs[kSeqObs] = {static_cast<float>(lane), static_cast<float>(e), static_cast<float>(t)};
+        const float state[kState] = {static_cast<float>(e), static_cast<float>(t)};
+        s.Add(lane, obs, state, e % 3, t == 0);
+      }
+    }
+  }
+  return s;
+}
+
+// Every window: the steps of one episode of one lane in order, the burn-in as long as the
+// episode before the drawn step allows, the train steps up to the episode's end, h0 the state
+// before its first step, padding weighted 0; the ring's wrap cuts the oldest episode's start.
+TEST(SequenceReplayTest, WindowsFollowOneEpisodeWithItsBurnIn) {
+  const int capacity = 40, burn_in = 2, train = 3;
+  const SequenceReplay s = FilledStore(capacity, 30);  // about 135 steps a lane: it wrapped
+  EXPECT_EQ(s.size(), 2 * capacity);
+  Rng rng(4);
+  SequenceBatch b;
+  s.Sample(rng, 500, burn_in, train, &b);
+  ASSERT_EQ(b.steps, burn_in + train);
+  ASSERT_EQ(b.batch(), 500);
+  int with_full_burn_in = 0, cut_by_the_end = 0;
+  for (int k = 0; k < b.batch(); ++k) {
+    const float lane = b.obs(0, k), episode = b.obs(1, k), first_step = b.obs(2, k);
+    EXPECT_EQ(b.h0(0, k), episode);
+    EXPECT_EQ(b.h0(1, k), first_step);
+    const int length = 3 + (static_cast<int>(episode) + static_cast<int>(lane)) % 4;
+    int burn = 0;
+    while (burn < b.steps && b.weight(0, burn * b.batch() + k) == 0.f) ++burn;
+    ASSERT_LE(burn, burn_in) << "window " << k;
+    // The burn-in is short only at the episode's start (or where the ring's wrap cut it).
+    if (burn == burn_in) ++with_full_burn_in;
+    if (burn < burn_in) {
+      EXPECT_TRUE(first_step == 0.f || episode < 25) << "window " << k;
+    }
+    int valid = 0;
+    for (int t = 0; t < b.steps; ++t) {
+      const int64_t col = int64_t{t} * b.batch() + k;
+      if (t >= burn && b.weight(0, col) == 0.f) break;
+      EXPECT_EQ(b.obs(0, col), lane);
+      EXPECT_EQ(b.obs(1, col), episode);
+      EXPECT_EQ(b.obs(2, col), first_step + t);
+      EXPECT_EQ(b.context(0, col), static_cast<float>(static_cast<int>(episode) % 3));
+      ++valid;
+    }
+    EXPECT_GE(valid, burn + 1);
+    if (valid < burn + train) {
+      ++cut_by_the_end;
+      EXPECT_EQ(first_step + valid, static_cast<float>(length)) << "a window ends only at its episode's end";
+    }
+    for (int t = valid; t < b.steps; ++t) EXPECT_EQ(b.weight(0, int64_t{t} * b.batch() + k), 0.f);
+  }
+  EXPECT_GT(with_full_burn_in, 100);
+  EXPECT_GT(cut_by_the_end, 50);
+}
+
+TEST(SequenceReplayTest, SaveLoadRoundTripRefusesTruncationAndOtherShapes) {
+  const SequenceReplay s = FilledStore(40, 30);
+  std::stringstream ss;
+  s.SaveTo(ss);
+  SequenceReplay back(kSeqObs, kState, 2, 40);
+  back.LoadFrom(ss, "test");
+  EXPECT_EQ(back.size(), s.size());
+  Rng r1(6), r2(6);
+  SequenceBatch x, y;
+  s.Sample(r1, 200, 2, 3, &x);
+  back.Sample(r2, 200, 2, 3, &y);
+  EXPECT_EQ(x.obs, y.obs);
+  EXPECT_EQ(x.h0, y.h0);
+  EXPECT_EQ(x.weight, y.weight);
+  EXPECT_EQ(x.context, y.context);
+  const std::string bytes = ss.str();
+  std::stringstream cut(bytes.substr(0, bytes.size() - 3));
+  SequenceReplay c(kSeqObs, kState, 2, 40);
+  try {
+    c.LoadFrom(cut, "cut");
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("truncated"), std::string::npos) << e.what();
+  }
+  for (SequenceReplay* other : {new SequenceReplay(kSeqObs, kState, 3, 40), new SequenceReplay(kSeqObs, kState + 1, 2, 40)}) {
+    std::stringstream again(bytes);
+    EXPECT_THROW(other->LoadFrom(again, "x"), std::runtime_error);
+    delete other;
+  }
+}
+
+// The actor's next state goes with its transition, through sampling and a checkpoint; a buffer
+// without states refuses a file with them, and the other way round.
+TEST(ReplayBufferTest, NextStatesAreSampledAndSavedWithTheirTransition) {
+  ReplayBuffer buf(1, 1, 8, 2);
+  for (int i = 0; i < 8; ++i) {
+    const float o = static_cast<float>(i), a = 0.f, h[2] = {10.f * i, -1.f * i};
+    buf.Add(&o, &a, 0.f, &o, false, 1, 0, h);
+  }
+  const float o = 0.f;
+  EXPECT_THROW(buf.Add(&o, &o, 0.f, &o, false), std::logic_error);
+  std::stringstream ss;
+  buf.SaveTo(ss);
+  ReplayBuffer back(1, 1, 8, 2);
+  back.LoadFrom(ss, "test");
+  Rng rng(5);
+  TransitionBatch b;
+  back.Sample(rng, 100, &b);
+  ASSERT_EQ(b.next_state.rows(), 2);
+  for (int k = 0; k < b.size(); ++k) {
+    EXPECT_EQ(b.next_state(0, k), 10.f * b.obs(0, k));
+    EXPECT_EQ(b.next_state(1, k), -b.obs(0, k));
+  }
+  ReplayBuffer plain(1, 1, 8);
+  std::stringstream again(ss.str());
+  EXPECT_THROW(plain.LoadFrom(again, "x"), std::runtime_error);
+  std::stringstream plain_bytes;
+  plain.SaveTo(plain_bytes);
+  EXPECT_THROW(back.LoadFrom(plain_bytes, "y"), std::runtime_error);
+}
+
+// Critic observations of kObs rows whose first kFeatures the actor's GRU reads.
+constexpr int kObs = 4, kFeatures = 3, kAct = 2, kHidden = 5;
+
+SacConfig SmallConfig() {
+  SacConfig c;
+  c.hidden = {16, 16};
+  c.init_alpha = 0.3f;
+  c.gamma = 0.99f;
+  return c;
+}
+
+SequenceBatch RandomWindows(Rng& rng, int batch, int steps) {
+  SequenceBatch s;
+  s.steps = steps;
+  s.obs = Eigen::MatrixXf::Random(kObs, int64_t{steps} * batch);
+  s.h0 = 0.5f * Eigen::MatrixXf::Random(kHidden, batch);
+  s.context = Eigen::MatrixXf::Zero(1, int64_t{steps} * batch);
+  s.weight = Eigen::MatrixXf::Ones(1, int64_t{steps} * batch);
+  for (int64_t c = 0; c < s.weight.cols(); ++c) {
+    s.context(0, c) = static_cast<float>(rng.UniformInt(3));
+    if (c < batch || rng.Uniform() < 0.2) s.weight(0, c) = 0.f;  // a burn-in step, and padding
+  }
+  return s;
+}
+
+// Directional finite differences along random parameter directions (as sac_test's).
+template <typename Net, typename Loss>
+void CheckGradient(Net& net, Loss loss, const char* what) {
+  const std::vector<float> p0 = net.GetParams();
+  loss();
+  const std::vector<float> g = net.GetGrads();
+  Rng dir_rng(7);
+  int misses = 0;
+  for (int trial = 0; trial < 4; ++trial) {
+    std::vector<float> d(p0.size());
+    double norm = 0.0;
+    for (float& v : d) {
+      v = static_cast<float>(dir_rng.Normal());
+      norm += v * v;
+    }
+    double analytic = 0.0;
+    for (size_t i = 0; i < d.size(); ++i) {
+      d[i] /= static_cast<float>(std::sqrt(norm));
+      analytic += static_cast<double>(d[i]) * g[i];
+    }
+    const float h = 1e-3f;
+    std::vector<float> p = p0;
+    for (size_t i = 0; i < p.size(); ++i) p[i] = p0[i] + h * d[i];
+    net.SetParams(p);
+    const double up = loss();
+    for (size_t i = 0; i < p.size(); ++i) p[i] = p0[i] - h * d[i];
+    net.SetParams(p);
+    const double down = loss();
+    net.SetParams(p0);
+    const double numeric = (up - down) / (2.0 * h);
+    const double rounding = 1e-7 * (std::abs(up) + std::abs(down)) / h;
+    if (std::abs(numeric - analytic) > 0.03 * std::abs(analytic) + 1e-5 + rounding) {
+      ++misses;
+      std::printf("%s direction %d: numeric %g, analytic %g\n", what, trial, numeric, analytic);
+    }
+    if (std::getenv("SAC_TEST_VERBOSE")) std::printf("%s %g %g\n", what, numeric, analytic);
+  }
+  EXPECT_LE(misses, 1) << what;
+}
+
+// The actor's loss on weighted window steps, back through its Mlp and its GRU, with blind and
+// context critics; the weight-0 steps (burn-in, padding) add nothing.
+TEST(RecurrentSacTest, ActorGradientMatchesFiniteDifferencesThroughTheGru) {
+  for (const int context_dim : {0, 3}) {
+    Rng rng(31 + context_dim);
+    SacAgent agent(kObs, kAct, SmallConfig(), rng, context_dim, ActorMemory{kFeatures, kHidden});
+    ASSERT_TRUE(agent.recurrent());
+    EXPECT_EQ(agent.actor().input_dim(), kHidden);
+    EXPECT_EQ(agent.actor_gru().input_dim(), kFeatures);
+    EXPECT_EQ(agent.q1().input_dim(), kObs + context_dim + kAct);
+    const SequenceBatch seq = RandomWindows(rng, 8, 4);
+    const Rng fixed(12);
+    auto loss = [&]() {
+      Rng r = fixed;
+      return agent.ActorLossAndGrads(seq, r, nullptr);
+    };
+    CheckGradient(agent.mutable_actor(), loss, "actor's Mlp");
+    CheckGradient(agent.mutable_actor_gru(), loss, "actor's GRU");
+    // A weight-0 step's observation changes nothing (it is past every weighted step: padding).
+    SequenceBatch moved = seq;
+    const int last = moved.steps - 1, n = moved.batch();
+    int64_t padded = -1;
+    for (int b = 0; b < n && padded < 0; ++b) {
+      if (moved.weight(0, int64_t{last} * n + b) == 0.f) padded = int64_t{last} * n + b;
+    }
+    ASSERT_GE(padded, 0);
+    moved.obs.col(padded).setConstant(3.f);
+    Rng r1 = fixed, r2 = fixed;
+    EXPECT_EQ(agent.ActorLossAndGrads(seq, r1, nullptr), agent.ActorLossAndGrads(moved, r2, nullptr));
+  }
+}
+
+// The critics' targets act from the batch's next states: another state, another target.
+TEST(RecurrentSacTest, CriticTargetsActFromTheNextState) {
+  Rng rng(41);
+  SacAgent agent(kObs, kAct, SmallConfig(), rng, 0, ActorMemory{kFeatures, kHidden});
+  ReplayBuffer buf(kObs, kAct, 64, kHidden);
+  for (int i = 0; i < 64; ++i) {
+    float o[kObs], o2[kObs], a[kAct], h[kHidden];
+    for (float& v : o) v = static_cast<float>(rng.Uniform(-1, 1));
+    for (float& v : o2) v = static_cast<float>(rng.Uniform(-1, 1));
+    for (float& v : a) v = static_cast<float>(rng.Uniform(-0.9, 0.9));
+    for (float& v : h) v = static_cast<float>(rng.Uniform(-1, 1));
+    buf.Add(o, a, static_cast<float>(rng.Uniform(-1, 1)), o2, false, 1, 0, h);
+  }
+  TransitionBatch b;
+  buf.Sample(rng, 32, &b);
+  const Rng fixed(3);
+  Rng r1 = fixed, r2 = fixed, r3 = fixed;
+  const double same = agent.CriticLossAndGrads(b, r1, nullptr);
+  EXPECT_EQ(agent.CriticLossAndGrads(b, r2, nullptr), same);
+  TransitionBatch other = b;
+  other.next_state.array() += 0.7f;
+  EXPECT_NE(agent.CriticLossAndGrads(other, r3, nullptr), same);
+  TransitionBatch none = b;
+  none.next_state.resize(0, 0);
+  Rng r4 = fixed;
+  EXPECT_THROW(agent.CriticLossAndGrads(none, r4, nullptr), std::logic_error);
+  // And no BC term, no update without windows.
+  Rng r5 = fixed;
+  EXPECT_THROW(agent.Update(b, r5), std::logic_error);
+}
+
+TEST(RecurrentSacTest, CheckpointRoundTripContinuesBitForBit) {
+  Rng rng(8);
+  const ActorMemory memory{kFeatures, kHidden};
+  SacAgent a(kObs, kAct, SmallConfig(), rng, 0, memory);
+  ReplayBuffer buf(kObs, kAct, 64, kHidden);
+  for (int i = 0; i < 64; ++i) {
+    float o[kObs], a_[kAct], h[kHidden];
+    for (float& v : o) v = static_cast<float>(rng.Uniform(-1, 1));
+    for (float& v : a_) v = static_cast<float>(rng.Uniform(-0.9, 0.9));
+    for (float& v : h) v = static_cast<float>(rng.Uniform(-1, 1));
+    buf.Add(o, a_, static_cast<float>(rng.Uniform()), o, rng.Uniform() < 0.2, 1, 0, h);
+  }
+  TransitionBatch b;
+  for (int i = 0; i < 10; ++i) {
+    buf.Sample(rng, 16, &b);
+    const SequenceBatch seq = RandomWindows(rng, 8, 4);
+    EXPECT_FALSE(a.Update(b, rng, {}, &seq).skipped);
+  }
+  std::stringstream ss;
+  a.SaveTo(ss);
+  Rng other(99);
+  SacAgent c(kObs, kAct, SmallConfig(), other, 0, memory);
+  c.LoadFrom(ss, "test");
+  Rng ra = rng, rc = rng;
+  for (int i = 0; i < 5; ++i) {
+    Rng batch_rng(i);
+    buf.Sample(batch_rng, 16, &b);
+    const SequenceBatch seq = RandomWindows(batch_rng, 8, 4);
+    a.Update(b, ra, {}, &seq);
+    c.Update(b, rc, {}, &seq);
+  }
+  EXPECT_EQ(a.actor_gru().GetParams(), c.actor_gru().GetParams());
+  EXPECT_EQ(a.actor().GetParams(), c.actor().GetParams());
+  EXPECT_EQ(a.q2().GetParams(), c.q2().GetParams());
+  EXPECT_EQ(a.alpha(), c.alpha());
+  EXPECT_EQ(a.updates(), c.updates());
+  // A feed-forward agent refuses a recurrent one's state, and the other way round.
+  const std::string bytes = ss.str();
+  SacAgent plain(kObs, kAct, SmallConfig(), other);
+  std::stringstream again(bytes);
+  EXPECT_THROW(plain.LoadFrom(again, "r"), std::runtime_error);
+  std::stringstream plain_bytes;
+  plain.SaveTo(plain_bytes);
+  EXPECT_THROW(c.LoadFrom(plain_bytes, "p"), std::runtime_error);
+  std::stringstream cut(bytes.substr(0, bytes.size() - 9));
+  SacAgent d(kObs, kAct, SmallConfig(), other, 0, memory);
+  EXPECT_THROW(d.LoadFrom(cut, "cut"), std::runtime_error);
+}
+
+// The cue task: an episode of kCueSteps steps whose first observation shows a cue of +-1 (then
+// 0); the last step pays 1 when the action's first value has the cue's sign, and ends the
+// episode. The critics see the cue in the observation's last row (as ReTRy's see the flags);
+// the actor does not. A feed-forward actor of the features can only guess at the last step.
+constexpr int kCueSteps = 4;
+
+struct CueResult {
+  double success = 0.0;  // deterministic actions, over 200 episodes
+};
+
+CueResult TrainOnCues(bool recurrent, uint64_t seed, int episodes) {
+  Rng rng(seed);
+  SacConfig c = SmallConfig();
+  c.hidden = {32, 32};
+  c.actor_lr = c.critic_lr = 1e-3f;
+  const ActorMemory memory{kFeatures, recurrent ? 16 : 0};
+  // The feed-forward control's actor reads the features alone too: its observation's last row
+  // (the cue) is zero for it, as the features' first row is after the first step.
+  SacAgent agent(kObs, kAct, c, rng, 0, memory);
+  const int state = recurrent ? memory.hidden : 0;
+  ReplayBuffer buf(kObs, kAct, 100000, state);
+  SequenceReplay seqs(kObs, recurrent ? state : 1, 1, 100000);
+  Rng env_rng(seed + 100);
+  auto observe = [](int t, float cue, float* obs) {
+    obs[0] = t == 0 ? cue : 0.f;
+    obs[1] = static_cast<float>(t) / (kCueSteps - 1);
+    obs[2] = 1.f;
+    obs[3] = cue;  // the critics' privileged row
+  };
+  InferWorkspace ws = agent.actor().MakeWorkspace();
+  std::vector<float> gru_ws = recurrent ? agent.actor_gru().MakeWorkspace() : std::vector<float>();
+  // Acts at obs from state h (updated in place); the actor's input is h, or the features.
+  auto act = [&](const float* obs, std::vector<float>* h, bool deterministic, Rng& r, float* a) {
+    float head[2 * kAct];
+    float x[kObs];
+    for (int i = 0; i < kObs; ++i) x[i] = i < kFeatures ? obs[i] : 0.f;
+    if (recurrent) agent.actor_gru().Infer(x, h->data(), &gru_ws);
+    ActTanhGaussian(agent.actor(), recurrent ? h->data() : x, deterministic, c.log_std_min, c.log_std_max, r, &ws,
+                    head, a);
+  };
+  TransitionBatch tb;
+  SequenceBatch sb;
+  for (int e = 0; e < episodes; ++e) {
+    const float cue = env_rng.Uniform() < 0.5 ? -1.f : 1.f;
+    std::vector<float> h(std::max(state, 1), 0.f);
+    float obs[kObs], next[kObs], a[kAct];
+    observe(0, cue, obs);
+    for (int t = 0; t < kCueSteps; ++t) {
+      const std::vector<float> before = h;
+      if (e < 50) {
+        for (float& v : a) v = static_cast<float>(env_rng.Uniform(-1, 1));
+        if (recurrent) {
+          std::vector<float> scratch(2 * kAct);
+          float x[kObs];
+          for (int i = 0; i < kObs; ++i) x[i] = i < kFeatures ? obs[i] : 0.f;
+          agent.actor_gru().Infer(x, h.data(), &gru_ws);
+        }
+      } else {
+        act(obs, &h, false, env_rng, a);
+      }
+      const bool last = t == kCueSteps - 1;
+      const float reward = last && a[0] * cue > 0.f ? 1.f : 0.f;
+      observe(t + 1, cue, next);
+      // The state after reading next: what the actor would act from there.
+      std::vector<float> h_next = h;
+      if (recurrent) {
+        float x[kObs];
+        for (int i = 0; i < kObs; ++i) x[i] = i < kFeatures ? next[i] : 0.f;
+        agent.actor_gru().Infer(x, h_next.data(), &gru_ws);
+      }
+      float critic_obs[kObs], critic_next[kObs];
+      std::copy(obs, obs + kObs, critic_obs);
+      std::copy(next, next + kObs, critic_next);
+      if (!recurrent) {
+        // The feed-forward actor reads the whole observation: hide the cue row from it by
+        // keeping it out of the data altogether (its critics are blind to the cue too).
+        critic_obs[3] = critic_next[3] = 0.f;
+      }
+      buf.Add(critic_obs, a, reward, critic_next, last, 1, 0, recurrent ? h_next.data() : nullptr);
+      if (recurrent) seqs.Add(0, obs, before.data(), 0, t == 0);
+      std::copy(next, next + kObs, obs);
+      if (e >= 50) {
+        buf.Sample(rng, 64, &tb);
+        if (recurrent) {
+          seqs.Sample(rng, 32, 0, kCueSteps, &sb);
+          agent.Update(tb, rng, {}, &sb);
+        } else {
+          agent.Update(tb, rng);
+        }
+      }
+    }
+  }
+  int wins = 0;
+  Rng test_rng(seed + 200);
+  for (int e = 0; e < 200; ++e) {
+    const float cue = test_rng.Uniform() < 0.5 ? -1.f : 1.f;
+    std::vector<float> h(std::max(state, 1), 0.f);
+    float obs[kObs], a[kAct];
+    for (int t = 0; t < kCueSteps; ++t) {
+      observe(t, cue, obs);
+      if (!recurrent) obs[3] = 0.f;
+      act(obs, &h, true, test_rng, a);
+    }
+    wins += a[0] * cue > 0.f ? 1 : 0;
+  }
+  return {wins / 200.0};
+}
+
+TEST(RecurrentSacTest, RemembersACueAFeedForwardActorCannot) {
+  for (const uint64_t seed : {1, 2}) {
+    const CueResult rnn = TrainOnCues(true, seed, 600), mlp = TrainOnCues(false, seed, 600);
+    std::printf("seed %llu: success %.2f with the GRU, %.2f feed-forward\n", static_cast<unsigned long long>(seed),
+                rnn.success, mlp.success);
+    EXPECT_GE(rnn.success, 0.95);
+    EXPECT_LE(mlp.success, 0.75);
+  }
+}
+
+}  // namespace
+}  // namespace critiq
