@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Fuzzes every loader of a file a user can hand in (cpp/fuzz/: policy.bin and the MLP format,
 # config.json of both learners, --perturb specs, the ReTRy checkpoint's frame and config, the
-# replay buffer, the n-step ring and the SAC state, and resuming from either learner's checkpoint
+# replay buffer, the n-step ring and the SAC state (a recurrent actor's too, and its window
+# store), and resuming from either learner's checkpoint
 # with any payload: every state loader behind --resume; ReTRy's LoadState on its own; the
 # environment server's commands over any channel content) for SECONDS each (default 60) under ASan + UBSan, from seed
 # corpora of real files the binaries write. Prints, per target, the corpus size, executions per
@@ -27,6 +28,9 @@ build/retry_train --preset coin-small --method retry --eval-episodes 5 --val-epi
 build/critiq_train --preset coin-small --method critiq --rollouts 5 --train-steps 100 --bc-steps 100 \
   --disc-steps 100 --eval-episodes 5 --val-episodes 5 --stop-after-checkpoints 2 --out "$seeds/imit_small" \
   --quiet >/dev/null
+# A recurrent actor's (fuzz_state's second RunState has its settings).
+build/retry_train --preset coin-small --method retry --memory gru --gru-hidden 16 --seq-buffer 4000 \
+  --checkpoint-every-s 0 --stop-after-checkpoints 1 --out "$seeds/rl_gru" --quiet >/dev/null
 build/critiq_train --preset coin-small --method bc --memory gru --gru-hidden 8 --hidden 16 --bc-steps 20 \
   --eval-episodes 2 --val-episodes 2 --out "$seeds/gru" --quiet >/dev/null
 build/retry_train --task push --method sac --steps 1000 --rounds 1 --warmup 500 --val-episodes 1 \
@@ -48,6 +52,11 @@ cp "$seeds/imit/dataset/student_obs.npy" fuzz-corpus/npy/student_obs.npy
 import sys
 data = open(sys.argv[1], "rb").read()
 open(sys.argv[2] + "/coin_small.bin", "wb").write(data[8 + 4 + 8 + 8:])
+PY
+.venv/bin/python - "$seeds/rl_gru/checkpoint.bin" fuzz-corpus/state <<'PY'
+import sys
+data = open(sys.argv[1], "rb").read()
+open(sys.argv[2] + "/coin_small_gru.bin", "wb").write(data[8 + 4 + 8 + 8:])
 PY
 # The environment server's channel (fuzz_channel's input: the server, the command count - 1,
 # then the arrays from the mask on, the command codes last): the arrays of 2 envs after a
@@ -82,6 +91,15 @@ data = open(sys.argv[1], "rb").read()
 i = data.find(b"CRQRPLY")
 if i >= 0:
     open(sys.argv[2] + "/replay.bin", "wb").write(data[i:])
+PY
+.venv/bin/python - "$seeds/rl_gru/checkpoint.bin" fuzz-corpus/buffers <<'PY'
+# A recurrent actor's sections: its SAC state (with the GRU), buffer (with next states), windows.
+import sys
+data = open(sys.argv[1], "rb").read()
+for magic, name in ((b"CRQSAC", "sac_gru.bin"), (b"CRQRPLY", "replay_gru.bin"), (b"CRQSEQ", "windows.bin")):
+    i = data.find(magic)
+    if i >= 0:
+        open(sys.argv[2] + "/" + name, "wb").write(data[i:])
 PY
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 export LSAN_OPTIONS=suppressions=$PWD/scripts/lsan.supp:print_suppressions=0

@@ -250,5 +250,111 @@ TEST(Collector, ShapingAddsThePotentialsRiseAndLeavesTheTasksReturns) {
   EXPECT_LT(push->Potential(obs.x.data(), 0), push->Potential(obs.x.data(), 2)) << "further from the other spots";
 }
 
+// A recurrent actor's lane: each stored state is the GRU's after the episode's observations
+// before it (the exported student's state there, step by step), starting from zero at the
+// task's initial states and, at a bank state, from its history replayed; every transition's next
+// state is the state after its next observation; a visited state's history is what the episode
+// read before it.
+TEST(Collector, ARecurrentLaneCarriesTheStudentsStateThroughItsEpisodes) {
+  LaneSetup s(1, 9);
+  const int d = s.lane.env->student_obs_dim(), options = s.lane.env->num_options(), f = d - options, hd = 8;
+  Rng init(2);
+  s.agent = std::make_unique<SacAgent>(d, s.lane.env->action_dim(), s.c.sac, init, 0, ActorMemory{f, hd});
+  s.lane.ws = s.agent->actor().MakeWorkspace();
+  s.lane.h.setZero(hd);
+  for (int i = 0; i < d; ++i) s.norm.mean[i] = 0.1f * i, s.norm.inv_std[i] = 1.f + 0.05f * i;
+  // A bank of teacher states, each with the features the teacher's episode read before it.
+  StateBank bank;
+  bank.capacity = 1000;
+  bank.histories_kept = true;
+  const auto teacher = MakeTeacher("coin", options);
+  Rng bank_rng(3);
+  for (int e = 0; e < 4; ++e) {
+    auto env = MakeEnv("coin", {});
+    env->Reset(100 + e);
+    TeacherRollout ro;
+    RunTeacher(*env, *teacher, 2, &ro, /*features=*/true);
+    ASSERT_EQ(ro.features.size(), static_cast<size_t>(ro.steps) * f);
+    for (int k = 0; k < ro.n_states; ++k) {
+      const History h(ro.features.begin(), ro.features.begin() + static_cast<size_t>(k) * 2 * f);
+      bank.Offer(ro.states[k], bank_rng, &h);
+    }
+  }
+  CollectContext cx = s.Context(&bank, false);
+  cx.settings.reset_share = 0.5;
+  cx.settings.student_from_initial = false;
+  cx.gru = &s.agent->actor_gru();
+  Collect(s.lane, 600, cx);
+  ASSERT_EQ(s.lane.seq_n, 600);
+  ASSERT_EQ(s.lane.next_state.size(), static_cast<size_t>(s.lane.n) * hd);
+  // The states a bank start may begin from: each bank state's history replayed.
+  std::vector<Eigen::VectorXf> starts;
+  std::vector<float> x, ws;
+  for (const History& h : bank.histories) {
+    Eigen::VectorXf v = Eigen::VectorXf::Zero(hd);
+    ReplayHistory(*cx.gru, s.norm, h, v.data(), &x, &ws);
+    starts.push_back(v);
+  }
+  StudentNet student;
+  student.memory = Memory::kGru;
+  student.head = PolicyHead::kTanhGaussian;
+  student.norm.mean = s.norm.mean.head(f);
+  student.norm.inv_std = s.norm.inv_std.head(f);
+  student.gru = *cx.gru;
+  student.net = s.agent->actor();
+  StudentNetPolicy policy(student);
+  int from_zero = 0, from_bank = 0;
+  Eigen::VectorXf carried = Eigen::VectorXf::Zero(hd);  // the policy's state before step k
+  std::vector<float> action(s.lane.env->action_dim());
+  Rng unused(0);
+  for (int k = 0; k < s.lane.seq_n; ++k) {
+    const Eigen::Map<const Eigen::VectorXf> state(&s.lane.seq_state[static_cast<size_t>(k) * hd], hd);
+    if (s.lane.seq_first[k]) {
+      policy.Reset();
+      if (state.isZero(0)) {
+        ++from_zero;
+      } else {
+        const bool replayed = std::any_of(starts.begin(), starts.end(), [&](const Eigen::VectorXf& v) { return v == state; });
+        EXPECT_TRUE(replayed) << "step " << k << ": a bank start's state is its history replayed";
+        ++from_bank;
+        // The policy takes the episode up there: its history's steps, fed one by one.
+        for (size_t j = 0; j < starts.size(); ++j) {
+          if (starts[j] != state) continue;
+          for (size_t t = 0; t < bank.histories[j].size(); t += f) {
+            StudentObs o;
+            o.x = Eigen::Map<const Eigen::VectorXf>(&bank.histories[j][t], f);
+            policy.ActStudent(o, unused, action.data());
+          }
+          break;
+        }
+      }
+    } else {
+      EXPECT_EQ(state, carried) << "step " << k;
+    }
+    EXPECT_EQ(policy.state(), state) << "step " << k << ": the exported student's state";
+    StudentObs o;
+    o.x = Eigen::Map<const Eigen::VectorXf>(&s.lane.seq_obs[static_cast<size_t>(k) * d], f);
+    policy.ActStudent(o, unused, action.data());
+    carried = policy.state();
+  }
+  EXPECT_GE(from_zero, 3);
+  EXPECT_GE(from_bank, 3);
+  // With one-step returns the transitions are the steps: each next state (after reading the
+  // next observation) is the state stored before the step after the next, within an episode.
+  ASSERT_EQ(s.lane.n, s.lane.seq_n);
+  int checked = 0;
+  for (int k = 0; k + 2 < s.lane.seq_n; ++k) {
+    if (s.lane.seq_first[k + 1] || s.lane.seq_first[k + 2]) continue;
+    ++checked;
+    for (int i = 0; i < hd; ++i) {
+      ASSERT_EQ(s.lane.next_state[static_cast<size_t>(k) * hd + i], s.lane.seq_state[static_cast<size_t>(k + 2) * hd + i]);
+    }
+  }
+  EXPECT_GT(checked, 200);
+  // Visited states: offered with the features read before them.
+  ASSERT_GT(s.lane.n_visited, 0);
+  for (int v = 0; v < s.lane.n_visited; ++v) EXPECT_EQ(s.lane.visited_history[v].size() % f, 0u);
+}
+
 }  // namespace
 }  // namespace critiq

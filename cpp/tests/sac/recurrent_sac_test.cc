@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <sstream>
 
+#include "sac/gradient_check.h"
 #include "sac/replay_buffer.h"
 #include "sac/sac.h"
 #include "sac/sequence_replay.h"
@@ -167,45 +168,7 @@ SequenceBatch RandomWindows(Rng& rng, int batch, int steps) {
   return s;
 }
 
-// Directional finite differences along random parameter directions (as sac_test's).
-template <typename Net, typename Loss>
-void CheckGradient(Net& net, Loss loss, const char* what) {
-  const std::vector<float> p0 = net.GetParams();
-  loss();
-  const std::vector<float> g = net.GetGrads();
-  Rng dir_rng(7);
-  int misses = 0;
-  for (int trial = 0; trial < 4; ++trial) {
-    std::vector<float> d(p0.size());
-    double norm = 0.0;
-    for (float& v : d) {
-      v = static_cast<float>(dir_rng.Normal());
-      norm += v * v;
-    }
-    double analytic = 0.0;
-    for (size_t i = 0; i < d.size(); ++i) {
-      d[i] /= static_cast<float>(std::sqrt(norm));
-      analytic += static_cast<double>(d[i]) * g[i];
-    }
-    const float h = 1e-3f;
-    std::vector<float> p = p0;
-    for (size_t i = 0; i < p.size(); ++i) p[i] = p0[i] + h * d[i];
-    net.SetParams(p);
-    const double up = loss();
-    for (size_t i = 0; i < p.size(); ++i) p[i] = p0[i] - h * d[i];
-    net.SetParams(p);
-    const double down = loss();
-    net.SetParams(p0);
-    const double numeric = (up - down) / (2.0 * h);
-    const double rounding = 1e-7 * (std::abs(up) + std::abs(down)) / h;
-    if (std::abs(numeric - analytic) > 0.03 * std::abs(analytic) + 1e-5 + rounding) {
-      ++misses;
-      std::printf("%s direction %d: numeric %g, analytic %g\n", what, trial, numeric, analytic);
-    }
-    if (std::getenv("SAC_TEST_VERBOSE")) std::printf("%s %g %g\n", what, numeric, analytic);
-  }
-  EXPECT_LE(misses, 1) << what;
-}
+using testutil::CheckGradient;
 
 // The actor's loss on weighted window steps, back through its Mlp and its GRU, with blind and
 // context critics; the weight-0 steps (burn-in, padding) add nothing.
@@ -223,8 +186,8 @@ TEST(RecurrentSacTest, ActorGradientMatchesFiniteDifferencesThroughTheGru) {
       Rng r = fixed;
       return agent.ActorLossAndGrads(seq, r, nullptr);
     };
-    CheckGradient(agent.mutable_actor(), loss, "actor's Mlp");
-    CheckGradient(agent.mutable_actor_gru(), loss, "actor's GRU");
+    CheckGradient(agent.mutable_actor(), loss, "actor's Mlp", 1e-5);
+    CheckGradient(agent.mutable_actor_gru(), loss, "actor's GRU", 1e-5);
     // A weight-0 step's observation changes nothing (it is past every weighted step: padding).
     SequenceBatch moved = seq;
     const int last = moved.steps - 1, n = moved.batch();
