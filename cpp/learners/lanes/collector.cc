@@ -15,6 +15,18 @@ void NormalizedFeatures(const Normalizer& norm, const float* obs, int n, float* 
   for (int i = 0; i < n; ++i) x[i] = (obs[i] - norm.mean[i]) * norm.inv_std[i];
 }
 
+// Appends a step to the lane's window-store steps of this chunk (obs: `n` values, then zeros up
+// to the observation's width: a history's features without the flags).
+void RecordSeqStep(Lane& l, const float* obs, int n, int d, int context, bool first, bool taken) {
+  l.seq_obs.insert(l.seq_obs.end(), obs, obs + n);
+  l.seq_obs.insert(l.seq_obs.end(), d - n, 0.f);
+  l.seq_state.insert(l.seq_state.end(), l.h.data(), l.h.data() + l.h.size());
+  l.seq_first.push_back(first ? 1 : 0);
+  l.seq_taken.push_back(taken ? 1 : 0);
+  l.seq_context.push_back(context);
+  ++l.seq_n;
+}
+
 void StartEpisode(Lane& l, const CollectContext& cx) {
   const bool from_bank = cx.bank && !cx.bank->items.empty() && l.rng.Uniform() >= cx.settings.reset_share;
   // Drawn from the lane's stream only when asked for, so other runs keep their numbers.
@@ -29,9 +41,15 @@ void StartEpisode(Lane& l, const CollectContext& cx) {
     l.env->Restore(cx.bank->items[j]);
     if (cx.settings.zero_velocities) l.env->ZeroVelocities();
     if (cx.gru) {
-      // The student takes the episode up where the state's history left it.
+      // The student takes the episode up where the state's history left it; the window store
+      // gets the history's steps (not taken: no loss on them, but gradients pass through).
       l.history = cx.bank->histories.at(j);
-      ReplayHistory(*cx.gru, *cx.norm, l.history, l.h.data(), &l.x, &l.gru_ws);
+      const int f = cx.gru->input_dim(), d = static_cast<int>(l.x.size());
+      for (size_t t = 0; t < l.history.size(); t += f) {
+        RecordSeqStep(l, &l.history[t], f, d, l.env->context(), t == 0, false);
+        NormalizedFeatures(*cx.norm, &l.history[t], f, l.x.data());
+        cx.gru->Infer(l.x.data(), l.h.data(), &l.gru_ws);
+      }
     }
   } else if (switched) {
     // The solved option is the snapshot's context; the episode's is one of the others, its
@@ -98,11 +116,13 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
   const Gru* gru = cx.gru;
   const int f = gru ? gru->input_dim() : 0, hd = gru ? gru->hidden_dim() : 0;
   if (gru) {
+    if (static_cast<int>(l.x.size()) != d) throw std::logic_error("Collect: the lane's scratch is the view's width");
     l.seq_n = 0;
-    l.seq_obs.resize(static_cast<size_t>(steps) * d);
-    l.seq_state.resize(static_cast<size_t>(steps) * hd);
-    l.seq_first.resize(steps);
-    l.seq_context.resize(steps);
+    l.seq_obs.clear();
+    l.seq_state.clear();
+    l.seq_first.clear();
+    l.seq_taken.clear();
+    l.seq_context.clear();
     l.next_state.clear();
     if (l.gru_ws.size() < static_cast<size_t>(6 * hd)) l.gru_ws = gru->MakeWorkspace();
     if (l.h.size() != hd) l.h.setZero(hd);  // a new lane (a resumed one loads its state)
@@ -173,7 +193,11 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     }
   };
   for (int t = 0; t < steps; ++t) {
-    if (!l.in_episode) StartEpisode(l, cx);
+    const bool starting = !l.in_episode;
+    const int stored = l.seq_n;
+    if (starting) StartEpisode(l, cx);
+    // The episode's first step in the window store, unless a bank start's history came first.
+    const bool first_stored = starting && l.seq_n == stored;
     env.Observe(view, &l.obs_now);
     if (cx.bank && l.ep_length % cx.settings.state_stride == 0 && !(l.from_bank && cx.settings.student_from_initial)) {
       if (l.n_visited == static_cast<int>(l.visited.size())) l.visited.emplace_back();
@@ -184,11 +208,7 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     float* a = l.ring.Open(l.obs_now.data());
     if (gru) {
       // The window store's step: the observation and the state before it; then the actor reads it.
-      const int k = l.seq_n++;
-      std::memcpy(&l.seq_obs[static_cast<size_t>(k) * d], l.obs_now.data(), sizeof(float) * d);
-      std::memcpy(&l.seq_state[static_cast<size_t>(k) * hd], l.h.data(), sizeof(float) * hd);
-      l.seq_first[k] = l.ep_length == 0 ? 1 : 0;
-      l.seq_context[k] = env.context();
+      RecordSeqStep(l, l.obs_now.data(), d, d, env.context(), first_stored, true);
       NormalizedFeatures(*cx.norm, l.obs_now.data(), f, l.x.data());
       gru->Infer(l.x.data(), l.h.data(), &l.gru_ws);
       l.history.insert(l.history.end(), l.obs_now.data(), l.obs_now.data() + f);

@@ -50,13 +50,13 @@ struct Lane {
   // A recurrent actor (CollectContext::gru): its state before the current observation, the
   // features its episode has read (a bank start's history, then its own steps); this chunk's
   // steps for the window store (observation, the state before it, first of its episode, the
-  // context), each transition's next state (the state after its next_obs) and the histories of
-  // the visited states.
+  // context, taken or a bank start's replayed history), each transition's next state (the state
+  // after its next_obs) and the histories of the visited states.
   Eigen::VectorXf h;
   History history;
   int seq_n = 0;
   std::vector<float> seq_obs, seq_state;
-  std::vector<uint8_t> seq_first;
+  std::vector<uint8_t> seq_first, seq_taken;
   std::vector<int32_t> seq_context;
   std::vector<float> next_state;
   std::vector<History> visited_history;

@@ -27,15 +27,17 @@ SequenceReplay::SequenceReplay(int obs_dim, int state_dim, int lanes, int64_t ca
     r.state.setZero(state_dim, capacity_per_lane);
     r.context.assign(capacity_per_lane, 0);
     r.first.assign(capacity_per_lane, 0);
+    r.taken.assign(capacity_per_lane, 0);
   }
 }
 
-void SequenceReplay::Add(int lane, const float* obs, const float* state, int context, bool first) {
+void SequenceReplay::Add(int lane, const float* obs, const float* state, int context, bool first, bool taken) {
   Ring& r = rings_.at(lane);
   std::memcpy(r.obs.col(r.next).data(), obs, sizeof(float) * obs_dim_);
   std::memcpy(r.state.col(r.next).data(), state, sizeof(float) * state_dim_);
   r.context[r.next] = context;
   r.first[r.next] = first ? 1 : 0;
+  r.taken[r.next] = taken ? 1 : 0;
   r.next = (r.next + 1) % capacity_;
   if (r.size < capacity_) ++r.size;
 }
@@ -61,9 +63,15 @@ void SequenceReplay::Sample(Rng& rng, int batch, int burn_in, int train, Sequenc
   out->context.setZero();
   out->weight.setZero();
   for (int b = 0; b < batch; ++b) {
-    int64_t k = static_cast<int64_t>(rng.Uniform() * static_cast<double>(total));
+    int64_t k = 0;
     int lane = 0;
-    while (k >= rings_[lane].size) k -= rings_[lane++].size;
+    for (int attempt = 0; attempt < 64; ++attempt) {
+      k = static_cast<int64_t>(rng.Uniform() * static_cast<double>(total));
+      lane = 0;
+      while (k >= rings_[lane].size) k -= rings_[lane++].size;
+      const Ring& r = rings_[lane];
+      if (r.taken[(r.Oldest(capacity_) + k) % capacity_]) break;
+    }
     const Ring& r = rings_[lane];
     const int64_t oldest = r.Oldest(capacity_);
     // k is the step's age from the oldest stored; walk back through its episode for the burn-in.
@@ -81,7 +89,7 @@ void SequenceReplay::Sample(Rng& rng, int batch, int burn_in, int train, Sequenc
       const int64_t col = int64_t{t} * batch + b;
       std::memcpy(out->obs.col(col).data(), r.obs.col(p).data(), sizeof(float) * obs_dim_);
       out->context(0, col) = static_cast<float>(r.context[p]);
-      out->weight(0, col) = t >= burn ? 1.f : 0.f;
+      out->weight(0, col) = t >= burn && r.taken[p] ? 1.f : 0.f;
     }
   }
 }
@@ -102,6 +110,7 @@ void SequenceReplay::SaveTo(std::ostream& out) const {
     w.PutArray(r.state.data(), static_cast<size_t>(state_dim_) * r.size);
     w.PutArray(r.context.data(), static_cast<size_t>(r.size));
     w.PutArray(r.first.data(), static_cast<size_t>(r.size));
+    w.PutArray(r.taken.data(), static_cast<size_t>(r.size));
   }
   w.Check("the sequence store");
 }
@@ -129,6 +138,7 @@ void SequenceReplay::LoadFrom(std::istream& in, const std::string& source) {
     r.GetArray(g.state.data(), static_cast<size_t>(state_dim_) * size);
     r.GetArray(g.context.data(), static_cast<size_t>(size));
     r.GetArray(g.first.data(), static_cast<size_t>(size));
+    r.GetArray(g.taken.data(), static_cast<size_t>(size));
     g.size = size;
     g.next = next;
   }

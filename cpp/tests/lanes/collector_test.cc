@@ -251,10 +251,11 @@ TEST(Collector, ShapingAddsThePotentialsRiseAndLeavesTheTasksReturns) {
 }
 
 // A recurrent actor's lane: each stored state is the GRU's after the episode's observations
-// before it (the exported student's state there, step by step), starting from zero at the
-// task's initial states and, at a bank state, from its history replayed; every transition's next
-// state is the state after its next observation; a visited state's history is what the episode
-// read before it.
+// before it (the exported student's state there, step by step) from zero at the episode's first
+// stored step: an episode from the task's initial states begins with its own first step, one
+// from a bank state with that state's history (steps not taken), which the student replays;
+// every transition's next state is the state after its next observation; a visited state's
+// history is what the episode read before it.
 TEST(Collector, ARecurrentLaneCarriesTheStudentsStateThroughItsEpisodes) {
   LaneSetup s(1, 9);
   const int d = s.lane.env->student_obs_dim(), options = s.lane.env->num_options(), f = d - options, hd = 8;
@@ -285,16 +286,12 @@ TEST(Collector, ARecurrentLaneCarriesTheStudentsStateThroughItsEpisodes) {
   cx.settings.student_from_initial = false;
   cx.gru = &s.agent->actor_gru();
   Collect(s.lane, 600, cx);
-  ASSERT_EQ(s.lane.seq_n, 600);
-  ASSERT_EQ(s.lane.next_state.size(), static_cast<size_t>(s.lane.n) * hd);
-  // The states a bank start may begin from: each bank state's history replayed.
-  std::vector<Eigen::VectorXf> starts;
-  std::vector<float> x, ws;
-  for (const History& h : bank.histories) {
-    Eigen::VectorXf v = Eigen::VectorXf::Zero(hd);
-    ReplayHistory(*cx.gru, s.norm, h, v.data(), &x, &ws);
-    starts.push_back(v);
-  }
+  const Lane& l = s.lane;
+  int taken = 0;
+  for (int k = 0; k < l.seq_n; ++k) taken += l.seq_taken[k];
+  ASSERT_EQ(taken, 600);
+  ASSERT_EQ(l.n, 600);  // one-step returns: a transition per step taken
+  ASSERT_EQ(l.next_state.size(), static_cast<size_t>(l.n) * hd);
   StudentNet student;
   student.memory = Memory::kGru;
   student.head = PolicyHead::kTanhGaussian;
@@ -303,57 +300,42 @@ TEST(Collector, ARecurrentLaneCarriesTheStudentsStateThroughItsEpisodes) {
   student.gru = *cx.gru;
   student.net = s.agent->actor();
   StudentNetPolicy policy(student);
-  int from_zero = 0, from_bank = 0;
-  Eigen::VectorXf carried = Eigen::VectorXf::Zero(hd);  // the policy's state before step k
-  std::vector<float> action(s.lane.env->action_dim());
+  int from_initial = 0, from_bank = 0, transition = 0, checked = 0;
+  std::vector<float> action(l.env->action_dim());
   Rng unused(0);
-  for (int k = 0; k < s.lane.seq_n; ++k) {
-    const Eigen::Map<const Eigen::VectorXf> state(&s.lane.seq_state[static_cast<size_t>(k) * hd], hd);
-    if (s.lane.seq_first[k]) {
+  for (int k = 0; k < l.seq_n; ++k) {
+    const Eigen::Map<const Eigen::VectorXf> state(&l.seq_state[static_cast<size_t>(k) * hd], hd);
+    if (l.seq_first[k]) {
       policy.Reset();
-      if (state.isZero(0)) {
-        ++from_zero;
-      } else {
-        const bool replayed = std::any_of(starts.begin(), starts.end(), [&](const Eigen::VectorXf& v) { return v == state; });
-        EXPECT_TRUE(replayed) << "step " << k << ": a bank start's state is its history replayed";
-        ++from_bank;
-        // The policy takes the episode up there: its history's steps, fed one by one.
-        for (size_t j = 0; j < starts.size(); ++j) {
-          if (starts[j] != state) continue;
-          for (size_t t = 0; t < bank.histories[j].size(); t += f) {
-            StudentObs o;
-            o.x = Eigen::Map<const Eigen::VectorXf>(&bank.histories[j][t], f);
-            policy.ActStudent(o, unused, action.data());
-          }
-          break;
-        }
-      }
+      ++(l.seq_taken[k] ? from_initial : from_bank);
     } else {
-      EXPECT_EQ(state, carried) << "step " << k;
+      ASSERT_GT(k, 0);
+      EXPECT_TRUE(l.seq_taken[k] || !l.seq_taken[k - 1]) << "a history comes before the episode's own steps";
     }
-    EXPECT_EQ(policy.state(), state) << "step " << k << ": the exported student's state";
+    EXPECT_EQ(policy.state(), state) << "entry " << k << ": the exported student's state";
     StudentObs o;
-    o.x = Eigen::Map<const Eigen::VectorXf>(&s.lane.seq_obs[static_cast<size_t>(k) * d], f);
+    o.x = Eigen::Map<const Eigen::VectorXf>(&l.seq_obs[static_cast<size_t>(k) * d], f);
     policy.ActStudent(o, unused, action.data());
-    carried = policy.state();
-  }
-  EXPECT_GE(from_zero, 3);
-  EXPECT_GE(from_bank, 3);
-  // With one-step returns the transitions are the steps: each next state (after reading the
-  // next observation) is the state stored before the step after the next, within an episode.
-  ASSERT_EQ(s.lane.n, s.lane.seq_n);
-  int checked = 0;
-  for (int k = 0; k + 2 < s.lane.seq_n; ++k) {
-    if (s.lane.seq_first[k + 1] || s.lane.seq_first[k + 2]) continue;
-    ++checked;
-    for (int i = 0; i < hd; ++i) {
-      ASSERT_EQ(s.lane.next_state[static_cast<size_t>(k) * hd + i], s.lane.seq_state[static_cast<size_t>(k + 2) * hd + i]);
+    if (!l.seq_taken[k]) {
+      for (int i = f; i < d; ++i) EXPECT_EQ(l.seq_obs[static_cast<size_t>(k) * d + i], 0.f) << "a history has no flags";
+      continue;
     }
+    // The step's transition: its next state is the state after reading the next observation,
+    // which the entry after the next one holds within the episode.
+    if (k + 2 < l.seq_n && !l.seq_first[k + 1] && !l.seq_first[k + 2]) {
+      ++checked;
+      const Eigen::Map<const Eigen::VectorXf> next(&l.next_state[static_cast<size_t>(transition) * hd], hd);
+      const Eigen::Map<const Eigen::VectorXf> after(&l.seq_state[static_cast<size_t>(k + 2) * hd], hd);
+      EXPECT_EQ(next, after) << "transition " << transition;
+    }
+    ++transition;
   }
+  EXPECT_GE(from_initial, 3);
+  EXPECT_GE(from_bank, 3);
   EXPECT_GT(checked, 200);
   // Visited states: offered with the features read before them.
-  ASSERT_GT(s.lane.n_visited, 0);
-  for (int v = 0; v < s.lane.n_visited; ++v) EXPECT_EQ(s.lane.visited_history[v].size() % f, 0u);
+  ASSERT_GT(l.n_visited, 0);
+  for (int v = 0; v < l.n_visited; ++v) EXPECT_EQ(l.visited_history[v].size() % f, 0u);
 }
 
 }  // namespace

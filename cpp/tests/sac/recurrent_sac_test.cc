@@ -82,6 +82,34 @@ TEST(SequenceReplayTest, WindowsFollowOneEpisodeWithItsBurnIn) {
   EXPECT_GT(cut_by_the_end, 50);
 }
 
+// A bank start's history: its steps open the episode, carry the burn-in and the gradient, and
+// are never a loss's step (weight 0, never drawn).
+TEST(SequenceReplayTest, AHistorysStepsAreReadButNeverTrainedOn) {
+  SequenceReplay s(kSeqObs, kState, 1, 200);
+  for (int e = 0; e < 20; ++e) {
+    for (int t = 0; t < 8; ++t) {
+      const float obs[kSeqObs] = {0.f, static_cast<float>(e), static_cast<float>(t)};
+      const float state[kState] = {static_cast<float>(e), static_cast<float>(t)};
+      s.Add(0, obs, state, 0, t == 0, /*taken=*/t >= 5);  // 5 history steps, then 3 taken
+    }
+  }
+  Rng rng(8);
+  SequenceBatch b;
+  s.Sample(rng, 300, 4, 2, &b);
+  int burned_through_history = 0;
+  for (int k = 0; k < b.batch(); ++k) {
+    for (int t = 0; t < b.steps; ++t) {
+      const int64_t col = int64_t{t} * b.batch() + k;
+      if (b.weight(0, col) == 1.f) {
+        EXPECT_GE(b.obs(2, col), 5.f) << "a loss on a history's step";
+      }
+    }
+    // The drawn step is taken: the burn-in reaches back into the history before it.
+    if (b.weight(0, int64_t{4} * b.batch() + k) == 1.f && b.obs(2, k) < 5.f) ++burned_through_history;
+  }
+  EXPECT_GT(burned_through_history, 100);
+}
+
 TEST(SequenceReplayTest, SaveLoadRoundTripRefusesTruncationAndOtherShapes) {
   const SequenceReplay s = FilledStore(40, 30);
   std::stringstream ss;
