@@ -60,10 +60,14 @@ def test_trace_npy_matches_the_evaluation_and_the_numpy_policy_matches_cpp(tmp_p
                          # A GRU student without flags: its state goes on through each episode.
                          ("critiq_train", ["--task", "drawer", "--method", "bc", "--memory", "gru", "--gru-hidden", "16",
                                            "--demos", "3", "--bc-steps", "20", "--val-episodes", "1",
-                                           "--eval-episodes", "1"])):
+                                           "--eval-episodes", "1"]),
+                         # SAC's recurrent actor: a tanh-Gaussian head on the GRU's state.
+                         ("retry_train", ["--task", "push", "--method", "sac", "--memory", "gru", "--gru-hidden", "16",
+                                          "--steps", "1500", "--rounds", "1", "--warmup", "500", "--val-episodes", "1",
+                                          "--eval-episodes", "1"])):
         view = "teacher" if "--view" in args else "student"
         binary = binary if view == "student" else "retry_train_teacher"
-        binary = binary if "--memory" not in args else "critiq_train_gru"
+        binary = binary if "--memory" not in args else binary + "_gru"
         run = tmp_path / binary
         cmd = [os.path.join(BUILD, binary.removesuffix("_teacher").removesuffix("_gru")), *args, "--out", str(run),
                "--quiet"]
@@ -84,7 +88,7 @@ def test_trace_npy_matches_the_evaluation_and_the_numpy_policy_matches_cpp(tmp_p
         # The numpy forward pass reproduces the C++ actions on the observations they were taken at.
         p = policy.Policy(str(run / "policy.bin"))
         assert p.view == view
-        if binary == "critiq_train_gru":
+        if binary.endswith("_gru"):
             assert p.memory == "gru" and arr["student_obs"].shape[1] == len(p.mean) == arr["teacher_obs"].shape[1] - 3
             acts = p.act(arr["student_obs"], arr["episode"])
             # The state matters: fed as one episode, the later episodes' actions differ.

@@ -35,7 +35,8 @@ RunState NewRunState(const RetryConfig& c, const EnvOptions& eo, int obs_dim, in
   Rng init_rng = Rng::Stream(c.seed, 0x1417);
   // Memory gru: the actor's GRU reads the features (the observation without its trailing flags).
   const bool gru = c.memory == Memory::kGru;
-  const ActorMemory memory{gru ? obs_dim - num_options : 0, gru ? c.gru_hidden : 0};
+  ActorMemory memory{gru ? obs_dim - num_options : 0, gru ? c.gru_hidden : 0};
+  if (gru) memory.chrono = c.gru_chrono == -1 ? MakeEnv(c.task, eo)->horizon() : c.gru_chrono;
   s.agent = std::make_unique<SacAgent>(obs_dim, act_dim, c.sac, init_rng, c.critic_context ? num_options : 0, memory);
   s.buffer = ReplayBuffer(obs_dim, act_dim, c.buffer, memory.hidden);
   if (gru) {

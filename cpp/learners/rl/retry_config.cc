@@ -173,6 +173,7 @@ nlohmann::json MigrateRetryConfig(nlohmann::json j) {
     // Version 11's actors read the flags; the GRU's settings at their defaults.
     j["memory"] = "flags";
     j["gru_hidden"] = 64;
+    j["gru_chrono"] = -1;
     j["bptt"] = 16;
     j["burn_in"] = 8;
     j["seq_batch"] = 8;

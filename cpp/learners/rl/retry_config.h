@@ -75,6 +75,9 @@ CRITIQ_ENUM_NAMES(BestTies, {BestTies::kReturn, "return"}, {BestTies::kLatest, "
     "flags, training only; the actor's updates are on windows of the lanes' steps, and a reset "  \
     "to a bank state replays the features read before it)", Any())                               \
   X(int, gru_hidden, 64, "memory gru: the actor's GRU state size", In(1, 4096))                  \
+  X(int, gru_chrono, -1,                                                                           \
+    "memory gru: the GRU's update gate starts with timescales up to this many steps (chrono "     \
+    "init; -1: the training horizon, 0: torch's init)", AtLeast(-1))                              \
   X(int, bptt, 16, "memory gru: steps of each window the actor's loss counts", In(1, 4096))       \
   X(int, burn_in, 8,                                                                               \
     "memory gru: steps of the episode before each window read without a loss, from the stored "   \
@@ -168,7 +171,7 @@ constexpr int kRetryConfigVersion = 12;  // 2: settings declared once, threads o
                                         // 8: bank_dataset; 9: view, teacher, start_burst_steps,
                                         // hindsight, switch_share; 10: shaping;
                                         // 11: validate_searcher; 12: memory, gru_hidden,
-                                        // bptt, burn_in, seq_batch, seq_buffer
+                                        // gru_chrono, bptt, burn_in, seq_batch, seq_buffer
 
 const FieldTable<RetryConfig>& RetryFields();
 const std::vector<Preset<RetryConfig>>& RetryPresets();

@@ -110,7 +110,16 @@ Gru MakeActorGru(const ActorMemory& m, int obs_dim, Rng& rng) {
     throw std::invalid_argument("SacAgent: a recurrent actor reads 1 to obs_dim features, not " +
                                 std::to_string(m.features));
   }
-  return Gru(m.features, m.hidden, rng);
+  Gru g(m.features, m.hidden, rng);
+  if (m.chrono > 1) {
+    // Gates in torch's order (r, z, n): z's rows are hidden .. 2 hidden - 1 of each bias.
+    const ParamBlock b_ih = g.param_block(2), b_hh = g.param_block(3);
+    for (int j = 0; j < m.hidden; ++j) {
+      b_ih.param[m.hidden + j] = static_cast<float>(std::log(rng.Uniform(1.0, m.chrono - 1.0)));
+      b_hh.param[m.hidden + j] = 0.f;
+    }
+  }
+  return g;
 }
 
 }  // namespace

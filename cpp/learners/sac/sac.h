@@ -89,10 +89,13 @@ void ActTanhGaussian(const Mlp& actor, const float* obs, bool deterministic, flo
 
 // A recurrent actor: a GRU of `hidden` values reads the first `features` rows of the (normalised)
 // observation, and the actor's Mlp reads the GRU's state. hidden 0: the actor is an Mlp of the
-// observation.
+// observation. chrono > 1: the GRU's update gate starts with timescales up to `chrono` steps
+// (Tallec and Ollivier 2018: each unit's input bias of z is log(U(1, chrono - 1)), its hidden
+// bias 0), so that its state lasts from the first update; else torch's init throughout.
 struct ActorMemory {
   int features = 0;
   int hidden = 0;
+  int chrono = 0;
   bool recurrent() const { return hidden > 0; }
 };
 

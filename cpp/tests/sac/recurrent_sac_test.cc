@@ -4,6 +4,7 @@
 // remember: what only a recurrent actor learns.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -228,6 +229,33 @@ TEST(RecurrentSacTest, ActorGradientMatchesFiniteDifferencesThroughTheGru) {
     Rng r1 = fixed, r2 = fixed;
     EXPECT_EQ(agent.ActorLossAndGrads(seq, r1, nullptr), agent.ActorLossAndGrads(moved, r2, nullptr));
   }
+}
+
+// Chrono init: each unit's update gate starts with a timescale in [1, chrono - 1] steps (input
+// bias log of it, hidden bias 0); the other biases and the weights are torch's draws, as with
+// chrono 0.
+TEST(RecurrentSacTest, ChronoInitGivesTheUpdateGateItsTimescales) {
+  Rng r1(5), r2(5);
+  SacAgent torch_init(kObs, kAct, SmallConfig(), r1, 0, ActorMemory{kFeatures, 32, 0});
+  SacAgent chrono(kObs, kAct, SmallConfig(), r2, 0, ActorMemory{kFeatures, 32, 150});
+  const std::vector<float> a = torch_init.actor_gru().GetParams(), b = chrono.actor_gru().GetParams();
+  const int h = 32, w = 3 * h * kFeatures + 3 * h * h;  // the weights, then b_ih, then b_hh
+  for (int i = 0; i < w; ++i) ASSERT_EQ(a[i], b[i]);
+  double lo = 1e9, hi = -1e9;
+  for (int g = 0; g < 3 * h; ++g) {
+    const bool z = g >= h && g < 2 * h;
+    if (!z) {
+      EXPECT_EQ(b[w + g], a[w + g]);
+      EXPECT_EQ(b[w + 3 * h + g], a[w + 3 * h + g]);
+      continue;
+    }
+    EXPECT_EQ(b[w + 3 * h + g], 0.f);
+    lo = std::min<double>(lo, b[w + g]);
+    hi = std::max<double>(hi, b[w + g]);
+  }
+  EXPECT_GE(lo, 0.0);
+  EXPECT_LE(hi, std::log(149.0));
+  EXPECT_GT(hi, std::log(40.0));  // 32 draws spread over the range
 }
 
 // The critics' targets act from the batch's next states: another state, another target.
