@@ -1,7 +1,6 @@
 // Student lanes.
 #include "lanes/collector.h"
 
-#include <algorithm>
 #include <cstring>
 #include <stdexcept>
 
@@ -93,18 +92,6 @@ void SwapContext(float* x, int dim, int num_options, int option) {
 }
 
 }  // namespace
-
-void ReplayHistory(const Gru& gru, const Normalizer& norm, const History& history, float* h, std::vector<float>* x,
-                   std::vector<float>* ws) {
-  const int f = gru.input_dim();
-  if (history.size() % f != 0) throw std::logic_error("ReplayHistory: a history of whole steps");
-  x->resize(std::max<size_t>(x->size(), f));
-  if (ws->size() < static_cast<size_t>(6 * gru.hidden_dim())) *ws = gru.MakeWorkspace();
-  for (size_t t = 0; t < history.size(); t += f) {
-    NormalizedFeatures(norm, &history[t], f, x->data());
-    gru.Infer(x->data(), h, ws);
-  }
-}
 
 void Collect(Lane& l, int steps, const CollectContext& cx) {
   Env& env = *l.env;

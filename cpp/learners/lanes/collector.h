@@ -112,10 +112,4 @@ struct CollectContext {
 // Steps the lane `steps` times, starting episodes as needed.
 void Collect(Lane& l, int steps, const CollectContext& cx);
 
-// A recurrent actor's state after reading `history` from zero (each step's features normalised
-// as the observation's first values are): where a reset to its state takes up the episode. x and
-// ws are scratch.
-void ReplayHistory(const Gru& gru, const Normalizer& norm, const History& history, float* h, std::vector<float>* x,
-                   std::vector<float>* ws);
-
 }  // namespace critiq

@@ -67,7 +67,8 @@ int AddSuccessfulRollouts(const std::vector<TeacherRollout>& ro, RunState* s, co
       for (int k = 0; k < r.n_states; ++k) s->bank.Offer(r.states[k], s->bank_rng);
       continue;
     }
-    if (r.steps == 0 || r.features.size() % r.steps != 0) {
+    if (r.n_states == 0) continue;
+    if (r.steps == 0 || r.features.empty() || r.features.size() % r.steps != 0) {
       throw std::logic_error("AddSuccessfulRollouts: a recurrent actor's bank needs the rollouts' features");
     }
     const size_t f = r.features.size() / r.steps;

@@ -52,11 +52,34 @@ TEST(RoundBook, OnlySuccessfulTeacherRolloutsJoinTheBank) {
   RunState s;
   s.bank.capacity = 100;
   std::vector<TeacherRollout> ro(2);
-  ro[0] = {true, 5, std::vector<EnvSnapshot>(3, EnvSnapshot{{0.0}, {0, 0}, 1, 0, false}), 3};
-  ro[1] = {false, 7, std::vector<EnvSnapshot>(2, EnvSnapshot{{0.0}, {0, 0}, 1, 0, false}), 2};
+  ro[0] = {true, 5, std::vector<EnvSnapshot>(3, EnvSnapshot{{0.0}, {0, 0}, 1, 0, false}), 3, 1, {}};
+  ro[1] = {false, 7, std::vector<EnvSnapshot>(2, EnvSnapshot{{0.0}, {0, 0}, 1, 0, false}), 2, 1, {}};
   EXPECT_EQ(AddSuccessfulRollouts(ro, &s), 1);
   EXPECT_EQ(s.bank.items.size(), 3u);
   EXPECT_EQ(s.teacher_env_steps, 12);  // both rollouts' steps count
+}
+
+// A recurrent actor's bank: each state of a rollout (every 2nd step here) keeps its start's
+// history and the features of the teacher's steps before it (2 per step).
+TEST(RoundBook, ARecurrentActorsBankStatesKeepWhatWasReadBeforeThem) {
+  RunState s;
+  s.bank.capacity = 100;
+  s.bank.histories_kept = true;
+  std::vector<TeacherRollout> ro(2);
+  ro[0] = {true, 5, std::vector<EnvSnapshot>(3, EnvSnapshot{{0.0}, {0, 0}, 1, 0, false}), 3, 2,
+           {0, 0, 1, 1, 2, 2, 3, 3, 4, 4}};
+  ro[1] = {true, 2, std::vector<EnvSnapshot>(1, EnvSnapshot{{0.0}, {0, 0}, 1, 0, false}), 1, 2, {7, 7, 8, 8}};
+  const History start0 = {-1, -1}, start1 = {};
+  const std::vector<const History*> starts = {&start0, &start1};
+  EXPECT_EQ(AddSuccessfulRollouts(ro, &s, &starts), 2);
+  ASSERT_EQ(s.bank.histories.size(), 4u);
+  EXPECT_EQ(s.bank.histories[0], (History{-1, -1}));
+  EXPECT_EQ(s.bank.histories[1], (History{-1, -1, 0, 0, 1, 1}));
+  EXPECT_EQ(s.bank.histories[2], (History{-1, -1, 0, 0, 1, 1, 2, 2, 3, 3}));
+  EXPECT_EQ(s.bank.histories[3], (History{}));
+  // Without the rollouts' features it cannot say: refused.
+  ro[1].features.clear();
+  EXPECT_THROW(AddSuccessfulRollouts(ro, &s, &starts), std::logic_error);
 }
 
 }  // namespace
