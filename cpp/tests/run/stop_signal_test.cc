@@ -155,9 +155,9 @@ TEST_F(StopTest, RetryStoppedThreeTimesResumesToTheSameNumbers) {
   ExpectSameRun(cut, full, "stopped three times");
 }
 
-// A version-2 checkpoint (before the round in progress was kept) is one stopped at a round
-// boundary: it still resumes.
-TEST_F(StopTest, RetryVersionTwoToFourCheckpointsStillResume) {
+// Older checkpoints still resume: a version-2 one (before the round in progress was kept) is
+// one stopped at a round boundary; versions 3 to 5 lack the later sections.
+TEST_F(StopTest, RetryVersionTwoToFiveCheckpointsStillResume) {
   const RetryConfig c = CoinRetry("retry");
   const fs::path full = FreshDir("critiq_stop_v2_full");
   TrainRetry(c, full.string(), Quiet());
@@ -168,13 +168,23 @@ TEST_F(StopTest, RetryVersionTwoToFourCheckpointsStillResume) {
   ASSERT_TRUE(TrainRetry(c, cut.string(), stop).stopped);
   const std::string saved = ReadAll(CheckpointPath(cut.string()));
   const Magic magic = {'C', 'R', 'Q', 'C', 'K', 'P', 'T', '\1'};
-  for (const uint32_t version : {2u, 3u, 4u}) {
-    // Rewrite it as that version wrote it. Before the end marker version 5 holds the lanes'
-    // hindsight episodes (a uint32 lane count: 0 without hindsight), which version 4 lacked;
-    // before them the lanes' bursts (a uint64 count, an int32 each: all 0 without bursts),
-    // which version 3 lacked; version 2 also lacked the "round in progress" byte before them.
+  for (const uint32_t version : {2u, 3u, 4u, 5u}) {
+    // Rewrite it as that version wrote it. Before the end marker version 6 holds a byte that
+    // says whether the actor is recurrent (0 here), which version 5 lacked; before it version 5
+    // holds the lanes' hindsight episodes (a uint32 lane count: 0 without hindsight), which
+    // version 4 lacked; before them the lanes' bursts (a uint64 count, an int32 each: all 0
+    // without bursts), which version 3 lacked; version 2 also lacked the "round in progress"
+    // byte before them.
     WriteFileAtomic(CheckpointPath(cut.string()), saved);
     std::string payload = ReadCheckpointPayload(CheckpointPath(cut.string()));
+    ASSERT_EQ(payload[payload.size() - 9], '\0');
+    payload.erase(payload.size() - 9, 1);
+    if (version == 5) {
+      WriteFramedFile(CheckpointPath(cut.string()), magic, version, payload);
+      TrainRetry(RetryConfig(), cut.string(), Resume());
+      ExpectSameRun(cut, full, "version 5");
+      continue;
+    }
     const size_t hindsight = sizeof(uint32_t);
     ASSERT_EQ(payload.substr(payload.size() - 8 - hindsight, hindsight), std::string(hindsight, '\0'));
     payload.erase(payload.size() - 8 - hindsight, hindsight);
