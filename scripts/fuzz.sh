@@ -93,10 +93,10 @@ if i >= 0:
     open(sys.argv[2] + "/replay.bin", "wb").write(data[i:])
 PY
 .venv/bin/python - "$seeds/rl_gru/checkpoint.bin" fuzz-corpus/buffers <<'PY'
-# A recurrent actor's sections: its SAC state (with the GRU), buffer (with next states), windows.
+# A recurrent actor's sections: its SAC state (with the GRU) and its window store.
 import sys
 data = open(sys.argv[1], "rb").read()
-for magic, name in ((b"CRQSAC", "sac_gru.bin"), (b"CRQRPLY", "replay_gru.bin"), (b"CRQSEQ", "windows.bin")):
+for magic, name in ((b"CRQSAC", "sac_gru.bin"), (b"CRQSEQ", "windows.bin")):
     i = data.find(magic)
     if i >= 0:
         open(sys.argv[2] + "/" + name, "wb").write(data[i:])

@@ -1,5 +1,5 @@
 // The replay buffer, the n-step ring and the SAC agent's state as a checkpoint holds them, and a
-// recurrent actor's: its buffer with next states, its window store, its agent with a GRU: any
+// recurrent actor's: its window store, its agent with a GRU: any
 // bytes are refused by name or load into the preallocated arrays.
 #include <sstream>
 #include <stdexcept>
@@ -12,8 +12,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace critiq;
   static ReplayBuffer buffer(5, 2, 64);
   static NStepRing ring(3, 5, 2, 0.99f);
-  static ReplayBuffer state_buffer(5, 2, 64, 3);
-  static SequenceReplay seqs(5, 3, 2, 32);
+  static SequenceReplay seqs(5, 3, 2, 2, 32);
   auto make_agent = [](ActorMemory memory) {
     SacConfig c;
     c.hidden = {8, 8};
@@ -24,15 +23,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static SacAgent agent = make_agent({});
   static SacAgent recurrent = make_agent({4, 3});
   const std::string bytes(reinterpret_cast<const char*>(data), size);
-  for (int which = 0; which < 6; ++which) {
+  for (int which = 0; which < 5; ++which) {
     std::istringstream in(bytes);
     try {
       if (which == 0) buffer.LoadFrom(in, "fuzz");
       if (which == 1) ring.LoadFrom(in, "fuzz");
       if (which == 2) agent.LoadFrom(in, "fuzz");
-      if (which == 3) state_buffer.LoadFrom(in, "fuzz");
-      if (which == 4) seqs.LoadFrom(in, "fuzz");
-      if (which == 5) recurrent.LoadFrom(in, "fuzz");
+      if (which == 3) seqs.LoadFrom(in, "fuzz");
+      if (which == 4) recurrent.LoadFrom(in, "fuzz");
     } catch (const std::runtime_error&) {
     }
   }

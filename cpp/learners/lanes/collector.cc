@@ -15,14 +15,18 @@ void NormalizedFeatures(const Normalizer& norm, const float* obs, int n, float* 
 }
 
 // Appends a step to the lane's window-store steps of this chunk (obs: `n` values, then zeros up
-// to the observation's width: a history's features without the flags).
-void RecordSeqStep(Lane& l, const float* obs, int n, int d, int context, bool first, bool taken) {
+// to the observation's width: a history's features without the flags), its action, reward and
+// termination 0 until the step is taken.
+void RecordSeqStep(Lane& l, const float* obs, int n, int d, int na, int context, bool first, bool taken) {
   l.seq_obs.insert(l.seq_obs.end(), obs, obs + n);
   l.seq_obs.insert(l.seq_obs.end(), d - n, 0.f);
   l.seq_state.insert(l.seq_state.end(), l.h.data(), l.h.data() + l.h.size());
   l.seq_first.push_back(first ? 1 : 0);
   l.seq_taken.push_back(taken ? 1 : 0);
   l.seq_context.push_back(context);
+  l.seq_act.insert(l.seq_act.end(), na, 0.f);
+  l.seq_reward.push_back(0.f);
+  l.seq_terminal.push_back(0);
   ++l.seq_n;
 }
 
@@ -45,7 +49,7 @@ void StartEpisode(Lane& l, const CollectContext& cx) {
       l.history = cx.bank->histories.at(j);
       const int f = cx.gru->input_dim(), d = static_cast<int>(l.x.size());
       for (size_t t = 0; t < l.history.size(); t += f) {
-        RecordSeqStep(l, &l.history[t], f, d, l.env->context(), t == 0, false);
+        RecordSeqStep(l, &l.history[t], f, d, l.env->action_dim(), l.env->context(), t == 0, false);
         NormalizedFeatures(*cx.norm, &l.history[t], f, l.x.data());
         cx.gru->Infer(l.x.data(), l.h.data(), &l.gru_ws);
       }
@@ -110,10 +114,11 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     l.seq_first.clear();
     l.seq_taken.clear();
     l.seq_context.clear();
-    l.next_state.clear();
+    l.seq_act.clear();
+    l.seq_reward.clear();
+    l.seq_terminal.clear();
     if (l.gru_ws.size() < static_cast<size_t>(6 * hd)) l.gru_ws = gru->MakeWorkspace();
     if (l.h.size() != hd) l.h.setZero(hd);  // a new lane (a resumed one loads its state)
-    l.h_next.resize(hd);
   }
   auto reserve = [&](int cap) {
     if (static_cast<int>(l.reward.size()) >= cap) return;
@@ -136,8 +141,6 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     l.terminal[t] = terminal ? 1 : 0;
     l.steps[t] = static_cast<uint8_t>(k);
     l.context[t] = context;
-    // Every transition of a step ends at that step's next observation: its state is h_next.
-    if (gru) l.next_state.insert(l.next_state.end(), l.h_next.begin(), l.h_next.end());
   };
   // Every transition the lane's ring emits belongs to the episode in progress (it empties at its end).
   auto emit = [&](const float* o, const float* a, float r, const float* o2, bool terminal, int k) {
@@ -195,7 +198,7 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     float* a = l.ring.Open(l.obs_now.data());
     if (gru) {
       // The window store's step: the observation and the state before it; then the actor reads it.
-      RecordSeqStep(l, l.obs_now.data(), d, d, env.context(), first_stored, true);
+      RecordSeqStep(l, l.obs_now.data(), d, d, na, env.context(), first_stored, true);
       NormalizedFeatures(*cx.norm, l.obs_now.data(), f, l.x.data());
       gru->Infer(l.x.data(), l.h.data(), &l.gru_ws);
       l.history.insert(l.history.end(), l.obs_now.data(), l.obs_now.data() + f);
@@ -224,10 +227,10 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     const StepResult sr = env.Step(a);
     env.Observe(view, &l.obs_next);
     if (gru) {
-      // The state the actor would act from at the next observation: the critics' targets act there.
-      std::memcpy(l.h_next.data(), l.h.data(), sizeof(float) * hd);
-      NormalizedFeatures(*cx.norm, l.obs_next.data(), f, l.x.data());
-      gru->Infer(l.x.data(), l.h_next.data(), &l.gru_ws);
+      // The window store's step, taken: its action, reward and termination.
+      std::memcpy(&l.seq_act[static_cast<size_t>(l.seq_n - 1) * na], a, sizeof(float) * na);
+      l.seq_reward[l.seq_n - 1] = static_cast<float>(sr.reward);
+      l.seq_terminal[l.seq_n - 1] = sr.terminal() ? 1 : 0;
     }
     if (cx.settings.hindsight) {
       l.hs_reward.push_back(static_cast<float>(sr.reward));

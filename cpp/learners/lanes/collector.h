@@ -50,21 +50,20 @@ struct Lane {
   // A recurrent actor (CollectContext::gru): its state before the current observation, the
   // features its episode has read (a bank start's history, then its own steps); this chunk's
   // steps for the window store (observation, the state before it, first of its episode, the
-  // context, taken or a bank start's replayed history), each transition's next state (the state
-  // after its next_obs) and the histories of the visited states.
+  // context, taken or a bank start's replayed history, the action, reward and termination) and
+  // the histories of the visited states.
   Eigen::VectorXf h;
   History history;
   int seq_n = 0;
-  std::vector<float> seq_obs, seq_state;
-  std::vector<uint8_t> seq_first, seq_taken;
+  std::vector<float> seq_obs, seq_state, seq_act, seq_reward;
+  std::vector<uint8_t> seq_first, seq_taken, seq_terminal;
   std::vector<int32_t> seq_context;
-  std::vector<float> next_state;
   std::vector<History> visited_history;
   // Scratch (the view the settings name).
   Eigen::VectorXf obs_now, obs_next;
   InferWorkspace ws;
   std::vector<float> x, head;
-  std::vector<float> gru_ws, h_next;
+  std::vector<float> gru_ws;
 };
 
 // The settings a lane's episodes follow (from RetryConfig, retry_config.h).

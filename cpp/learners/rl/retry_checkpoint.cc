@@ -38,9 +38,9 @@ RunState NewRunState(const RetryConfig& c, const EnvOptions& eo, int obs_dim, in
   ActorMemory memory{gru ? obs_dim - num_options : 0, gru ? c.gru_hidden : 0};
   if (gru) memory.chrono = c.gru_chrono == -1 ? MakeEnv(c.task, eo)->horizon() : c.gru_chrono;
   s.agent = std::make_unique<SacAgent>(obs_dim, act_dim, c.sac, init_rng, c.critic_context ? num_options : 0, memory);
-  s.buffer = ReplayBuffer(obs_dim, act_dim, c.buffer, memory.hidden);
+  s.buffer = ReplayBuffer(obs_dim, act_dim, c.buffer);
   if (gru) {
-    s.seqs = SequenceReplay(obs_dim, memory.hidden, c.lanes, std::max<int64_t>(1, c.seq_buffer / c.lanes));
+    s.seqs = SequenceReplay(obs_dim, memory.hidden, act_dim, c.lanes, std::max<int64_t>(1, c.seq_buffer / c.lanes));
     s.bank.histories_kept = s.student.histories_kept = true;
   }
   s.norm = Normalizer::Identity(obs_dim);

@@ -28,14 +28,14 @@ void MergeLane(const Lane& l, int lane, int obs_dim, int act_dim, RunState* s, R
       ++s->nonfinite_transitions;
       continue;
     }
-    s->buffer.Add(o, a, l.reward[t], o2, l.terminal[t] != 0, l.steps[t], l.context[t],
-                  recurrent ? &l.next_state[static_cast<size_t>(t) * hd] : nullptr);
+    s->buffer.Add(o, a, l.reward[t], o2, l.terminal[t] != 0, l.steps[t], l.context[t]);
   }
   for (int t = 0; recurrent && t < l.seq_n; ++t) {
     const float* o = &l.seq_obs[static_cast<size_t>(t) * obs_dim];
-    if (!AllFinite(o, obs_dim)) continue;  // counted with its transition
+    const float* a = &l.seq_act[static_cast<size_t>(t) * act_dim];
+    if (!AllFinite(o, obs_dim) || !AllFinite(a, act_dim) || !std::isfinite(l.seq_reward[t])) continue;  // counted with its transition
     s->seqs.Add(lane, o, &l.seq_state[static_cast<size_t>(t) * hd], l.seq_context[t], l.seq_first[t] != 0,
-                l.seq_taken[t] != 0);
+                l.seq_taken[t] != 0, a, l.seq_reward[t], l.seq_terminal[t] != 0);
   }
   for (int k = 0; k < l.n_visited; ++k) {
     s->student.Offer(l.visited[k], s->bank_rng, recurrent ? &l.visited_history[k] : nullptr);

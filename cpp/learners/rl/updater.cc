@@ -13,22 +13,27 @@ constexpr int64_t kMaxSkippedInARow = 1000;  // then the run stops: something is
 void Updater::Run(int64_t n, int round, RunState* s, RoundSums* sums, const std::string& resume_hint) {
   const auto t0 = std::chrono::steady_clock::now();
   for (int64_t k = 0; k < n; ++k) {
-    s->buffer.Sample(s->update_rng, c_.batch, &tb_);
     const bool recurrent = s->agent->recurrent();
-    if (recurrent) s->seqs.Sample(s->update_rng, c_.seq_batch, c_.burn_in, c_.bptt, &sb_);
-    if (c_.normalize || s->norm_fitted) {
-      tb_.obs = ((tb_.obs.colwise() - s->norm.mean).array().colwise() * s->norm.inv_std.array()).matrix();
-      tb_.next_obs = ((tb_.next_obs.colwise() - s->norm.mean).array().colwise() * s->norm.inv_std.array()).matrix();
-      if (recurrent) {
+    const int64_t attempt = s->agent->updates() + s->agent->skipped_updates() + 1;
+    const bool inject = run_.inject_nan_every > 0 && attempt % run_.inject_nan_every == 0;
+    SacStats st;
+    if (recurrent) {
+      // A recurrent actor's: windows alone, with n_step steps past the loss's for the targets.
+      s->seqs.Sample(s->update_rng, c_.seq_batch, c_.burn_in, c_.bptt, c_.n_step, &sb_);
+      if (c_.normalize || s->norm_fitted) {
         sb_.obs = ((sb_.obs.colwise() - s->norm.mean).array().colwise() * s->norm.inv_std.array()).matrix();
       }
+      if (inject) sb_.reward.setConstant(std::numeric_limits<float>::quiet_NaN());
+      st = s->agent->Update(sb_, c_.n_step, s->update_rng);
+    } else {
+      s->buffer.Sample(s->update_rng, c_.batch, &tb_);
+      if (c_.normalize || s->norm_fitted) {
+        tb_.obs = ((tb_.obs.colwise() - s->norm.mean).array().colwise() * s->norm.inv_std.array()).matrix();
+        tb_.next_obs = ((tb_.next_obs.colwise() - s->norm.mean).array().colwise() * s->norm.inv_std.array()).matrix();
+      }
+      if (inject) tb_.reward(0, 0) = std::numeric_limits<float>::quiet_NaN();
+      st = s->agent->Update(tb_, s->update_rng, head_start_->Extras(s->agent->updates(), s->norm));
     }
-    const int64_t attempt = s->agent->updates() + s->agent->skipped_updates() + 1;
-    if (run_.inject_nan_every > 0 && attempt % run_.inject_nan_every == 0) {
-      tb_.reward(0, 0) = std::numeric_limits<float>::quiet_NaN();
-    }
-    const SacStats st = s->agent->Update(tb_, s->update_rng, head_start_->Extras(s->agent->updates(), s->norm),
-                                         recurrent ? &sb_ : nullptr);
     if (st.skipped) {
       if (++skipped_in_a_row_ >= kMaxSkippedInARow) {
         throw std::runtime_error(std::to_string(kMaxSkippedInARow) +

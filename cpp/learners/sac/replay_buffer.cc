@@ -14,17 +14,14 @@ namespace {
 constexpr char kMagic[8] = {'C', 'R', 'Q', 'R', 'P', 'L', 'Y', '\1'};
 constexpr uint32_t kVersion = 3;  // 2: a steps column (version 1 files read as 1-step);
                                   // 3: a context column (older files read as context 0)
-constexpr uint32_t kStateVersion = 4;  // 4: a state_dim and next_state columns (written only
-                                       // with state_dim > 0, so other buffers' files stay 3)
 
 }  // namespace
 
-ReplayBuffer::ReplayBuffer(int obs_dim, int act_dim, int64_t capacity, int state_dim)
-    : obs_dim_(obs_dim), act_dim_(act_dim), state_dim_(state_dim), capacity_(capacity) {
-  if (obs_dim < 1 || act_dim < 1 || capacity < 1 || state_dim < 0) {
+ReplayBuffer::ReplayBuffer(int obs_dim, int act_dim, int64_t capacity)
+    : obs_dim_(obs_dim), act_dim_(act_dim), capacity_(capacity) {
+  if (obs_dim < 1 || act_dim < 1 || capacity < 1) {
     throw std::invalid_argument("ReplayBuffer: dimensions and capacity must be positive");
   }
-  next_state_.setZero(state_dim, state_dim > 0 ? capacity : 0);
   obs_.setZero(obs_dim, capacity);
   act_.setZero(act_dim, capacity);
   reward_.setZero(capacity);
@@ -35,11 +32,7 @@ ReplayBuffer::ReplayBuffer(int obs_dim, int act_dim, int64_t capacity, int state
 }
 
 void ReplayBuffer::Add(const float* obs, const float* act, float reward, const float* next_obs,
-                       bool terminal, int steps, int context, const float* next_state) {
-  if ((next_state != nullptr) != (state_dim_ > 0)) {
-    throw std::logic_error("ReplayBuffer::Add: a next state exactly when the buffer has a state_dim");
-  }
-  if (state_dim_ > 0) std::memcpy(next_state_.col(next_).data(), next_state, sizeof(float) * state_dim_);
+                       bool terminal, int steps, int context) {
   std::memcpy(obs_.col(next_).data(), obs, sizeof(float) * obs_dim_);
   std::memcpy(act_.col(next_).data(), act, sizeof(float) * act_dim_);
   reward_[next_] = reward;
@@ -61,7 +54,6 @@ void ReplayBuffer::Sample(Rng& rng, int batch, TransitionBatch* out) const {
   out->terminal.resize(1, batch);
   out->steps.resize(1, batch);
   out->context.resize(1, batch);
-  out->next_state.resize(state_dim_, state_dim_ > 0 ? batch : 0);
   for (int k = 0; k < batch; ++k) {
     const int64_t i = static_cast<int64_t>(rng.Uniform() * static_cast<double>(size_));
     std::memcpy(out->obs.col(k).data(), obs_.col(i).data(), sizeof(float) * obs_dim_);
@@ -71,19 +63,15 @@ void ReplayBuffer::Sample(Rng& rng, int batch, TransitionBatch* out) const {
     out->terminal(0, k) = terminal_[i];
     out->steps(0, k) = steps_[i];
     out->context(0, k) = context_[i];
-    if (state_dim_ > 0) {
-      std::memcpy(out->next_state.col(k).data(), next_state_.col(i).data(), sizeof(float) * state_dim_);
-    }
   }
 }
 
 void ReplayBuffer::SaveTo(std::ostream& out) const {
   BinaryWriter w(out);
   w.PutMagic(kMagic);
-  w.Put(state_dim_ > 0 ? kStateVersion : kVersion);
+  w.Put(kVersion);
   w.Put(static_cast<int32_t>(obs_dim_));
   w.Put(static_cast<int32_t>(act_dim_));
-  if (state_dim_ > 0) w.Put(static_cast<int32_t>(state_dim_));
   w.Put(capacity_);
   w.Put(size_);
   w.Put(next_);
@@ -96,20 +84,14 @@ void ReplayBuffer::SaveTo(std::ostream& out) const {
   cols(terminal_.data(), 1);
   cols(steps_.data(), 1);
   cols(context_.data(), 1);
-  if (state_dim_ > 0) cols(next_state_.data(), state_dim_);
   w.Check("the replay buffer");
 }
 
 void ReplayBuffer::LoadFrom(std::istream& in, const std::string& source) {
   BinaryReader r(in, "cannot load replay buffer from '" + source + "': ");
   r.ExpectMagic(kMagic, "not a replay buffer");
-  const uint32_t version = r.ExpectVersion(kStateVersion, 1);
+  const uint32_t version = r.ExpectVersion(kVersion, 1);
   const auto obs_dim = r.Get<int32_t>(), act_dim = r.Get<int32_t>();
-  const int32_t state_dim = version >= kStateVersion ? r.Get<int32_t>() : 0;
-  if (state_dim != state_dim_) {
-    r.Fail("state mismatch: the file's recurrent state has " + std::to_string(state_dim) + " values, this buffer's " +
-           std::to_string(state_dim_));
-  }
   const auto capacity = r.Get<int64_t>(), size = r.Get<int64_t>(), next = r.Get<int64_t>();
   if (obs_dim != obs_dim_ || act_dim != act_dim_ || capacity != capacity_) {
     r.Fail("shape mismatch: the file holds " + std::to_string(obs_dim) + "/" + std::to_string(act_dim) +
@@ -133,7 +115,6 @@ void ReplayBuffer::LoadFrom(std::istream& in, const std::string& source) {
   } else {
     context_.setZero();
   }
-  if (state_dim_ > 0) cols(next_state_.data(), state_dim_);
   size_ = size;
   next_ = next;
 }

@@ -24,24 +24,20 @@ struct TransitionBatch {
                              // reward is their discounted sum, the bootstrap is gamma^steps)
   Eigen::MatrixXf context;   // (1, batch) the episode's hidden context (an option index; the
                              // same at obs and next_obs), for critics that see it
-  Eigen::MatrixXf next_state;  // (state_dim, batch) a recurrent actor's state after reading
-                               // next_obs (empty with state_dim 0)
   int size() const { return static_cast<int>(obs.cols()); }
 };
 
 class ReplayBuffer {
  public:
   ReplayBuffer() = default;
-  // All memory is allocated here: capacity transitions of obs_dim / act_dim floats, with
-  // state_dim > 0 the acting recurrent actor's state after each next_obs too.
-  ReplayBuffer(int obs_dim, int act_dim, int64_t capacity, int state_dim = 0);
+  // All memory is allocated here: capacity transitions of obs_dim / act_dim floats.
+  ReplayBuffer(int obs_dim, int act_dim, int64_t capacity);
 
   // Overwrites the oldest transition once full. `terminal`: the step ended the episode by a
   // terminal event (not by the horizon). `steps`: env steps covered (1 for a plain transition).
   // `context`: the episode's hidden context (asymmetric critics see it; the actor never does).
-  // `next_state`: state_dim floats, given exactly when state_dim > 0.
   void Add(const float* obs, const float* act, float reward, const float* next_obs, bool terminal,
-           int steps = 1, int context = 0, const float* next_state = nullptr);
+           int steps = 1, int context = 0);
 
   // `batch` uniform draws with replacement from what is stored (size() > 0), into `out` (which
   // keeps its storage from one call to the next).
@@ -51,19 +47,18 @@ class ReplayBuffer {
   int64_t capacity() const { return capacity_; }
   int obs_dim() const { return obs_dim_; }
   int act_dim() const { return act_dim_; }
-  int state_dim() const { return state_dim_; }
   // Stored observations (obs_dim, size()) in slot order, e.g. to fit a normaliser.
   Eigen::Map<const Eigen::MatrixXf> observations() const {
     return {obs_.data(), obs_dim_, static_cast<Eigen::Index>(size_)};
   }
 
-  // Checkpoint format: magic "CRQRPLY\1", uint32 version (3; 4 with a state_dim after the
-  // dims), dims, capacity, size, next slot, then the stored columns of each array. Errors are one-line std::runtime_error naming `source`.
+  // Checkpoint format: magic "CRQRPLY\1", uint32 version, dims, capacity, size, next slot, then
+  // the stored columns of each array. Errors are one-line std::runtime_error naming `source`.
   void SaveTo(std::ostream& out) const;
   void LoadFrom(std::istream& in, const std::string& source);
 
  private:
-  int obs_dim_ = 0, act_dim_ = 0, state_dim_ = 0;
+  int obs_dim_ = 0, act_dim_ = 0;
   int64_t capacity_ = 0;
   int64_t size_ = 0;  // transitions stored
   int64_t next_ = 0;  // slot the next Add writes
@@ -74,7 +69,6 @@ class ReplayBuffer {
   Eigen::VectorXf terminal_;  // (capacity) 1 or 0
   Eigen::VectorXf steps_;     // (capacity) env steps of each transition
   Eigen::VectorXf context_;   // (capacity) the episode's context
-  Eigen::MatrixXf next_state_;  // (state_dim, capacity)
 };
 
 // n-step returns for one stream of steps (one environment): each step opens an entry (its

@@ -296,11 +296,8 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
   dq2_.resize(1, n);
 
   // Soft Bellman target: r + gamma^steps (1 - terminal) (min Q'(s', a') - alpha log pi(a'|s')).
-  // A recurrent actor acts from its state after reading next_obs, as it did when it stepped.
-  if (recurrent() && (batch.next_state.rows() != memory_.hidden || batch.next_state.cols() != n)) {
-    throw std::logic_error("SacAgent: a recurrent actor's targets need the batch's next states");
-  }
-  SampleFromHead(actor_.Forward(recurrent() ? batch.next_state : batch.next_obs), rng);
+  if (recurrent()) throw std::logic_error("SacAgent: a recurrent actor's critics learn on windows of steps");
+  SampleFromHead(actor_.Forward(batch.next_obs), rng);
   CriticInput(batch.next_obs, batch.context, pi_action_);
   const Eigen::MatrixXf& qt1 = q1_target_.Forward(q_in_);
   const Eigen::MatrixXf& qt2 = q2_target_.Forward(q_in_);
@@ -404,12 +401,100 @@ double SacAgent::ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacSt
   return loss;
 }
 
-double SacAgent::ActorLossAndGrads(const SequenceBatch& seq, Rng& rng, SacStats* st) {
+void SacAgent::CheckWindows(const SequenceBatch& seq) const {
   if (!recurrent()) throw std::logic_error("SacAgent: windows of steps are a recurrent actor's");
+  const Eigen::Index n = seq.obs.cols();
   if (seq.obs.rows() != obs_dim_ || seq.h0.rows() != memory_.hidden || seq.batch() != seq.h0.cols() ||
-      seq.weight.cols() != seq.obs.cols() || seq.context.cols() != seq.obs.cols()) {
+      seq.steps * seq.h0.cols() != n) {
     throw std::logic_error("SacAgent: a window batch of the wrong shape");
   }
+  for (const Eigen::MatrixXf* m : {&seq.context, &seq.weight, &seq.valid, &seq.reward, &seq.terminal}) {
+    if (m->cols() != n) throw std::logic_error("SacAgent: a window batch of the wrong shape");
+  }
+  if (seq.act.rows() != act_dim_ || seq.act.cols() != n) throw std::logic_error("SacAgent: a window batch of the wrong shape");
+}
+
+double SacAgent::CriticLossAndGrads(const SequenceBatch& seq, int n_step, Rng& rng, SacStats* st) {
+  CheckWindows(seq);
+  if (n_step < 1) throw std::invalid_argument("SacAgent: n_step must be at least 1");
+  const int steps = seq.steps, batch = seq.batch();
+  const int64_t n = seq.obs.cols();
+  const float alpha = std::exp(log_alpha_), gamma = config_.gamma;
+  // The soft value at every step, from the GRU's states now (no stored next states).
+  features_ = seq.obs.topRows(memory_.features);
+  SampleFromHead(actor_.Forward(gru_.Forward(features_, seq.h0, steps)), rng);
+  CriticInput(seq.obs, seq.context, pi_action_);
+  {
+    const Eigen::MatrixXf& qt1 = q1_target_.Forward(q_in_);
+    const Eigen::MatrixXf& qt2 = q2_target_.Forward(q_in_);
+    soft_v_.resize(1, n);
+    for (int64_t c = 0; c < n; ++c) soft_v_(0, c) = std::min(qt1(0, c), qt2(0, c)) - alpha * log_prob_(0, c);
+  }
+  // Each weighted step's target: its rewards up to n_step ahead inside the window, and the soft
+  // value at the step after the last of them (none after a terminal step).
+  target_.setZero(1, n);
+  critic_w_.setZero(1, n);
+  double targets = 0.0;
+  for (int t = 0; t < steps; ++t) {
+    for (int b = 0; b < batch; ++b) {
+      const int64_t c = int64_t{t} * batch + b;
+      if (seq.weight(0, c) == 0.f) continue;
+      float ret = 0.f, discount = 1.f, target = 0.f;
+      bool has_target = false;
+      for (int i = 0; i < n_step && t + i < steps; ++i) {
+        const int64_t ci = int64_t{t + i} * batch + b;
+        ret += discount * seq.reward(0, ci);
+        discount *= gamma;
+        if (seq.terminal(0, ci) != 0.f) {
+          target = ret;
+          has_target = true;
+          break;
+        }
+        const int64_t next = int64_t{t + i + 1} * batch + b;
+        if (t + i + 1 >= steps || seq.valid(0, next) == 0.f) break;  // the longest return so far stands
+        target = ret + discount * soft_v_(0, next);
+        has_target = true;
+      }
+      if (!has_target) continue;
+      target_(0, c) = target > config_.q_max ? config_.q_max : target;  // a NaN stays NaN (and is skipped)
+      critic_w_(0, c) = 1.f;
+      targets += 1.0;
+    }
+  }
+  q1_.ZeroGrad();
+  q2_.ZeroGrad();
+  if (targets == 0.0) return 0.0;
+  const float inv = static_cast<float>(1.0 / targets);
+  dq1_.resize(1, n);
+  dq2_.resize(1, n);
+  CriticInput(seq.obs, seq.context, seq.act);
+  double se1 = 0.0, se2 = 0.0, qsum = 0.0;
+  {
+    const Eigen::MatrixXf& q = q1_.Forward(q_in_);
+    for (int64_t c = 0; c < n; ++c) {
+      const float w = critic_w_(0, c);
+      const float e = w == 0.f ? 0.f : q(0, c) - target_(0, c);
+      se1 += e * e;
+      qsum += w * q(0, c);
+      dq1_(0, c) = e * inv;
+    }
+  }
+  {
+    const Eigen::MatrixXf& q = q2_.Forward(q_in_);
+    for (int64_t c = 0; c < n; ++c) {
+      const float e = critic_w_(0, c) == 0.f ? 0.f : q(0, c) - target_(0, c);
+      se2 += e * e;
+      dq2_(0, c) = e * inv;
+    }
+  }
+  q1_.BackwardParams(dq1_);
+  q2_.BackwardParams(dq2_);
+  if (st) st->q_mean = qsum / targets;
+  return 0.5 * (se1 + se2) / targets;
+}
+
+double SacAgent::ActorLossAndGrads(const SequenceBatch& seq, Rng& rng, SacStats* st) {
+  CheckWindows(seq);
   features_ = seq.obs.topRows(memory_.features);
   const Eigen::MatrixXf& h = gru_.Forward(features_, seq.h0, seq.steps);
   const double loss = ActorLossOnHead(actor_.Forward(h), seq.obs, seq.context, &seq.weight, rng, st);
@@ -445,11 +530,8 @@ double SacAgent::AddBcGrads(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& a
   return se / (static_cast<double>(a) * n);
 }
 
-SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateExtras& extras,
-                          const SequenceBatch* seq) {
-  if (recurrent() && (seq == nullptr || extras.bc_weight > 0.f)) {
-    throw std::logic_error("SacAgent: a recurrent actor's update needs windows of steps, and has no BC term");
-  }
+SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateExtras& extras) {
+  if (recurrent()) throw std::logic_error("SacAgent: a recurrent actor's update is on windows of steps");
   SacStats st;
   st.alpha = alpha();
   // 1. Critics.
@@ -464,19 +546,44 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateEx
   if (extras.critics_only) return FinishUpdate(st);
 
   // 2. Actor, against the updated critics (as SB3), with the behaviour-cloning term if asked.
-  st.actor_loss = recurrent() ? ActorLossAndGrads(*seq, rng, &st) : ActorLossAndGrads(batch, rng, &st);
+  st.actor_loss = ActorLossAndGrads(batch, rng, &st);
   if (extras.bc_weight > 0.f) {
     st.bc_loss = AddBcGrads(*extras.bc_obs, *extras.bc_act, extras.bc_weight, extras.bc_pre_tanh);
   }
-  if (!std::isfinite(st.actor_loss) || !std::isfinite(st.bc_loss) || !GradsFinite(actor_) ||
-      (recurrent() && !GradsFinite(gru_))) {
+  if (!std::isfinite(st.actor_loss) || !std::isfinite(st.bc_loss) || !GradsFinite(actor_)) {
     st.skipped = true;
     ++skipped_;
     return st;
   }
   actor_opt_.Step(actor_);
-  if (recurrent()) gru_opt_->Step(gru_);
+  return TemperatureAndFinish(st);
+}
 
+SacStats SacAgent::Update(const SequenceBatch& seq, int n_step, Rng& rng) {
+  SacStats st;
+  st.alpha = alpha();
+  // 1. Critics, on the windows.
+  st.critic_loss = CriticLossAndGrads(seq, n_step, rng, &st);
+  if (!std::isfinite(st.critic_loss) || !GradsFinite(q1_) || !GradsFinite(q2_)) {
+    st.skipped = true;
+    ++skipped_;
+    return st;
+  }
+  q1_opt_.Step(q1_);
+  q2_opt_.Step(q2_);
+  // 2. Actor and its GRU, against the updated critics.
+  st.actor_loss = ActorLossAndGrads(seq, rng, &st);
+  if (!std::isfinite(st.actor_loss) || !GradsFinite(actor_) || !GradsFinite(gru_)) {
+    st.skipped = true;
+    ++skipped_;
+    return st;
+  }
+  actor_opt_.Step(actor_);
+  gru_opt_->Step(gru_);
+  return TemperatureAndFinish(st);
+}
+
+SacStats SacAgent::TemperatureAndFinish(SacStats st) {
   // 3. Temperature: minimise -log(alpha) (log pi + target entropy), one Adam step (torch's);
   // a learning rate of 0 holds it fixed.
   const double excess = mean_log_prob_ + target_entropy_;

@@ -111,18 +111,25 @@ class SacAgent {
   // One gradient step of the critics, the actor and the temperature on a batch whose
   // observations are already normalised, then the target update. Allocates nothing once the
   // batch size is fixed. Non-finite losses or gradients skip the step (stats.skipped).
-  // Recurrent: the critics' targets act from batch.next_state, and the actor's step is on the
-  // windows `seq` (required), back through the GRU; no BC extras.
-  SacStats Update(const TransitionBatch& batch, Rng& rng, const UpdateExtras& extras = {},
-                  const SequenceBatch* seq = nullptr);
+  // Feed-forward actors only.
+  SacStats Update(const TransitionBatch& batch, Rng& rng, const UpdateExtras& extras = {});
+  // A recurrent actor's: the same steps on windows of steps (observations normalised), the
+  // critics' targets n_step-step returns inside each window (SequenceLosses).
+  SacStats Update(const SequenceBatch& seq, int n_step, Rng& rng);
 
   // The parts of Update, without applying anything: the loss, with the gradients left in the
   // networks (Q1 and Q2, or the actor). Public for the gradient tests.
   double CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* stats);
   double ActorLossAndGrads(const TransitionBatch& batch, Rng& rng, SacStats* stats);
-  // Recurrent: the actor's loss on the windows' weighted steps (the weighted mean of alpha log
-  // pi - min Q over them), its gradients left in the actor's Mlp and GRU; the GRU starts each
-  // window from its h0.
+  // Recurrent, on windows (the GRU from each window's h0 with the current weights, its states
+  // read by the actor's head at every step):
+  // - the critics' loss on the weighted steps: 0.5 x (MSE of Q1 + MSE of Q2) of Q(obs, action
+  //   taken) to the longest return of up to n_step rewards inside the window, bootstrapped from
+  //   the soft value min Q'(s', a') - alpha log pi(a'|h') at the step it reaches (none after a
+  //   terminal step; a step with no later one in its window, not terminal, has no target);
+  // - the actor's loss on the weighted steps (the mean of alpha log pi - min Q), its gradients
+  //   left in the actor's Mlp and back through the GRU.
+  double CriticLossAndGrads(const SequenceBatch& seq, int n_step, Rng& rng, SacStats* stats);
   double ActorLossAndGrads(const SequenceBatch& seq, Rng& rng, SacStats* stats);
   // Adds bc_weight x d(BC term)/d(actor parameters) to the actor's gradients; returns the term
   // before its weight (UpdateExtras says which term).
@@ -163,6 +170,10 @@ class SacAgent {
  private:
   // An applied update's end: the target critics averaged, the update counted.
   SacStats FinishUpdate(const SacStats& st);
+  // After the actor's step: the temperature's, then FinishUpdate.
+  SacStats TemperatureAndFinish(SacStats st);
+  // Checks a window batch's shapes against the agent (std::logic_error).
+  void CheckWindows(const SequenceBatch& seq) const;
 
   // Writes the critics' input [obs; one-hot context; action] for a batch into q_in_.
   void CriticInput(const Eigen::MatrixXf& obs, const Eigen::MatrixXf& context, const Eigen::MatrixXf& act);
@@ -206,6 +217,8 @@ class SacAgent {
   Eigen::MatrixXf dbc_;        // (2A, B) d BC term / d [mean, log_std]
   Eigen::MatrixXf scratch0_, scratch1_;  // (hidden, B) back-propagation through a critic
   Eigen::MatrixXf features_;  // recurrent: (features, T B) the GRU's input
+  Eigen::MatrixXf soft_v_;    // recurrent: (1, T B) the soft value at each window step
+  Eigen::MatrixXf critic_w_;  // recurrent: (1, T B) 1 where a step has a critic target
 };
 
 }  // namespace critiq

@@ -254,8 +254,8 @@ TEST(Collector, ShapingAddsThePotentialsRiseAndLeavesTheTasksReturns) {
 // before it (the exported student's state there, step by step) from zero at the episode's first
 // stored step: an episode from the task's initial states begins with its own first step, one
 // from a bank state with that state's history (steps not taken), which the student replays;
-// every transition's next state is the state after its next observation; a visited state's
-// history is what the episode read before it.
+// each step taken keeps its action, reward and termination (its one-step transition's); a
+// visited state's history is what the episode read before it.
 TEST(Collector, ARecurrentLaneCarriesTheStudentsStateThroughItsEpisodes) {
   LaneSetup s(1, 9);
   const int d = s.lane.env->student_obs_dim(), options = s.lane.env->num_options(), f = d - options, hd = 8;
@@ -291,7 +291,7 @@ TEST(Collector, ARecurrentLaneCarriesTheStudentsStateThroughItsEpisodes) {
   for (int k = 0; k < l.seq_n; ++k) taken += l.seq_taken[k];
   ASSERT_EQ(taken, 600);
   ASSERT_EQ(l.n, 600);  // one-step returns: a transition per step taken
-  ASSERT_EQ(l.next_state.size(), static_cast<size_t>(l.n) * hd);
+  const int na = l.env->action_dim();
   StudentNet student;
   student.memory = Memory::kGru;
   student.head = PolicyHead::kTanhGaussian;
@@ -320,19 +320,18 @@ TEST(Collector, ARecurrentLaneCarriesTheStudentsStateThroughItsEpisodes) {
       for (int i = f; i < d; ++i) EXPECT_EQ(l.seq_obs[static_cast<size_t>(k) * d + i], 0.f) << "a history has no flags";
       continue;
     }
-    // The step's transition: its next state is the state after reading the next observation,
-    // which the entry after the next one holds within the episode.
-    if (k + 2 < l.seq_n && !l.seq_first[k + 1] && !l.seq_first[k + 2]) {
-      ++checked;
-      const Eigen::Map<const Eigen::VectorXf> next(&l.next_state[static_cast<size_t>(transition) * hd], hd);
-      const Eigen::Map<const Eigen::VectorXf> after(&l.seq_state[static_cast<size_t>(k + 2) * hd], hd);
-      EXPECT_EQ(next, after) << "transition " << transition;
+    // The step's one-step transition: the same action, reward and termination.
+    for (int i = 0; i < na; ++i) {
+      EXPECT_EQ(l.seq_act[static_cast<size_t>(k) * na + i], l.act[static_cast<size_t>(transition) * na + i]);
     }
+    EXPECT_EQ(l.seq_reward[k], l.reward[transition]);
+    EXPECT_EQ(l.seq_terminal[k], l.terminal[transition]);
+    ++checked;
     ++transition;
   }
   EXPECT_GE(from_initial, 3);
   EXPECT_GE(from_bank, 3);
-  EXPECT_GT(checked, 200);
+  EXPECT_EQ(checked, 600);
   // Visited states: offered with the features read before them.
   ASSERT_GT(l.n_visited, 0);
   for (int v = 0; v < l.n_visited; ++v) EXPECT_EQ(l.visited_history[v].size() % f, 0u);

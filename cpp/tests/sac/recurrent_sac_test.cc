@@ -1,7 +1,7 @@
-// SAC with a recurrent actor: the window store (episode boundaries, burn-in, the ring's wrap, its
-// checkpoint), the critics' transitions with the actor's next state, finite-difference checks of
-// the actor's gradient back through its GRU, checkpoint round trips, and a cue the actor must
-// remember: what only a recurrent actor learns.
+// SAC with a recurrent actor: the window store (episode boundaries, burn-in, lookahead, the
+// ring's wrap, its checkpoint), the critics' n-step targets inside windows, finite-difference
+// checks of the critics' and the actor's gradients (the actor's back through its GRU),
+// checkpoint round trips, and a cue the actor must remember: what only a recurrent actor learns.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -10,7 +10,7 @@
 #include <cstdlib>
 #include <sstream>
 
-#include "sac/gradient_check.h"
+#include "sac/sac_test_util.h"
 #include "sac/replay_buffer.h"
 #include "sac/sac.h"
 #include "sac/sequence_replay.h"
@@ -19,17 +19,18 @@ namespace critiq {
 namespace {
 
 // A step's observation encodes (lane, episode, step): obs = {lane, episode, step}.
-constexpr int kSeqObs = 3, kState = 2;
+constexpr int kSeqObs = 3, kState = 2, kSeqAct = 1;
 
 // Lane l's episode e has 3 + (e + l) % 4 steps; its states are {episode, step}.
 SequenceReplay FilledStore(int capacity, int episodes) {
-  SequenceReplay s(kSeqObs, kState, 2, capacity);
+  SequenceReplay s(kSeqObs, kState, kSeqAct, 2, capacity);
   for (int lane = 0; lane < 2; ++lane) {
     for (int e = 0; e < episodes; ++e) {
       for (int t = 0; t < 3 + (e + lane) % 4; ++t) {
         const float obs[kSeqObs] = {static_cast<float>(lane), static_cast<float>(e), static_cast<float>(t)};
         const float state[kState] = {static_cast<float>(e), static_cast<float>(t)};
-        s.Add(lane, obs, state, e % 3, t == 0);
+        const float act = 0.01f * t;
+        s.Add(lane, obs, state, e % 3, t == 0, true, &act, static_cast<float>(t), false);
       }
     }
   }
@@ -45,8 +46,8 @@ TEST(SequenceReplayTest, WindowsFollowOneEpisodeWithItsBurnIn) {
   EXPECT_EQ(s.size(), 2 * capacity);
   Rng rng(4);
   SequenceBatch b;
-  s.Sample(rng, 500, burn_in, train, &b);
-  ASSERT_EQ(b.steps, burn_in + train);
+  s.Sample(rng, 500, burn_in, train, 2, &b);
+  ASSERT_EQ(b.steps, burn_in + train + 2);
   ASSERT_EQ(b.batch(), 500);
   int with_full_burn_in = 0, cut_by_the_end = 0;
   for (int k = 0; k < b.batch(); ++k) {
@@ -65,19 +66,25 @@ TEST(SequenceReplayTest, WindowsFollowOneEpisodeWithItsBurnIn) {
     int valid = 0;
     for (int t = 0; t < b.steps; ++t) {
       const int64_t col = int64_t{t} * b.batch() + k;
-      if (t >= burn && b.weight(0, col) == 0.f) break;
+      if (b.valid(0, col) == 0.f) break;
+      EXPECT_EQ(b.weight(0, col), t >= burn && t < burn + train ? 1.f : 0.f) << "the loss's steps only";
       EXPECT_EQ(b.obs(0, col), lane);
       EXPECT_EQ(b.obs(1, col), episode);
       EXPECT_EQ(b.obs(2, col), first_step + t);
       EXPECT_EQ(b.context(0, col), static_cast<float>(static_cast<int>(episode) % 3));
+      EXPECT_EQ(b.reward(0, col), first_step + t);
+      EXPECT_FLOAT_EQ(b.act(0, col), 0.01f * (first_step + t));
       ++valid;
     }
     EXPECT_GE(valid, burn + 1);
-    if (valid < burn + train) {
+    if (valid < burn + train + 2) {
       ++cut_by_the_end;
       EXPECT_EQ(first_step + valid, static_cast<float>(length)) << "a window ends only at its episode's end";
     }
-    for (int t = valid; t < b.steps; ++t) EXPECT_EQ(b.weight(0, int64_t{t} * b.batch() + k), 0.f);
+    for (int t = valid; t < b.steps; ++t) {
+      EXPECT_EQ(b.weight(0, int64_t{t} * b.batch() + k), 0.f);
+      EXPECT_EQ(b.valid(0, int64_t{t} * b.batch() + k), 0.f);
+    }
   }
   EXPECT_GT(with_full_burn_in, 100);
   EXPECT_GT(cut_by_the_end, 50);
@@ -86,17 +93,17 @@ TEST(SequenceReplayTest, WindowsFollowOneEpisodeWithItsBurnIn) {
 // A bank start's history: its steps open the episode, carry the burn-in and the gradient, and
 // are never a loss's step (weight 0, never drawn).
 TEST(SequenceReplayTest, AHistorysStepsAreReadButNeverTrainedOn) {
-  SequenceReplay s(kSeqObs, kState, 1, 200);
+  SequenceReplay s(kSeqObs, kState, kSeqAct, 1, 200);
   for (int e = 0; e < 20; ++e) {
     for (int t = 0; t < 8; ++t) {
       const float obs[kSeqObs] = {0.f, static_cast<float>(e), static_cast<float>(t)};
       const float state[kState] = {static_cast<float>(e), static_cast<float>(t)};
-      s.Add(0, obs, state, 0, t == 0, /*taken=*/t >= 5);  // 5 history steps, then 3 taken
+      s.Add(0, obs, state, 0, t == 0, /*taken=*/t >= 5, nullptr, 0.f, false);  // 5 history steps, then 3 taken
     }
   }
   Rng rng(8);
   SequenceBatch b;
-  s.Sample(rng, 300, 4, 2, &b);
+  s.Sample(rng, 300, 4, 2, 0, &b);
   int burned_through_history = 0;
   for (int k = 0; k < b.batch(); ++k) {
     for (int t = 0; t < b.steps; ++t) {
@@ -115,84 +122,65 @@ TEST(SequenceReplayTest, SaveLoadRoundTripRefusesTruncationAndOtherShapes) {
   const SequenceReplay s = FilledStore(40, 30);
   std::stringstream ss;
   s.SaveTo(ss);
-  SequenceReplay back(kSeqObs, kState, 2, 40);
+  SequenceReplay back(kSeqObs, kState, kSeqAct, 2, 40);
   back.LoadFrom(ss, "test");
   EXPECT_EQ(back.size(), s.size());
   Rng r1(6), r2(6);
   SequenceBatch x, y;
-  s.Sample(r1, 200, 2, 3, &x);
-  back.Sample(r2, 200, 2, 3, &y);
+  s.Sample(r1, 200, 2, 3, 1, &x);
+  back.Sample(r2, 200, 2, 3, 1, &y);
   EXPECT_EQ(x.obs, y.obs);
+  EXPECT_EQ(x.act, y.act);
+  EXPECT_EQ(x.reward, y.reward);
   EXPECT_EQ(x.h0, y.h0);
   EXPECT_EQ(x.weight, y.weight);
   EXPECT_EQ(x.context, y.context);
   const std::string bytes = ss.str();
   std::stringstream cut(bytes.substr(0, bytes.size() - 3));
-  SequenceReplay c(kSeqObs, kState, 2, 40);
+  SequenceReplay c(kSeqObs, kState, kSeqAct, 2, 40);
   try {
     c.LoadFrom(cut, "cut");
     FAIL();
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("truncated"), std::string::npos) << e.what();
   }
-  for (SequenceReplay* other : {new SequenceReplay(kSeqObs, kState, 3, 40), new SequenceReplay(kSeqObs, kState + 1, 2, 40)}) {
+  for (SequenceReplay* other : {new SequenceReplay(kSeqObs, kState, kSeqAct, 3, 40),
+                                new SequenceReplay(kSeqObs, kState + 1, kSeqAct, 2, 40),
+                                new SequenceReplay(kSeqObs, kState, kSeqAct + 1, 2, 40)}) {
     std::stringstream again(bytes);
     EXPECT_THROW(other->LoadFrom(again, "x"), std::runtime_error);
     delete other;
   }
 }
 
-// The actor's next state goes with its transition, through sampling and a checkpoint; a buffer
-// without states refuses a file with them, and the other way round.
-TEST(ReplayBufferTest, NextStatesAreSampledAndSavedWithTheirTransition) {
-  ReplayBuffer buf(1, 1, 8, 2);
-  for (int i = 0; i < 8; ++i) {
-    const float o = static_cast<float>(i), a = 0.f, h[2] = {10.f * i, -1.f * i};
-    buf.Add(&o, &a, 0.f, &o, false, 1, 0, h);
-  }
-  const float o = 0.f;
-  EXPECT_THROW(buf.Add(&o, &o, 0.f, &o, false), std::logic_error);
-  std::stringstream ss;
-  buf.SaveTo(ss);
-  ReplayBuffer back(1, 1, 8, 2);
-  back.LoadFrom(ss, "test");
-  Rng rng(5);
-  TransitionBatch b;
-  back.Sample(rng, 100, &b);
-  ASSERT_EQ(b.next_state.rows(), 2);
-  for (int k = 0; k < b.size(); ++k) {
-    EXPECT_EQ(b.next_state(0, k), 10.f * b.obs(0, k));
-    EXPECT_EQ(b.next_state(1, k), -b.obs(0, k));
-  }
-  ReplayBuffer plain(1, 1, 8);
-  std::stringstream again(ss.str());
-  EXPECT_THROW(plain.LoadFrom(again, "x"), std::runtime_error);
-  std::stringstream plain_bytes;
-  plain.SaveTo(plain_bytes);
-  EXPECT_THROW(back.LoadFrom(plain_bytes, "y"), std::runtime_error);
-}
-
 // Critic observations of kObs rows whose first kFeatures the actor's GRU reads.
 constexpr int kObs = 4, kFeatures = 3, kAct = 2, kHidden = 5;
 
-SacConfig SmallConfig() {
-  SacConfig c;
-  c.hidden = {16, 16};
-  c.init_alpha = 0.3f;
-  c.gamma = 0.99f;
-  return c;
-}
+using testutil::SmallConfig;
 
+// Windows of `steps` steps: the first a burn-in, the last padding in a fifth of them (weight and
+// valid 0), a terminal step now and then.
 SequenceBatch RandomWindows(Rng& rng, int batch, int steps) {
   SequenceBatch s;
   s.steps = steps;
-  s.obs = Eigen::MatrixXf::Random(kObs, int64_t{steps} * batch);
+  const int64_t n = int64_t{steps} * batch;
+  s.obs = Eigen::MatrixXf::Random(kObs, n);
   s.h0 = 0.5f * Eigen::MatrixXf::Random(kHidden, batch);
-  s.context = Eigen::MatrixXf::Zero(1, int64_t{steps} * batch);
-  s.weight = Eigen::MatrixXf::Ones(1, int64_t{steps} * batch);
-  for (int64_t c = 0; c < s.weight.cols(); ++c) {
-    s.context(0, c) = static_cast<float>(rng.UniformInt(3));
-    if (c < batch || rng.Uniform() < 0.2) s.weight(0, c) = 0.f;  // a burn-in step, and padding
+  s.act = 0.9f * Eigen::MatrixXf::Random(kAct, n);
+  s.reward = Eigen::MatrixXf::Random(1, n);
+  s.context = Eigen::MatrixXf::Zero(1, n);
+  s.weight = Eigen::MatrixXf::Ones(1, n);
+  s.valid = Eigen::MatrixXf::Ones(1, n);
+  s.terminal = Eigen::MatrixXf::Zero(1, n);
+  for (int b = 0; b < batch; ++b) {
+    const bool padded = rng.Uniform() < 0.2;
+    for (int t = 0; t < steps; ++t) {
+      const int64_t c = int64_t{t} * batch + b;
+      s.context(0, c) = static_cast<float>(rng.UniformInt(3));
+      if (t == 0) s.weight(0, c) = 0.f;  // the burn-in
+      if (padded && t == steps - 1) s.weight(0, c) = s.valid(0, c) = 0.f, s.obs.col(c).setZero();
+      if (t == 2 && rng.Uniform() < 0.3) s.terminal(0, c) = 1.f;
+    }
   }
   return s;
 }
@@ -200,8 +188,9 @@ SequenceBatch RandomWindows(Rng& rng, int batch, int steps) {
 using testutil::CheckGradient;
 
 // The actor's loss on weighted window steps, back through its Mlp and its GRU, with blind and
-// context critics; the weight-0 steps (burn-in, padding) add nothing.
-TEST(RecurrentSacTest, ActorGradientMatchesFiniteDifferencesThroughTheGru) {
+// context critics; the weight-0 steps (burn-in, padding) add nothing. The critics' loss on the
+// windows, through both critics.
+TEST(RecurrentSacTest, ActorAndCriticGradientsMatchFiniteDifferences) {
   for (const int context_dim : {0, 3}) {
     Rng rng(31 + context_dim);
     SacAgent agent(kObs, kAct, SmallConfig(), rng, context_dim, ActorMemory{kFeatures, kHidden});
@@ -217,6 +206,10 @@ TEST(RecurrentSacTest, ActorGradientMatchesFiniteDifferencesThroughTheGru) {
     };
     CheckGradient(agent.mutable_actor(), loss, "actor's Mlp", 1e-5);
     CheckGradient(agent.mutable_actor_gru(), loss, "actor's GRU", 1e-5);
+    CheckGradient(agent.mutable_q1(), [&]() {
+      Rng r = fixed;
+      return agent.CriticLossAndGrads(seq, 3, r, nullptr);
+    }, "critic on windows");
     // A weight-0 step's observation changes nothing (it is past every weighted step: padding).
     SequenceBatch moved = seq;
     const int last = moved.steps - 1, n = moved.batch();
@@ -258,54 +251,63 @@ TEST(RecurrentSacTest, ChronoInitGivesTheUpdateGateItsTimescales) {
   EXPECT_GT(hi, std::log(40.0));  // 32 draws spread over the range
 }
 
-// The critics' targets act from the batch's next states: another state, another target.
-TEST(RecurrentSacTest, CriticTargetsActFromTheNextState) {
+// The critics' targets: the longest return of up to n rewards inside the window, bootstrapped
+// from the soft value at the step it reaches; none after a terminal step, none for a step with
+// no later one in its window.
+TEST(RecurrentSacTest, WindowTargetsAreNStepReturnsInsideTheWindow) {
   Rng rng(41);
   SacAgent agent(kObs, kAct, SmallConfig(), rng, 0, ActorMemory{kFeatures, kHidden});
-  ReplayBuffer buf(kObs, kAct, 64, kHidden);
-  for (int i = 0; i < 64; ++i) {
-    float o[kObs], o2[kObs], a[kAct], h[kHidden];
-    for (float& v : o) v = static_cast<float>(rng.Uniform(-1, 1));
-    for (float& v : o2) v = static_cast<float>(rng.Uniform(-1, 1));
-    for (float& v : a) v = static_cast<float>(rng.Uniform(-0.9, 0.9));
-    for (float& v : h) v = static_cast<float>(rng.Uniform(-1, 1));
-    buf.Add(o, a, static_cast<float>(rng.Uniform(-1, 1)), o2, false, 1, 0, h);
-  }
-  TransitionBatch b;
-  buf.Sample(rng, 32, &b);
-  const Rng fixed(3);
-  Rng r1 = fixed, r2 = fixed, r3 = fixed;
-  const double same = agent.CriticLossAndGrads(b, r1, nullptr);
-  EXPECT_EQ(agent.CriticLossAndGrads(b, r2, nullptr), same);
-  TransitionBatch other = b;
-  other.next_state.array() += 0.7f;
-  EXPECT_NE(agent.CriticLossAndGrads(other, r3, nullptr), same);
-  TransitionBatch none = b;
-  none.next_state.resize(0, 0);
-  Rng r4 = fixed;
-  EXPECT_THROW(agent.CriticLossAndGrads(none, r4, nullptr), std::logic_error);
-  // And no BC term, no update without windows.
-  Rng r5 = fixed;
-  EXPECT_THROW(agent.Update(b, r5), std::logic_error);
+  const float gamma = SmallConfig().gamma;
+  const int batch = 2, steps = 4, n_step = 2;
+  SequenceBatch seq = RandomWindows(rng, batch, steps);
+  seq.weight.setZero();
+  seq.valid.setOnes();
+  seq.terminal.setZero();
+  // Window 0: the loss on steps 1 and 2, step 2 terminal: targets r1 + gamma r2, and r2.
+  seq.weight(0, 1 * batch) = seq.weight(0, 2 * batch) = 1.f;
+  seq.terminal(0, 2 * batch) = 1.f;
+  // Window 1: the loss on step 1, the window's last stored step: no target.
+  seq.weight(0, 1 * batch + 1) = 1.f;
+  for (int t = 2; t < steps; ++t) seq.valid(0, t * batch + 1) = 0.f;
+  Rng r(3);
+  const double loss = agent.CriticLossAndGrads(seq, n_step, r, nullptr);
+  Mlp q1 = agent.q1(), q2 = agent.q2();
+  Eigen::MatrixXf in(kObs + kAct, 2);
+  in << seq.obs.col(1 * batch), seq.obs.col(2 * batch), seq.act.col(1 * batch), seq.act.col(2 * batch);
+  const float g1 = seq.reward(0, 1 * batch) + gamma * seq.reward(0, 2 * batch), g2 = seq.reward(0, 2 * batch);
+  const Eigen::MatrixXf a = q1.Forward(in), b = q2.Forward(in);
+  const double se = std::pow(a(0, 0) - g1, 2) + std::pow(a(0, 1) - g2, 2) + std::pow(b(0, 0) - g1, 2) +
+                    std::pow(b(0, 1) - g2, 2);
+  EXPECT_NEAR(loss, 0.5 * se / 2, 1e-5 * (1 + loss));
+
+  // No terminal step: step 1's target r1 + gamma r2 + gamma^2 V(step 3); a later reward is not
+  // in it, step 3's observation is (through V), step 2's reward is.
+  SequenceBatch boot = seq;
+  boot.terminal.setZero();
+  boot.weight.setZero();
+  boot.valid.setOnes();
+  boot.weight(0, 1 * batch) = 1.f;
+  auto critic_loss = [&](const SequenceBatch& x) {
+    Rng fixed(3);
+    return agent.CriticLossAndGrads(x, n_step, fixed, nullptr);
+  };
+  const double base = critic_loss(boot);
+  SequenceBatch later = boot, far = boot, near = boot;
+  later.reward(0, 3 * batch) += 5.f;
+  far.obs.col(3 * batch).array() += 0.5f;
+  near.reward(0, 2 * batch) += 0.5f;
+  EXPECT_EQ(critic_loss(later), base);
+  EXPECT_NE(critic_loss(far), base);
+  EXPECT_NE(critic_loss(near), base);
 }
 
 TEST(RecurrentSacTest, CheckpointRoundTripContinuesBitForBit) {
   Rng rng(8);
   const ActorMemory memory{kFeatures, kHidden};
   SacAgent a(kObs, kAct, SmallConfig(), rng, 0, memory);
-  ReplayBuffer buf(kObs, kAct, 64, kHidden);
-  for (int i = 0; i < 64; ++i) {
-    float o[kObs], a_[kAct], h[kHidden];
-    for (float& v : o) v = static_cast<float>(rng.Uniform(-1, 1));
-    for (float& v : a_) v = static_cast<float>(rng.Uniform(-0.9, 0.9));
-    for (float& v : h) v = static_cast<float>(rng.Uniform(-1, 1));
-    buf.Add(o, a_, static_cast<float>(rng.Uniform()), o, rng.Uniform() < 0.2, 1, 0, h);
-  }
-  TransitionBatch b;
   for (int i = 0; i < 10; ++i) {
-    buf.Sample(rng, 16, &b);
     const SequenceBatch seq = RandomWindows(rng, 8, 4);
-    EXPECT_FALSE(a.Update(b, rng, {}, &seq).skipped);
+    EXPECT_FALSE(a.Update(seq, 2, rng).skipped);
   }
   std::stringstream ss;
   a.SaveTo(ss);
@@ -315,10 +317,9 @@ TEST(RecurrentSacTest, CheckpointRoundTripContinuesBitForBit) {
   Rng ra = rng, rc = rng;
   for (int i = 0; i < 5; ++i) {
     Rng batch_rng(i);
-    buf.Sample(batch_rng, 16, &b);
     const SequenceBatch seq = RandomWindows(batch_rng, 8, 4);
-    a.Update(b, ra, {}, &seq);
-    c.Update(b, rc, {}, &seq);
+    a.Update(seq, 2, ra);
+    c.Update(seq, 2, rc);
   }
   EXPECT_EQ(a.actor_gru().GetParams(), c.actor_gru().GetParams());
   EXPECT_EQ(a.actor().GetParams(), c.actor().GetParams());
@@ -358,8 +359,8 @@ CueResult TrainOnCues(bool recurrent, uint64_t seed, int episodes) {
   // (the cue) is zero for it, as the features' first row is after the first step.
   SacAgent agent(kObs, kAct, c, rng, 0, memory);
   const int state = recurrent ? memory.hidden : 0;
-  ReplayBuffer buf(kObs, kAct, 100000, state);
-  SequenceReplay seqs(kObs, recurrent ? state : 1, 1, 100000);
+  ReplayBuffer buf(kObs, kAct, 100000);               // the feed-forward actor's
+  SequenceReplay seqs(kObs, std::max(state, 1), kAct, 1, 100000);  // the recurrent one's
   Rng env_rng(seed + 100);
   auto observe = [](int t, float cue, float* obs) {
     obs[0] = t == 0 ? cue : 0.f;
@@ -401,13 +402,6 @@ CueResult TrainOnCues(bool recurrent, uint64_t seed, int episodes) {
       const bool last = t == kCueSteps - 1;
       const float reward = last && a[0] * cue > 0.f ? 1.f : 0.f;
       observe(t + 1, cue, next);
-      // The state after reading next: what the actor would act from there.
-      std::vector<float> h_next = h;
-      if (recurrent) {
-        float x[kObs];
-        for (int i = 0; i < kObs; ++i) x[i] = i < kFeatures ? next[i] : 0.f;
-        agent.actor_gru().Infer(x, h_next.data(), &gru_ws);
-      }
       float critic_obs[kObs], critic_next[kObs];
       std::copy(obs, obs + kObs, critic_obs);
       std::copy(next, next + kObs, critic_next);
@@ -416,15 +410,18 @@ CueResult TrainOnCues(bool recurrent, uint64_t seed, int episodes) {
         // keeping it out of the data altogether (its critics are blind to the cue too).
         critic_obs[3] = critic_next[3] = 0.f;
       }
-      buf.Add(critic_obs, a, reward, critic_next, last, 1, 0, recurrent ? h_next.data() : nullptr);
-      if (recurrent) seqs.Add(0, obs, before.data(), 0, t == 0);
+      if (recurrent) {
+        seqs.Add(0, obs, before.data(), 0, t == 0, true, a, reward, last);
+      } else {
+        buf.Add(critic_obs, a, reward, critic_next, last);
+      }
       std::copy(next, next + kObs, obs);
       if (e >= 50) {
-        buf.Sample(rng, 64, &tb);
         if (recurrent) {
-          seqs.Sample(rng, 32, 0, kCueSteps, &sb);
-          agent.Update(tb, rng, {}, &sb);
+          seqs.Sample(rng, 16, 0, kCueSteps, 1, &sb);
+          agent.Update(sb, 1, rng);
         } else {
+          buf.Sample(rng, 64, &tb);
           agent.Update(tb, rng);
         }
       }

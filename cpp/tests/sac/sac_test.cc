@@ -16,7 +16,7 @@
 #include "rl/retry.h"
 #include "sac/replay_buffer.h"
 #include "sac/sac.h"
-#include "sac/gradient_check.h"
+#include "sac/sac_test_util.h"
 
 namespace critiq {
 namespace {
@@ -38,13 +38,7 @@ ReplayBuffer RandomBuffer(int n, Rng& rng, double terminal_share = 0.2, int cont
   return buf;
 }
 
-SacConfig SmallConfig() {
-  SacConfig c;
-  c.hidden = {16, 16};
-  c.init_alpha = 0.3f;
-  c.gamma = 0.99f;
-  return c;
-}
+using testutil::SmallConfig;
 
 TEST(ReplayBufferTest, RingKeepsTheNewestAndSamplesWhatIsStored) {
   ReplayBuffer buf(1, 1, 4);

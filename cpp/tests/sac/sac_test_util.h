@@ -1,5 +1,5 @@
-// SAC's gradient tests' check: directional finite differences of a loss (sac_test.cc,
-// recurrent_sac_test.cc).
+// What the SAC tests share (sac_test.cc, recurrent_sac_test.cc): a small agent's settings and
+// the gradient check, directional finite differences of a loss.
 #pragma once
 
 #include <gtest/gtest.h>
@@ -10,8 +10,18 @@
 #include <vector>
 
 #include "rng.h"
+#include "sac/sac.h"
 
 namespace critiq::testutil {
+
+// 16 x 16 networks, alpha 0.3, gamma 0.99.
+inline SacConfig SmallConfig() {
+  SacConfig c;
+  c.hidden = {16, 16};
+  c.init_alpha = 0.3f;
+  c.gamma = 0.99f;
+  return c;
+}
 
 // Directional finite differences of a loss along random parameter directions (ReLU kinks make
 // single coordinates noisy; a direction averages over them).
