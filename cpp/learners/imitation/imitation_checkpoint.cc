@@ -76,7 +76,7 @@ void LoadImitationPayload(const std::string& payload, const std::string& source,
     if (gru.input_dim() != student.gru.input_dim() || gru.hidden_dim() != student.gru.hidden_dim()) {
       r.Fail("GRU shape " + gru.Describe() + ", the config's " + student.gru.Describe());
     }
-    student.gru.SetParams(gru.GetParams());
+    student.gru.CopyFrom(gru);
     trainer.gru_adam().LoadFrom(in, source);
   }
   student.net.LoadWeightsFrom(in, source);

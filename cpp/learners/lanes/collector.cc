@@ -9,11 +9,6 @@
 namespace critiq {
 namespace {
 
-// The observation's first n values, normalised, into x.
-void NormalizedFeatures(const Normalizer& norm, const float* obs, int n, float* x) {
-  for (int i = 0; i < n; ++i) x[i] = (obs[i] - norm.mean[i]) * norm.inv_std[i];
-}
-
 // Appends a step to the lane's window-store steps of this chunk (obs: `n` values, then zeros up
 // to the observation's width: a history's features without the flags), its action, reward and
 // termination 0 until the step is taken.
@@ -50,7 +45,7 @@ void StartEpisode(Lane& l, const CollectContext& cx) {
       const int f = cx.gru->input_dim(), d = static_cast<int>(l.x.size());
       for (size_t t = 0; t < l.history.size(); t += f) {
         RecordSeqStep(l, &l.history[t], f, d, l.env->action_dim(), l.env->context(), t == 0, false);
-        NormalizedFeatures(*cx.norm, &l.history[t], f, l.x.data());
+        cx.norm->ApplyHead(&l.history[t], f, l.x.data());
         cx.gru->Infer(l.x.data(), l.h.data(), &l.gru_ws);
       }
     }
@@ -199,7 +194,7 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     if (gru) {
       // The window store's step: the observation and the state before it; then the actor reads it.
       RecordSeqStep(l, l.obs_now.data(), d, d, na, env.context(), first_stored, true);
-      NormalizedFeatures(*cx.norm, l.obs_now.data(), f, l.x.data());
+      cx.norm->ApplyHead(l.obs_now.data(), f, l.x.data());
       gru->Infer(l.x.data(), l.h.data(), &l.gru_ws);
       l.history.insert(l.history.end(), l.obs_now.data(), l.obs_now.data() + f);
     }

@@ -188,6 +188,29 @@ std::vector<float> Gru::GetGrads() const {
   return g;
 }
 
+void Gru::CopyFrom(const Gru& source) {
+  if (source.input_ != input_ || source.hidden_ != hidden_) {
+    throw std::invalid_argument("Gru::CopyFrom: " + source.Describe() + " into " + Describe());
+  }
+  w_ih_ = source.w_ih_;
+  w_hh_ = source.w_hh_;
+  b_ih_ = source.b_ih_;
+  b_hh_ = source.b_hh_;
+}
+
+namespace {
+// x - x is 0 for a finite x and NaN otherwise, and a sum with a NaN in it is NaN: a vectorised
+// test (Eigen's allFinite() is not), the same answer.
+template <typename M>
+bool Finite(const M& m) {
+  return (m.array() - m.array()).sum() == 0.f;
+}
+}  // namespace
+
+bool Gru::ParamsFinite() const { return Finite(w_ih_) && Finite(w_hh_) && Finite(b_ih_) && Finite(b_hh_); }
+
+bool Gru::GradsFinite() const { return Finite(dw_ih_) && Finite(dw_hh_) && Finite(db_ih_) && Finite(db_hh_); }
+
 void Gru::SaveTo(std::ostream& out) const {
   BinaryWriter w(out);
   w.PutMagic(kGruMagic);

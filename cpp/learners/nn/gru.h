@@ -63,6 +63,14 @@ class Gru {
   std::vector<float> GetParams() const;
   void SetParams(const std::vector<float>& params);  // size must be NumParams()
   std::vector<float> GetGrads() const;
+  // The weights of `source`, of the same sizes (else std::invalid_argument), without allocating;
+  // gradients and caches stay as they are.
+  void CopyFrom(const Gru& source);
+  // Every weight finite; every gradient finite. Without allocating.
+  bool ParamsFinite() const;
+  bool GradsFinite() const;
+  // Every step's h of the last Forward (hidden, steps * batch).
+  const Eigen::MatrixXf& output() const { return h_; }
 
   // The file format: magic "CRQGRU\0\1", uint32 version (1), uint32 input and hidden sizes,
   // uint64 parameter count, the parameters in GetParams() order (float32, little endian).

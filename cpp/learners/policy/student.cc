@@ -37,12 +37,18 @@ Normalizer Normalizer::Identity(int dim) {
   return n;
 }
 
-void Normalizer::Apply(const float* in, float* out) const {
-  for (int i = 0; i < mean.size(); ++i) out[i] = (in[i] - mean[i]) * inv_std[i];
+void Normalizer::Apply(const float* in, float* out) const { ApplyHead(in, static_cast<int>(mean.size()), out); }
+
+void Normalizer::ApplyHead(const float* in, int n, float* out) const {
+  for (int i = 0; i < n; ++i) out[i] = (in[i] - mean[i]) * inv_std[i];
 }
 
 Eigen::MatrixXf Normalizer::Apply(const Eigen::MatrixXf& x) const {
   return ((x.colwise() - mean).array().colwise() * inv_std.array()).matrix();
+}
+
+void Normalizer::ApplyInPlace(Eigen::MatrixXf* x) const {
+  *x = ((x->colwise() - mean).array().colwise() * inv_std.array()).matrix();
 }
 
 void Normalizer::Put(BinaryWriter& w) const {

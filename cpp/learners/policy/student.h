@@ -26,7 +26,10 @@ struct Normalizer {
   static Normalizer Fit(const Eigen::MatrixXf& x, int flags);
   static Normalizer Identity(int dim);
   void Apply(const float* in, float* out) const;
+  // The first n inputs only (n at most dim): a recurrent student's features without the flags.
+  void ApplyHead(const float* in, int n, float* out) const;
   Eigen::MatrixXf Apply(const Eigen::MatrixXf& x) const;  // (dim, batch)
+  void ApplyInPlace(Eigen::MatrixXf* x) const;            // (dim, batch), without allocating
 
   // In checkpoints: mean and inv_std as two length-prefixed vectors. Get refuses other than
   // `dim` entries.

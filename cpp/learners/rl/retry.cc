@@ -200,7 +200,7 @@ class RetryRun {
         s_.norm_fitted = true;
       }
       rollout_actor_.CopyFrom(s_.agent->actor());
-      if (s_.agent->recurrent()) rollout_gru_.SetParams(s_.agent->actor_gru().GetParams());
+      if (s_.agent->recurrent()) rollout_gru_.CopyFrom(s_.agent->actor_gru());
       // A head start acts with its actor from the first step.
       // A learned teacher's switched starts draw from D_student, which then holds its solved states.
       const bool switching = c_.view == View::kTeacher && c_.switch_share > 0;

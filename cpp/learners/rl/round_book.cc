@@ -159,7 +159,7 @@ StudentNet ActorStudent(const RunState& s, const std::string& task, int num_opti
     out.norm.mean = s.norm.mean.head(f);
     out.norm.inv_std = s.norm.inv_std.head(f);
     out.gru = Gru(f, g.hidden_dim());
-    out.gru.SetParams(g.GetParams());
+    out.gru.CopyFrom(g);
   }
   if (params) out.SetParams(*params);
   return out;

@@ -21,15 +21,15 @@ void Updater::Run(int64_t n, int round, RunState* s, RoundSums* sums, const std:
       // A recurrent actor's: windows alone, with n_step steps past the loss's for the targets.
       s->seqs.Sample(s->update_rng, c_.seq_batch, c_.burn_in, c_.bptt, c_.n_step, &sb_);
       if (c_.normalize || s->norm_fitted) {
-        sb_.obs = ((sb_.obs.colwise() - s->norm.mean).array().colwise() * s->norm.inv_std.array()).matrix();
+        s->norm.ApplyInPlace(&sb_.obs);
       }
       if (inject) sb_.reward.setConstant(std::numeric_limits<float>::quiet_NaN());
       st = s->agent->Update(sb_, c_.n_step, s->update_rng);
     } else {
       s->buffer.Sample(s->update_rng, c_.batch, &tb_);
       if (c_.normalize || s->norm_fitted) {
-        tb_.obs = ((tb_.obs.colwise() - s->norm.mean).array().colwise() * s->norm.inv_std.array()).matrix();
-        tb_.next_obs = ((tb_.next_obs.colwise() - s->norm.mean).array().colwise() * s->norm.inv_std.array()).matrix();
+        s->norm.ApplyInPlace(&tb_.obs);
+        s->norm.ApplyInPlace(&tb_.next_obs);
       }
       if (inject) tb_.reward(0, 0) = std::numeric_limits<float>::quiet_NaN();
       st = s->agent->Update(tb_, s->update_rng, head_start_->Extras(s->agent->updates(), s->norm));

@@ -54,17 +54,6 @@ bool GradsFinite(Mlp& net) {
   return true;
 }
 
-bool GradsFinite(const Gru& net) {
-  const std::vector<float> g = net.GetGrads();
-  const Eigen::Map<const Eigen::ArrayXf> a(g.data(), static_cast<Eigen::Index>(g.size()));
-  return (a - a).sum() == 0.f;
-}
-
-bool ParamsFinite(const Gru& net) {
-  const std::vector<float> p = net.GetParams();
-  return Eigen::Map<const Eigen::ArrayXf>(p.data(), static_cast<Eigen::Index>(p.size())).allFinite();
-}
-
 bool ParamsFinite(const Mlp& net) {
   for (int i = 0; i < net.num_layers(); ++i) {
     if (!net.layer(i).w.allFinite() || !net.layer(i).b.allFinite()) return false;
@@ -202,7 +191,7 @@ int64_t SacAgent::UpdateMultiplyAddsPerSample() const {
 }
 
 bool SacAgent::AllFinite() const {
-  if (recurrent() && !ParamsFinite(gru_)) return false;
+  if (recurrent() && !gru_.ParamsFinite()) return false;
   return ParamsFinite(actor_) && ParamsFinite(q1_) && ParamsFinite(q2_) &&
          ParamsFinite(q1_target_) && ParamsFinite(q2_target_) && std::isfinite(log_alpha_);
 }
@@ -292,8 +281,6 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
   const float inv_n = 1.f / n;
   const float alpha = std::exp(log_alpha_);
   target_.resize(1, n);
-  dq1_.resize(1, n);
-  dq2_.resize(1, n);
 
   // Soft Bellman target: r + gamma^steps (1 - terminal) (min Q'(s', a') - alpha log pi(a'|s')).
   if (recurrent()) throw std::logic_error("SacAgent: a recurrent actor's critics learn on windows of steps");
@@ -313,30 +300,47 @@ double SacAgent::CriticLossAndGrads(const TransitionBatch& batch, Rng& rng, SacS
 
   // 0.5 x (MSE(Q1) + MSE(Q2)), as SB3.
   CriticInput(batch.obs, batch.context, batch.act);
-  double se1 = 0.0, se2 = 0.0, qsum = 0.0;
+  double qsum = 0.0;
+  const double se = CriticRegression(nullptr, inv_n, &qsum);
+  if (st) st->q_mean = qsum / n;
+  return 0.5 * se / n;
+}
+
+double SacAgent::CriticRegression(const Eigen::MatrixXf* mask, float inv, double* qsum) {
+  const Eigen::Index n = q_in_.cols();
+  dq1_.resize(1, n);
+  dq2_.resize(1, n);
+  double se1 = 0.0, se2 = 0.0;
   {
     const Eigen::MatrixXf& q = q1_.Forward(q_in_);
-    for (int b = 0; b < n; ++b) {
-      const float e = q(0, b) - target_(0, b);
+    for (Eigen::Index c = 0; c < n; ++c) {
+      if (mask && (*mask)(0, c) == 0.f) {
+        dq1_(0, c) = 0.f;
+        continue;
+      }
+      const float e = q(0, c) - target_(0, c);
       se1 += e * e;
-      qsum += q(0, b);
-      dq1_(0, b) = e * inv_n;
+      *qsum += q(0, c);
+      dq1_(0, c) = e * inv;
     }
   }
   {
     const Eigen::MatrixXf& q = q2_.Forward(q_in_);
-    for (int b = 0; b < n; ++b) {
-      const float e = q(0, b) - target_(0, b);
+    for (Eigen::Index c = 0; c < n; ++c) {
+      if (mask && (*mask)(0, c) == 0.f) {
+        dq2_(0, c) = 0.f;
+        continue;
+      }
+      const float e = q(0, c) - target_(0, c);
       se2 += e * e;
-      dq2_(0, b) = e * inv_n;
+      dq2_(0, c) = e * inv;
     }
   }
   q1_.ZeroGrad();
   q1_.BackwardParams(dq1_);
   q2_.ZeroGrad();
   q2_.BackwardParams(dq2_);
-  if (st) st->q_mean = qsum / n;
-  return 0.5 * (se1 + se2) / n;
+  return se1 + se2;
 }
 
 double SacAgent::ActorLossOnHead(const Eigen::MatrixXf& head, const Eigen::MatrixXf& obs,
@@ -461,43 +465,27 @@ double SacAgent::CriticLossAndGrads(const SequenceBatch& seq, int n_step, Rng& r
       targets += 1.0;
     }
   }
-  q1_.ZeroGrad();
-  q2_.ZeroGrad();
-  if (targets == 0.0) return 0.0;
-  const float inv = static_cast<float>(1.0 / targets);
-  dq1_.resize(1, n);
-  dq2_.resize(1, n);
+  if (targets == 0.0) {
+    q1_.ZeroGrad();
+    q2_.ZeroGrad();
+    return 0.0;
+  }
   CriticInput(seq.obs, seq.context, seq.act);
-  double se1 = 0.0, se2 = 0.0, qsum = 0.0;
-  {
-    const Eigen::MatrixXf& q = q1_.Forward(q_in_);
-    for (int64_t c = 0; c < n; ++c) {
-      const float w = critic_w_(0, c);
-      const float e = w == 0.f ? 0.f : q(0, c) - target_(0, c);
-      se1 += e * e;
-      qsum += w * q(0, c);
-      dq1_(0, c) = e * inv;
-    }
-  }
-  {
-    const Eigen::MatrixXf& q = q2_.Forward(q_in_);
-    for (int64_t c = 0; c < n; ++c) {
-      const float e = critic_w_(0, c) == 0.f ? 0.f : q(0, c) - target_(0, c);
-      se2 += e * e;
-      dq2_(0, c) = e * inv;
-    }
-  }
-  q1_.BackwardParams(dq1_);
-  q2_.BackwardParams(dq2_);
+  double qsum = 0.0;
+  const double se = CriticRegression(&critic_w_, static_cast<float>(1.0 / targets), &qsum);
   if (st) st->q_mean = qsum / targets;
-  return 0.5 * (se1 + se2) / targets;
+  return 0.5 * se / targets;
 }
 
 double SacAgent::ActorLossAndGrads(const SequenceBatch& seq, Rng& rng, SacStats* st) {
   CheckWindows(seq);
   features_ = seq.obs.topRows(memory_.features);
-  const Eigen::MatrixXf& h = gru_.Forward(features_, seq.h0, seq.steps);
-  const double loss = ActorLossOnHead(actor_.Forward(h), seq.obs, seq.context, &seq.weight, rng, st);
+  actor_.Forward(gru_.Forward(features_, seq.h0, seq.steps));
+  return ActorLossOnWindows(seq, rng, st);
+}
+
+double SacAgent::ActorLossOnWindows(const SequenceBatch& seq, Rng& rng, SacStats* st) {
+  const double loss = ActorLossOnHead(actor_.output(), seq.obs, seq.context, &seq.weight, rng, st);
   actor_.ZeroGrad();
   gru_.ZeroGrad();
   gru_.Backward(actor_.Backward(dhead_));
@@ -536,13 +524,7 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateEx
   st.alpha = alpha();
   // 1. Critics.
   st.critic_loss = CriticLossAndGrads(batch, rng, &st);
-  if (!std::isfinite(st.critic_loss) || !GradsFinite(q1_) || !GradsFinite(q2_)) {
-    st.skipped = true;
-    ++skipped_;
-    return st;
-  }
-  q1_opt_.Step(q1_);
-  q2_opt_.Step(q2_);
+  if (!StepCritics(&st)) return st;
   if (extras.critics_only) return FinishUpdate(st);
 
   // 2. Actor, against the updated critics (as SB3), with the behaviour-cloning term if asked.
@@ -550,11 +532,7 @@ SacStats SacAgent::Update(const TransitionBatch& batch, Rng& rng, const UpdateEx
   if (extras.bc_weight > 0.f) {
     st.bc_loss = AddBcGrads(*extras.bc_obs, *extras.bc_act, extras.bc_weight, extras.bc_pre_tanh);
   }
-  if (!std::isfinite(st.actor_loss) || !std::isfinite(st.bc_loss) || !GradsFinite(actor_)) {
-    st.skipped = true;
-    ++skipped_;
-    return st;
-  }
+  if (!std::isfinite(st.actor_loss) || !std::isfinite(st.bc_loss) || !GradsFinite(actor_)) return Skip(st);
   actor_opt_.Step(actor_);
   return TemperatureAndFinish(st);
 }
@@ -564,23 +542,30 @@ SacStats SacAgent::Update(const SequenceBatch& seq, int n_step, Rng& rng) {
   st.alpha = alpha();
   // 1. Critics, on the windows.
   st.critic_loss = CriticLossAndGrads(seq, n_step, rng, &st);
-  if (!std::isfinite(st.critic_loss) || !GradsFinite(q1_) || !GradsFinite(q2_)) {
-    st.skipped = true;
-    ++skipped_;
-    return st;
-  }
-  q1_opt_.Step(q1_);
-  q2_opt_.Step(q2_);
-  // 2. Actor and its GRU, against the updated critics.
-  st.actor_loss = ActorLossAndGrads(seq, rng, &st);
-  if (!std::isfinite(st.actor_loss) || !GradsFinite(actor_) || !GradsFinite(gru_)) {
-    st.skipped = true;
-    ++skipped_;
-    return st;
-  }
+  if (!StepCritics(&st)) return st;
+  // 2. Actor and its GRU, against the updated critics. The critics' targets ran the GRU and the
+  // actor over these windows with the weights the actor's loss needs: their caches serve it.
+  st.actor_loss = ActorLossOnWindows(seq, rng, &st);
+  if (!std::isfinite(st.actor_loss) || !GradsFinite(actor_) || !gru_.GradsFinite()) return Skip(st);
   actor_opt_.Step(actor_);
   gru_opt_->Step(gru_);
   return TemperatureAndFinish(st);
+}
+
+bool SacAgent::StepCritics(SacStats* st) {
+  if (!std::isfinite(st->critic_loss) || !GradsFinite(q1_) || !GradsFinite(q2_)) {
+    *st = Skip(*st);
+    return false;
+  }
+  q1_opt_.Step(q1_);
+  q2_opt_.Step(q2_);
+  return true;
+}
+
+SacStats SacAgent::Skip(SacStats st) {
+  st.skipped = true;
+  ++skipped_;
+  return st;
 }
 
 SacStats SacAgent::TemperatureAndFinish(SacStats st) {

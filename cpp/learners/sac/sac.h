@@ -168,6 +168,18 @@ class SacAgent {
   void LoadFrom(std::istream& in, const std::string& source);
 
  private:
+  // The critics' step when their loss (st->critic_loss) and gradients are finite; else the
+  // update is skipped (st marked, counted) and false.
+  bool StepCritics(SacStats* st);
+  // `st` marked skipped, the skip counted.
+  SacStats Skip(SacStats st);
+  // The critics' regression on the input in q_in_ to target_: forms dq1_ and dq2_ (e x inv on
+  // each column, 0 where mask, if given, is 0) and both critics' parameter gradients (zeroed
+  // first); adds each counted Q1 to *qsum; returns the summed squared errors of Q1 and Q2.
+  double CriticRegression(const Eigen::MatrixXf* mask, float inv, double* qsum);
+  // The actor's loss on windows from the GRU's and the actor's last Forward over `seq` (their
+  // caches), its gradients left in the actor and the GRU.
+  double ActorLossOnWindows(const SequenceBatch& seq, Rng& rng, SacStats* st);
   // An applied update's end: the target critics averaged, the update counted.
   SacStats FinishUpdate(const SacStats& st);
   // After the actor's step: the temperature's, then FinishUpdate.
