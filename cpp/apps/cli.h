@@ -217,10 +217,13 @@ inline void AddRunFlags(CLI::App& app, RunOptions* run, bool* quiet, bool extend
 inline bool TakeResume(const CLI::App& app, const std::string& resume, std::string* out, RunOptions* run) {
   if (resume.empty()) return false;
   const std::set<std::string> allowed = {"--resume", "--extend-rounds", "--threads", "--quiet", "--checkpoint-every-s",
-                                         "--keep-checkpoint", "--save-rounds", "--stop-after-checkpoints", "--help"};
+                                         "--keep-checkpoint", "--save-rounds", "--stop-after-checkpoints",
+                                         "--request-stop-at", "--help"};
   for (const CLI::Option* o : app.get_options()) {
-    if (o->count() > 0 && allowed.count(o->get_name()) == 0) {
-      throw std::runtime_error(o->get_name() + " cannot be combined with --resume (the run's settings come from its checkpoint)");
+    // CLI11's get_name() is empty for a hidden option (the test hooks): the long name, then.
+    const std::string name = o->get_lnames().empty() ? o->get_name(false, true) : "--" + o->get_lnames().front();
+    if (o->count() > 0 && allowed.count(name) == 0) {
+      throw std::runtime_error(name + " cannot be combined with --resume (the run's settings come from its checkpoint)");
     }
   }
   *out = resume;

@@ -46,8 +46,10 @@ int main(int argc, char** argv) {
     InstallStopHandlers();
     const RetryResult r = TrainRetry(c, out, run);
     if (r.stopped && StopRequested()) {
-      std::printf("stopped by signal %d after %lld env steps, checkpoint written; continue with --resume %s\n",
-                  r.stop_signal, static_cast<long long>(r.env_steps), out.c_str());
+      // Signal 0: the --request-stop-at test hook asked.
+      const std::string by = r.stop_signal != 0 ? "by signal " + std::to_string(r.stop_signal) : "(--request-stop-at)";
+      std::printf("stopped %s after %lld env steps, checkpoint written; continue with --resume %s\n", by.c_str(),
+                  static_cast<long long>(r.env_steps), out.c_str());
       return kStoppedExitCode;
     }
     if (r.stopped) {

@@ -29,6 +29,7 @@ critiq_test(sim teacher_test)
 # MLP, losses and optimisers; the benchmark binary once with a tiny budget, as a smoke test.
 critiq_test(nn mlp_test)
 critiq_test(nn gru_test)
+critiq_test(nn alignment_test)
 add_test(NAME bench_mlp_smoke COMMAND bench_mlp --seconds 0.05)
 set_tests_properties(bench_mlp_smoke PROPERTIES TIMEOUT 60)
 critiq_test(apps cli_test)

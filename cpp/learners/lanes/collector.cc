@@ -112,7 +112,7 @@ void Collect(Lane& l, int steps, const CollectContext& cx) {
     l.seq_act.clear();
     l.seq_reward.clear();
     l.seq_terminal.clear();
-    if (l.gru_ws.size() < static_cast<size_t>(6 * hd)) l.gru_ws = gru->MakeWorkspace();
+    if (l.gru_ws.empty()) l.gru_ws = gru->MakeWorkspace();  // (Infer sizes it for its GRU)
     if (l.h.size() != hd) l.h.setZero(hd);  // a new lane (a resumed one loads its state)
   }
   auto reserve = [&](int cap) {

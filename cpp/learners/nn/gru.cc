@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <istream>
 #include <ostream>
 #include <stdexcept>
@@ -129,10 +130,11 @@ void Gru::ZeroGrad() {
 
 void Gru::Infer(const float* x, float* h, std::vector<float>* ws) const {
   const int H = hidden_;
-  if (static_cast<int>(ws->size()) < 6 * H) ws->resize(6 * H);
-  Eigen::Map<Eigen::VectorXf> gi(ws->data(), 3 * H), gh(ws->data() + 3 * H, 3 * H);
+  // Every destination at an address fixed by the shapes (AlignedScratch): the state too.
+  float* base = AlignedScratch(ws, 7 * static_cast<size_t>(H));
+  Eigen::Map<Eigen::VectorXf> gi(base, 3 * H), gh(base + 3 * H, 3 * H), hv(base + 6 * H, H);
   const Eigen::Map<const Eigen::VectorXf> xv(x, input_);
-  Eigen::Map<Eigen::VectorXf> hv(h, H);
+  std::memcpy(hv.data(), h, sizeof(float) * H);
   gi.noalias() = w_ih_ * xv;
   gi += b_ih_;
   gh.noalias() = w_hh_ * hv;
@@ -141,6 +143,7 @@ void Gru::Infer(const float* x, float* h, std::vector<float>* ws) const {
   gi.tail(H) = (gi.tail(H).array() + gi.head(H).array() * gh.tail(H).array()).tanh().matrix();
   const auto z = gi.segment(H, H).array();
   hv = ((1.f - z) * gi.tail(H).array() + z * hv.array()).matrix();
+  std::memcpy(h, hv.data(), sizeof(float) * H);
 }
 
 std::string Gru::Describe() const { return "gru " + std::to_string(input_) + "-" + std::to_string(hidden_); }

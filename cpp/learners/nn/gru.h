@@ -44,10 +44,11 @@ class Gru {
   void ZeroGrad();
 
   // One step of one sample: h (hidden) becomes the next state for input x (in), without
-  // allocating; safe from many threads on a const Gru, each with its own workspace (3 * hidden
-  // floats twice). x and h must not overlap.
+  // allocating once ws has MakeWorkspace()'s size; safe from many threads on a const Gru, each
+  // with its own workspace (the gates and the state, aligned: AlignedScratch in mlp.h). x and h
+  // must not overlap.
   void Infer(const float* x, float* h, std::vector<float>* ws) const;
-  std::vector<float> MakeWorkspace() const { return std::vector<float>(6 * hidden_); }
+  std::vector<float> MakeWorkspace() const { return std::vector<float>(7 * hidden_ + kAlignSlack); }
 
   int input_dim() const { return input_; }
   int hidden_dim() const { return hidden_; }

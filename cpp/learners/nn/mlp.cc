@@ -300,28 +300,27 @@ void Mlp::ZeroGrad() {
 void Mlp::Infer(const float* x, float* y, InferWorkspace* ws) const {
   const float* in = x;
   const int n = num_layers();
+  const int width = MaxWidth();
+  float* bufs[2] = {AlignedScratch(&ws->a, width), AlignedScratch(&ws->b, width)};
   for (int i = 0; i < n; ++i) {
     const DenseLayer& l = layers_[i];
-    // Hidden activations ping-pong between the two buffers; the last layer writes y directly.
-    std::vector<float>& buf = i % 2 == 0 ? ws->a : ws->b;
-    if (i + 1 < n && static_cast<int64_t>(buf.size()) < l.out_dim()) {
-      throw std::invalid_argument("Mlp::Infer: workspace too small (use MakeWorkspace())");
-    }
-    float* out = i + 1 < n ? buf.data() : y;
-    Eigen::Map<Eigen::VectorXf> o(out, l.out_dim());
+    // Activations ping-pong between the two aligned buffers (AlignedScratch); y gets the last.
+    Eigen::Map<Eigen::VectorXf> o(bufs[i % 2], l.out_dim());
     o = l.b;
     o.noalias() += l.w * Eigen::Map<const Eigen::VectorXf>(in, l.in_dim());
     if (l.act == Activation::kRelu) o = o.cwiseMax(0.f);
     if (l.act == Activation::kTanh) o = o.array().tanh().matrix();
-    in = out;
+    in = o.data();
   }
+  std::memcpy(y, in, sizeof(float) * output_dim());
 }
 
 InferWorkspace Mlp::MakeWorkspace() const {
-  int width = 0;
-  for (int s : sizes_) width = std::max(width, s);
-  return {std::vector<float>(width), std::vector<float>(width)};
+  const int width = MaxWidth();
+  return {std::vector<float>(width + kAlignSlack), std::vector<float>(width + kAlignSlack)};
 }
+
+int Mlp::MaxWidth() const { return *std::max_element(sizes_.begin(), sizes_.end()); }
 
 bool Mlp::SameArchitecture(const Mlp& other) const {
   return sizes_ == other.sizes_ && hidden_ == other.hidden_ && output_ == other.output_;

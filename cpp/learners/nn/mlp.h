@@ -77,10 +77,26 @@ struct DenseLayer {
   int out_dim() const { return static_cast<int>(w.rows()); }
 };
 
-// Scratch for Mlp::Infer: two activation buffers of the widest layer. One per thread.
+// Where a buffer lies must not change a number. Eigen computes the elements of a destination
+// before its first vector-aligned address (and after its last whole vector) in scalar code,
+// whose rounding can differ from the vector body's by an ulp (FMA contraction, the fast tanh and
+// logistic): so a result would depend on the heap's layout, which moves with a run folder's
+// path and with a resume. The single-sample paths therefore compute in scratch used from its
+// first 64-byte boundary on (AlignedScratch), where every address is fixed by the shapes alone,
+// and copy their results out; optimiser state lives in AlignedFloats.
+constexpr int kAlignSlack = 16;  // floats of scratch room for the boundary
+inline float* AlignedScratch(std::vector<float>* buf, size_t n) {
+  if (buf->size() < n + kAlignSlack) buf->resize(n + kAlignSlack);
+  const auto p = reinterpret_cast<uintptr_t>(buf->data());
+  return buf->data() + ((64 - p % 64) % 64) / sizeof(float);
+}
+using AlignedFloats = std::vector<float, Eigen::aligned_allocator<float>>;
+
+// Scratch for Mlp::Infer: two activation buffers of the widest layer (and kAlignSlack). One per
+// thread.
 struct InferWorkspace {
-  std::vector<float> a;  // (max width)
-  std::vector<float> b;  // (max width)
+  std::vector<float> a;  // (max width + kAlignSlack)
+  std::vector<float> b;  // (max width + kAlignSlack)
 };
 
 // A raw view of one parameter tensor and its gradient, for optimisers.
@@ -111,8 +127,9 @@ class Mlp {
   void BackwardParams(const Eigen::MatrixXf& dy);
   void ZeroGrad();
 
-  // Single sample x (in) -> y (out) without allocating; safe from many threads on a const Mlp,
-  // each with its own workspace. x and y must not overlap.
+  // Single sample x (in) -> y (out), without allocating once ws has MakeWorkspace()'s size (a
+  // smaller one grows); safe from many threads on a const Mlp, each with its own workspace.
+  // The layers compute in the workspace's aligned scratch (AlignedScratch) and y gets a copy.
   void Infer(const float* x, float* y, InferWorkspace* ws) const;
   InferWorkspace MakeWorkspace() const;
 
@@ -158,6 +175,7 @@ class Mlp {
   void LoadWeightsFrom(std::istream& in, const std::string& source = "<stream>");
 
  private:
+  int MaxWidth() const;  // the widest of sizes_
   void CheckSame(const Mlp& other, const char* what) const;
   void BackwardImpl(const Eigen::MatrixXf& dy, bool input_grad);
 

@@ -84,7 +84,7 @@ void Adam::LoadFrom(std::istream& in, const std::string& source) {
            std::to_string(m_.size()));
   }
   // Read into copies so that a truncated state leaves this optimiser as it was.
-  std::vector<float> m(n), v(n);
+  AlignedFloats m(n), v(n);
   r.GetArray(m.data(), n);
   r.GetArray(v.data(), n);
   step_ = step;

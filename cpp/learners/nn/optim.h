@@ -32,8 +32,8 @@ class Adam {
   const AdamConfig& config() const { return config_; }
   void set_lr(float lr) { config_.lr = lr; }
   int64_t step_count() const { return step_; }
-  const std::vector<float>& m() const { return m_; }
-  const std::vector<float>& v() const { return v_; }
+  const AlignedFloats& m() const { return m_; }
+  const AlignedFloats& v() const { return v_; }
 
   // Moments and step count, for checkpoints: magic "CRQADAM\1", uint32 version, int64 steps,
   // uint64 n, then n float32 m and n float32 v. Errors are one-line std::runtime_error naming source.
@@ -46,8 +46,8 @@ class Adam {
 
   AdamConfig config_;
   int64_t step_ = 0;
-  std::vector<float> m_;  // (NumParams) first moments, in Mlp::GetParams() order
-  std::vector<float> v_;  // (NumParams) second moments, same order
+  AlignedFloats m_;  // (NumParams) first moments, in Mlp::GetParams() order (aligned: mlp.h)
+  AlignedFloats v_;  // (NumParams) second moments, same order
 };
 
 struct SgdConfig {
@@ -74,7 +74,7 @@ class Sgd {
 
   SgdConfig config_;
   int64_t step_ = 0;
-  std::vector<float> velocity_;  // (NumParams) momentum buffer, in Mlp::GetParams() order
+  AlignedFloats velocity_;  // (NumParams) momentum buffer, in Mlp::GetParams() order
 };
 
 }  // namespace critiq

@@ -256,6 +256,10 @@ TEST(CliTest, RetryTrainBadInput) {
   ExpectError("retry_train --task coin --method sac", "--out is required");
   ExpectError("retry_train --resume /nonexistent/run", "no checkpoint to resume");
   ExpectError("retry_train --resume /tmp --task coin", "--task cannot be combined with --resume");
+  // A hidden test hook is named too; the stop hooks pass the check (and meet the checkpoint's).
+  ExpectError("retry_train --resume /tmp --inject-nan-every 3", "--inject-nan-every cannot be combined with --resume");
+  ExpectError("retry_train --resume /nonexistent/run --stop-after-checkpoints 1", "no checkpoint to resume");
+  ExpectError("retry_train --resume /nonexistent/run --request-stop-at 100", "no checkpoint to resume");
   ExpectError("retry_train --task coin --method sac --out /tmp/x --extend-rounds 5", "--extend-rounds needs --resume DIR");
   ExpectError("retry_train --resume /tmp --extend-rounds 0", "--extend-rounds");
 }

@@ -455,9 +455,13 @@ TEST(MlpTest, InferMatchesForwardFromManyThreads) {
   }
   for (auto& th : threads) th.join();
   EXPECT_EQ(mismatches.load(), 0);
-  InferWorkspace small;
-  float out[8];
-  EXPECT_THROW(shared.Infer(x.col(0).data(), out, &small), std::invalid_argument);
+  // A workspace too small (here empty) grows to MakeWorkspace()'s size and gives the same bits.
+  InferWorkspace small, made = shared.MakeWorkspace();
+  float out[8], out_made[8];
+  shared.Infer(x.col(0).data(), out, &small);
+  shared.Infer(x.col(0).data(), out_made, &made);
+  EXPECT_EQ(0, std::memcmp(out, out_made, sizeof out));
+  EXPECT_EQ(small.a.size(), made.a.size());
 }
 
 // Addresses of every cache and gradient buffer: unchanged iff nothing was reallocated.
