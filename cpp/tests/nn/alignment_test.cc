@@ -64,13 +64,14 @@ void SaturatingGates(Rng& rng, int in, int hidden, std::vector<float>* params) {
 }
 
 // A vector of n floats whose data() is `mod32` bytes past a 32-byte boundary (0 or 16: where
-// malloc may put it), found by allocating until one lands there (the misses are kept in `keep`
-// so the heap cannot hand their blocks back).
+// glibc's malloc may put it), found by allocating until one lands there (the misses are kept in
+// `keep` so the heap cannot hand their blocks back). An allocator that never puts it there
+// (AddressSanitizer's aligns more) cannot show the defect: then the last one tried.
 std::vector<float> VectorAt(size_t n, int mod32, std::vector<std::vector<float>>* keep) {
-  for (size_t extra = 0;; ++extra) {
-    std::vector<float> v(n + extra % 4);
+  for (int attempt = 0;; ++attempt) {
+    std::vector<float> v(n + attempt % 4);
     v.resize(n);
-    if (reinterpret_cast<uintptr_t>(v.data()) % 32 == static_cast<uintptr_t>(mod32)) return v;
+    if (reinterpret_cast<uintptr_t>(v.data()) % 32 == static_cast<uintptr_t>(mod32) || attempt == 256) return v;
     keep->push_back(std::move(v));
   }
 }
