@@ -514,12 +514,12 @@ def variants_table(e):
     lines = ["| row | method | flags added | tasks | what it is |", "|---|---|---|---|---|"]
     for r in ordered(rows):
         v = rows[r]
-        flags = " ".join(filter(None, [v["flags"]] + [f"{t}: {x}" for t, x in v["task_flags"].items()]
-                                + ([f"CritiQ stage: {v['critiq_flags']}"] if v["critiq_flags"] else [])
-                                + ([f"--teacher {v['teacher']}'s run"] if v.get("teacher") else [])))
+        # The flags every task gets, in one code span; a task's own and the CritiQ stage's after it.
+        common = " ".join(filter(None, [v["flags"]] + ([f"--teacher {v['teacher']}'s run"] if v.get("teacher") else [])))
+        parts = ([f"`{common}`"] if common else []) + [f"{t} also `{x}`" for t, x in v["task_flags"].items()] \
+            + ([f"CritiQ stage `{v['critiq_flags']}`"] if v["critiq_flags"] else [])
         tasks = "all" if v["tasks"] == list(e["tasks"]) else ", ".join(v["tasks"])
-        lines.append(f"| {r} | {v['method']} | `{flags}` | {tasks} | {v['about']} |" if flags else
-                     f"| {r} | {v['method']} | (none) | {tasks} | {v['about']} |")
+        lines.append(f"| {r} | {v['method']} | {'; '.join(parts) or '(none)'} | {tasks} | {v['about']} |")
     return "\n".join(lines) + "\n"
 
 

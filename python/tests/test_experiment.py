@@ -516,6 +516,8 @@ def test_variants_are_rows_of_a_method_plus_flags_and_grids_give_one_row_per_poi
     assert e["rows"]["bc-long"]["about"] == "twice the BC steps"
     assert "| bc-long | bc | `--bc-steps 80` | coin | twice the BC steps |" in report.variants_table(e)
     assert "| bc-steps-n20 | bc | `--bc-steps 20 --retrain` | coin |  |" in report.variants_table(e)
+    assert ("| critiq+retry-quick | critiq+retry | `--steps 3000`; drawer also `--rounds 3`; CritiQ stage "
+            "`--iterations 1` |") in report.variants_table(e)
     # Refused by name.
     head = 'name = "x"\ntasks = ["coin"]\nmethods = ["bc", "{row}"]\nseeds = [0]\n[variants.{name}]\n'
     for name, body, match in (
